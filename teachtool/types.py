@@ -1,0 +1,222 @@
+"""Plain data types shared by every layer: poses, skin frames, samples, objects, outcomes.
+
+Imports numpy only. Units: metres, radians, seconds, raw ADC counts.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Number of barometric receptors on the hand (10 thumb, 10 index, 10 middle, 2 palm).
+N_CHANNELS = 32
+#: Pose vector layout: UR tool pose, x, y, z in metres and a rotation vector in radians (base frame).
+POSE_FIELDS = ("x", "y", "z", "rx", "ry", "rz")
+#: Sampling rate of the paper's recorder (Hz).
+DEFAULT_RATE_HZ = 10.0
+
+#: Channel map: which receptor each skin column is. Index = channel number s0..s31.
+#: Per finger: 4 fingertip receptors (tactile) then 6 around the joints (tactile + bending).
+CHANNEL_MAP: tuple[str, ...] = tuple(
+    [f"thumb.tip{i}" for i in range(4)]
+    + [f"thumb.joint{i}" for i in range(6)]
+    + [f"index.tip{i}" for i in range(4)]
+    + [f"index.joint{i}" for i in range(6)]
+    + [f"middle.tip{i}" for i in range(4)]
+    + [f"middle.joint{i}" for i in range(6)]
+    + ["palm.thumb_index", "palm.under_thumb"]
+)
+#: Channel groups for display and for sensor-context reasoning (channel indices).
+CHANNEL_GROUPS: dict[str, tuple[int, ...]] = {
+    "thumb": tuple(range(0, 10)),
+    "index": tuple(range(10, 20)),
+    "middle": tuple(range(20, 30)),
+    "palm": (30, 31),
+}
+
+
+@dataclass(frozen=True)
+class PoseReading:
+    """The arm's tool pose at a moment.
+
+    ``t_s``: timestamp in seconds on the rig's clock. ``pose``: (6,) float array,
+    x, y, z metres and rx, ry, rz rotation vector radians, robot base frame.
+    """
+
+    t_s: float
+    pose: np.ndarray
+
+
+@dataclass(frozen=True)
+class SkinFrame:
+    """One reading of all 32 receptors.
+
+    ``seq``: the rig's frame sequence number (consecutive; a gap means frames were dropped).
+    ``t_s``: host timestamp in seconds on the rig's clock when the frame arrived.
+    ``counts``: (32,) int array of raw 16-bit ADC counts.
+    ``device_t``: the device's own timestamp if it sends one (firmware units), else None.
+    """
+
+    seq: int
+    t_s: float
+    counts: np.ndarray
+    device_t: float | None = None
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One row of a recording: sample index, time (s since start), pose (6,), skin counts (32,)."""
+
+    n: int
+    t_s: float
+    pose: np.ndarray
+    skin: np.ndarray
+
+
+@dataclass
+class SkinCounters:
+    """Frame counters of a skin stream: received (good), dropped (sequence gaps or overruns), bad
+    (lines that failed validation and were skipped)."""
+
+    received: int = 0
+    dropped: int = 0
+    bad: int = 0
+
+
+_OBJ_RE = {
+    "sphere": re.compile(r"^sphere:(?P<d>[0-9.]+)(?::(?P<m>[0-9.]+))?$"),
+    "box": re.compile(r"^box:(?P<w>[0-9.]+)x(?P<dp>[0-9.]+)x(?P<h>[0-9.]+)(?::(?P<m>[0-9.]+))?$"),
+    "cylinder": re.compile(r"^cylinder:(?P<d>[0-9.]+)x(?P<h>[0-9.]+)(?::(?P<m>[0-9.]+))?$"),
+}
+
+#: Mass used when an object spec gives none: the paper's 60 mm and 70 mm spheres both weigh 34 g
+#: (hollow balls), so a size change alone does not change the mass.
+DEFAULT_MASS_KG = 0.034
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The object on the plate. Dimensions in metres, mass in kilograms.
+
+    ``size_m`` is (diameter,) for a sphere, (width, depth, height) for a box, (diameter, height)
+    for a cylinder. ``radius_m`` is the characteristic radius used by template adaptation (dr):
+    sphere and cylinder radius, box half-width.
+    """
+
+    shape: str = "sphere"
+    size_m: tuple[float, ...] = (0.060,)
+    mass_kg: float = 0.034
+
+    @property
+    def radius_m(self) -> float:
+        return self.size_m[0] / 2.0
+
+    @property
+    def height_m(self) -> float:
+        return self.size_m[0] if self.shape == "sphere" else self.size_m[-1]
+
+    @property
+    def spec(self) -> str:
+        mm = [f"{v * 1000:g}" for v in self.size_m]
+        return f"{self.shape}:{'x'.join(mm)}:{self.mass_kg * 1000:g}"
+
+    @classmethod
+    def parse(cls, text: str) -> "ObjectSpec":
+        """Parse ``sphere:DIAMETER_MM[:MASS_G]``, ``box:WxDxH_MM[:MASS_G]`` or
+        ``cylinder:DIAMETERxH_MM[:MASS_G]``. Raises ValueError with a message saying what is
+        expected."""
+        text = text.strip().lower()
+        shape = text.split(":", 1)[0]
+        rx = _OBJ_RE.get(shape)
+        m = rx.match(text) if rx else None
+        if not m:
+            raise ValueError(
+                f"bad object spec {text!r}: expected sphere:DIAMETER_MM[:MASS_G], "
+                "box:WxDxH_MM[:MASS_G] or cylinder:DIAMETERxH_MM[:MASS_G] (e.g. sphere:60:34)"
+            )
+        g = m.groupdict()
+        if shape == "sphere":
+            size = (float(g["d"]) / 1000.0,)
+        elif shape == "box":
+            size = (float(g["w"]) / 1000.0, float(g["dp"]) / 1000.0, float(g["h"]) / 1000.0)
+        else:
+            size = (float(g["d"]) / 1000.0, float(g["h"]) / 1000.0)
+        if any(v <= 0 for v in size) or any(v > 0.3 for v in size):
+            raise ValueError(f"bad object spec {text!r}: dimensions must be between 0 and 300 mm")
+        mass = float(g["m"]) / 1000.0 if g.get("m") else DEFAULT_MASS_KG
+        if mass <= 0 or mass > 5.0:
+            raise ValueError(f"bad object spec {text!r}: mass must be between 0 and 5000 g")
+        return cls(shape=shape, size_m=size, mass_kg=mass)
+
+
+DEFAULT_OBJECT = ObjectSpec()
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """An outcome code and what it means. Codes: S1 success; F1..F4 failure modes (twin judge's
+    meanings in ``rig/twin/judge.py``); labs may define more."""
+
+    code: str
+    meaning: str
+    success: bool
+
+
+BUILTIN_OUTCOMES: dict[str, Outcome] = {
+    o.code: o
+    for o in (
+        Outcome("S1", "success: object held from lift until the dowel knocks it out", True),
+        Outcome("F1", "object trapped under the index finger and ejected", False),
+        Outcome("F2", "object dropped after lift", False),
+        Outcome("F3", "object never lifted (missed)", False),
+        Outcome("F4", "other failure", False),
+    )
+}
+
+#: The original lab's class codes for the failure mode (0 success, 1 rolling, 2 grip failure).
+LEGACY_MODE_CODES = {"S1": 0, "F1": 1, "F2": 2}
+
+
+def is_success(code: str) -> bool:
+    """True for a success code (S...), False for a failure (F...)."""
+    return code.upper().startswith("S")
+
+
+@dataclass
+class Perturbation:
+    """A constant planar shift of the trajectory (paper): r metres at angle theta radians in the
+    table plane (base x-y)."""
+
+    r_m: float = 0.0
+    theta_rad: float = 0.0
+
+    @property
+    def dx_m(self) -> float:
+        return self.r_m * math.cos(self.theta_rad)
+
+    @property
+    def dy_m(self) -> float:
+        return self.r_m * math.sin(self.theta_rad)
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, radius_m: float = 0.005) -> "Perturbation":
+        """r ~ U(0, radius), theta ~ U(-pi, pi) as in the paper."""
+        r = float(rng.uniform(0.0, radius_m))
+        th = float(rng.uniform(-math.pi, math.pi))
+        return cls(r, th)
+
+
+@dataclass
+class TrialMeta:
+    """What a trial records about itself besides its samples (see session.py for the file)."""
+
+    index: int
+    seed: int
+    perturbation: Perturbation = field(default_factory=Perturbation)
+    object: ObjectSpec = field(default_factory=ObjectSpec)
+    label: str | None = None
+    label_source: str | None = None  # "auto" (twin judge) or "operator"
+    extra: dict = field(default_factory=dict)
