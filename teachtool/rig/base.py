@@ -219,10 +219,12 @@ class Rig:
         if errors:
             raise RigError("; ".join(str(e) for e in errors))
 
-    def prepare_trial(self, seed: int) -> None:
+    def prepare_trial(self, seed: int, start_pose: np.ndarray | None = None) -> None:
         """Get ready for a new trial. A real rig's environment is self-resetting (the plate's
-        recess re-centres the object), so nothing to do; the twin resets its physics, re-places
-        the object and draws the hand's posture variation from ``seed``."""
+        recess re-centres the object), so nothing to do here (the replay moves the arm to the
+        start pose through the safety limits); the twin resets its physics, re-places the object,
+        puts the wrist at ``start_pose`` (default: its home pose) and draws the hand's posture
+        variation and skin noise from ``seed``."""
 
     def judge(self):
         """The outcome of the trial just run, judged from the physics, as a
