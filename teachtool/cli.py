@@ -46,9 +46,10 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
                    help="arm only: 'twin' or 'ur5:HOST' (overrides --rig)")
     g.add_argument("--skin", default=None, metavar="SPEC",
                    help="skin only: 'twin' or 'serial:PORT[@BAUD]' (overrides --rig)")
-    g.add_argument("--object", default="sphere:60:34", metavar="SPEC",
+    g.add_argument("--object", default=None, metavar="SPEC",
                    help="object on the plate (twin): sphere:DIAMETER_MM[:MASS_G], box:WxDxH_MM, "
-                        "cylinder:DIAMETERxH_MM (default sphere:60:34)")
+                        "cylinder:DIAMETERxH_MM; mass defaults to 34 g (default: sphere:60:34 "
+                        "for a recording; the session's taught object for trials)")
     g.add_argument("--temperature-c", type=float, default=22.0, metavar="C",
                    help="ambient temperature seen by the twin's skin, in °C (default 22)")
     g.add_argument("--realtime", action="store_true",

@@ -1,0 +1,78 @@
+"""Recovery policy: the shift added to the rest of a replayed trajectory once failure is decided.
+
+The paper's heuristic (and the original lab code): when the predictor is certain of failure, add
+a planar shift to the wrist that relieves the sphere trapped under the index finger and rolls it
+into the thumb; ramp it in over a few samples (−5 mm x and +1 mm y per step, up to 4 steps in the
+original) and ramp it out before the release so the hand still meets the dowel where it was
+taught. Direction, size and ramps are configurable and bounded.
+
+Core module: numpy only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class RecoveryConfig:
+    """How the recovery shift is shaped.
+
+    step_m: shift added per ramp-in step, base frame (x, y, z) in metres. The original lab code
+        used (−0.005, +0.001, 0); the twin's default is set from its tuning (see BENCHMARKS.md).
+    steps: number of ramp-in samples (the full shift is ``steps * step_m``).
+    ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
+    max_shift_m: bound on the norm of the full shift; a config beyond it is refused.
+    latest_decision_s: a failure decided after this time (s since trial start) does not trigger
+        recovery (it is too late to help; paper: no recovery succeeded after ~8.1 s). None: no
+        limit.
+    """
+
+    step_m: tuple[float, float, float] = (-0.005, 0.001, 0.0)
+    steps: int = 4
+    ramp_out_s: float = 1.0
+    max_shift_m: float = 0.025
+    latest_decision_s: float | None = None
+
+    def validate(self) -> None:
+        from teachtool.errors import UserError
+
+        if self.steps < 1 or self.steps > 50:
+            raise UserError(f"recovery steps must be 1..50, got {self.steps}")
+        full = np.linalg.norm(np.asarray(self.step_m) * self.steps)
+        if full > self.max_shift_m + 1e-12:
+            raise UserError(
+                f"recovery shift {full * 1000:.1f} mm exceeds the bound "
+                f"{self.max_shift_m * 1000:.1f} mm (step {np.asarray(self.step_m) * 1000} mm × "
+                f"{self.steps})"
+            )
+        if self.ramp_out_s < 0:
+            raise UserError("recovery ramp_out_s must be ≥ 0")
+
+    @property
+    def full_shift_m(self) -> np.ndarray:
+        return np.asarray(self.step_m, dtype=float) * self.steps
+
+
+def recovery_profile(cfg: RecoveryConfig, decided_sample: int, release_sample: int,
+                     n_samples: int, rate_hz: float) -> np.ndarray:
+    """The recovery shift for every sample of a trial, (n_samples, 6) (x, y, z m; no rotation).
+
+    Ramps in linearly over ``cfg.steps`` samples starting the sample after ``decided_sample``,
+    holds, and ramps out over ``cfg.ramp_out_s`` so it is zero at ``release_sample``. If the
+    decision comes too close to the release for a full ramp, the ramp-out starts where the ramp-in
+    ends and the peak is whatever was reached: the shift is never applied at the release."""
+    out = np.zeros((n_samples, 6))
+    full = cfg.full_shift_m
+    n_out = max(int(round(cfg.ramp_out_s * rate_hz)), 1)
+    out_start = release_sample - n_out
+    start = decided_sample + 1
+    if start >= release_sample:
+        return out
+    for i in range(start, min(n_samples, release_sample)):
+        frac_in = min((i - start + 1) / cfg.steps, 1.0)
+        frac_out = 1.0 if i < out_start else max((release_sample - i) / n_out, 0.0)
+        out[i, :3] = full * min(frac_in, frac_out)
+    return out

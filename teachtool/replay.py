@@ -1,0 +1,238 @@
+"""Replay: run a planned trajectory on a rig at its sample rate, record every sample, and let a
+live hook (predictor + decision filter + recovery) add a shift to the rest of the trajectory.
+
+The same loop serves the twin (fast or real time) and a real rig: it only talks to the ``Rig``
+interface. Sample i of every trial is the same phase of the motion because the plan keeps the
+demonstration's sample times (the predictor depends on it).
+
+Core module: must not import MuJoCo, torch or Textual.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from teachtool.types import N_CHANNELS, Sample
+
+#: Extra per-sample columns every trial file has: the commanded wrist pose actually sent
+#: (after perturbation and recovery; m, rad) and the recovery shift in x, y (m).
+REPLAY_COLUMNS: tuple[str, ...] = (
+    "cmd_x", "cmd_y", "cmd_z", "cmd_rx", "cmd_ry", "cmd_rz", "shift_x", "shift_y",
+)
+
+
+@dataclass
+class ReplayPlan:
+    """What one trial will command.
+
+    times_s: (M,) sample times from trial start, s (the demonstration's timing, then the tail).
+    poses: (M, 6) commanded poses including the perturbation (m, rad).
+    keypoint_samples: sample index of each keypoint within the plan.
+    release_sample: first sample of the release (recovery must be gone by then).
+    rate_hz: nominal sample rate.
+    """
+
+    times_s: np.ndarray
+    poses: np.ndarray
+    keypoint_samples: np.ndarray
+    release_sample: int
+    rate_hz: float = 10.0
+
+    def __len__(self) -> int:
+        return len(self.times_s)
+
+    def keypoint_at(self, i: int) -> int:
+        """Index of the keypoint segment sample i is in (0 = before/at the first keypoint)."""
+        return int(np.searchsorted(self.keypoint_samples, i, side="right") - 1)
+
+
+class ReplayHook(Protocol):
+    """Live processing of a trial's samples (the predictor plugs in here).
+
+    ``extra_columns`` are stored per sample. ``step`` gets each new sample and returns the total
+    shift (6,) to add to every later command (or None to keep the current one) and the extra
+    values for this sample; ``finish`` returns trial metadata to store."""
+
+    extra_columns: Sequence[str]
+
+    def start(self, plan: ReplayPlan) -> None: ...
+
+    def step(self, i: int, sample: Sample) -> tuple[np.ndarray | None, dict[str, float]]: ...
+
+    def finish(self) -> dict: ...
+
+
+@dataclass
+class TrialData:
+    """Everything a trial produced, before it is written to disk."""
+
+    samples: list[Sample] = field(default_factory=list)
+    extras: list[dict[str, float]] = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+    missing_frames: int = 0
+    completed: bool = False
+
+
+class StopRequested(Exception):
+    """The operator asked to stop (stop key, Ctrl-C, lost terminal)."""
+
+
+def _pair_skin(frames, last_counts):
+    """The skin reading for one tick: the newest frame that arrived since the last tick.
+
+    Returns (counts (32,) float, missing: bool). A tick without a new frame gets NaN counts and is
+    counted as missing, never a silent repeat of the previous frame."""
+    if frames:
+        return np.asarray(frames[-1].counts, dtype=float), False
+    return np.full(N_CHANNELS, np.nan), True
+
+
+def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = None,
+              writer=None, stop_event: threading.Event | None = None,
+              approach_s: float = 1.0, on_tick: Callable[[int, Sample, dict], None] | None = None,
+              max_shift_m: float = 0.03) -> TrialData:
+    """Run one trial of ``plan`` on a connected ``rig``.
+
+    - ``rig.prepare_trial(seed, start_pose)`` resets the twin (no-op on a real rig); the arm then
+      moves to the start pose over ``approach_s`` seconds (through the arm's safety limits).
+    - Each sample: command pose i (+ the hook's shift) to be reached at ``times_s[i]``, wait for
+      it on the rig's clock, read the pose and the skin frames, hand the sample to the hook.
+    - ``writer`` (a session TrialWriter, optional) gets every row as it is taken, so a crash or a
+      stop keeps what was sampled.
+    - ``stop_event`` set: the arm stops at once and StopRequested is raised after the data so far
+      has been written.
+    A shift from the hook larger than ``max_shift_m`` is refused (the hook is buggy).
+    """
+    arm, skin, clock = rig.arm, rig.skin, rig.clock
+    rig.prepare_trial(seed, start_pose=plan.poses[0])
+    data = TrialData()
+    if hook is not None:
+        hook.start(plan)
+    skin.start_stream()
+    try:
+        if approach_s > 0:
+            arm.move_waypoints(plan.poses[:1], np.array([approach_s]), clock)
+        skin.read_frames()  # frames from the approach belong to no sample
+        shift = np.zeros(6)
+        t0 = clock.now()
+        prev_t = 0.0
+        for i in range(len(plan)):
+            if stop_event is not None and stop_event.is_set():
+                arm.stop()
+                raise StopRequested(f"stopped at sample {i}")
+            cmd = plan.poses[i] + shift
+            if i > 0:
+                cmd = arm.servo(cmd, max(float(plan.times_s[i]) - prev_t, 1e-3))
+            prev_t = float(plan.times_s[i])
+            clock.sleep_until(t0 + prev_t)
+            reading = arm.latest_pose()
+            counts, missing = _pair_skin(skin.read_frames(), None)
+            data.missing_frames += int(missing)
+            sample = Sample(n=i, t_s=prev_t, pose=np.asarray(reading.pose, dtype=float),
+                            skin=counts)
+            extra = {name: float(v) for name, v in zip(REPLAY_COLUMNS[:6], cmd)}
+            extra["shift_x"], extra["shift_y"] = float(shift[0]), float(shift[1])
+            if hook is not None:
+                new_shift, hook_extra = hook.step(i, sample)
+                extra.update(hook_extra)
+                if new_shift is not None:
+                    new_shift = np.asarray(new_shift, dtype=float)
+                    if np.linalg.norm(new_shift[:3]) > max_shift_m + 1e-9:
+                        raise ValueError(
+                            f"recovery shift {np.linalg.norm(new_shift[:3]) * 1000:.1f} mm "
+                            f"exceeds the {max_shift_m * 1000:.0f} mm bound")
+                    shift = new_shift
+            data.samples.append(sample)
+            data.extras.append(extra)
+            if writer is not None:
+                writer.append(sample, extra)
+            if on_tick is not None:
+                on_tick(i, sample, extra)
+        arm.stop()
+        data.completed = True
+    finally:
+        try:
+            skin.stop_stream()
+        finally:
+            if hook is not None:
+                data.meta.update(hook.finish())
+    data.meta["missing_frames"] = data.missing_frames
+    verdict = rig.judge()
+    if verdict is not None:
+        code, reason, details = verdict
+        data.meta.update(label=code, label_source="auto", judge_reason=reason,
+                         judge=_plain(details))
+    return data
+
+
+def _plain(obj):
+    """Make judge details TOML-safe (numpy scalars/arrays to Python, None dropped)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj if v is not None]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    return obj
+
+
+# --------------------------------------------------------------------------- planning
+
+
+def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.0),
+                             lift_height_m: float | None = None) -> dict:
+    """Everything ``make_plan`` needs, from a session with a template, as plain data (so worker
+    processes can receive it). ``target`` (ObjectSpec) adapts the template to another object
+    (T = R + Δ); None replays it for the taught object."""
+    from teachtool.errors import UserError
+    from teachtool.template import adapt, template_from_dict
+    from teachtool.types import ObjectSpec
+
+    tdict = session.load_template()
+    if not tdict or not tdict.get("keypoints"):
+        raise UserError(f"{session.path}: no template yet — run 'teachtool keypoints "
+                        f"{session.name} --k 7' (and 'teachtool tag ...') first")
+    demo = session.load_demo()
+    tpl = template_from_dict(tdict, n_samples=len(demo))
+    taught = ObjectSpec.parse(session.meta.get("object", "sphere:60:34"))
+    target = target or taught
+    kp_poses = adapt(tpl, demo.pose, taught, target, object_offset_m=object_offset_m,
+                     lift_height_m=lift_height_m)
+    return {
+        "template": tdict,
+        "t_s": [float(v) for v in demo.t_s],
+        "keypoint_poses": np.asarray(kp_poses, dtype=float).tolist(),
+        "rate_hz": float(session.meta.get("rate_hz", 10.0)),
+        "taper_s": 1.0,
+        "taught_object": taught.spec,
+        "target_object": target.spec,
+    }
+
+
+def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
+    """The trial's commanded trajectory: linear interpolation between the (adapted) keypoint
+    poses at the demonstration's sample times, plus the planar perturbation up to the last
+    keypoint, tapered to zero over the following ``taper_s`` (as the original code did)."""
+    from teachtool.template import replay_trajectory, template_from_dict
+
+    tpl = template_from_dict(plan_inputs["template"], n_samples=len(plan_inputs["t_s"]))
+    times, poses = replay_trajectory(
+        tpl, np.asarray(plan_inputs["t_s"]), np.asarray(plan_inputs["keypoint_poses"]),
+        perturbation, taper_s=plan_inputs.get("taper_s", 1.0),
+        rate_hz=plan_inputs.get("rate_hz", 10.0))
+    kps = [int(k["index"]) for k in plan_inputs["template"]["keypoints"]]
+    kp_samples = np.asarray(kps) - kps[0]
+    classes = [k.get("class") for k in plan_inputs["template"]["keypoints"]]
+    if "release" in classes:
+        release = int(kp_samples[classes.index("release")])
+    else:
+        release = int(kp_samples[-2]) if len(kp_samples) > 1 else int(kp_samples[-1])
+    return ReplayPlan(times_s=np.asarray(times, dtype=float) - float(times[0]),
+                      poses=np.asarray(poses, dtype=float), keypoint_samples=kp_samples,
+                      release_sample=release, rate_hz=plan_inputs.get("rate_hz", 10.0))

@@ -1,0 +1,340 @@
+"""The experiment report, as the paper gives it: real outcome × prediction split by baseline and
+intervention (Table 5), success rate per arm with a χ² test, decision times by prediction and
+outcome (Figure 7C), the recovery rate by how early failure was decided, and outcome against
+perturbation direction and size (the original's polar map).
+
+Works on trial metadata only (``trial.toml``: label, mode, decision, recovery, perturbation), so
+it reports real-rig sessions labelled by an operator exactly like twin sessions.
+
+Core module: numpy and scipy only (matplotlib is imported lazily by ``write_plots``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from teachtool.types import is_success
+
+PRED_NAMES = {1: "failure predicted", 0: "success predicted", -1: "undecided"}
+
+
+@dataclass
+class TrialRow:
+    """What the report needs from one trial."""
+
+    index: int
+    label: str | None
+    arm: str
+    decision: int  # 1 failure, 0 success, -1 none
+    decision_t_s: float | None
+    recovered: bool  # recovery fired
+    r_m: float
+    theta_rad: float
+
+
+def rows_from_trials(trials) -> list[TrialRow]:
+    """Trial objects (``session.trials()``) to report rows; trials without a label are kept with
+    label None (reported as unlabelled)."""
+    out = []
+    for t in trials:
+        m = t.meta
+        if m.get("status", "done") != "done":
+            continue
+        d = m.get("decision", {}) or {}
+        rec = m.get("recovery", {}) or {}
+        p = m.get("perturbation", {}) or {}
+        out.append(TrialRow(
+            index=t.index, label=m.get("label"), arm=m.get("mode", "open-loop"),
+            decision=int(d.get("value", -1)), decision_t_s=d.get("t_s"),
+            recovered=bool(rec.get("fired", False)),
+            r_m=float(p.get("r_m", 0.0)), theta_rad=float(p.get("theta_rad", 0.0)),
+        ))
+    return out
+
+
+def _labels(rows) -> list[str]:
+    labs = sorted({r.label or "unlabelled" for r in rows},
+                  key=lambda c: (not c.startswith("S"), c))
+    return labs
+
+
+def outcome_by_prediction(rows: list[TrialRow]) -> dict:
+    """{arm: {prediction name: {label: count}}} (paper, Table 5)."""
+    table: dict = {}
+    for r in rows:
+        a = table.setdefault(r.arm, {})
+        p = a.setdefault(PRED_NAMES.get(r.decision, "undecided"), {})
+        lab = r.label or "unlabelled"
+        p[lab] = p.get(lab, 0) + 1
+    return table
+
+
+def success_rates(rows: list[TrialRow]) -> dict:
+    """Success rate per arm with counts; baseline vs intervention χ² (2×2, no continuity
+    correction) and the one-sided p for "intervention better" (the paper's single-ended test)."""
+    from scipy.stats import chi2_contingency
+
+    out: dict = {"arms": {}}
+    for arm in sorted({r.arm for r in rows}):
+        rs = [r for r in rows if r.arm == arm and r.label]
+        s = sum(is_success(r.label) for r in rs)
+        out["arms"][arm] = {"n": len(rs), "successes": s, "failures": len(rs) - s,
+                            "success_rate": s / len(rs) if rs else None}
+    b, i = out["arms"].get("baseline"), out["arms"].get("intervention")
+    if b and i and b["n"] and i["n"]:
+        table = np.array([[b["successes"], b["failures"]], [i["successes"], i["failures"]]])
+        if (table.sum(axis=0) > 0).all():
+            chi2, p, _, _ = chi2_contingency(table, correction=False)
+            better = i["success_rate"] > b["success_rate"]
+            out["chi2"] = float(chi2)
+            out["p_two_sided"] = float(p)
+            out["p_one_sided"] = float(p / 2 if better else 1 - p / 2)
+        else:
+            out["chi2"] = out["p_two_sided"] = out["p_one_sided"] = None
+        if b["success_rate"]:
+            out["relative_improvement"] = (i["success_rate"] - b["success_rate"]) / b["success_rate"]
+        else:
+            out["relative_improvement"] = None
+        # Per-mode χ² over all labels (is the change confined to the targeted mode?)
+        labs = _labels([r for r in rows if r.arm in ("baseline", "intervention") and r.label])
+        mt = np.array([[sum(1 for r in rows if r.arm == arm and r.label == lab) for lab in labs]
+                       for arm in ("baseline", "intervention")])
+        mt = mt[:, mt.sum(axis=0) > 0]
+        if mt.shape[1] >= 2:
+            chi2m, pm, dof, _ = chi2_contingency(mt, correction=False)
+            out["modes_chi2"] = {"labels": labs, "chi2": float(chi2m), "dof": int(dof),
+                                 "p": float(pm)}
+    return out
+
+
+def decision_times(rows: list[TrialRow], bin_s: float = 0.5) -> dict:
+    """Histogram of decision times by arm, prediction and real outcome (paper, Figure 7C)."""
+    times = [r.decision_t_s for r in rows if r.decision_t_s is not None and r.decision >= 0]
+    if not times:
+        return {"bins_s": [], "counts": {}}
+    lo = math.floor(min(times) / bin_s) * bin_s
+    hi = math.ceil(max(times) / bin_s) * bin_s + bin_s
+    edges = np.arange(lo, hi + 1e-9, bin_s)
+    counts: dict = {}
+    for r in rows:
+        if r.decision_t_s is None or r.decision < 0:
+            continue
+        key = f"{r.arm}/{PRED_NAMES[r.decision]}/{r.label or 'unlabelled'}"
+        h = counts.setdefault(key, [0] * (len(edges) - 1))
+        k = min(int((r.decision_t_s - lo) // bin_s), len(edges) - 2)
+        h[k] += 1
+    return {"bins_s": [float(e) for e in edges], "counts": dict(sorted(counts.items()))}
+
+
+def recovery_by_decision_time(rows: list[TrialRow]) -> list[dict]:
+    """For intervention trials where failure was decided: cumulatively, of the failures decided
+    by time T, how many ended in success (the paper: 34 of the 35 earliest recovered)."""
+    fails = sorted((r for r in rows if r.arm == "intervention" and r.decision == 1
+                    and r.decision_t_s is not None and r.label),
+                   key=lambda r: r.decision_t_s)
+    out = []
+    s = 0
+    for k, r in enumerate(fails, 1):
+        s += is_success(r.label)
+        if k == len(fails) or fails[k].decision_t_s != r.decision_t_s:
+            out.append({"by_t_s": float(r.decision_t_s), "decided": k, "succeeded": s,
+                        "rate": s / k})
+    return out
+
+
+def outcome_by_perturbation(rows: list[TrialRow], n_sectors: int = 8,
+                            r_edges_m=(0.0, 0.00167, 0.00333, 0.0051)) -> dict:
+    """Success rate by perturbation direction sector (θ) and size ring (r) — the polar map.
+    Sector k covers θ in [−π + k·2π/n, −π + (k+1)·2π/n)."""
+    sectors = [{"from_deg": -180 + k * 360 / n_sectors, "to_deg": -180 + (k + 1) * 360 / n_sectors,
+                "n": 0, "successes": 0, "labels": {}} for k in range(n_sectors)]
+    rings = [{"from_mm": r_edges_m[k] * 1000, "to_mm": r_edges_m[k + 1] * 1000, "n": 0,
+              "successes": 0} for k in range(len(r_edges_m) - 1)]
+    grid = [[[0, 0] for _ in range(n_sectors)] for _ in rings]
+    for r in rows:
+        if not r.label:
+            continue
+        k = int((r.theta_rad + math.pi) / (2 * math.pi) * n_sectors) % n_sectors
+        j = min(int(np.searchsorted(r_edges_m, r.r_m, side="right") - 1), len(rings) - 1)
+        ok = is_success(r.label)
+        sectors[k]["n"] += 1
+        sectors[k]["successes"] += ok
+        sectors[k]["labels"][r.label] = sectors[k]["labels"].get(r.label, 0) + 1
+        rings[j]["n"] += 1
+        rings[j]["successes"] += ok
+        grid[j][k][0] += 1
+        grid[j][k][1] += ok
+    for s in sectors + rings:
+        s["success_rate"] = s["successes"] / s["n"] if s["n"] else None
+    return {"sectors": sectors, "rings": rings, "grid_n_successes": grid}
+
+
+def prediction_accuracy(rows: list[TrialRow]) -> dict:
+    """Of decided baseline/open trials, how often the decision matched the outcome (true positive
+    rate of successes and of failures, paper: 36 % and 95 %)."""
+    out = {}
+    for arm in sorted({r.arm for r in rows}):
+        rs = [r for r in rows if r.arm == arm and r.label and r.decision >= 0]
+        succ = [r for r in rs if is_success(r.label)]
+        fail = [r for r in rs if not is_success(r.label)]
+        out[arm] = {
+            "decided": len(rs),
+            "undecided": sum(1 for r in rows if r.arm == arm and r.decision < 0),
+            "success_tpr": (sum(r.decision == 0 for r in succ) / len(succ)) if succ else None,
+            "failure_tpr": (sum(r.decision == 1 for r in fail) / len(fail)) if fail else None,
+        }
+    return out
+
+
+def build_report(session) -> dict:
+    """The whole report for a session, as a JSON-able dict."""
+    rows = rows_from_trials(session.trials())
+    return {
+        "session": session.name,
+        "trials": len(rows),
+        "labelled": sum(1 for r in rows if r.label),
+        "outcome_by_prediction": outcome_by_prediction(rows),
+        "success_rates": success_rates(rows),
+        "prediction_accuracy": prediction_accuracy(rows),
+        "decision_times": decision_times(rows),
+        "recovery_by_decision_time": recovery_by_decision_time(rows),
+        "outcome_by_perturbation": outcome_by_perturbation(rows),
+    }
+
+
+# --------------------------------------------------------------------------- text rendering
+
+
+def _pct(x) -> str:
+    return "—" if x is None else f"{100 * x:.1f} %"
+
+
+def render_text(rep: dict) -> str:
+    """The report as plain-text tables for the terminal."""
+    lines = [f"Session {rep['session']}: {rep['trials']} trials, {rep['labelled']} labelled", ""]
+    obp = rep["outcome_by_prediction"]
+    labs = sorted({lab for a in obp.values() for p in a.values() for lab in p},
+                  key=lambda c: (not c.startswith("S"), c))
+    if obp:
+        lines.append("Real outcome × prediction (paper, Table 5)")
+        head = f"  {'arm':<13}{'prediction':<20}" + "".join(f"{lab:>7}" for lab in labs) + \
+            f"{'total':>7}"
+        lines.append(head)
+        for arm, preds in obp.items():
+            for pname in ("success predicted", "failure predicted", "undecided"):
+                if pname not in preds:
+                    continue
+                c = preds[pname]
+                lines.append(f"  {arm:<13}{pname:<20}" + "".join(f"{c.get(lab, 0):>7}"
+                                                                  for lab in labs)
+                             + f"{sum(c.values()):>7}")
+        lines.append("")
+    sr = rep["success_rates"]
+    lines.append("Success rate by arm")
+    for arm, a in sr["arms"].items():
+        lines.append(f"  {arm:<13}{a['successes']:>4} / {a['n']:<4} {_pct(a['success_rate']):>8}")
+    if "chi2" in sr:
+        imp = sr.get("relative_improvement")
+        lines.append(f"  relative improvement: {'—' if imp is None else f'{100 * imp:+.0f} %'}")
+        if sr["chi2"] is not None:
+            lines.append(f"  χ² = {sr['chi2']:.2f}, p (one-sided) = {sr['p_one_sided']:.2g}, "
+                         f"p (two-sided) = {sr['p_two_sided']:.2g}")
+        if "modes_chi2" in sr:
+            m = sr["modes_chi2"]
+            lines.append(f"  outcome modes {'/'.join(m['labels'])}: χ² = {m['chi2']:.2f} "
+                         f"(dof {m['dof']}), p = {m['p']:.2g}")
+    lines.append("")
+    pa = rep["prediction_accuracy"]
+    if any(v["decided"] for v in pa.values()):
+        lines.append("Prediction true-positive rates (decided trials)")
+        for arm, a in pa.items():
+            lines.append(f"  {arm:<13}success {_pct(a['success_tpr']):>8}   failure "
+                         f"{_pct(a['failure_tpr']):>8}   decided {a['decided']}, undecided "
+                         f"{a['undecided']}")
+        lines.append("")
+    dt = rep["decision_times"]
+    if dt["counts"]:
+        lines.append("Decision times (paper, Figure 7C), counts per bin")
+        edges = dt["bins_s"]
+        lines.append("  " + " " * 48 + "".join(f"{e:>5.1f}" for e in edges[:-1]))
+        for key, h in dt["counts"].items():
+            lines.append(f"  {key:<48}" + "".join(f"{v:>5}" if v else "    ." for v in h))
+        lines.append("")
+    rec = rep["recovery_by_decision_time"]
+    if rec:
+        lines.append("Recovery by how early failure was decided (intervention arm)")
+        for r in rec[:: max(1, len(rec) // 8)] + ([rec[-1]] if len(rec) > 8 else []):
+            lines.append(f"  decided by {r['by_t_s']:5.1f} s: {r['succeeded']:>3} of "
+                         f"{r['decided']:<3} succeeded ({_pct(r['rate'])})")
+        lines.append("")
+    pol = rep["outcome_by_perturbation"]
+    if any(s["n"] for s in pol["sectors"]):
+        lines.append("Success rate by perturbation direction θ (rows: r ring, mm)")
+        lines.append("  " + " " * 14 + "".join(f"{s['from_deg']:>+7.0f}°" for s in pol["sectors"]))
+        for ring, row in zip(pol["rings"], pol["grid_n_successes"]):
+            cells = "".join(f"{(100 * s / n):>7.0f}%" if n else "       ." for n, s in row)
+            lines.append(f"  {ring['from_mm']:4.1f}-{ring['to_mm']:3.1f} mm  " + cells)
+        cells = "".join(f"{_pct(s['success_rate']):>8}" for s in pol["sectors"])
+        lines.append(f"  {'all':<14}" + cells)
+    return "\n".join(lines)
+
+
+def write_plots(rep: dict, out_dir) -> list[str]:
+    """PNG figures of the report into ``out_dir``; returns the paths written."""
+    import os
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    os.makedirs(out_dir, exist_ok=True)
+    paths = []
+    sr = rep["success_rates"]["arms"]
+    if sr:
+        fig, ax = plt.subplots(figsize=(4, 3))
+        arms = list(sr)
+        ax.bar(arms, [100 * (sr[a]["success_rate"] or 0) for a in arms], color="#4a90d9")
+        ax.set_ylabel("success rate (%)")
+        ax.set_title("Success by arm")
+        p = os.path.join(out_dir, "success_rates.png")
+        fig.tight_layout()
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    dt = rep["decision_times"]
+    if dt["counts"]:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        edges = np.array(dt["bins_s"])
+        centers = (edges[:-1] + edges[1:]) / 2
+        bottom = np.zeros(len(centers))
+        for key, h in dt["counts"].items():
+            ax.bar(centers, h, width=(edges[1] - edges[0]) * 0.9, bottom=bottom, label=key)
+            bottom += np.array(h)
+        ax.set_xlabel("decision time (s)")
+        ax.set_ylabel("trials")
+        ax.legend(fontsize=6)
+        p = os.path.join(out_dir, "decision_times.png")
+        fig.tight_layout()
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    pol = rep["outcome_by_perturbation"]
+    if any(s["n"] for s in pol["sectors"]):
+        fig = plt.figure(figsize=(4, 4))
+        ax = fig.add_subplot(projection="polar")
+        secs = pol["sectors"]
+        width = 2 * math.pi / len(secs)
+        theta = [math.radians(s["from_deg"]) + width / 2 for s in secs]
+        ax.bar(theta, [100 * (s["success_rate"] or 0) for s in secs], width=width * 0.9,
+               color="#5cb85c")
+        ax.set_title("success rate (%) by perturbation direction")
+        p = os.path.join(out_dir, "outcome_by_direction.png")
+        fig.tight_layout()
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+    return paths

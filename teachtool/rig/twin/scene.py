@@ -1,0 +1,418 @@
+"""The MuJoCo scene of the digital twin, generated as MJCF text from documented parameters.
+
+Everything physical about the twin lives in three dataclasses: ``HandParams`` (the passive hand:
+geometry, spring stiffness, rest posture = tendon pretension, contact behaviour), ``SceneParams``
+(table, plate with its re-centring recess, release dowel, physics options) and the object
+(``teachtool.types.ObjectSpec``). ``build_mjcf`` turns them into an MJCF string; nothing else in
+the twin hard-codes a dimension. The outcomes are very sensitive to the rest posture, so the
+defaults here are the tuned ones (see BENCHMARKS.md, "Twin outcomes") and tests pin them.
+
+Frames (all SI units, metres and radians; the compiler works in radians):
+
+* world = the UR "base frame" of the twin: z up, table top at z = 0, the recess centre (where the
+  object rests) at x = y = 0.
+* tool frame = the hand body frame, origin at the wrist (centre of the back of the hand),
+  x from the wrist towards the fingertips, z out of the back of the hand (dorsal), y = z × x
+  (towards the thumb side of a right hand). Rotation vector 0 means palm down, fingers along +x.
+
+The wrist is driven kinematically through six joints on the hand body (slides x, y, z, then
+hinges about z, y, x: the tool orientation is Rz(yaw) Ry(pitch) Rx(roll)), each with a stiff
+position actuator and a velocity actuator fed the commanded velocity; gravity is compensated on
+the whole hand. The fingers have no actuators: passive hinges with stiffness, damping and a
+rest angle (``springref``) standing in for the tendon springs and their pretension.
+
+Imports numpy and the shared types only (no MuJoCo: the text is compiled by ``sim.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+from teachtool.types import DEFAULT_OBJECT, ObjectSpec
+
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class FingerParams:
+    """One passive finger: a chain of capsules with hinge joints, in the hand (tool) frame.
+
+    ``base_m``: position of the first joint in the tool frame (m).
+    ``base_pitch_rad``: direction of the first segment at zero joint angle, rotation about tool y
+        (positive points the finger down, towards the palm side).
+    ``base_yaw_rad``: rotation of the finger's base about tool z (positive turns it towards +y).
+    ``segments_m``: segment lengths, proximal to distal (m).
+    ``rest_rad``: joint rest angles (spring reference = where the tendon springs hold the joint
+        with no load; positive = flexion, curling the finger towards the palm/fingers).
+    ``stiffness_nm_per_rad``: joint spring stiffness (N·m/rad), proximal to distal.
+    ``flex_sign``: +1 if flexion is rotation about the finger's +y axis (fingers), -1 for the
+        thumb, which is mounted pointing down and flexes towards the fingers.
+    """
+
+    name: str
+    base_m: tuple[float, float, float]
+    base_pitch_rad: float
+    base_yaw_rad: float
+    segments_m: tuple[float, ...]
+    rest_rad: tuple[float, ...]
+    stiffness_nm_per_rad: tuple[float, ...]
+    flex_sign: int = 1
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.segments_m)
+
+
+def _default_fingers() -> tuple[FingerParams, ...]:
+    return (
+        FingerParams(
+            name="thumb", base_m=(0.030, 0.0, -0.020), base_pitch_rad=70 * DEG, base_yaw_rad=0.0,
+            segments_m=(0.032, 0.030), rest_rad=(0.0, 55 * DEG),
+            stiffness_nm_per_rad=(0.30, 0.15), flex_sign=-1),
+        FingerParams(
+            name="index", base_m=(0.090, 0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
+            segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
+            stiffness_nm_per_rad=(0.25, 0.12, 0.06)),
+        FingerParams(
+            name="middle", base_m=(0.090, -0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
+            segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
+            stiffness_nm_per_rad=(0.25, 0.12, 0.06)),
+    )
+
+
+@dataclass(frozen=True)
+class HandParams:
+    """The passive hand. Every number that shapes a grasp is here.
+
+    ``fingers``: thumb, index, middle (this order; receptor channels follow it).
+    ``finger_radius_m``: capsule radius of every finger segment (skin included).
+    ``palm_half_m``: half extents of the palm box (x, y, z); the palm spans tool x from 0 to
+        2·hx, its underside (the palmar surface) at tool z = -2·hz.
+    ``damping_nms_per_rad``: joint damping (N·m·s/rad), the tendon/ligament losses.
+    ``armature_kgm2``: joint armature, keeps the light finger links well conditioned.
+    ``joint_range_rad``: allowed joint angle range (extension limit, flexion limit).
+    ``rest_jitter_rad``: half width of the uniform per-trial offset added to every rest angle
+        (joint and tendon friction make the real hand's starting posture vary; paper, Methods).
+    ``segment_density_kg_m3``: density of the finger capsules (bone + silicone).
+    ``palm_mass_kg``: palm (and mounting hardware) mass; gravity is compensated anyway.
+    ``friction``: skin friction (sliding, torsional, rolling) for condim 6 contacts.
+    ``solref``, ``solimp``: skin contact softness (MuJoCo solver reference / impedance).
+    """
+
+    fingers: tuple[FingerParams, ...] = field(default_factory=_default_fingers)
+    finger_radius_m: float = 0.008
+    palm_half_m: tuple[float, float, float] = (0.045, 0.040, 0.010)
+    damping_nms_per_rad: float = 0.004
+    armature_kgm2: float = 2e-6
+    joint_range_rad: tuple[float, float] = (-30 * DEG, 120 * DEG)
+    rest_jitter_rad: float = 2.0 * DEG
+    segment_density_kg_m3: float = 1100.0
+    palm_mass_kg: float = 0.15
+    friction: tuple[float, float, float] = (1.0, 0.005, 0.0002)
+    solref: tuple[float, float] = (0.008, 1.0)
+    solimp: tuple[float, float, float] = (0.9, 0.97, 0.002)
+
+    def finger(self, name: str) -> FingerParams:
+        for f in self.fingers:
+            if f.name == name:
+                return f
+        raise KeyError(name)
+
+    def summary(self) -> dict:
+        """A compact, JSON-friendly description for session metadata."""
+        return {
+            "fingers": {
+                f.name: {
+                    "segments_mm": [round(s * 1000, 2) for s in f.segments_m],
+                    "rest_deg": [round(a / DEG, 2) for a in f.rest_rad],
+                    "stiffness_nm_per_rad": list(f.stiffness_nm_per_rad),
+                    "base_mm": [round(v * 1000, 2) for v in f.base_m],
+                    "base_pitch_deg": round(f.base_pitch_rad / DEG, 2),
+                }
+                for f in self.fingers
+            },
+            "finger_radius_mm": self.finger_radius_m * 1000,
+            "damping_nms_per_rad": self.damping_nms_per_rad,
+            "rest_jitter_deg": round(self.rest_jitter_rad / DEG, 3),
+            "friction": list(self.friction),
+        }
+
+
+@dataclass(frozen=True)
+class SceneParams:
+    """Table, plate, recess, dowel and the physics options.
+
+    ``timestep_s``: physics step (2 ms gave the same outcomes as 1 ms in the feasibility study at
+        twice the speed). ``integrator``: MuJoCo integrator name.
+    ``plate_half_m``: half extents of the plate on the table (x, y, z); plate top at 2·hz.
+    ``recess_ring_radius_m``, ``recess_tube_radius_m``, ``recess_segments``: the shallow recess
+        is a ring of capsules lying on the plate around the rest position; the object sits on the
+        ring, a few mm proud of the plate, and has to climb ~2 mm to roll out (it re-centres).
+    ``dowel_pos_m``: (x, y) of the vertical release dowel on the plate; ``dowel_radius_m``;
+        ``dowel_top_m``: height of its top above the table (kept below the palm during release).
+    ``object_friction``: friction of the object surface; ``static_friction``: plate/table/dowel.
+    ``wrist_kp``: position gains (slides N/m, hinges N·m/rad); ``wrist_kv``: velocity gains
+        (N·s/m, N·m·s/rad). ``wrist_home_m``: default wrist position when nothing is commanded.
+    """
+
+    timestep_s: float = 0.002
+    integrator: str = "implicitfast"
+    plate_half_m: tuple[float, float, float] = (0.15, 0.15, 0.004)
+    recess_ring_radius_m: float = 0.012
+    recess_tube_radius_m: float = 0.0025
+    recess_segments: int = 12
+    dowel_pos_m: tuple[float, float] = (0.0, -0.078)
+    dowel_radius_m: float = 0.006
+    dowel_top_m: float = 0.085
+    object_friction: tuple[float, float, float] = (0.8, 0.005, 0.0002)
+    static_friction: tuple[float, float, float] = (0.6, 0.005, 0.0002)
+    wrist_kp: tuple[float, float] = (3e4, 300.0)
+    wrist_kv: tuple[float, float] = (600.0, 6.0)
+    wrist_home_m: tuple[float, float, float] = (-0.10, 0.0, 0.20)
+
+    @property
+    def plate_top_m(self) -> float:
+        return 2 * self.plate_half_m[2]
+
+
+DEFAULT_HAND = HandParams()
+DEFAULT_SCENE = SceneParams()
+
+#: Geom groups used by the contact bookkeeping (geom names start with these prefixes).
+STATIC_BODIES = ("plate", "dowel")
+WRIST_JOINTS = ("wrist_x", "wrist_y", "wrist_z", "wrist_yaw", "wrist_pitch", "wrist_roll")
+
+
+def _f(*v: float) -> str:
+    return " ".join(f"{x:.6g}" for x in v)
+
+
+def object_rest_z(obj: ObjectSpec, scene: SceneParams = DEFAULT_SCENE) -> float:
+    """Height (m) of the object's centre when it rests in the recess (on the capsule ring)."""
+    top = scene.plate_top_m
+    ring_c = top + scene.recess_tube_radius_m
+    rho = scene.recess_ring_radius_m
+    rt = scene.recess_tube_radius_m
+    if obj.shape == "sphere":
+        r = obj.radius_m
+        return ring_c + math.sqrt((r + rt) ** 2 - rho ** 2)
+    # Flat-bottomed objects stand on the ring tops.
+    return top + 2 * rt + obj.height_m / 2
+
+
+def _object_xml(obj: ObjectSpec, scene: SceneParams) -> str:
+    z = object_rest_z(obj, scene)
+    fr = _f(*scene.object_friction)
+    if obj.shape == "sphere":
+        g = f'<geom name="obj" type="sphere" size="{obj.radius_m:.6g}"'
+    elif obj.shape == "box":
+        w, d, h = obj.size_m
+        g = f'<geom name="obj" type="box" size="{_f(w / 2, d / 2, h / 2)}"'
+    elif obj.shape == "cylinder":
+        dia, h = obj.size_m
+        g = f'<geom name="obj" type="cylinder" size="{_f(dia / 2, h / 2)}"'
+    else:  # ObjectSpec.parse only produces the three shapes
+        raise ValueError(f"unknown object shape {obj.shape!r}")
+    return (
+        f'<body name="object" pos="0 0 {z:.6g}"><freejoint name="object"/>'
+        f'{g} mass="{obj.mass_kg:.6g}" friction="{fr}" condim="6" contype="4" conaffinity="3"'
+        f' priority="1"/></body>'
+    )
+
+
+def receptor_layout(hand: HandParams = DEFAULT_HAND) -> list[dict]:
+    """The 32 receptor sites in ``teachtool.types.CHANNEL_MAP`` order.
+
+    Each entry: ``name`` (channel name), ``body`` (MJCF body holding the site), ``pos`` (site
+    position in that body, m), ``size`` (site sphere radius, m), ``joint`` (name of the joint whose
+    bending the receptor feels, or None), ``bend_sign`` (+1: the receptor reports flexion from rest
+    as positive bending; -1 for the dorsal receptors, stretched rather than squeezed).
+
+    Per finger: tip0 palmar pad near the tip, tip1 palmar pad mid-phalanx, tip2 the tip's end,
+    tip3 the nail side; then the joint receptors, palmar and dorsal at each joint of the index
+    and middle (MCP, PIP, DIP), and palmar, dorsal and lateral at each of the thumb's two joints.
+    Palm: between thumb and index, and beneath the thumb.
+    """
+    r = hand.finger_radius_m
+    out: list[dict] = []
+    for f in hand.fingers:
+        n = f.n_joints
+        last = f"{f.name}{n - 1}"
+        L = f.segments_m[-1]
+        # Palmar side of a segment is its local -z (fingers) / +z... both curl about local y with
+        # flexion moving the tip towards local -z·flex_sign, so "palmar" is -z·flex_sign.
+        pz = -r * f.flex_sign
+        tips = [
+            (0.75 * L, 0.0, pz),
+            (0.35 * L, 0.0, pz),
+            (L + 0.7 * r, 0.0, 0.45 * pz),
+            (0.6 * L, 0.0, -pz),
+        ]
+        for i, p in enumerate(tips):
+            out.append({"name": f"{f.name}.tip{i}", "body": last, "pos": p, "size": 0.75 * r,
+                        "joint": None, "bend_sign": 1})
+        joint_sites: list[tuple[int, tuple[float, float, float], int]] = []
+        if n == 3:
+            for j in range(3):
+                Lj = f.segments_m[j]
+                joint_sites.append((j, (0.15 * Lj, 0.0, pz), 1))
+                joint_sites.append((j, (0.15 * Lj, 0.0, -pz), -1))
+        else:
+            for j in range(n):
+                Lj = f.segments_m[j]
+                joint_sites.append((j, (0.2 * Lj, 0.0, pz), 1))
+                joint_sites.append((j, (0.2 * Lj, 0.0, -pz), -1))
+                joint_sites.append((j, (0.2 * Lj, r, 0.0), 1))
+        for k, (j, p, sign) in enumerate(joint_sites[:6]):
+            out.append({"name": f"{f.name}.joint{k}", "body": f"{f.name}{j}", "pos": p,
+                        "size": 0.9 * r, "joint": f"{f.name}_j{j}", "bend_sign": sign})
+    hx, hy, hz = hand.palm_half_m
+    under = -2 * hz
+    th = hand.finger("thumb").base_m
+    ix = hand.finger("index").base_m
+    out.append({"name": "palm.thumb_index", "body": "hand",
+                "pos": ((th[0] + ix[0]) / 2, (th[1] + ix[1]) / 2, under), "size": 0.012,
+                "joint": None, "bend_sign": 1})
+    out.append({"name": "palm.under_thumb", "body": "hand",
+                "pos": (max(th[0] - 0.012, 0.006), th[1], under), "size": 0.012,
+                "joint": None, "bend_sign": 1})
+    return out
+
+
+def _finger_xml(f: FingerParams, hand: HandParams, sites: dict[str, list[dict]]) -> str:
+    r = hand.finger_radius_m
+    lo, hi = hand.joint_range_rad
+    # Base orientation: yaw about z then pitch about y (positive pitch points the finger down).
+    cy, sy = math.cos(f.base_yaw_rad / 2), math.sin(f.base_yaw_rad / 2)
+    cp, sp = math.cos(f.base_pitch_rad / 2), math.sin(f.base_pitch_rad / 2)
+    # q = qz(yaw) * qy(pitch)
+    q = (cy * cp, -sy * sp, cy * sp, sy * cp)
+    axis = f"0 {f.flex_sign} 0"
+    parts = []
+    closes = []
+    for j, L in enumerate(f.segments_m):
+        name = f"{f.name}{j}"
+        pos = _f(*f.base_m) if j == 0 else _f(f.segments_m[j - 1], 0, 0)
+        quat = f' quat="{_f(*q)}"' if j == 0 else ""
+        # Positive flexion about "axis" must curl the finger; for the fingers (flex_sign +1)
+        # rotation about +y takes +x towards -z (the palm side).
+        site_xml = "".join(
+            f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.6g}"'
+            f' rgba="1 .3 .3 .3"/>'
+            for s in sites.get(name, [])
+        )
+        parts.append(
+            f'<body name="{name}" pos="{pos}"{quat} gravcomp="1">'
+            f'<joint name="{f.name}_j{j}" type="hinge" axis="{axis}"'
+            f' stiffness="{f.stiffness_nm_per_rad[j]:.6g}" springref="{f.rest_rad[j]:.6g}"'
+            f' damping="{hand.damping_nms_per_rad:.6g}" armature="{hand.armature_kgm2:.6g}"'
+            f' range="{lo:.6g} {hi:.6g}" limited="true"/>'
+            f'<geom name="{name}" type="capsule" fromto="0 0 0 {L:.6g} 0 0" size="{r:.6g}"'
+            f' density="{hand.segment_density_kg_m3:.6g}" class="skin"/>'
+            f'{site_xml}'
+        )
+        closes.append("</body>")
+    return "".join(parts) + "".join(closes)
+
+
+def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND,
+               scene: SceneParams = DEFAULT_SCENE) -> str:
+    """The whole scene as MJCF text (compile with ``mujoco.MjModel.from_xml_string``)."""
+    sites: dict[str, list[dict]] = {}
+    for s in receptor_layout(hand):
+        sites.setdefault(s["body"], []).append(s)
+    hx, hy, hz = hand.palm_half_m
+    px, py, pz = scene.plate_half_m
+    top = scene.plate_top_m
+    rt = scene.recess_tube_radius_m
+    rho = scene.recess_ring_radius_m
+    ring = []
+    nseg = scene.recess_segments
+    for k in range(nseg):
+        a0 = 2 * math.pi * k / nseg
+        a1 = 2 * math.pi * (k + 1) / nseg
+        ring.append(
+            f'<geom name="recess{k}" type="capsule" size="{rt:.6g}" fromto="'
+            f'{_f(rho * math.cos(a0), rho * math.sin(a0), top + rt, rho * math.cos(a1), rho * math.sin(a1), top + rt)}"'
+            f' class="static"/>'
+        )
+    dx, dy = scene.dowel_pos_m
+    dh = (scene.dowel_top_m - top) / 2
+    kp_s, kp_r = scene.wrist_kp
+    kv_s, kv_r = scene.wrist_kv
+    wj = []
+    for name, typ, ax in zip(WRIST_JOINTS, ["slide"] * 3 + ["hinge"] * 3,
+                             ["1 0 0", "0 1 0", "0 0 1", "0 0 1", "0 1 0", "1 0 0"]):
+        wj.append(f'<joint name="{name}" type="{typ}" axis="{ax}" damping="0" armature="0.01"/>')
+    acts = []
+    for i, name in enumerate(WRIST_JOINTS):
+        kp = kp_s if i < 3 else kp_r
+        kv = kv_s if i < 3 else kv_r
+        # position servo: force = kp (ctrl - q); velocity servo: force = kv (ctrl - qdot).
+        acts.append(f'<general name="p_{name}" joint="{name}" gainprm="{kp:.6g}"'
+                    f' biasprm="0 {-kp:.6g} 0" ctrllimited="false"/>')
+    for i, name in enumerate(WRIST_JOINTS):
+        kv = kv_s if i < 3 else kv_r
+        acts.append(f'<general name="v_{name}" joint="{name}" gainprm="{kv:.6g}"'
+                    f' biasprm="0 0 {-kv:.6g}" ctrllimited="false"/>')
+    sensors = [f'<touch name="rx_{s["name"]}" site="rx_{s["name"]}"/>'
+               for s in receptor_layout(hand)]
+    # Object contact sensors (C-side, cheap): net force and whether touching, per partner.
+    partners = {"table": 'body2="world"', "plate": 'body2="plate"', "dowel": 'body2="dowel"',
+                "thumb": 'subtree2="thumb0"', "index": 'subtree2="index0"',
+                "middle": 'subtree2="middle0"', "palm": 'body2="hand"'}
+    for k, sel in partners.items():
+        sensors.append(f'<contact name="oc_{k}" body1="object" {sel} data="found force"'
+                       f' reduce="netforce" num="1"/>')
+    fr = _f(*hand.friction)
+    sfr = _f(*scene.static_friction)
+    return f"""<mujoco model="teachtool_twin">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{scene.timestep_s:.6g}" integrator="{scene.integrator}" cone="elliptic"
+          impratio="1"/>
+  <size memory="8M"/>
+  <default>
+    <default class="skin">
+      <geom condim="6" friction="{fr}" solref="{_f(*hand.solref)}" solimp="{_f(*hand.solimp)}"
+            contype="2" conaffinity="1"/>
+    </default>
+    <default class="static">
+      <geom condim="6" friction="{sfr}" contype="1" conaffinity="0" rgba=".7 .7 .75 1"/>
+    </default>
+  </default>
+  <worldbody>
+    <light pos="0 0 1" dir="0 0 -1"/>
+    <geom name="table" type="plane" size="0.6 0.6 0.01" class="static" rgba=".5 .45 .4 1"/>
+    <body name="plate" pos="0 0 0">
+      <geom name="plate" type="box" size="{_f(px, py, pz)}" pos="0 0 {pz:.6g}" class="static"/>
+      {''.join(ring)}
+    </body>
+    <body name="dowel" pos="{_f(dx, dy, 0)}">
+      <geom name="dowel" type="cylinder" size="{scene.dowel_radius_m:.6g} {dh:.6g}"
+            pos="0 0 {top + dh:.6g}" class="static" rgba=".6 .4 .2 1"/>
+    </body>
+    {_object_xml(obj, scene)}
+    <body name="hand" pos="0 0 0" gravcomp="1">
+      {''.join(wj)}
+      <inertial pos="{hx:.6g} 0 {-hz:.6g}" mass="{hand.palm_mass_kg:.6g}"
+                diaginertia="2e-4 2e-4 3e-4"/>
+      <geom name="palm" type="box" size="{_f(hx, hy, hz)}" pos="{_f(hx, 0, -hz)}" class="skin"
+            mass="0"/>
+      {''.join(f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.6g}" rgba="1 .3 .3 .3"/>' for s in sites.get("hand", []))}
+      {''.join(_finger_xml(f, hand, sites) for f in hand.fingers)}
+    </body>
+  </worldbody>
+  <actuator>
+    {''.join(acts)}
+  </actuator>
+  <sensor>
+    {''.join(sensors)}
+  </sensor>
+</mujoco>
+"""
+
+
+def params_dict(hand: HandParams = DEFAULT_HAND, scene: SceneParams = DEFAULT_SCENE) -> dict:
+    """All parameters as plain data (for reports and debugging)."""
+    return {"hand": asdict(hand), "scene": asdict(scene)}

@@ -1,0 +1,59 @@
+"""Settings of the terminal UI: where sessions live, which rig to connect, how often to refresh.
+
+Plain data (no Textual import) so the CLI can build it before paying for the UI's imports, and
+tests can build it with fixed seeds and a fixed clock.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from teachtool.types import DEFAULT_OBJECT, ObjectSpec
+
+
+def _utc_now() -> _dt.datetime:
+    return _dt.datetime.now(_dt.timezone.utc)
+
+
+@dataclass
+class UiSettings:
+    """What the UI needs to know at start.
+
+    sessions_dir: folder of sessions (``teachtool.config.sessions_dir``).
+    rig / arm / skin: rig spec strings as on the command line (``twin``, ``ur5:HOST``,
+        ``serial:PORT``); the Teach screen connects them through ``rig_factory``.
+    seed: seeds the twin (posture variation, skin noise) and its scripted demonstration.
+    object: object on the plate (twin), also the default object of new sessions.
+    temperature_c: ambient temperature the twin's skin sees, °C.
+    realtime: pace the twin like a real rig (wall clock). The UI defaults to True; tests use
+        False (fast mode: simulated time advances only as fast as the recorder samples).
+    session: name or path of the session to open at start (None: the sample session, else the
+        newest one).
+    poll_hz: how often the live displays ask the rig for its newest reading (Hz, 10-30).
+    now: the clock used for default session names and "today" (injectable for snapshots).
+    hangup_exit: on SIGHUP/SIGTERM, exit the process after cleaning up (the real program);
+        tests that drive the app in-process set False.
+    """
+
+    sessions_dir: Path = Path("sessions")
+    rig: str = "twin"
+    arm: str | None = None
+    skin: str | None = None
+    seed: int = 0
+    object: ObjectSpec = DEFAULT_OBJECT
+    temperature_c: float = 22.0
+    realtime: bool = True
+    session: str | None = None
+    poll_hz: float = 20.0
+    now: Callable[[], _dt.datetime] = field(default=_utc_now)
+    hangup_exit: bool = True
+
+    @property
+    def rig_label(self) -> str:
+        """The rig as one string for display ("twin", "ur5:HOST+serial:PORT")."""
+        arm = self.arm or self.rig
+        skin = self.skin or self.rig
+        return arm if arm == skin else f"{arm}+{skin}"
