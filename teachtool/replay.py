@@ -116,7 +116,7 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
     try:
         if approach_s > 0:
             arm.move_waypoints(plan.poses[:1], np.array([approach_s]), clock)
-        skin.read_frames()  # frames from the approach belong to no sample
+        # No drain here: sample 0 takes the newest frame that arrived during the approach.
         shift = np.zeros(6)
         t0 = clock.now()
         prev_t = 0.0

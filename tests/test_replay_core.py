@@ -1,0 +1,292 @@
+"""The replay loop, the recovery profile, per-trial seeding and the report's statistics, on a
+small kinematic fake rig (no physics) so they are tested apart from the twin."""
+
+from __future__ import annotations
+
+import math
+import threading
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from teachtool.errors import UserError
+from teachtool.experiment import BatchSummary, trial_specs
+from teachtool.live import LiveHook
+from teachtool.recovery import RecoveryConfig, recovery_profile
+from teachtool.replay import ReplayPlan, StopRequested, run_trial
+from teachtool.report import (TrialRow, outcome_by_perturbation, outcome_by_prediction,
+                              recovery_by_decision_time, render_text, success_rates)
+from teachtool.rig.base import Arm, Clock, FrameQueue, Rig, Skin
+from teachtool.types import PoseReading, SkinFrame
+
+
+class FakeClock(Clock):
+    realtime = False
+
+    def __init__(self, on_advance):
+        self.t = 0.0
+        self.on_advance = on_advance
+
+    def now(self):
+        return self.t
+
+    def sleep_until(self, t_s):
+        if t_s > self.t:
+            self.on_advance(self.t, t_s)
+            self.t = t_s
+
+
+class FakeArm(Arm):
+    spec = "fake-arm"
+
+    def __init__(self):
+        self.connected = False
+        self.pose = np.zeros(6)
+        self.target = np.zeros(6)
+        self.sent = []
+        self.fd = False
+
+    def connect(self):
+        self.connected = True
+
+    def disconnect(self):
+        self.connected = False
+
+    @property
+    def is_connected(self):
+        return self.connected
+
+    def start_free_drive(self):
+        self.fd = True
+
+    def stop_free_drive(self):
+        self.fd = False
+
+    @property
+    def free_drive_active(self):
+        return self.fd
+
+    def latest_pose(self):
+        return PoseReading(0.0, self.pose.copy())
+
+    def servo(self, pose, duration_s):
+        self.target = np.asarray(pose, float).copy()
+        self.sent.append(self.target.copy())
+        return self.target
+
+    def stop(self):
+        self.target = self.pose.copy()
+
+
+class FakeSkin(Skin):
+    spec = "fake-skin"
+
+    def __init__(self, skip_ticks=()):
+        self.q = FrameQueue()
+        self.connected = False
+        self.seq = 0
+        self.skip = set(skip_ticks)
+        self.tick = 0
+
+    def connect(self):
+        self.connected = True
+
+    def disconnect(self):
+        self.connected = False
+
+    @property
+    def is_connected(self):
+        return self.connected
+
+    def start_stream(self):
+        pass
+
+    def stop_stream(self):
+        pass
+
+    def produce(self, t):
+        if self.tick not in self.skip:
+            self.q.push(SkinFrame(self.seq, t, np.full(32, 6500 + self.tick)))
+            self.seq += 1
+        self.tick += 1
+
+    def read_frames(self):
+        return self.q.drain()
+
+    def latest_frame(self):
+        return self.q.latest()
+
+    @property
+    def counters(self):
+        return self.q.snapshot_counters()
+
+
+def make_rig(skip_ticks=()):
+    arm, skin = FakeArm(), FakeSkin(skip_ticks)
+
+    def advance(t_from, t_to):
+        arm.pose = arm.target.copy()  # ideal tracking
+        skin.produce(t_to)
+
+    rig = Rig(arm=arm, skin=skin, clock=FakeClock(advance), kind="fake")
+    rig.connect()
+    return rig
+
+
+def plan(n=30):
+    t = np.arange(n) * 0.1
+    poses = np.zeros((n, 6))
+    poses[:, 2] = np.linspace(0.3, 0.2, n)
+    return ReplayPlan(times_s=t, poses=poses, keypoint_samples=np.array([0, 10, 20, n - 1]),
+                      release_sample=20)
+
+
+def test_run_trial_records_every_sample_and_counts_missing_frames():
+    rig = make_rig(skip_ticks={5})  # tick 0 is the approach (sample 0); sample 5 gets no frame
+    data = run_trial(rig, plan(), seed=1)
+    assert data.completed and len(data.samples) == 30
+    assert data.missing_frames == 1
+    missing = [i for i, s in enumerate(data.samples) if np.isnan(s.skin).all()]
+    assert missing == [5]
+    # never a silent repeat: the neighbours carry distinct frames
+    assert data.samples[4].skin[0] != data.samples[6].skin[0]
+    np.testing.assert_allclose(data.samples[-1].pose[2], 0.2)
+
+
+class ConstPredictor:
+    def __init__(self, z):
+        self.z = z
+
+    def reset(self):
+        pass
+
+    def step(self, skin):
+        return self.z
+
+
+class ImmediateFilter:
+    """Decides the predictor's value from sample 3 on."""
+
+    def reset(self):
+        self.i = 0
+
+    def step(self, z):
+        self.i += 1
+        return z, 0.0, (int(round(z)) if self.i > 3 else None)
+
+
+def test_live_hook_shifts_only_in_intervention_and_ramps_out_before_release():
+    cfg = RecoveryConfig(step_m=(-0.005, 0.001, 0.0), steps=4, ramp_out_s=0.5)
+    for intervene in (False, True):
+        rig = make_rig()
+        hook = LiveHook(ConstPredictor(1.0), ImmediateFilter(), cfg, intervene=intervene)
+        data = run_trial(rig, plan(), seed=1, hook=hook)
+        shifts = np.array([[e["shift_x"], e["shift_y"]] for e in data.extras])
+        assert data.meta["decision"]["value"] == 1 and data.meta["decision"]["sample"] == 3
+        if not intervene:
+            assert np.all(shifts == 0) and not data.meta["recovery"]["fired"]
+        else:
+            assert data.meta["recovery"]["fired"]
+            assert shifts[:4].tolist() == [[0, 0]] * 4  # applied from the sample after deciding
+            np.testing.assert_allclose(shifts[4], [-0.005, 0.001])
+            np.testing.assert_allclose(shifts[7], [-0.02, 0.004])  # full after 4 steps
+            assert np.all(shifts[20:] == 0)  # gone at the release
+            # the commanded pose carries the shift
+            np.testing.assert_allclose(data.extras[7]["cmd_x"], -0.02)
+
+
+def test_stop_event_halts_the_trial():
+    rig = make_rig()
+    ev = threading.Event()
+    calls = []
+
+    def on_tick(i, s, e):
+        calls.append(i)
+        if i == 7:
+            ev.set()
+
+    with pytest.raises(StopRequested):
+        run_trial(rig, plan(), seed=1, stop_event=ev, on_tick=on_tick)
+    assert calls[-1] == 7
+
+
+def test_recovery_profile_shape_and_bounds():
+    cfg = RecoveryConfig(step_m=(-0.005, 0.001, 0.0), steps=4, ramp_out_s=1.0)
+    prof = recovery_profile(cfg, decided_sample=70, release_sample=150, n_samples=200,
+                            rate_hz=10.0)
+    assert np.all(prof[:71] == 0)
+    np.testing.assert_allclose(prof[71, :2], [-0.005, 0.001])  # one step
+    np.testing.assert_allclose(prof[74, :2], [-0.02, 0.004])  # 74 = 71 + 3: fourth step
+    np.testing.assert_allclose(prof[100, :2], [-0.02, 0.004])
+    assert np.all(prof[150:] == 0)
+    assert 0 < abs(prof[145, 0]) < 0.02  # ramping out
+    # decided too late: nothing
+    assert not recovery_profile(cfg, 149, 150, 200, 10.0).any()
+    with pytest.raises(UserError):
+        RecoveryConfig(step_m=(-0.01, 0.0, 0.0), steps=4, max_shift_m=0.025).validate()
+
+
+def test_trial_specs_are_reproducible_and_independent_of_batch_split():
+    a = trial_specs(20, seed=3, perturb_radius_m=0.005, mode="alternate")
+    b = trial_specs(20, seed=3, perturb_radius_m=0.005, mode="alternate")
+    assert [(s.seed, s.perturbation.r_m, s.perturbation.theta_rad) for s in a] == \
+        [(s.seed, s.perturbation.r_m, s.perturbation.theta_rad) for s in b]
+    tail = trial_specs(10, seed=3, perturb_radius_m=0.005, mode="alternate", first_number=10)
+    assert [s.seed for s in tail] == [s.seed for s in a[10:]]
+    assert [s.arm for s in a[:4]] == ["baseline", "intervention", "baseline", "intervention"]
+    assert all(0 <= s.perturbation.r_m <= 0.005 for s in a)
+    assert all(-math.pi <= s.perturbation.theta_rad <= math.pi for s in a)
+    c = trial_specs(20, seed=4, perturb_radius_m=0.005, mode="alternate")
+    assert [s.seed for s in c] != [s.seed for s in a]
+    with pytest.raises(UserError):
+        trial_specs(3, 0, 0.005, "sideways")
+
+
+def _rows():
+    rows = []
+    # baseline: 10 trials, 2 successes; intervention: 10 trials, 7 successes
+    for k in range(10):
+        rows.append(TrialRow(k, "S1" if k < 2 else "F1", "baseline", 1 if k >= 2 else 0,
+                             7.0 + 0.1 * k, False, 0.004, -3.0 + 0.6 * k))
+    for k in range(10):
+        rows.append(TrialRow(10 + k, "S1" if k < 7 else "F2", "intervention", 1, 7.0 + 0.2 * k,
+                             True, 0.002, 0.5))
+    return rows
+
+
+def test_report_statistics_match_hand_counts():
+    rows = _rows()
+    sr = success_rates(rows)
+    assert sr["arms"]["baseline"]["success_rate"] == pytest.approx(0.2)
+    assert sr["arms"]["intervention"]["success_rate"] == pytest.approx(0.7)
+    # 2x2 chi-square by hand: [[2, 8], [7, 3]], expected [[4.5, 5.5], [4.5, 5.5]]
+    exp = np.array([[4.5, 5.5], [4.5, 5.5]])
+    obs = np.array([[2, 8], [7, 3]])
+    assert sr["chi2"] == pytest.approx(((obs - exp) ** 2 / exp).sum())
+    assert sr["p_one_sided"] == pytest.approx(sr["p_two_sided"] / 2)
+    assert sr["relative_improvement"] == pytest.approx(2.5)
+    t5 = outcome_by_prediction(rows)
+    assert t5["baseline"]["failure predicted"] == {"F1": 8}
+    assert t5["baseline"]["success predicted"] == {"S1": 2}
+    rec = recovery_by_decision_time(rows)
+    assert rec[0] == {"by_t_s": 7.0, "decided": 1, "succeeded": 1, "rate": 1.0}
+    assert rec[-1]["decided"] == 10 and rec[-1]["succeeded"] == 7
+    pol = outcome_by_perturbation(rows)
+    assert sum(s["n"] for s in pol["sectors"]) == 20
+    assert sum(r["n"] for r in pol["rings"]) == 20
+    text = render_text({"session": "x", "trials": 20, "labelled": 20,
+                        "outcome_by_prediction": t5, "success_rates": sr,
+                        "prediction_accuracy": {}, "decision_times": {"counts": {}},
+                        "recovery_by_decision_time": rec, "outcome_by_perturbation": pol})
+    assert "χ²" in text and "Table 5" in text
+
+
+def test_batch_summary_counts_by_arm():
+    s = BatchSummary("x", 4)
+    for arm, lab in (("baseline", "S1"), ("baseline", "F1"), ("intervention", "S1"),
+                     ("intervention", "S1")):
+        s.add(arm, lab)
+    j = s.to_json()
+    assert j["success_rate"] == 0.75
+    assert j["by_arm"]["intervention"]["success_rate"] == 1.0
