@@ -300,24 +300,30 @@ def _robust_noise(x: np.ndarray, floor: float) -> np.ndarray:
     """Per-channel noise scale (counts): MAD of sample-to-sample changes / sqrt(2). Changes, not
     levels, so offsets, drift and contact plateaus do not inflate it; the median ignores the few
     large steps at contact onsets."""
-    if len(x) < 3:
-        return np.full(x.shape[1], floor)
     d = np.diff(x, axis=0)
+    # A repeated frame (every channel unchanged: the legacy recorder re-took the newest line when
+    # none had arrived) is not a noise sample; counting its zero changes would shrink the scale.
+    d = d[np.any(d != 0, axis=1)]
+    if len(d) < 2:
+        return np.full(x.shape[1], floor)
     mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
     return np.maximum(1.4826 * mad / math.sqrt(2.0), floor)
 
 
 def _anchor_medians(tv, xv, mask, t0, t1):
+    """Per-channel median of the samples in [t0, t1] where ``mask`` holds (NaN where none).
+    Sort-based: np.nanmedian goes through masked arrays and is ten times slower."""
     sel = (tv >= t0) & (tv <= t1)
-    if sel.sum() < 1:
+    if not sel.any():
         return None
-    block = np.where(mask[sel], xv[sel], np.nan)
-    with np.errstate(all="ignore"):
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            return np.nanmedian(block, axis=0)
+    block = np.where(mask[sel], xv[sel], np.inf)
+    block.sort(axis=0)
+    cnt = mask[sel].sum(axis=0)
+    cols = np.arange(block.shape[1])
+    lo = np.maximum((cnt - 1) // 2, 0)
+    hi = np.maximum(cnt // 2, 0)
+    med = 0.5 * (block[lo, cols] + block[hi, cols])
+    return np.where(cnt > 0, med, np.nan)
 
 
 def _baseline(tv, xv, noise, st: ProposalSettings):
@@ -434,6 +440,8 @@ def sensor_events(t_s, skin, settings: ProposalSettings = DEFAULT_SETTINGS,
         cc = act.contact[:, list(chs)]
         gc = cc.any(axis=1)
         d = np.diff(gc.astype(np.int8))
+        # Contact already present when the stream starts (after rows without skin) is no onset.
+        d[(d == 1) & ~act.valid[:-1]] = 0
         for i in np.flatnonzero(d == 1) + 1:
             w = cc[i:min(n, i + m + 1)].any(axis=0)
             raw.append((int(i), "contact_onset", g, tuple(int(chs[j]) for j in np.flatnonzero(w))))
@@ -805,3 +813,87 @@ def nudge_keypoint(keypoints: Sequence[Keypoint], position: int, delta: int,
 def _check_position(position: int, count: int) -> None:
     if not isinstance(position, (int, np.integer)) or position < 0 or position >= count:
         raise UserError(f"no keypoint {position!r}: the list has keypoints 0..{count - 1}")
+
+
+# --------------------------------------------------------------------------- synthetic demo
+
+
+@dataclass
+class SyntheticDemo:
+    """A demonstration with known ground truth (tests, benchmark, UI previews).
+
+    boundaries: {phase name: sample index where it starts} (plus 'end'); contacts: {group:
+    (onset sample, release sample)}."""
+
+    t_s: np.ndarray
+    pose: np.ndarray
+    skin: np.ndarray
+    boundaries: dict[str, int]
+    contacts: dict[str, tuple[int, int]]
+
+
+#: Phases of the synthetic grasp: name, share of the duration, wrist displacement (m) in base
+#: x, y, z, rotation about base z (rad).
+_SYNTH_PHASES = (
+    ("rest", 0.06, (0.0, 0.0, 0.0), 0.0),
+    ("approach", 0.14, (0.10, 0.05, -0.08), 0.0),
+    ("descend", 0.10, (0.0, 0.0, -0.04), 0.0),
+    ("press", 0.08, (0.015, 0.0, -0.01), 0.0),
+    ("reorient", 0.10, (0.0, 0.0, 0.0), 0.5),
+    ("lift", 0.10, (0.0, 0.0, 0.10), 0.0),
+    ("carry", 0.14, (-0.12, 0.08, 0.0), 0.0),
+    ("release", 0.08, (0.0, 0.03, -0.02), 0.0),
+    ("retreat", 0.12, (0.0, 0.06, 0.05), 0.0),
+    ("hold", 0.08, (0.0, 0.0, 0.0), 0.0),
+)
+
+
+def synthetic_demo(n: int = 250, rate_hz: float = 10.0, seed: int = 0, drift_counts: float = 40.0,
+                   noise_counts: float = 3.0, skin_missing_rows: int = 0) -> SyntheticDemo:
+    """A piecewise-linear grasp with stops between phases, a tool orientation near 180 degrees
+    (rotation vectors flip sign there), and a skin with per-channel offsets (6300-7900 counts),
+    white noise, slow drift and three contacts: index+middle from the press to the release, thumb
+    from the reorient to the release, palm during the lift. ``skin_missing_rows`` leading rows
+    have NaN skin (like legacy recordings)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / rate_hz + 0.1 + rng.uniform(-0.003, 0.003, n)
+    t.sort()
+    shares = np.array([ph[1] for ph in _SYNTH_PHASES])
+    starts = np.concatenate([[0], np.round(np.cumsum(shares) / shares.sum() * (n - 1))]).astype(int)
+    boundaries = {ph[0]: int(starts[i]) for i, ph in enumerate(_SYNTH_PHASES)}
+    boundaries["end"] = n - 1
+    pos = np.zeros((n, 3))
+    yaw = np.zeros(n)
+    cur = np.array([-0.45, -0.36, 0.30])
+    cyaw = 0.0
+    for i, (_, _, dp, dyaw) in enumerate(_SYNTH_PHASES):
+        a, b = starts[i], starts[i + 1]
+        s = np.linspace(0.0, 1.0, b - a + 1)
+        s = 0.5 - 0.5 * np.cos(np.pi * s)  # smooth start and stop, like a hand-guided motion
+        pos[a:b + 1] = cur + s[:, None] * np.asarray(dp)
+        yaw[a:b + 1] = cyaw + s * dyaw
+        cur = cur + np.asarray(dp)
+        cyaw += dyaw
+    pos += rng.normal(0.0, 3e-5, pos.shape)
+    # Tool pointing down (180 degrees about x), turned about base z: rotvec magnitude near pi.
+    rot = Rotation.from_euler("z", yaw[:, None]) * Rotation.from_euler("x", math.pi - 0.05)
+    pose = np.hstack([pos, rot.as_rotvec()])
+    offsets = rng.uniform(6300, 7900, N_CHANNELS)
+    tt = (t - t[0]) / max(t[-1] - t[0], 1e-9)
+    drift = drift_counts * (tt + 0.3 * np.sin(2 * np.pi * tt))[:, None] * rng.uniform(0.5, 1.0, N_CHANNELS)
+    skin = offsets + drift + rng.normal(0.0, noise_counts, (n, N_CHANNELS))
+    contacts = {
+        "index": (boundaries["press"], boundaries["release"]),
+        "middle": (boundaries["press"], boundaries["release"]),
+        "thumb": (boundaries["reorient"], boundaries["release"]),
+        "palm": (boundaries["lift"], boundaries["carry"]),
+    }
+    for g, (on, off) in contacts.items():
+        chs = list(CHANNEL_GROUPS[g])[:4] if g != "palm" else list(CHANNEL_GROUPS[g])
+        amp = rng.uniform(80, 300, len(chs)) * rng.choice([-1.0, 1.0], len(chs))
+        ramp = np.clip((np.arange(n) - on + 1) / 2.0, 0.0, 1.0) * (np.arange(n) <= off)
+        skin[:, chs] += ramp[:, None] * amp[None, :]
+    skin = np.round(skin)
+    if skin_missing_rows:
+        skin[:skin_missing_rows] = np.nan
+    return SyntheticDemo(t, pose, skin, boundaries, contacts)
