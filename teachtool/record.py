@@ -13,8 +13,9 @@ Pairing rule (one row per tick, nothing repeated, nothing hidden):
   counted (``missing_frames``); a late frame then shows up at the next tick, where it is used if
   it is the newest.
 * Frames the stream itself lost (sequence gaps, queue overruns) come from the skin's counters
-  (``dropped_frames``). A frame whose sequence number does not advance is ignored and counted
-  (``repeated_frames``).
+  (``dropped_frames``). A frame whose sequence number is not newer than one already used (it
+  arrived out of order, after its successor) is ignored and counted (``out_of_order_frames``).
+* At the first tick, frames older than one period are discarded: they predate the recording.
 * If the loop falls behind by a whole period or more (a stalled machine), the missed ticks are
   skipped rather than crammed in late, and counted (``overrun_ticks``); ``t`` shows the gap.
 
@@ -96,7 +97,7 @@ class RecorderStats:
     frames_received: int = 0
     missing_frames: int = 0
     superseded_frames: int = 0
-    repeated_frames: int = 0
+    out_of_order_frames: int = 0
     dropped_frames: int = 0
     bad_frames: int = 0
     overrun_ticks: int = 0
@@ -171,10 +172,13 @@ class Recorder:
                 self.jitter.add(late)
                 pose = rig.arm.latest_pose()
                 frames = rig.skin.read_frames()
+                if st.samples == 0:
+                    # Frames queued long before the recording began belong to no row.
+                    frames = [f for f in frames if f.t_s >= t0 - period - 1e-9]
                 fresh = []
                 for f in frames:
                     if last_seq is not None and f.seq <= last_seq:
-                        st.repeated_frames += 1
+                        st.out_of_order_frames += 1
                         continue
                     last_seq = f.seq
                     fresh.append(f)
@@ -259,7 +263,6 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
             duration_s = planned if duration_s is None else min(duration_s, planned)
         if on_start is not None:
             on_start({"duration_s": duration_s})
-        rig.skin.read_frames()  # frames from before the first tick belong to no row
         st = rec.run(writer, duration_s=duration_s)
         status = "complete" if st.stopped_by in ("duration", "max_samples") else "stopped"
     finally:
