@@ -1,0 +1,136 @@
+"""The model card: a human-readable TOML file beside the weights (``models/NAME.toml`` next to
+``models/NAME.pt``) saying what the model takes as input, how inputs are normalised, its
+architecture, what it was trained on, and how well it did on held-out trials by data length.
+Imports no torch (the UI reads cards to list models without loading them).
+
+The weights file is self-contained (it carries its own config and normalisation); the card is
+for people and for listing, and ``read_card`` is forgiving of a missing card.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections import Counter
+from datetime import datetime, timezone
+from pathlib import Path
+
+import tomli_w
+
+from teachtool.errors import FileFormatError
+
+NORMALISATION_TEXT = (
+    "per-trial baseline: each channel minus its mean over the trial's first baseline_samples "
+    "valid samples (running mean before that many exist, so it is causal); divided by the "
+    "per-channel scale_counts (std of baseline-removed counts over the training trials, floored "
+    "at min_scale_counts); clipped to +-input_clip. Rows before the first valid skin row are "
+    "dropped; later NaN readings hold the previous value."
+)
+
+
+def card_path(weights: str | os.PathLike) -> Path:
+    """``models/NAME.pt`` -> ``models/NAME.toml``."""
+    return Path(weights).with_suffix(".toml")
+
+
+def _counts(seqs) -> dict[str, int]:
+    return dict(sorted(Counter(s.label for s in seqs).items()))
+
+
+def build_card(pred, cfg, seed: int, train, test, skipped: list[str], held: dict | None,
+               history: list[dict], train_time_s: float, sources: list[str]) -> dict:
+    """The card as a dict (see module docstring). ``pred`` is a ``model.Predictor``; ``cfg`` a
+    ``TrainConfig``; ``train``/``test`` the labelled sequences of each part."""
+    m = pred.config
+    card = {
+        "card_version": 1,
+        "created_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "task": "failure prediction: Z = 1 failure, 0 success; predicted failure when Z > 0.5",
+        "inputs": {
+            "kind": "skin",
+            "unit": "ADC counts",
+            "rate_hz": m.rate_hz,
+            "n_skin_channels": m.n_skin_channels,
+            "channels": list(m.channels),
+        },
+        "normalisation": {
+            "method": NORMALISATION_TEXT,
+            "baseline_samples": pred.norm.baseline_samples,
+            "min_scale_counts": m.min_scale_counts,
+            "input_clip": pred.norm.input_clip,
+            "scale_counts": [round(float(v), 4) for v in pred.norm.scale_counts],
+        },
+        "architecture": {
+            "layers": f"LSTM({m.n_inputs}->{m.hidden1}, sequence) -> dropout({m.dropout}) -> "
+                      f"LSTM({m.hidden2}, last output) -> Linear(1)"
+                      + (f" + mode head Linear({len(pred.codes)})" if pred.codes else ""),
+            "hidden1": m.hidden1,
+            "hidden2": m.hidden2,
+            "dropout": m.dropout,
+            "mode_head": bool(pred.codes),
+            "mode_codes": list(pred.codes),
+        },
+        "training": {
+            "sources": list(sources),
+            "seed": int(seed),
+            "epochs": cfg.epochs,
+            "batch_size": cfg.batch_size,
+            "lr": cfg.lr,
+            "augment_factor": cfg.augment_factor,
+            "clips_per_draw": cfg.clips_per_draw,
+            "clip_s": [cfg.clip_min_s, cfg.clip_max_s],
+            "noise_std": cfg.noise_std,
+            "noise_tau_s": cfg.noise_tau_s,
+            "n_train": len(train),
+            "n_held_out": len(test),
+            "train_labels": _counts(train),
+            "held_out_labels": _counts(test),
+            "n_skipped": len(skipped),
+            "skipped": list(skipped)[:50],
+            "train_time_s": round(train_time_s, 1),
+            "loss_curve": [_num(h["train_loss"]) for h in history],
+            "held_out_loss_curve": [_num(h["held_out_loss"]) for h in history],
+        },
+    }
+    if held is not None:
+        card["held_out"] = _clean(held)
+    return card
+
+
+def _num(v):
+    return float("nan") if v is None else float(v)
+
+
+def _clean(obj):
+    """TOML has no null: None -> nan in numbers, dropped in tables."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, (list, tuple)):
+        return [_num(v) if v is None else _clean(v) for v in obj]
+    if isinstance(obj, float) and math.isnan(obj):
+        return obj
+    return obj
+
+
+def write_card(card: dict, path: str | os.PathLike) -> Path:
+    """Write ``card`` as TOML (write-then-rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(tomli_w.dumps(_clean(card)), encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def read_card(path: str | os.PathLike) -> dict | None:
+    """The card beside a weights file (or at a .toml path); None when there is none."""
+    p = Path(path)
+    if p.suffix != ".toml":
+        p = card_path(p)
+    if not p.is_file():
+        return None
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise FileFormatError(p, f"model card is not valid TOML ({e})") from None
