@@ -242,23 +242,51 @@ def _fractions(t: np.ndarray, a: int, b: int) -> np.ndarray:
 
 def interpolate(t_s, pose, indices: Sequence[int]) -> np.ndarray:
     """Poses (M, 6) at samples ``indices[0]..indices[-1]`` by interpolating between the
-    keypoints: position linearly in time, rotation by slerp (rotation vectors are not linear:
-    a path through 180 degrees flips sign). Rotation vectors come out continuous."""
+    demonstration's poses at the keypoints (see ``interpolate_between``)."""
     t, p, _ = _check_inputs(t_s, pose)
     idx = validate_indices(indices, len(t), require_ends=False)
-    q = quaternions(p[:, 3:])
+    return interpolate_between(t, idx, p[idx])
+
+
+def interpolate_between(t_s, indices: Sequence[int], keypoint_poses) -> np.ndarray:
+    """Poses (M, 6) at the sample times ``t_s[indices[0]..indices[-1]]`` passing through
+    ``keypoint_poses`` (K, 6) at the keypoints: position linearly in time, rotation by slerp on
+    the shortest arc (rotation vectors are not linear: a path through 180 degrees flips sign).
+    Rotation vectors come out continuous from sample to sample."""
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    idx = validate_indices(indices, len(t), require_ends=False)
+    kp = np.asarray(keypoint_poses, dtype=float)
+    if kp.shape != (len(idx), 6):
+        raise UserError(f"keypoint poses must have shape ({len(idx)}, 6), got {kp.shape}")
+    q = Rotation.from_rotvec(kp[:, 3:]).as_quat()
     pos_out, q_out = [], []
-    for a, b in zip(idx[:-1], idx[1:]):
+    for j, (a, b) in enumerate(zip(idx[:-1], idx[1:])):
         s = _fractions(t, a, b)
-        pos = p[a, :3] + s[:, None] * (p[b, :3] - p[a, :3])
-        qq = slerp(q[a], q[b], s)
+        pos = kp[j, :3] + s[:, None] * (kp[j + 1, :3] - kp[j, :3])
+        qq = slerp(q[j], q[j + 1], s)
         keep = slice(0, None) if not pos_out else slice(1, None)
         pos_out.append(pos[keep])
         q_out.append(qq[keep])
     if not pos_out:  # a single keypoint
-        return p[idx[0]][None, :].copy()
-    qs = np.concatenate(q_out)
-    return np.hstack([np.concatenate(pos_out), continuous_rotvec(qs)])
+        return kp[:1].copy()
+    out = np.hstack([np.concatenate(pos_out), continuous_rotvec(np.concatenate(q_out))])
+    # Keep the keypoints' own rotation vector at the first sample (continuity starts there).
+    if np.linalg.norm(out[0, 3:] - kp[0, 3:]) > 1e-9:
+        out[:, 3:] = _align_rotvec_start(out[:, 3:], kp[0, 3:])
+    return out
+
+
+def _align_rotvec_start(rv: np.ndarray, start: np.ndarray) -> np.ndarray:
+    rv = rv.copy()
+    rv[0] = start
+    for i in range(1, len(rv)):
+        a = np.linalg.norm(rv[i])
+        if a < 1e-9:
+            continue
+        alt = rv[i] * (1.0 - 2.0 * math.pi / a)
+        if np.linalg.norm(alt - rv[i - 1]) < np.linalg.norm(rv[i] - rv[i - 1]):
+            rv[i] = alt
+    return rv
 
 
 def _segment_errors(t, pos, q, a, b):

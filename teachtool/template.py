@@ -1,0 +1,610 @@
+"""Templates: keypoints R with one interaction class each, adapted to a new object as T = R + Δ.
+
+An *interaction class* says how a keypoint's pose changes (Δ) when the object differs from the
+one taught. The original lab code hand-wrote each rule ("thumb contact: +dr toward the thumb");
+here a class is data, a handful of coefficients (all default 0):
+
+- ``offset_gain`` (3,): Δp += gain ⊙ object offset (base frame, m). 1 = follow the object.
+- ``dr_thumb``: Δp += dr_thumb · dr · (R · thumb_axis): metres along the thumb direction per metre
+  of radius change ``dr = target.radius_m - taught.radius_m`` (ObjectSpec.radius_m: sphere and
+  cylinder radius, box half-width). ``thumb_axis`` is a unit vector in the *tool* frame carried by
+  the template (default +y of the tool frame, ``DEFAULT_THUMB_AXIS``); R is the keypoint's tool
+  rotation, so "toward the thumb" turns with the hand.
+- ``dr_tool`` (3,): Δp += dr · (R · v), a direction in the tool frame.
+- ``dr_base`` (3,): Δp += dr · v, a direction in the base frame (e.g. (0, 0, 1): a bigger sphere
+  resting on the plate has its centre higher by dr).
+- ``rot_tool_per_m`` (3,): rotation vector in the tool frame per metre of dr (rad/m):
+  R' = R · exp(dr · w) (post-multiplied: about the hand's own axes).
+- ``rot_thumb_per_m``: rad per metre of dr about the thumb axis.
+- ``lift_gain``: Δz += lift_gain · lift height (m, the extra height asked for; none = as taught).
+
+Built-in classes are in ``teachtool/data/classes.toml``; user classes come from a TOML file of the
+same format (``--classes FILE``), may start from a built-in (``like = "thumb_contact"``) and are
+validated with file, line and field in the message.
+
+Also here: class suggestions for proposed keypoints, the template's storage dict (written as TOML
+by the session module) and the replay trajectory (keypoint poses interpolated at the demo's
+sample times, plus the paper's planar perturbation tapered out after the last keypoint).
+
+Core module: numpy/scipy only; must not import torch, MuJoCo or Textual.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from teachtool.errors import FileFormatError, UserError
+from teachtool.keypoints import (
+    FIRST_REASON, LAST_REASON, Keypoint, Motion, SkinActivity, interpolate_between,
+    validate_indices,
+)
+from teachtool.types import CHANNEL_GROUPS, ObjectSpec, Perturbation
+
+#: Version of the template storage dict.
+SCHEMA_VERSION = 1
+#: Default thumb direction in the tool frame: +y. The twin's hand model (or a lab's mounting)
+#: sets the template's ``thumb_axis`` when its thumb points elsewhere.
+DEFAULT_THUMB_AXIS = (0.0, 1.0, 0.0)
+#: Class names accepted as another name of a class.
+ALIASES = {"none": "free"}
+
+_VEC_FIELDS = ("offset_gain", "dr_tool", "dr_base", "rot_tool_per_m")
+_NUM_FIELDS = ("dr_thumb", "rot_thumb_per_m", "lift_gain")
+_NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
+
+
+@dataclass(frozen=True)
+class InteractionClass:
+    """How a keypoint adapts to a different object (see the module docstring for each field;
+    metres, radians, per metre of radius change)."""
+
+    name: str
+    description: str = ""
+    offset_gain: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dr_thumb: float = 0.0
+    dr_tool: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dr_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rot_tool_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rot_thumb_per_m: float = 0.0
+    lift_gain: float = 0.0
+    #: Where it was defined: "built-in" or "FILE:LINE".
+    source: str = "built-in"
+
+    def effect(self) -> str:
+        """What the class does, in words (for ``teachtool classes``)."""
+        parts = []
+        g = self.offset_gain
+        if any(g):
+            parts.append("follows the object's position" if g == (1.0, 1.0, 1.0)
+                         else f"follows the object's offset x{g[0]:g}, y{g[1]:g}, z{g[2]:g}")
+        if self.dr_thumb:
+            sign = "toward" if self.dr_thumb > 0 else "away from"
+            mag = abs(self.dr_thumb)
+            parts.append(f"moves {sign} the thumb by {'' if mag == 1 else f'{mag:g}·'}dr")
+        if any(self.dr_tool):
+            parts.append("moves by dr·({:g}, {:g}, {:g}) in the tool frame".format(*self.dr_tool))
+        if any(self.dr_base):
+            parts.append("moves by dr·({:g}, {:g}, {:g}) in the base frame".format(*self.dr_base))
+        if self.rot_thumb_per_m:
+            parts.append(f"turns about the thumb axis by {self.rot_thumb_per_m:g} rad per m of dr "
+                         f"({math.degrees(self.rot_thumb_per_m * 0.005):.2f}° for +5 mm)")
+        if any(self.rot_tool_per_m):
+            w = self.rot_tool_per_m
+            parts.append("turns by ({:g}, {:g}, {:g}) rad per m of dr about the tool axes "
+                         "({:.2f}° for +5 mm)".format(*w, math.degrees(np.linalg.norm(w) * 0.005)))
+        if self.lift_gain:
+            parts.append("rises by the lift height" if self.lift_gain == 1.0
+                         else f"rises by {self.lift_gain:g}× the lift height")
+        return "; ".join(parts) if parts else "kept as taught"
+
+
+# --------------------------------------------------------------------------- class files
+
+
+def _line_of(lines: list[str], name: str | None, key: str | None) -> int | None:
+    """Line number (1-based) of ``key`` inside the table ``[classes.NAME]`` (or of the table)."""
+    start = None
+    if name is not None:
+        hdr = re.compile(r"^\s*\[\s*classes\s*\.\s*\"?" + re.escape(name) + r"\"?\s*\]")
+        for i, ln in enumerate(lines):
+            if hdr.match(ln):
+                start = i
+                break
+        if start is None:
+            return None
+        if key is None:
+            return start + 1
+    begin = start + 1 if start is not None else 0
+    kre = re.compile(r"^\s*" + re.escape(key) + r"\s*=") if key else None
+    for i in range(begin, len(lines)):
+        if start is not None and lines[i].lstrip().startswith("["):
+            break
+        if kre and kre.match(lines[i]):
+            return i + 1
+    return start + 1 if start is not None else None
+
+
+def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | None
+                   ) -> dict[str, InteractionClass]:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"line (\d+)", str(e))
+        raise FileFormatError(path, f"not valid TOML: {e}", line=int(m.group(1)) if m else None
+                              ) from None
+    lines = text.splitlines()
+    unknown_top = set(data) - {"classes"}
+    if unknown_top:
+        k = sorted(unknown_top)[0]
+        raise FileFormatError(path, f"unknown top-level key {k!r}: put classes under "
+                              "[classes.NAME] tables", line=_line_of(lines, None, k))
+    tables = data.get("classes")
+    if not isinstance(tables, dict) or not tables:
+        raise FileFormatError(path, "no classes: expected one or more [classes.NAME] tables")
+    known = {f.name for f in fields(InteractionClass)} - {"name", "source"} | {"like"}
+    out: dict[str, InteractionClass] = {}
+    for name, tab in tables.items():
+        line = _line_of(lines, name, None)
+        if not _NAME_RE.match(name):
+            raise FileFormatError(path, f"class name {name!r} must be lower case letters, digits "
+                                  "and _ (starting with a letter)", line=line)
+        if not isinstance(tab, dict):
+            raise FileFormatError(path, f"classes.{name} must be a table", line=line)
+        for key in tab:
+            if key not in known:
+                raise FileFormatError(path, f"unknown field {key!r} in class {name!r}; fields "
+                                      f"are: {', '.join(sorted(known))}",
+                                      line=_line_of(lines, name, key), column=key)
+        kw: dict[str, Any] = {}
+        if "like" in tab:
+            like = tab["like"]
+            pool = dict(base or {})
+            pool.update(out)
+            like_name = ALIASES.get(like, like) if isinstance(like, str) else like
+            if not isinstance(like, str) or like_name not in pool:
+                raise FileFormatError(path, f"class {name!r}: like = {like!r} is not a known "
+                                      f"class ({', '.join(sorted(pool))})",
+                                      line=_line_of(lines, name, "like"), column="like")
+            src = pool[like_name]
+            kw = {f.name: getattr(src, f.name) for f in fields(InteractionClass)
+                  if f.name not in ("name", "source")}
+        for key, val in tab.items():
+            if key == "like":
+                continue
+            kline = _line_of(lines, name, key)
+            if key == "description":
+                if not isinstance(val, str):
+                    raise FileFormatError(path, f"class {name!r}: description must be text",
+                                          line=kline, column=key)
+                kw[key] = val
+            elif key in _VEC_FIELDS:
+                if (not isinstance(val, list) or len(val) != 3
+                        or not all(_is_num(v) for v in val)):
+                    raise FileFormatError(path, f"class {name!r}: {key} must be a list of 3 "
+                                          f"numbers, got {val!r}", line=kline, column=key)
+                kw[key] = tuple(float(v) for v in val)
+            elif key in _NUM_FIELDS:
+                if not _is_num(val):
+                    raise FileFormatError(path, f"class {name!r}: {key} must be a number, got "
+                                          f"{val!r}", line=kline, column=key)
+                kw[key] = float(val)
+        out[name] = InteractionClass(name=name, source=f"{path}:{line}" if line else path, **kw)
+    return out
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def builtin_classes() -> dict[str, InteractionClass]:
+    """The built-in classes (``teachtool/data/classes.toml``): approach, finger_contact,
+    thumb_contact, reorient, lift, carry, release, free (alias: none)."""
+    text = resources.files("teachtool").joinpath("data/classes.toml").read_text(encoding="utf-8")
+    cls = _parse_classes(text, "teachtool/data/classes.toml", None)
+    return {k: InteractionClass(**{**v.__dict__, "source": "built-in"}) for k, v in cls.items()}
+
+
+def load_classes(path: str | Path | None = None) -> dict[str, InteractionClass]:
+    """Built-in classes, plus (and overridden by) the classes of a user TOML file."""
+    classes = builtin_classes()
+    if path is None:
+        return classes
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UserError(f"{p}: classes file not found") from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise FileFormatError(p, f"cannot read classes file: {e}") from None
+    classes.update(_parse_classes(text, str(p), classes))
+    return classes
+
+
+def resolve_class(name: str, classes: Mapping[str, InteractionClass]) -> InteractionClass:
+    """The class called ``name`` (aliases allowed); UserError listing the known ones if none."""
+    key = ALIASES.get(str(name).strip().lower(), str(name).strip().lower())
+    if key not in classes:
+        raise UserError(f"unknown interaction class {name!r}; known classes: "
+                        f"{', '.join(sorted(classes))}")
+    return classes[key]
+
+
+# --------------------------------------------------------------------------- templates
+
+
+@dataclass
+class TemplateKeypoint:
+    """One keypoint of a template: demo sample index, why it was proposed, its class, the class
+    suggested for it and why, and its pose (6,) (m, rad; from the demo)."""
+
+    index: int
+    reason: str
+    class_name: str
+    suggested_class: str = "free"
+    suggestion_reason: str = ""
+    pose: np.ndarray | None = None
+
+
+@dataclass
+class Template:
+    """Keypoints R with their classes. ``n_samples``: length of the demonstration the indices
+    point into. ``thumb_axis``: unit vector, tool frame. ``classes_file``: user class file (path as
+    given) or None."""
+
+    n_samples: int
+    keypoints: list[TemplateKeypoint]
+    tol_mm: float = 2.0
+    tol_deg: float = 2.0
+    thumb_axis: tuple[float, float, float] = DEFAULT_THUMB_AXIS
+    classes_file: str | None = None
+    classes: dict[str, InteractionClass] = field(default_factory=builtin_classes)
+
+    @property
+    def indices(self) -> list[int]:
+        return [kp.index for kp in self.keypoints]
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(K, 6) keypoint poses; UserError if the template was loaded without them."""
+        if any(kp.pose is None for kp in self.keypoints):
+            raise UserError("the template has no keypoint poses: load it together with its demo")
+        return np.vstack([np.asarray(kp.pose, dtype=float) for kp in self.keypoints])
+
+    def tag(self, position: int, class_name: str) -> "Template":
+        """Set the class of the keypoint at ``position`` (0-based position in the list)."""
+        if not 0 <= position < len(self.keypoints):
+            raise UserError(f"no keypoint {position}: the template has keypoints "
+                            f"0..{len(self.keypoints) - 1}")
+        self.keypoints[position].class_name = resolve_class(class_name, self.classes).name
+        return self
+
+    def position_of_index(self, index: int) -> int:
+        """List position of the keypoint at sample ``index``."""
+        for j, kp in enumerate(self.keypoints):
+            if kp.index == index:
+                return j
+        raise UserError(f"sample {index} is not a keypoint; keypoints are at samples "
+                        f"{', '.join(str(i) for i in self.indices)}")
+
+
+def _unit_axis(axis, what="thumb_axis") -> tuple[float, float, float]:
+    a = np.asarray(axis, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-9:
+        raise UserError(f"{what} must be a non-zero vector of 3 numbers, got {axis!r}")
+    a = a / np.linalg.norm(a)
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def make_template(keypoints: Sequence[Keypoint], demo_pose: np.ndarray,
+                  suggestions: Sequence[tuple[str, str]] | None = None,
+                  previous: Template | None = None, tol_mm: float = 2.0, tol_deg: float = 2.0,
+                  thumb_axis=None, classes_file: str | None = None,
+                  classes: dict[str, InteractionClass] | None = None) -> Template:
+    """A template from proposed keypoints and the demo's poses. Classes: a keypoint at the same
+    sample as one of ``previous`` keeps that one's class (the operator's tag survives a
+    re-proposal); others take their suggestion (``free`` without one)."""
+    pose = np.asarray(demo_pose, dtype=float)
+    n = len(pose)
+    validate_indices([kp.index for kp in keypoints], n)
+    classes = classes if classes is not None else (
+        previous.classes if previous is not None else load_classes(classes_file))
+    old = {kp.index: kp.class_name for kp in previous.keypoints} if previous else {}
+    out = []
+    for j, kp in enumerate(keypoints):
+        sc, sr = suggestions[j] if suggestions else ("free", "")
+        out.append(TemplateKeypoint(kp.index, kp.reason, old.get(kp.index, sc), sc, sr,
+                                    pose[kp.index].copy()))
+    axis = thumb_axis if thumb_axis is not None else (
+        previous.thumb_axis if previous is not None else DEFAULT_THUMB_AXIS)
+    if classes_file is None and previous is not None:
+        classes_file = previous.classes_file
+    return Template(n, out, float(tol_mm), float(tol_deg), _unit_axis(axis), classes_file,
+                    classes)
+
+
+def template_to_dict(template: Template) -> dict:
+    """The storage form (TOML-friendly: no None values) for ``Session.save_template``."""
+    d: dict[str, Any] = {
+        "schema_version": SCHEMA_VERSION,
+        "demo_samples": int(template.n_samples),
+        "tolerance_mm": float(template.tol_mm),
+        "tolerance_deg": float(template.tol_deg),
+        "thumb_axis": [float(v) for v in template.thumb_axis],
+    }
+    if template.classes_file:
+        d["classes_file"] = str(template.classes_file)
+    kps = []
+    for kp in template.keypoints:
+        e = {"index": int(kp.index), "reason": kp.reason, "class": kp.class_name,
+             "suggested_class": kp.suggested_class, "suggestion_reason": kp.suggestion_reason}
+        if kp.pose is not None:
+            e["pose"] = [float(v) for v in kp.pose]
+        kps.append(e)
+    d["keypoints"] = kps
+    return d
+
+
+def template_from_dict(d: Mapping, demo_pose: np.ndarray | None = None,
+                       base_dir: str | Path | None = None,
+                       classes: dict[str, InteractionClass] | None = None,
+                       source: str = "template") -> Template:
+    """Validate and read a stored template. ``demo_pose`` (N, 6), when given, is the source of the
+    keypoint poses (and its length must match ``demo_samples``); else the stored poses are used.
+    ``classes_file`` is resolved against ``base_dir``. Errors name the field:
+    FileFormatError(source, ..., column=FIELD)."""
+
+    def bad(msg, col=None):
+        return FileFormatError(source, msg, column=col)
+
+    if not isinstance(d, Mapping):
+        raise bad("a template must be a table")
+    ver = d.get("schema_version")
+    if ver != SCHEMA_VERSION:
+        raise bad(f"schema_version {ver!r} is not supported (this teachtool reads "
+                  f"{SCHEMA_VERSION})", "schema_version")
+    n = d.get("demo_samples")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 2:
+        raise bad(f"demo_samples must be a whole number >= 2, got {n!r}", "demo_samples")
+    if demo_pose is not None and len(demo_pose) != n:
+        raise bad(f"demo_samples is {n} but the demonstration has {len(demo_pose)} samples: the "
+                  "template belongs to another recording; propose keypoints again", "demo_samples")
+    tol = {}
+    for key in ("tolerance_mm", "tolerance_deg"):
+        v = d.get(key, 2.0)
+        if not _is_num(v) or v <= 0:
+            raise bad(f"{key} must be a positive number, got {v!r}", key)
+        tol[key] = float(v)
+    axis = d.get("thumb_axis", list(DEFAULT_THUMB_AXIS))
+    try:
+        axis = _unit_axis(axis if isinstance(axis, list) and all(_is_num(v) for v in axis)
+                          else None)
+    except UserError:
+        raise bad(f"thumb_axis must be a non-zero list of 3 numbers, got {axis!r}",
+                  "thumb_axis") from None
+    cfile = d.get("classes_file")
+    if cfile is not None and not isinstance(cfile, str):
+        raise bad(f"classes_file must be a path, got {cfile!r}", "classes_file")
+    if classes is None:
+        path = None
+        if cfile:
+            path = Path(cfile)
+            if not path.is_absolute() and base_dir is not None and not path.exists():
+                path = Path(base_dir) / path
+        classes = load_classes(path)
+    raw = d.get("keypoints")
+    if not isinstance(raw, list) or not raw:
+        raise bad("keypoints must be a non-empty list of tables", "keypoints")
+    kps = []
+    for j, e in enumerate(raw):
+        where = f"keypoints[{j}]"
+        if not isinstance(e, Mapping):
+            raise bad(f"{where} must be a table", where)
+        idx = e.get("index")
+        if not isinstance(idx, int) or isinstance(idx, bool):
+            raise bad(f"{where}.index must be a whole sample index, got {idx!r}", f"{where}.index")
+        texts = {}
+        for key in ("reason", "suggestion_reason"):
+            v = e.get(key, "")
+            if not isinstance(v, str):
+                raise bad(f"{where}.{key} must be text, got {v!r}", f"{where}.{key}")
+            texts[key] = v
+        names = {}
+        for key in ("class", "suggested_class"):
+            v = e.get(key, "free")
+            if not isinstance(v, str):
+                raise bad(f"{where}.{key} must be a class name, got {v!r}", f"{where}.{key}")
+            try:
+                names[key] = resolve_class(v, classes).name
+            except UserError as err:
+                raise bad(f"{where}.{key}: {err}", f"{where}.{key}") from None
+        pose = None
+        if demo_pose is not None:
+            pose = None  # filled below once the indices are validated
+        elif "pose" in e:
+            pv = e["pose"]
+            if not isinstance(pv, list) or len(pv) != 6 or not all(_is_num(v) for v in pv):
+                raise bad(f"{where}.pose must be 6 numbers (x, y, z m, rx, ry, rz rad)",
+                          f"{where}.pose")
+            pose = np.asarray(pv, dtype=float)
+        kps.append(TemplateKeypoint(idx, texts["reason"], names["class"], names["suggested_class"],
+                                    texts["suggestion_reason"], pose))
+    try:
+        validate_indices([kp.index for kp in kps], n)
+    except UserError as err:
+        raise bad(f"keypoints: {err}", "keypoints") from None
+    if demo_pose is not None:
+        dp = np.asarray(demo_pose, dtype=float)
+        for kp in kps:
+            kp.pose = dp[kp.index].copy()
+    return Template(n, kps, tol["tolerance_mm"], tol["tolerance_deg"], axis, cfile, classes)
+
+
+# --------------------------------------------------------------------------- adaptation
+
+
+def adapt(template: Template, taught: ObjectSpec, target: ObjectSpec,
+          object_offset_m=(0.0, 0.0, 0.0), lift_height_m: float | None = None) -> np.ndarray:
+    """Keypoint poses T = R + Δ (K, 6) for ``target`` where the demo used ``taught``.
+
+    dr = target.radius_m - taught.radius_m; ``object_offset_m`` (3,) is where the target sits
+    relative to the taught object (base frame, m); ``lift_height_m`` is an extra lift height for
+    classes with a lift gain (None: as taught). See the module docstring for each coefficient."""
+    R0 = template.poses
+    off = np.asarray(object_offset_m, dtype=float).reshape(-1)
+    if off.shape != (3,) or not np.all(np.isfinite(off)):
+        raise UserError(f"object offset must be 3 numbers (dx, dy, dz m), got {object_offset_m!r}")
+    lift = 0.0 if lift_height_m is None else float(lift_height_m)
+    if not math.isfinite(lift):
+        raise UserError(f"lift height must be a number of metres, got {lift_height_m!r}")
+    dr = float(target.radius_m - taught.radius_m)
+    thumb = np.asarray(template.thumb_axis, dtype=float)
+    out = R0.copy()
+    for j, kp in enumerate(template.keypoints):
+        c = resolve_class(kp.class_name, template.classes)
+        rot = Rotation.from_rotvec(R0[j, 3:])
+        dp = np.asarray(c.offset_gain) * off
+        dp = dp + dr * (c.dr_thumb * rot.apply(thumb) + rot.apply(np.asarray(c.dr_tool))
+                        + np.asarray(c.dr_base))
+        dp[2] += c.lift_gain * lift
+        out[j, :3] = R0[j, :3] + dp
+        w = dr * (np.asarray(c.rot_tool_per_m) + c.rot_thumb_per_m * thumb)
+        if np.any(w):
+            new = (rot * Rotation.from_rotvec(w)).as_rotvec()
+            # Keep the same branch of the rotation vector as the taught pose (near 180 degrees
+            # scipy may return the equivalent vector of opposite sign).
+            a = np.linalg.norm(new)
+            if a > 1e-9:
+                alt = new * (1.0 - 2.0 * math.pi / a)
+                if np.linalg.norm(alt - R0[j, 3:]) < np.linalg.norm(new - R0[j, 3:]):
+                    new = alt
+            out[j, 3:] = new
+    return out
+
+
+# --------------------------------------------------------------------------- suggestions
+
+
+def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, motion: Motion,
+                    window_s: float = 1.0, merge_samples: int = 3) -> list[tuple[str, str]]:
+    """A (class, reason) suggestion for each keypoint, from the contact state at the keypoint
+    (finger groups of ``types.CHANNEL_GROUPS`` in contact) and the wrist motion that *arrives* at
+    it (over ``window_s`` before, bounded by the previous keypoint): a keypoint's class says how
+    its pose adapts, and the pose is where that motion ended.
+
+    Rules, first match wins: first/last sample -> free; contact ending at the keypoint ->
+    release; no contact yet -> approach; no contact any more -> free; in contact and arrived
+    rotating -> reorient; rising -> lift; moving sideways after a lift -> carry; otherwise the
+    newest contact decides: thumb -> thumb_contact, index/middle/palm -> finger_contact."""
+    t = np.asarray(t_s, dtype=float)
+    p = np.asarray(pose, dtype=float)
+    n = len(t)
+    idx = list(indices)
+    gc = activity.group_contact()
+    anyc = activity.contact.any(axis=1)
+    first_contact = int(np.argmax(anyc)) if anyc.any() else None
+    last_contact = int(n - 1 - np.argmax(anyc[::-1])) if anyc.any() else None
+    m = merge_samples
+    out = []
+    for j, i in enumerate(idx):
+        if i == 0:
+            out.append(("free", f"{FIRST_REASON}: the start pose is kept as taught"))
+            continue
+        if i == n - 1:
+            out.append(("free", f"{LAST_REASON}: the end pose is kept as taught"))
+            continue
+        now = [g for g in CHANNEL_GROUPS if gc[g][i:min(n, i + m + 1)].any()]
+        at = [g for g in CHANNEL_GROUPS if gc[g][i]]
+        after = anyc[min(n - 1, i + 1):min(n, i + m + 2)].any()
+        prev = idx[j - 1] if j > 0 else 0
+        a = max(prev, int(np.searchsorted(t, t[i] - window_s)))
+        a = min(a, i - 1)
+        dt = max(t[i] - t[a], 1e-6)
+        v = (p[i, :3] - p[a, :3]) / dt
+        ang = float(np.degrees(np.mean(motion.ang_speed_rad_s[a:i + 1])))
+        lin = float(np.linalg.norm(v) * 1000.0)
+        vz = float(v[2] * 1000.0)
+        groups = "+".join(now) if now else ""
+        if at and not after and i >= (last_contact or 0) - m:
+            out.append(("release", f"contact ends here ({'+'.join(at)}): the object is let go"))
+            continue
+        if at and not after:
+            out.append(("release", f"{'+'.join(at)} contact ends here"))
+            continue
+        if not now:
+            if first_contact is None or i < first_contact:
+                out.append(("approach", "no contact yet; the wrist moves toward the object"
+                            if lin > 1 else "no contact yet; before the object"))
+            elif i > (last_contact or 0):
+                out.append(("free", "after the last contact: moving away, kept as taught"))
+            else:
+                out.append(("approach", "between contacts: no contact at this keypoint"))
+            continue
+        z_first = p[first_contact, 2] if first_contact is not None else p[i, 2]
+        if ang > 10.0 and lin < 20.0:
+            out.append(("reorient", f"{groups} in contact; the wrist arrived turning "
+                        f"({ang:.0f}°/s, {lin:.0f} mm/s)"))
+        elif vz > 5.0 and vz > 0.7 * lin:
+            out.append(("lift", f"{groups} in contact; the wrist arrived rising ({vz:.0f} mm/s)"))
+        elif p[i, 2] - z_first > 0.01 and lin > 5.0:
+            out.append(("carry", f"{groups} in contact, {1000 * (p[i, 2] - z_first):.0f} mm above "
+                        f"the first contact; the wrist arrived moving ({lin:.0f} mm/s)"))
+        else:
+            # The newest group in contact names the interaction.
+            onset = {}
+            for g in now:
+                run = gc[g][:i + m + 1]
+                k_ = len(run) - 1
+                while k_ > 0 and run[k_ - 1]:
+                    k_ -= 1
+                onset[g] = k_ if run[-1] or gc[g][i] else i
+            newest = max(now, key=lambda g: (onset[g], g == "thumb"))
+            pressing = vz < -2.0
+            how = f"pressing (descending {-vz:.0f} mm/s)" if pressing else "contact"
+            if newest == "thumb":
+                out.append(("thumb_contact", f"thumb {how}; in contact: {groups}"))
+            else:
+                out.append(("finger_contact", f"{newest} {how}; in contact: {groups}"))
+    return out
+
+
+# --------------------------------------------------------------------------- replay
+
+
+def replay_trajectory(template: Template, demo_t_s, keypoint_poses, perturbation: Perturbation,
+                      taper_s: float = 1.0, rate_hz: float = 10.0
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The commanded trajectory of one trial: (times_s (M,), poses (M, 6)).
+
+    From the first to the last keypoint the poses are interpolated between ``keypoint_poses``
+    (K, 6; e.g. from ``adapt``) at the demonstration's own sample times (so sample i of every
+    trial is the same phase of the motion; times start at 0 at the first keypoint). Then a tail
+    of ``taper_s`` at ``rate_hz`` holds the final pose. The perturbation's planar shift (dx, dy)
+    is added to x, y up to the last keypoint and tapered linearly to zero over the tail (the
+    original lab's replay)."""
+    t = np.asarray(demo_t_s, dtype=float).reshape(-1)
+    if len(t) != template.n_samples:
+        raise UserError(f"the demonstration has {len(t)} samples but the template was made for "
+                        f"{template.n_samples}")
+    if rate_hz <= 0 or taper_s < 0:
+        raise UserError("rate_hz must be positive and taper_s not negative")
+    idx = template.indices
+    body = interpolate_between(t, idx, keypoint_poses)
+    times = t[idx[0]:idx[-1] + 1] - t[idx[0]]
+    n_tail = int(round(taper_s * rate_hz))
+    tail_t = times[-1] + np.arange(1, n_tail + 1) / rate_hz
+    tail = np.repeat(body[-1:], n_tail, axis=0)
+    poses = np.vstack([body, tail])
+    times_out = np.concatenate([times, tail_t])
+    gain = np.concatenate([np.ones(len(body)), 1.0 - np.arange(1, n_tail + 1) / max(n_tail, 1)])
+    poses[:, 0] += gain * perturbation.dx_m
+    poses[:, 1] += gain * perturbation.dy_m
+    return times_out, poses
