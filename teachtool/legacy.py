@@ -69,11 +69,11 @@ def read_legacy_csv(path) -> LegacyData:
         if nf not in (SHORT_FIELDS, FULL_FIELDS) or not _row_parses(last):
             warnings.append(f"{path}:{len(lines)}: last line is incomplete (torn write); "
                             "dropped it")
-            lines = lines[:-1]
+            lines[-1] = ""
         else:
             lines[-1] = last
             lines.append("")
-    lines = lines[:-1]
+    lines = lines[:-1]  # the (now empty) part after the final line end
     if not lines:
         raise FileFormatError(path, "empty file (expected the legacy header "
                               f"{','.join(LEGACY_HEADER)})", line=1)
