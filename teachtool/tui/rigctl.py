@@ -86,6 +86,7 @@ class RigController:
         self._rec_result: dict | None = None
         self._rec_session = None
         self._demo_runs = 0
+        self._stop_reason: str | None = None
         self.on_recording_end: Callable[[dict], None] | None = None
 
     # --- connection -------------------------------------------------------------------------
@@ -152,6 +153,10 @@ class RigController:
     def toggle_free_drive(self) -> bool:
         """Start or end free drive. Returns the new state."""
         arm = self._arm()
+        if self.recording:
+            from teachtool.rig.base import RigError
+
+            raise RigError("free drive stays on while recording: press r to stop recording")
         if arm.free_drive_active:
             arm.stop_free_drive()
         else:
@@ -175,25 +180,6 @@ class RigController:
             raise RigError(f"{self.rig.kind}: this arm is moved by hand in free drive, not jogged")
         jog(np.asarray(delta6, float))
 
-    def play_demo(self) -> None:
-        """Play the twin's scripted demonstration (free drive on). Seeded: the n-th play of a
-        session uses seed + n, so replays differ but every run of the program is the same."""
-        if self.rig is None:
-            self._arm()
-        start = getattr(self.rig, "start_scripted_demo", None)
-        if start is None:
-            from teachtool.rig.base import RigError
-
-            raise RigError(f"{self.rig.kind}: no scripted demonstration on a real rig; "
-                           "move the arm by hand in free drive")
-        if not self.rig.arm.free_drive_active:
-            self.rig.arm.start_free_drive()
-        start(self._seed + self._demo_runs)
-        self._demo_runs += 1
-        with self._lock:
-            self._state.free_drive = True
-            self._state.demo_playing = True
-
     def zero(self) -> None:
         """Take the next frames as the resting level of every channel."""
         with self._lock:
@@ -207,27 +193,40 @@ class RigController:
         t = self._rec_thread
         return t is not None and t.is_alive()
 
-    def start_recording(self, session) -> None:
-        """Record the rig into ``session`` (its demonstration) in a thread until stopped."""
+    def start_recording(self, session, scripted_seed: int | None = None) -> None:
+        """Record the rig into ``session``'s demonstration in a thread until stopped (or, with
+        ``scripted_seed``, until the twin's scripted demonstration ends). Free drive is on while
+        recording and ended by the recorder on every exit path."""
         from teachtool.rig.base import RigError
 
         if self.rig is None:
             self._arm()
         if self.recording:
             raise RigError("already recording")
+        if scripted_seed is not None and getattr(self.rig, "start_scripted_demo", None) is None:
+            raise RigError(f"{self.rig.kind}: no scripted demonstration on a real rig; "
+                           "press r and move the arm by hand in free drive")
         self._rec_stop = threading.Event()
         self._rec_result = None
-        self._rec_session = session
+        self._stop_reason = None
         with self._lock:
             self._state.recording = True
+            self._state.demo_playing = scripted_seed is not None
             self._state.samples = 0
             self._state.elapsed_s = 0.0
             self._state.session_name = getattr(session, "name", None)
             self._history.clear()
-        t = threading.Thread(target=self._record_thread, args=(session, self._rec_stop),
+        t = threading.Thread(target=self._record_thread, args=(session, self._rec_stop,
+                                                               scripted_seed),
                              name="teachtool-recorder", daemon=True)
         self._rec_thread = t
         t.start()
+
+    def next_demo_seed(self) -> int:
+        """Seed of the next scripted demonstration: settings seed + how many were played."""
+        seed = self._seed + self._demo_runs
+        self._demo_runs += 1
+        return seed
 
     def stop_recording(self, reason: str = "operator") -> dict | None:
         """Stop the recorder and wait for it to close its files. Returns its summary (None if no
@@ -244,28 +243,31 @@ class RigController:
             self._state.recording = False
         return self._rec_result
 
-    def _on_tick(self, sample) -> None:
+    def _on_tick(self, sample, stats=None) -> None:
         """Recorder callback, once per sample, on the recorder thread: update counters only."""
         skin = np.asarray(sample.skin, float)
         with self._lock:
             self._state.samples = int(sample.n) + 1
             self._state.elapsed_s = float(sample.t_s)
-            self._history.append(aggregate_activity(skin, self._state.baseline))
+            if not np.isnan(skin).any():
+                self._history.append(aggregate_activity(skin, self._state.baseline))
 
-    def _record_thread(self, session, stop: threading.Event) -> None:
-        from teachtool.tui import recording
+    def _record_thread(self, session, stop: threading.Event, scripted_seed: int | None) -> None:
+        from teachtool.record import record_demo
 
-        summary: dict = {"ok": False}
+        summary: dict = {"ok": False, "session": getattr(session, "name", None)}
         try:
-            summary = recording.record_session(self.rig, session, stop, self._on_tick)
+            st = record_demo(self.rig, session, scripted_seed=scripted_seed, stop_event=stop,
+                             on_sample=self._on_tick)
+            summary.update(st.as_dict())
             summary["ok"] = True
         except Exception as e:  # shown by the UI; the thread must end cleanly either way
             log.exception("recorder failed")
-            summary = {"ok": False, "error": str(e)}
+            summary["error"] = str(e)
             with self._lock:
                 self._state.error = f"recording stopped: {e}"
-        summary["stopped_by"] = getattr(self, "_stop_reason", None) or "end"
-        self._stop_reason = None
+        summary["stopped_by_ui"] = self._stop_reason or (
+            "end of scripted demonstration" if scripted_seed is not None else "end")
         with self._lock:
             self._state.recording = False
             self._state.demo_playing = False
@@ -286,7 +288,6 @@ class RigController:
         pose = counts = None
         counters = None
         fd = False
-        demo = None
         err = None
         if rig is not None:
             try:
@@ -295,8 +296,6 @@ class RigController:
                 counts = None if fr is None else np.asarray(fr.counts, float)
                 counters = rig.skin.counters
                 fd = bool(rig.arm.free_drive_active)
-                demo_fn = getattr(rig, "demo_playing", None)
-                demo = demo_fn() if callable(demo_fn) else demo_fn
             except Exception as e:  # a stale or faulted rig shows as an error line, not a crash
                 err = str(e)
         with self._lock:
@@ -311,7 +310,7 @@ class RigController:
                 self._history.append(aggregate_activity(counts, st.baseline))
             out = LiveState(
                 status=st.status, rig_kind=st.rig_kind, free_drive=fd,
-                demo_playing=bool(demo) if demo is not None else st.demo_playing,
+                demo_playing=st.demo_playing and self.recording,
                 recording=self.recording, session_name=st.session_name, pose=pose,
                 counts=counts, baseline=st.baseline, elapsed_s=st.elapsed_s,
                 samples=st.samples, history=list(self._history), error=err or st.error,

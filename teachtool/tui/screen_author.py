@@ -1,0 +1,354 @@
+"""The Author screen: the demonstration on a timeline (sensor activity, wrist speed) with its
+keypoints; propose, add, remove, nudge and tag them; preview the template adapted to another
+object; save it to the session.
+
+State lives in ``author_model.AuthorModel``; this module maps keys to it and draws it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from rich.text import Text
+from textual.binding import Binding
+from textual.widgets import DataTable, Static
+
+from teachtool.tui.base import TeachtoolScreen
+from teachtool.tui.dialogs import AskDialog, ChoiceDialog, FormDialog
+from teachtool.tui.widgets import Timeline
+
+
+def class_options() -> list[tuple[str, str]]:
+    """(name, "name — what it does") for every interaction class the template module knows,
+    plus "none" to clear a tag."""
+    from teachtool import template as tmod
+
+    classes = None
+    for attr in ("INTERACTION_CLASSES", "CLASSES", "BUILTIN_CLASSES"):
+        classes = getattr(tmod, attr, None)
+        if classes:
+            break
+    if classes is None and hasattr(tmod, "interaction_classes"):
+        classes = tmod.interaction_classes()
+    items = classes.values() if isinstance(classes, dict) else (classes or [])
+    out = []
+    for c in items:
+        name = getattr(c, "name", None) or str(c)
+        desc = getattr(c, "description", None) or getattr(c, "meaning", "") or ""
+        out.append((name, f"{name} — {desc}" if desc else name))
+    out.append(("none", "none — clear the tag"))
+    return out
+
+
+class AuthorScreen(TeachtoolScreen):
+    MODE = "author"
+    HELP_INTRO = ("p proposes keypoints; move the cursor, then a/x/</>, t tags the keypoint "
+                  "nearest the cursor; s saves to the session.")
+
+    BINDINGS = [
+        Binding("p", "propose", "Propose"),
+        Binding("A", "propose_auto", "Auto-propose", show=False),
+        Binding("left,h", "cursor(-1)", "Cursor ←", show=False),
+        Binding("right,l", "cursor(1)", "Cursor →", show=False),
+        Binding("shift+left,H", "cursor(-10)", "Cursor ← 10", show=False),
+        Binding("shift+right,L", "cursor(10)", "Cursor → 10", show=False),
+        Binding("home,g", "cursor_to(0)", "Cursor to start", show=False),
+        Binding("end,G", "cursor_to(-1)", "Cursor to end", show=False),
+        Binding("down,j,right_square_bracket", "jump(1)", "Next keypoint", show=False),
+        Binding("up,k,left_square_bracket", "jump(-1)", "Previous keypoint", show=False),
+        Binding("a,insert", "add", "Add"),
+        Binding("x,delete", "remove", "Remove"),
+        Binding("comma,less_than_sign", "nudge(-1)", "Nudge −1", show=False),
+        Binding("full_stop,greater_than_sign", "nudge(1)", "Nudge +1", show=False),
+        Binding("t", "tag", "Tag"),
+        Binding("v", "preview", "Preview"),
+        Binding("s,ctrl+s", "save", "Save"),
+        Binding("X", "discard", "Discard changes", show=False),
+    ]
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.model = None
+        self._loaded_path = None
+        self._preview: Text | None = None
+
+    @property
+    def dirty(self) -> bool:
+        return bool(self.model is not None and self.model.dirty)
+
+    def compose(self):
+        yield from self.compose_tabs()
+        yield Static("", id="author-info")
+        yield Timeline(id="author-timeline")
+        yield Static("", id="author-cursor")
+        t = DataTable(id="author-table", cursor_type="row", zebra_stripes=True)
+        t.can_focus = False  # the screen's keys drive it; a focused table would eat j/k/enter
+        yield t
+        yield Static("", id="author-preview")
+        yield from self.compose_footer()
+
+    def on_mount(self) -> None:
+        t = self.query_one(DataTable)
+        for c, w in (("#", 2), ("sample", 6), ("t s", 6), ("class", 12), ("err mm", 6),
+                     ("reason", None)):
+            t.add_column(c, key=c, width=w)
+        self.query_one("#author-preview").display = False
+
+    def on_screen_resume(self) -> None:
+        super().on_screen_resume()
+        self._load_if_needed()
+        self.redraw()
+
+    def session_changed(self, session) -> None:
+        if not self.dirty:
+            self._loaded_path = None  # reload on next show
+
+    def _load_if_needed(self) -> None:
+        from teachtool.tui.author_model import AuthorModel
+
+        sess = self.app.session
+        if sess is None:
+            self.model = None
+            self._loaded_path = None
+            return
+        if self._loaded_path == sess.path and self.model is not None:
+            return
+        if self.dirty:
+            return
+        self.model = None
+        self._loaded_path = sess.path
+        self._preview = None
+        if not sess.has_demo():
+            return
+        with self.guard(f"loading {sess.name}"):
+            self.model = AuthorModel.from_session(sess)
+            self.query_one(Timeline).set_data(self.model.activity, self.model.speed_m_s)
+
+    # --- drawing ------------------------------------------------------------------------------
+
+    def redraw(self) -> None:
+        info = self.query_one("#author-info", Static)
+        m = self.model
+        sess = self.app.session
+        tl = self.query_one(Timeline)
+        table = self.query_one(DataTable)
+        if m is None:
+            table.clear()
+            tl.set_data(np.zeros(0), np.zeros(0))
+            if sess is None:
+                info.update("No session: pick one on Sessions (1) or start one (n there).")
+            else:
+                info.update(f"{sess.name} has no demonstration yet: record it on Teach (2).")
+            self.query_one("#author-cursor", Static).update("")
+            return
+        sel = m.selected()
+        emm, edeg = m.errors()
+        t = Text(no_wrap=True, overflow="ellipsis")
+        t.append(f"{sess.name}", style="bold")
+        t.append(f"  {m.n} samples  {len(m.keypoints)} keypoints")
+        if m.keypoints:
+            t.append(f"  interp. error ≤ {emm:.1f} mm / {edeg:.1f}°")
+            untagged = sum(1 for c in m.classes if not c)
+            if untagged:
+                t.append(f"  {untagged} untagged", style="yellow")
+        if m.dirty:
+            t.append("  ● unsaved", style="bold red")
+        info.update(t)
+        tl.set_marks([kp.index for kp in m.keypoints], m.cursor,
+                     m.keypoints[sel].index if sel is not None else None)
+        c = Text(no_wrap=True, overflow="ellipsis")
+        i = m.cursor
+        p = m.pose[i]
+        c.append(f"cursor {i:4d}  t {m.t_s[i]:6.1f} s  ", style="bold")
+        c.append(f"xyz {p[0] * 1000:6.1f} {p[1] * 1000:6.1f} {p[2] * 1000:6.1f} mm  "
+                 f"speed {m.speed_m_s[i] * 1000:5.1f} mm/s  skin {m.activity[i]:5.1f}")
+        self.query_one("#author-cursor", Static).update(c)
+        table.clear()
+        errs = m.segment_errors_mm()
+        for j, (kp, cls) in enumerate(zip(m.keypoints, m.classes)):
+            mark = "▶" if j == sel else ""
+            table.add_row(f"{mark}{j}", str(kp.index), f"{m.t_s[kp.index]:.1f}", cls or "-",
+                          "" if math.isnan(errs[j]) else f"{errs[j]:.1f}", kp.reason)
+        if sel is not None:
+            table.move_cursor(row=sel)
+        pv = self.query_one("#author-preview", Static)
+        if self._preview is not None:
+            pv.update(self._preview)
+
+    # --- actions ------------------------------------------------------------------------------
+
+    def _model(self):
+        if self.model is None:
+            self.notify("no demonstration to author: open a recorded session (1) or record "
+                        "one (2)", severity="warning")
+        return self.model
+
+    def _edit(self, what: str, fn) -> None:
+        m = self._model()
+        if m is None:
+            return
+        with self.guard(what):
+            msg = fn(m)
+            if msg:
+                self.notify(msg, timeout=3)
+        self.redraw()
+
+    def action_cursor(self, delta: int) -> None:
+        if self.model is not None:
+            self.model.move_cursor(delta)
+            self.redraw()
+
+    def action_cursor_to(self, where: int) -> None:
+        if self.model is not None:
+            self.model.cursor = 0 if where == 0 else self.model.n - 1
+            self.redraw()
+
+    def action_jump(self, direction: int) -> None:
+        if self.model is not None:
+            self.model.jump(direction)
+            self.redraw()
+
+    def action_propose(self) -> None:
+        if self._model() is None:
+            return
+
+        def done(ans: dict | None) -> None:
+            if ans is None:
+                return
+            text = ans["k"].strip().lower()
+            k = None
+            if text not in ("", "auto", "a"):
+                try:
+                    k = int(text)
+                except ValueError:
+                    self.notify(f"k must be a whole number of segments or blank, got {text!r}",
+                                severity="error")
+                    return
+            self._do_propose(k)
+
+        self.app.push_screen(FormDialog(
+            "Propose keypoints",
+            [("k", "segments k (the paper used 7); blank = automatic", "7")]), done)
+
+    def action_propose_auto(self) -> None:
+        if self._model() is not None:
+            self._do_propose(None)
+
+    def _do_propose(self, k: int | None) -> None:
+        def fn(m):
+            prop = m.propose(k)
+            return (f"proposed {len(prop.keypoints)} keypoints "
+                    f"({'automatic' if k is None else f'k={k}'}), error ≤ "
+                    f"{prop.max_error_mm:.1f} mm")
+        self._edit("propose", fn)
+
+    def action_add(self) -> None:
+        self._edit("add", lambda m: f"keypoint {m.add()} added at sample {m.cursor}")
+
+    def action_remove(self) -> None:
+        self._edit("remove", lambda m: f"keypoint at sample {m.remove()} removed")
+
+    def action_nudge(self, delta: int) -> None:
+        self._edit("nudge", lambda m: None if m.nudge(delta) is not None else None)
+
+    def action_tag(self) -> None:
+        m = self._model()
+        if m is None:
+            return
+        if not m.keypoints:
+            self.notify("no keypoints yet: press p to propose them", severity="warning")
+            return
+        pos = m.selected()
+        with self.guard("interaction classes"):
+            opts = class_options()
+
+            def done(name: str | None) -> None:
+                if name is None:
+                    return
+                self._edit("tag", lambda mm: f"keypoint {mm.tag(None if name == 'none' else name)}"
+                                             f" tagged {name}")
+
+            self.app.push_screen(ChoiceDialog(
+                f"Interaction class of keypoint {pos} (sample {m.keypoints[pos].index})", opts,
+                current=m.classes[pos]), done)
+
+    def action_preview(self) -> None:
+        m = self._model()
+        if m is None:
+            return
+        pv = self.query_one("#author-preview", Static)
+        if pv.display:
+            pv.display = False
+            self.query_one(DataTable).display = True
+            self._preview = None
+            return
+        sess = self.app.session
+        taught = sess.meta.get("object") or self.app.settings.object.spec
+
+        def done(ans: dict | None) -> None:
+            if ans is None:
+                return
+            from teachtool.types import ObjectSpec
+
+            with self.guard("preview"):
+                t_obj = ObjectSpec.parse(taught)
+                target = ObjectSpec.parse(ans["object"] or taught)
+                off = [float(v) / 1000.0 for v in (ans["dx"] or "0", ans["dy"] or "0")]
+                poses = m.adapted(t_obj, target, (off[0], off[1], 0.0))
+                self._preview = preview_text(m, poses, t_obj.spec, target.spec, off)
+                pv.update(self._preview)
+                pv.display = True
+                self.query_one(DataTable).display = False
+
+        self.app.push_screen(FormDialog("Preview the template on another object", [
+            ("object", f"target object (taught: {taught})", "sphere:70:34"),
+            ("dx", "object moved by x, mm", "0"),
+            ("dy", "object moved by y, mm", "0"),
+        ], hint="v again hides the preview"), done)
+
+    def save(self) -> bool:
+        m = self._model()
+        sess = self.app.session
+        if m is None or sess is None:
+            return False
+        ok = False
+        with self.guard("save"):
+            m.save(sess)
+            ok = True
+            self.notify(f"template saved to {sess.template_path}")
+        self.redraw()
+        return ok
+
+    def action_save(self) -> None:
+        self.save()
+
+    def action_discard(self) -> None:
+        if not self.dirty:
+            self.notify("nothing to discard")
+            return
+
+        def done(ans: str | None) -> None:
+            if ans == "y":
+                self.model.dirty = False
+                self._loaded_path = None
+                self._load_if_needed()
+                self.redraw()
+                self.notify("changes discarded: template as saved")
+
+        self.app.push_screen(AskDialog("Discard unsaved template changes?",
+                                       [("y", "discard"), ("n", "keep editing")]), done)
+
+
+def preview_text(m, poses: np.ndarray, taught: str, target: str, off_m) -> Text:
+    """The adapted keypoints next to the taught ones: Δ position per keypoint, mm."""
+    t = Text(no_wrap=True)
+    t.append(f"{taught} → {target}, moved ({off_m[0] * 1000:g}, {off_m[1] * 1000:g}) mm\n",
+             style="bold")
+    t.append(" #  class        Δx mm  Δy mm  Δz mm  Δrot °\n", style="dim")
+    for j, (kp, cls) in enumerate(zip(m.keypoints, m.classes)):
+        d = poses[j] - m.pose[kp.index]
+        t.append(f"{j:2d}  {(cls or '-')[:11]:<11} {d[0] * 1000:6.1f} {d[1] * 1000:6.1f} "
+                 f"{d[2] * 1000:6.1f} {math.degrees(float(np.linalg.norm(d[3:]))):6.1f}\n")
+    t.rstrip()
+    return t
