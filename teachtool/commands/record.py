@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     from teachtool.record import record_demo
     from teachtool.rig.factory import RigOptions, make_rig
     from teachtool.session import Session, validate_name
-    from teachtool.types import ObjectSpec
+    from teachtool.types import DEFAULT_OBJECT, ObjectSpec
 
     validate_name(args.session)
     if args.rate_hz <= 0 or args.rate_hz > 1000:
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and args.duration <= 0:
         raise UserError(f"--duration must be positive, got {args.duration}")
     try:
-        obj = ObjectSpec.parse(args.object)
+        obj = ObjectSpec.parse(args.object or DEFAULT_OBJECT.spec)
     except ValueError as e:
         raise UserError(str(e))
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
