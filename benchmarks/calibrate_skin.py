@@ -138,14 +138,28 @@ def model_force_response(params: SkinParams, seeds: range, force_n: float, kind:
     return np.concatenate(out)
 
 
-def model_bend_response(params: SkinParams, seeds: range, bend_rad: float) -> np.ndarray:
+def twin_bend_signs() -> np.ndarray:
+    """Per-channel sign with which the twin reports a finger's flexion to each receptor (+1
+    palmar, -1 dorsal, 0 tip/palm), from the twin's receptor layout; a palmar/dorsal pattern if
+    the scene module is not there."""
+    try:
+        from teachtool.rig.twin.scene import receptor_layout
+
+        return np.array([s["bend_sign"] if s["joint"] else 0 for s in receptor_layout()], dtype=float)
+    except ImportError:
+        return np.where(kind_index("joint"), np.tile([1.0, -1.0], N_CHANNELS // 2), 0.0)
+
+
+def model_bend_response(params: SkinParams, seeds: range, flex_rad: float) -> np.ndarray:
+    """Per-joint-receptor response to flexing every finger joint by ``flex_rad``, as the twin
+    reports it (positive on palmar receptors, negative on dorsal ones)."""
     sel = kind_index("joint")
     out = []
     for seed in seeds:
         m_rest = model_rest(seed, 30, params)
         m = SkinModel(seed, params=params)
         z = np.zeros(N_CHANNELS)
-        b = np.where(sel, bend_rad, 0.0)
+        b = flex_rad * twin_bend_signs()
         frames = [m.step(z, z, i / RATE_HZ) for i in range(20)]
         frames += [m.step(z, b, (20 + i) / RATE_HZ) for i in range(10)]
         x = np.array(frames, dtype=float)
@@ -156,7 +170,7 @@ def model_bend_response(params: SkinParams, seeds: range, bend_rad: float) -> np
 def model_demo(seed: int, params: SkinParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A stand-in for the real demonstration, 24.8 s: rest until 8 s, then the sphere is caged
     (one tip receptor per finger at 0.1-0.7 N, two joint receptors at 0.1-0.3 N, every joint
-    bent 1-4 deg), the index presses it against the table for 1.2 s (2 N on index.joint2/3,
+    flexed 1-4 deg, signed per receptor as the twin reports it), the index presses it against the table for 1.2 s (2 N on index.joint2/3,
     +6 deg on the index joints), then the hold goes on to the end. Returns
     (t_s, force (N, 32), counts (N, 32))."""
     rng = np.random.default_rng(seed + 1000)
@@ -170,12 +184,13 @@ def model_demo(seed: int, params: SkinParams) -> tuple[np.ndarray, np.ndarray, n
     hold = np.clip((t - 8.0) / 1.0, 0.0, 1.0)
     force[:, tips] = hold[:, None] * rng.uniform(0.1, 0.7, size=len(tips))[None, :]
     force[:, touched] = hold[:, None] * rng.uniform(0.1, 0.3, size=len(touched))[None, :]
-    bend[:, joints] = hold[:, None] * np.deg2rad(rng.uniform(1.0, 4.0, size=len(joints)))[None, :]
+    signs = twin_bend_signs()
+    bend[:, joints] = hold[:, None] * (signs[joints] * np.deg2rad(rng.uniform(1.0, 4.0, size=len(joints))))[None, :]
     press = np.clip((t - 9.8) / 0.3, 0.0, 1.0) * ((t >= 9.8) & (t < 11.0))
     idx_j = [CHANNEL_MAP.index("index.joint2"), CHANNEL_MAP.index("index.joint3")]
     force[:, idx_j] += 2.0 * press[:, None]
     index_joints = [CHANNEL_MAP.index(f"index.joint{i}") for i in range(6)]
-    bend[:, index_joints] += math.radians(6.0) * press[:, None]
+    bend[:, index_joints] += math.radians(6.0) * press[:, None] * signs[index_joints][None, :]
     m = SkinModel(seed, params=params)
     counts = np.array([m.step(force[i], bend[i], t[i]) for i in range(n)], dtype=float)
     return t, force, counts
@@ -260,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {kind:5s} force  " + "; ".join(cells))
     for deg in (1.0, 4.0, 15.0):
         r = model_bend_response(params, seeds, math.radians(deg))
-        print(f"  joint bend {deg:4.0f} deg: rises median {np.median(r[r > 0]):.0f}, falls median {np.median(r[r < 0]):.0f} "
+        print(f"  joint flexion {deg:4.0f} deg (twin signs): palmar rise median {np.median(r[r > 0]):.0f}, dorsal fall median {np.median(r[r < 0]):.0f} "
               f"(range {r.min():.0f}..{r.max():.0f})")
 
     # ---- model demo stand-in

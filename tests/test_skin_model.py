@@ -43,16 +43,24 @@ def rest(seed: int, n: int, **kw) -> np.ndarray:
     return run(SkinModel(seed, **kw), np.zeros((n, N_CHANNELS)), np.zeros((n, N_CHANNELS)))
 
 
-def response(force_n: float, where: np.ndarray, seed: int = 3, bend_rad: float = 0.0) -> np.ndarray:
-    """Counts above rest per channel after a 1 s step of force (and/or bend) on ``where``:
-    same seed with and without the step, so the noise cancels."""
+def response(force_n: float, where: np.ndarray, seed: int = 3) -> np.ndarray:
+    """Counts above rest per channel after a 1 s step of force on ``where``: same seed with and
+    without the step, so the noise cancels."""
     n = 30
     f = np.zeros((n, N_CHANNELS))
-    b = np.zeros((n, N_CHANNELS))
     f[20:, where] = force_n
-    b[20:, where] = bend_rad
-    on = run(SkinModel(seed), f, b)
-    off = run(SkinModel(seed), np.zeros_like(f), np.zeros_like(b))
+    on = run(SkinModel(seed), f, np.zeros_like(f))
+    off = run(SkinModel(seed), np.zeros_like(f), np.zeros_like(f))
+    return (on[25:] - off[25:]).mean(axis=0)
+
+
+def response_bend(bend_rad: np.ndarray, seed: int = 3, params: SkinParams | None = None) -> np.ndarray:
+    """Counts above rest per channel after a 1 s step of (32,) bending, noise cancelled."""
+    n = 30
+    b = np.zeros((n, N_CHANNELS))
+    b[20:] = bend_rad
+    on = run(SkinModel(seed, params=params), np.zeros_like(b), b)
+    off = run(SkinModel(seed, params=params), np.zeros_like(b), np.zeros_like(b))
     return (on[25:] - off[25:]).mean(axis=0)
 
 
@@ -117,7 +125,7 @@ def test_input_validation():
 
 
 def test_custom_channel_kinds():
-    p = SkinParams(channel_kinds=("tip", "joint", "joint", "palm"))
+    p = SkinParams(channel_kinds=("tip", "joint", "joint", "palm"), joint_bend_signs=(1, -1))
     m = SkinModel(0, n_channels=4, params=p)
     assert m.step(np.zeros(4), np.zeros(4), 0.0).shape == (4,)
     assert m.bend_gain_counts_per_rad[0] == 0 and m.bend_gain_counts_per_rad[3] == 0
@@ -194,15 +202,25 @@ def test_force_step_magnitudes_and_signs():
 
 
 def test_bending_moves_joint_receptors_both_ways():
-    r = response(0.0, JOINT | TIP, bend_rad=math.radians(10.0))
+    # The twin reports bending as each receptor feels it: flexion is positive on palmar
+    # receptors and negative on dorsal ones (TwinSim.receptor_bend).
+    felt = np.where(JOINT, np.tile([1.0, -1.0], N_CHANNELS // 2), 0.0)
+    r = response_bend(math.radians(10.0) * felt)
     assert np.all(r[TIP] == 0) and np.all(r[PALM] == 0), "tips and palm ignore bending"
-    signs = np.array([SkinParams().joint_bend_signs[int(n[-1])] for n in np.array(CHANNEL_MAP)[JOINT]])
-    rj = r[JOINT]
-    assert np.all(np.sign(rj) == signs), "palmar chambers rise, dorsal ones fall under flexion"
-    assert 10 < np.median(np.abs(rj)) < 150
-    # Extension reverses the signs.
-    e = response(0.0, JOINT, bend_rad=-math.radians(10.0))[JOINT]
-    assert np.all(np.sign(e) == -signs)
+    assert np.all(np.sign(r[JOINT]) == felt[JOINT]), "squeezed chambers rise, stretched ones fall"
+    assert 10 < np.median(np.abs(r[JOINT])) < 150
+    # Bending given on a tip receptor's slot is ignored, whatever its value.
+    assert np.all(response_bend(np.where(TIP, 0.3, 0.0)) == 0)
+
+
+def test_joint_bend_signs_for_raw_flexion():
+    p = SkinParams(joint_bend_signs=(1, -1, 1, -1, 1, -1))
+    flex = np.where(JOINT, math.radians(10.0), 0.0)
+    r = response_bend(flex, params=p)[JOINT]
+    names = np.array(CHANNEL_MAP)[JOINT]
+    signs = np.array([p.joint_bend_signs[int(n[-1])] for n in names])
+    assert np.all(np.sign(r) == signs), "palmar chambers rise, dorsal ones fall under flexion"
+    assert np.all(np.sign(response_bend(-flex, params=p)[JOINT]) == -signs), "extension reverses"
 
 
 # --- hysteresis ---------------------------------------------------------------------------------

@@ -22,9 +22,12 @@ said otherwise):
    residual decays over tens of seconds after contact (seen in the real recording after a press).
 3. bending, joint receptors only: the skin over the joints is not bonded, only held by friction,
    so it follows the bone with play. The chamber sees ``(1 - gamma) * bend + gamma * play(bend)``
-   (a generalised play operator of half-width ``skin_play_rad``). A palmar-side chamber is squeezed
-   by flexion (+), a dorsal-side one stretched (-): the sign per joint receptor is
-   ``joint_bend_signs``. This is where negative contact responses come from.
+   (a generalised play operator of half-width ``skin_play_rad``). ``bend_rad`` is the bending as
+   the receptor feels it: positive squeezes the chamber (counts rise), negative stretches it
+   (counts fall). The twin's ``TwinSim.receptor_bend()`` already gives it that way (flexion is
+   positive on palmar receptors, negative on dorsal ones), so a contact that flexes a finger
+   moves its joint receptors in both directions: that is where the real recordings' negative
+   responses come from. To feed raw joint angles instead, set ``joint_bend_signs``.
 4. baseline: resting level + per-hand channel offset (fixed by ``hand_seed``) + per-trial common
    and per-channel offsets + linear drift + a slow random wander (Ornstein-Uhlenbeck).
 5. temperature: the chamber's trapped air obeys the ideal gas law at (near) constant volume, so
@@ -159,10 +162,12 @@ class SkinParams:
     """Median sensitivity of a joint receptor to the bending of its joint, counts per radian:
     after the skin's play, 4 deg gives ~15 counts and 15 deg ~70 (real bending-like falls during
     the press: up to ~30 counts)."""
-    joint_bend_signs: tuple[int, ...] = (1, -1, 1, -1, 1, -1)
-    """Sign of the bending response for joint receptors 0..5 of a finger: +1 for a chamber on the
-    palmar side (squeezed by flexion, counts rise), -1 on the dorsal side (stretched, counts
-    fall). Positive bend = flexion."""
+    joint_bend_signs: tuple[int, ...] = (1, 1, 1, 1, 1, 1)
+    """Sign applied to ``bend_rad`` for joint receptors 0..5 of a finger (repeated if a finger has
+    more). All +1 (default): ``bend_rad`` already says how the receptor feels the bending,
+    positive = squeezed, as ``TwinSim.receptor_bend()`` gives it. If ``bend_rad`` is the raw
+    joint flexion instead, use +1 for palmar chambers (squeezed by flexion) and -1 for dorsal ones
+    (stretched), e.g. (1, -1, 1, -1, 1, -1) for palmar/dorsal pairs at three joints."""
 
     # --- hysteresis ------------------------------------------------------------------------------
     creep_fraction: float = 0.04
@@ -345,9 +350,10 @@ class SkinModel:
         """One skin frame.
 
         ``force_n``: (n,) local contact normal force on each receptor, newtons (>= 0; small
-        negative values from the solver are treated as 0). ``bend_rad``: (n,) signed bending of
-        each joint receptor's joint from its rest angle, radians, positive = flexion (ignored for
-        tip and palm receptors). ``t_s``: the frame's time on the rig clock, seconds; must not go
+        negative values from the solver are treated as 0). ``bend_rad``: (n,) bending of each
+        joint receptor's joint from its rest angle as the receptor feels it, radians: positive
+        squeezes the chamber (flexion on a palmar receptor, extension on a dorsal one), times
+        ``joint_bend_signs``; ignored for tip and palm receptors. ``t_s``: the frame's time on the rig clock, seconds; must not go
         backwards. Returns (n,) int64 ADC counts.
         """
         p = self.params
