@@ -299,6 +299,8 @@ def test_same_seed_same_counts_and_reset_replays():
     assert np.array_equal(a, c), "reset(seed) clears the state and replays that seed's trial"
     d = run(SkinModel(12), f, np.zeros_like(f))
     assert not np.array_equal(a, d)
+    neg = SkinModel(-3).step(Z, Z, 0.0)
+    assert np.array_equal(neg, SkinModel(-3).step(Z, Z, 0.0))
 
 
 def test_offsets_partly_per_hand_partly_per_trial():

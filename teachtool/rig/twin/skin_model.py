@@ -279,7 +279,7 @@ class SkinModel:
         self.temperature_c = float(temperature_c)
 
         # Per-hand draws: the same for every trial of this hand.
-        hand = np.random.default_rng([p.hand_seed, 0x5EED])
+        hand = np.random.default_rng([int(p.hand_seed) % 2**64, 0x5EED])
         n = n_channels
         self.hand_offset_counts = p.hand_offset_std_counts * hand.standard_normal(n)
         gain = np.array([
@@ -319,7 +319,8 @@ class SkinModel:
         p = self.params
         n = self.n_channels
         self.seed = int(seed)
-        self._rng = np.random.default_rng([self.seed, 0x5C1])
+        # Any int is a valid seed (a negative one maps into numpy's unsigned seed range).
+        self._rng = np.random.default_rng([self.seed % 2**64, 0x5C1])
         rng = self._rng
         self.trial_offset_counts = (
             p.trial_offset_std_counts * rng.standard_normal()
