@@ -826,13 +826,21 @@ class Session:
             except UserError as e:
                 self.warnings.append(f"trial {i}: {e}")
         m = self.meta
+        samples = m.get("samples", 0)
+        incomplete = m.get("status") == "recording"
+        if incomplete and self.demo_path.exists():
+            # the recorder never wrote its final metadata (killed): count the rows on disk
+            with open(self.demo_path, "rb") as f:
+                data = f.read()
+            samples = max(0, data.count(b"\n") - 1)
         return {
             "name": self.name,
             "created": m.get("created"),
             "rig": m.get("rig", ""),
             "object": m.get("object", ""),
             "duration_s": m.get("duration_s", 0.0),
-            "samples": m.get("samples", 0),
+            "samples": samples,
+            "incomplete": incomplete,
             "trials": trials,
             "labelled": labelled,
             "status": m.get("status", ""),

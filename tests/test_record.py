@@ -235,3 +235,6 @@ def test_kill_9_leaves_readable_session(tmp_path):
     # 50 rows, so "missing at most the last second" holds with a wide margin)
     assert len(rec) >= last
     assert list(rec.n) == list(range(len(rec)))
+    from teachtool.session import list_sessions
+    summ = list_sessions(tmp_path)[0]
+    assert summ["incomplete"] and summ["samples"] >= len(rec)
