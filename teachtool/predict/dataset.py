@@ -67,8 +67,9 @@ def as_sequences(trials: Iterable, n_skin_channels: int = N_CHANNELS
     """Turn trials into labelled sequences.
 
     Accepts ``teachtool.session.Trial`` objects (``.meta['label']``, ``.recording.skin``,
-    ``.recording.t_s``, ``.path``) or ``LabelledSequence``. Trials without a label are skipped
-    and their names returned as the second value. A recording with another channel count raises
+    ``.recording.t_s``, ``.path``) or ``LabelledSequence``. Trials without a label, or whose
+    ``status`` is not "done" (still running, or aborted: their recording stops short), are
+    skipped and their names returned as the second value. A recording with another channel count raises
     UserError naming the trial.
     """
     out: list[LabelledSequence] = []
@@ -81,7 +82,8 @@ def as_sequences(trials: Iterable, n_skin_channels: int = N_CHANNELS
             label = meta.get("label")
             path = getattr(tr, "path", None)
             name = str(path) if path is not None else f"trial {getattr(tr, 'index', '?')}"
-            if not label:
+            status = meta.get("status", "done")
+            if not label or status != "done":
                 skipped.append(name)
                 continue
             rec = tr.recording

@@ -32,7 +32,7 @@ step returns NaNs and no decision, and Z(0) above means the first finite Z.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -88,10 +88,13 @@ class Decision:
 
 
 class DecisionFilter:
-    """Streaming equations 5-6. ``step(z)`` once per sample, in order; ``reset()`` per trial."""
+    """Streaming equations 5-6. ``step(z)`` once per sample, in order; ``reset()`` per trial.
 
-    def __init__(self, config: DecisionConfig | None = None):
-        self.config = config or DecisionConfig()
+    ``DecisionFilter(config)`` or ``DecisionFilter(warmup_samples=50, ...)``: keyword arguments
+    override fields of ``config`` (default ``DecisionConfig()``)."""
+
+    def __init__(self, config: DecisionConfig | None = None, **overrides):
+        self.config = replace(config or DecisionConfig(), **overrides)
         self._taps = np.asarray(self.config.taps, dtype=np.float64)
         self.reset()
 

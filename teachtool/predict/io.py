@@ -13,6 +13,7 @@ A file that is not a predictor, is damaged, or was made for another skin (channe
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,9 @@ def load_model(path: str | os.PathLike, expect_channels: int | None = None) -> P
     if not path.is_file():
         raise UserError(f"{path}: no such model file (train one with 'teachtool train')")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # a foreign pickle protocol is refused below anyway
+            warnings.simplefilter("ignore")
+            payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # damaged zip, truncated file, or a non-weights object refused
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         if "weights_only" in str(e) or "Weights only" in str(e):

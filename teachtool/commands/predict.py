@@ -1,0 +1,198 @@
+"""``teachtool train`` and ``teachtool eval``: train the LSTM failure predictor on labelled trials
+and measure it against data length (paper Fig 6A) and per outcome code.
+
+torch is imported only inside the handlers (through ``teachtool.predict``), so ``teachtool --help``
+and every other command stay fast and torch-free.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from teachtool.cli import add_common, emit_json
+from teachtool.config import models_dir, resolve_model, resolve_session, sessions_dir
+from teachtool.errors import UserError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train the failure predictor (LSTM) on the labelled trials of sessions",
+        description=(
+            "Train the paper's predictor (LSTM 60 -> dropout 0.2 -> LSTM 15 -> regression; "
+            "1 = failure, 0 = success) on every labelled, finished trial of the given sessions. "
+            "Held-out trials are split off first (stratified by outcome code, seeded); the rest "
+            "are augmented 80x per epoch by clipping at 5..15 s and adding noise that decays "
+            "with time. Writes the weights (loaded weights-only, no pickled code) and a model "
+            "card NAME.toml beside them with the normalisation, training data and held-out "
+            "accuracy by data length."),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("sessions", nargs="+", metavar="SESSION", help="session names or paths")
+    p.add_argument("--out", metavar="PATH", default=None,
+                   help="weights file to write (default: MODELS/<first session>.pt); the card "
+                        "goes beside it as .toml")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the split, initial weights, dropout and augmentation")
+    p.add_argument("--epochs", type=int, default=None,
+                   help="passes over the augmented set (default: TrainConfig.epochs, 24)")
+    p.add_argument("--held-out", type=float, default=None, metavar="N",
+                   help="held-out trials: a count (>= 1) or a fraction (< 1); default about 6%% "
+                        "(the paper kept 40 of 650)")
+    p.add_argument("--mode-head", action="store_true",
+                   help="also train a small head that classifies the outcome code")
+    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = all cores)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
+    p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
+    add_common(p)
+    p.set_defaults(func=cmd_train)
+
+    q = sub.add_parser(
+        "eval",
+        help="accuracy of a predictor against data length (5..15 s) and per outcome code",
+        description=(
+            "Run MODEL on every labelled, finished trial of SESSION and report the accuracy of "
+            "its prediction (Z > 0.5 = failure) after 5, 6, ... 15 s of data, overall and per "
+            "outcome code, with the mean Z per code (paper Fig 6A). Trials the model was "
+            "trained on score higher than new ones: evaluate on a session it has not seen."),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    q.add_argument("model", metavar="MODEL", help="model .pt path or name in the models folder")
+    q.add_argument("session", metavar="SESSION", help="session name or path")
+    q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_common(q)
+    q.set_defaults(func=cmd_eval)
+
+
+def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
+    from teachtool.session import Session
+
+    root = getattr(args, "sessions_dir", None)
+    trials, sources, warnings = [], [], []
+    for name in names:
+        path = resolve_session(name, root)
+        if not path.is_dir():
+            raise UserError(f"session {name!r} not found (looked for {path}; sessions folder "
+                            f"{sessions_dir(root)})")
+        s = Session.open(path)
+        trials.extend(s.trials())
+        warnings.extend(f"{s.name}: {w}" for w in s.warnings)
+        sources.append(s.name)
+    return trials, sources, warnings
+
+
+def cmd_train(args) -> int:
+    trials, sources, warnings = _load_trials(args.sessions, args)
+    out = Path(args.out) if args.out else models_dir(getattr(args, "models_dir", None)) / \
+        f"{sources[0]}.pt"
+    if out.suffix != ".pt":
+        raise UserError(f"--out {out}: the weights file must end in .pt")
+    if out.exists() and not args.force:
+        raise UserError(f"{out} exists; choose another --out or pass --force")
+    for w in warnings:
+        print(f"teachtool: warning: {w}", file=sys.stderr)
+
+    from teachtool.predict.card import card_path, write_card
+    from teachtool.predict.config import TrainConfig
+    from teachtool.predict.io import save_model
+    from teachtool.predict.train import train_model
+
+    cfg = TrainConfig(threads=args.threads)
+    if args.epochs is not None:
+        cfg.epochs = args.epochs
+    if args.held_out is not None:
+        cfg.held_out = args.held_out
+    cfg.model.mode_head = bool(args.mode_head)
+
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    console = Console(stderr=True)
+    with Progress(TextColumn("training"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[info]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=console, transient=False) as prog:
+        task = prog.add_task("train", total=cfg.epochs, info="")
+
+        def on_epoch(rep):
+            info = f"loss {rep.train_loss:.4f}"
+            if rep.held_out_loss is not None:
+                info += f"  held-out loss {rep.held_out_loss:.4f} acc {rep.held_out_accuracy:.2f}"
+            prog.update(task, completed=rep.epoch, info=info)
+
+        pred, card = train_model(trials, cfg, seed=args.seed, progress_cb=on_epoch,
+                                 sources=sources)
+    save_model(pred, out)
+    cpath = write_card(card, card_path(out))
+    tr = card["training"]
+    held = card.get("held_out")
+    summary = {
+        "model": str(out),
+        "card": str(cpath),
+        "sessions": sources,
+        "n_train": tr["n_train"],
+        "n_held_out": tr["n_held_out"],
+        "train_labels": tr["train_labels"],
+        "held_out_labels": tr["held_out_labels"],
+        "n_skipped": tr["n_skipped"],
+        "epochs": tr["epochs"],
+        "seed": tr["seed"],
+        "train_time_s": tr["train_time_s"],
+        "final_loss": tr["loss_curve"][-1],
+        "held_out_lengths_s": held["lengths_s"] if held else [],
+        "held_out_accuracy": held["accuracy"] if held else [],
+    }
+    if args.json:
+        emit_json(summary)
+    else:
+        print(f"wrote {out} and {cpath}")
+        print(f"trained on {tr['n_train']} trials {tr['train_labels']} in "
+              f"{tr['train_time_s']:.0f} s; held out {tr['n_held_out']} {tr['held_out_labels']}")
+        if held:
+            print(_length_table(held))
+    return 0
+
+
+def cmd_eval(args) -> int:
+    mp = resolve_model(args.model, getattr(args, "models_dir", None))
+    trials, sources, warnings = _load_trials([args.session], args)
+    for w in warnings:
+        print(f"teachtool: warning: {w}", file=sys.stderr)
+
+    from teachtool.predict.dataset import as_sequences, check_rate
+    from teachtool.predict.evaluate import evaluate
+    from teachtool.predict.io import load_model
+
+    pred = load_model(mp)
+    seqs, skipped = as_sequences(trials, pred.config.n_skin_channels)
+    if not seqs:
+        raise UserError(f"session {sources[0]!r} has no labelled, finished trials to evaluate")
+    check_rate(seqs, pred.config.rate_hz)
+    rep = evaluate(pred, seqs)
+    rep = {"model": str(mp), "session": sources[0], "n_skipped": len(skipped), **rep}
+    if args.json:
+        emit_json(rep)
+    else:
+        print(f"{mp} on {sources[0]}: {rep['n_trials']} trials "
+              f"({len(skipped)} unlabelled or unfinished skipped)")
+        print(_length_table(rep))
+    return 0
+
+
+def _fmt(v) -> str:
+    return "  -  " if v is None or v != v else f"{v:5.2f}"
+
+
+def _length_table(rep: dict) -> str:
+    lens = rep["lengths_s"]
+    lines = ["data length s " + " ".join(f"{s:5.0f}" for s in lens),
+             "accuracy      " + " ".join(_fmt(v) for v in rep["accuracy"])]
+    for code, r in rep.get("by_label", {}).items():
+        lines.append(f"  {code:<4} n={r['n']:<4} " + " ".join(_fmt(v) for v in r["accuracy"]))
+    for code, r in rep.get("by_label", {}).items():
+        lines.append(f"  mean Z {code:<5} " + " ".join(_fmt(v) for v in r["mean_z"]))
+    if rep.get("mode_accuracy"):
+        lines.append("mode accuracy " + " ".join(_fmt(v) for v in rep["mode_accuracy"]))
+    return "\n".join(lines)

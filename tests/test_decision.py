@@ -1,0 +1,104 @@
+"""Decision filter (paper equations 5-6) against hand-computed values."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from teachtool.predict.decision import (PAPER_TAPS, DecisionConfig, DecisionFilter,
+                                        filter_series)
+
+
+def test_taps_are_the_papers():
+    assert PAPER_TAPS == (0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125)
+    assert sum(PAPER_TAPS) == pytest.approx(0.86875)
+
+
+def test_step_response_by_hand():
+    # Z: three zeros then ones; history before the start repeats Z(0) = 0.
+    f = DecisionFilter(warmup_samples=0)
+    z = [0, 0, 0] + [1] * 8
+    got = [f.step(v) for v in z]
+    zf = [g[0] for g in got]
+    dzf = [g[1] for g in got]
+    dec = [g[2] for g in got]
+    want_zf = [0, 0, 0, 0.5, 0.75, 0.775, 0.80625, 0.8375, 0.86875, 0.86875, 0.86875]
+    assert zf == pytest.approx(want_zf, abs=1e-12)
+    want_dzf = [0, 0, 0, 0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125, 0, 0]
+    assert dzf == pytest.approx(want_dzf, abs=1e-12)
+    # success while Zf ~ 0 and steady; nothing during the jump (slope 0.5, 0.25), nothing at
+    # 0.775 (below the failure band), failure from Zf = 0.80625 on.
+    assert dec == [0, 0, 0, None, None, None, 1, 1, 1, 1, 1]
+    # the first decision is latched: success at sample 0, t = 0 s
+    assert f.decision.value == 0 and f.decision.index == 0 and f.decision.t_s == 0.0
+
+
+def test_history_before_start_is_first_value():
+    f = DecisionFilter(warmup_samples=0)
+    zf, dzf, d = f.step(0.9)
+    assert zf == pytest.approx(0.9 * 0.86875)
+    assert dzf == 0.0
+    assert d is None  # 0.781875 is below the failure band 0.8
+
+
+def test_steep_slope_blocks_decision():
+    f = DecisionFilter(warmup_samples=0)
+    f.step(0.0)
+    zf, dzf, d = f.step(2.0)       # Zf = 1.0 but the slope is 1.0 per sample
+    assert zf == pytest.approx(1.0)
+    assert dzf == pytest.approx(1.0)
+    assert d is None
+
+
+def test_warmup_and_latched_time():
+    f = DecisionFilter()  # paper defaults: warm-up 70 samples at 10 Hz
+    out = [f.step(1.2) for _ in range(100)]  # Zf = 1.0425, steady
+    assert all(o[2] is None for o in out[:70])
+    assert all(o[2] == 1 for o in out[70:])
+    assert f.decision.index == 70
+    assert f.decision.t_s == pytest.approx(7.0)
+    assert f.decision.failure
+
+
+def test_first_decision_latched_and_timestamps_used():
+    f = DecisionFilter(DecisionConfig(warmup_samples=2))
+    seq = [1.1] * 5 + [0.0] * 20
+    for i, v in enumerate(seq):
+        f.step(v, t_s=100 + 0.1 * i)
+    assert f.decision.value == 1 and f.decision.index == 2
+    assert f.decision.t_s == pytest.approx(100.2)
+    f.reset()
+    assert f.decision is None and f.index == -1
+
+
+def test_nan_is_skipped_but_counts_as_a_sample():
+    f = DecisionFilter(warmup_samples=0)
+    a = f.step(float("nan"))
+    assert np.isnan(a[0]) and np.isnan(a[1]) and a[2] is None
+    zf, dzf, d = f.step(1.0)  # first finite Z fills the history
+    assert zf == pytest.approx(0.86875) and dzf == 0.0 and d == 1
+    assert f.decision.index == 1
+
+
+def test_filter_series_matches_stepping():
+    rng = np.random.default_rng(3)
+    z = np.clip(np.cumsum(rng.normal(0, 0.1, 200)), -0.5, 1.5)
+    zf, dzf, zd, first = filter_series(z, DecisionConfig(warmup_samples=10))
+    f = DecisionFilter(warmup_samples=10)
+    for i, v in enumerate(z):
+        a, b, d = f.step(v)
+        assert a == zf[i] and b == dzf[i]
+        assert (d is None and np.isnan(zd[i])) or d == zd[i]
+    assert first == f.decision
+    # direct FIR check with Z(-k) = Z(0)
+    pad = np.concatenate([np.full(5, z[0]), z])
+    direct = np.array([sum(PAPER_TAPS[j] * pad[5 + i - j] for j in range(6))
+                       for i in range(len(z))])
+    assert np.allclose(zf, direct, atol=1e-12)
+
+
+def test_decision_module_does_not_import_torch():
+    code = ("import sys, teachtool.predict.decision; "
+            "sys.exit(1 if 'torch' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
