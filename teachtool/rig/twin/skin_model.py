@@ -14,8 +14,9 @@ said otherwise):
 
 1. pressure drive ``u = g * F_sat * tanh(F / F_sat)``: squeezing a chamber raises its pressure
    (counts go up); the chamber collapses at large forces (Table 1's maximum force), hence the
-   saturation. Fingertip receptors are shallow, high-volume chambers (high gain, low F_sat), joint
-   receptors deep, low-volume ones (low gain, high F_sat).
+   saturation. Fingertip receptors sit shallower and are the more sensitive (high gain; Table 1's
+   shallow design collapses at 1.6 N), joint receptors deeper (lower gain; Table 1's deep design
+   reaches 5.8 N).
 2. creep hysteresis: Ecoflex walls do not spring back at once. A memory ``m`` follows ``u`` up
    quickly (``creep_rise_tau_s``) and relaxes slowly (``creep_relax_tau_s``); the output is
    ``(1 - beta) * u + beta * m``, so the unloading path lies above the loading path and a small
@@ -42,8 +43,8 @@ Deterministic: the per-hand draws come from ``SkinParams.hand_seed``, everything
 seed given to ``__init__`` / ``reset``; the random numbers drawn per step do not depend on the
 inputs, so the same seed and the same inputs give the same counts.
 
-Imports numpy only (no MuJoCo: the physics lives in ``sim.py``), so the model can be tested and
-calibrated without a simulator.
+Imports numpy and ``teachtool.types`` only (no MuJoCo: the physics lives in ``sim.py``), so the
+model can be tested and calibrated without a simulator.
 """
 
 from __future__ import annotations
