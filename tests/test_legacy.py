@@ -157,3 +157,10 @@ def test_real_recordings_import_and_round_trip(tmp_path, stem, rows, short):
     d, j = export_legacy(r.session, tmp_path / "out", stem)
     assert d.read_bytes() == data.read_bytes()
     assert j.read_bytes() == traj.read_bytes()
+
+
+def test_legacy_complete_last_line_without_line_end_is_kept(tmp_path):
+    p = tmp_path / "t_data.csv"
+    p.write_bytes(("\r\n".join([HDR, _lrow(0), _lrow(1)])).encode())
+    d = read_legacy_csv(p)
+    assert len(d.recording) == 2 and not d.recording.warnings

@@ -373,3 +373,40 @@ def test_list_sessions_robust(tmp_path):
 def test_recording_from_samples():
     r = Recording.from_samples([_sample(0), _sample(1, skin=False)])
     assert len(r) == 2 and r.missing_skin.tolist() == [False, True]
+
+
+def test_fsync_at_most_once_per_second(tmp_path, monkeypatch):
+    import teachtool.session as sm
+
+    clock = {"t": 0.0}
+
+    def mono():
+        clock["t"] += 0.1  # each append is 0.1 s later
+        return clock["t"]
+
+    calls = []
+    real = sm.os.fsync
+    monkeypatch.setattr(sm.time, "monotonic", mono)
+    monkeypatch.setattr(sm.os, "fsync", lambda fd: (calls.append(fd), real(fd)))
+    w = SampleWriter(tmp_path / "d.csv")
+    n0 = len(calls)
+    for k in range(100):  # 10 s of rows
+        w.append(_sample(k))
+    assert 8 <= len(calls) - n0 <= 11
+    w.close()
+
+
+def test_atomic_write_failure_keeps_old_version(tmp_path, monkeypatch):
+    import teachtool.session as sm
+
+    p = tmp_path / "a.toml"
+    write_toml_atomic(p, {"v": 1})
+
+    def boom(a, b):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(sm.os, "replace", boom)
+    with pytest.raises(OSError):
+        write_toml_atomic(p, {"v": 2})
+    assert read_toml(p) == {"v": 1}
+    assert [x.name for x in tmp_path.iterdir()] == ["a.toml"]
