@@ -24,24 +24,34 @@ class AuthorModel:
     """The session's demonstration and the template being authored.
 
     ``t_s`` (N,) s, ``pose`` (N, 6) m/rad, ``skin`` (N, 32) counts; ``keypoints`` a list of
-    ``keypoints.Keypoint`` (index, reason); ``classes`` one interaction class name (or None) per
-    keypoint; ``cursor`` a sample index."""
+    ``keypoints.Keypoint`` (index, reason); ``classes`` one interaction class name per keypoint
+    and ``suggestions`` the (class, reason) the template module suggests for it; ``cursor`` a
+    sample index."""
 
     t_s: np.ndarray
     pose: np.ndarray
     skin: np.ndarray
     keypoints: list = field(default_factory=list)
     classes: list = field(default_factory=list)
+    suggestions: list = field(default_factory=list)
     cursor: int = 0
     dirty: bool = False
     activity: np.ndarray | None = None  # (N,) aggregate skin activity, noise units
     speed_m_s: np.ndarray | None = None  # (N,) wrist speed, m/s
-    extra: dict = field(default_factory=dict)  # template fields we keep but do not edit
+    tol_mm: float = 2.0
+    tol_deg: float = 2.0
+    thumb_axis: tuple | None = None
+    classes_file: str | None = None
+    class_table: dict | None = None  # name -> template.InteractionClass
+    _act: object = None
+    _motion: object = None
 
     # --- construction -----------------------------------------------------------------------
 
     @classmethod
     def from_session(cls, session) -> "AuthorModel":
+        from teachtool.template import load_classes, template_from_dict
+
         rec = session.load_demo()
         if len(rec) < 2:
             raise UserError(f"session {session.name!r}: the demonstration has {len(rec)} "
@@ -51,72 +61,88 @@ class AuthorModel:
         m._analyse()
         tdict = session.load_template()
         if tdict:
-            m.load_dict(tdict)
+            tpl = template_from_dict(tdict, demo_pose=m.pose, base_dir=session.path,
+                                     source=str(session.template_path))
+            m._take(tpl)
+        else:
+            m.class_table = load_classes(None)
         return m
 
     def _analyse(self) -> None:
-        act = kpmod.skin_activity(self.t_s, self.skin)
-        mo = kpmod.wrist_motion(self.t_s, self.pose)
-        self.activity = np.asarray(act.aggregate, float)
-        self.speed_m_s = np.asarray(mo.speed_m_s, float)
+        self._act = kpmod.skin_activity(self.t_s, self.skin)
+        self._motion = kpmod.wrist_motion(self.t_s, self.pose)
+        self.activity = np.asarray(self._act.aggregate, float)
+        self.speed_m_s = np.asarray(self._motion.speed_m_s, float)
+
+    def _take(self, tpl) -> None:
+        self.keypoints = [kpmod.Keypoint(kp.index, kp.reason) for kp in tpl.keypoints]
+        self.classes = [kp.class_name for kp in tpl.keypoints]
+        self.suggestions = [(kp.suggested_class, kp.suggestion_reason) for kp in tpl.keypoints]
+        self.tol_mm, self.tol_deg = tpl.tol_mm, tpl.tol_deg
+        self.thumb_axis = tpl.thumb_axis
+        self.classes_file = tpl.classes_file
+        self.class_table = tpl.classes
+        self.dirty = False
 
     @property
     def n(self) -> int:
         return len(self.t_s)
 
-    # --- template dict ------------------------------------------------------------------------
+    # --- template -----------------------------------------------------------------------------
 
-    def load_dict(self, tdict: dict) -> None:
-        """Take keypoints and classes from a saved template (validated by the template module)."""
-        from teachtool.template import template_from_dict
+    def template(self):
+        """The template as ``teachtool.template.Template`` (keypoint poses from the demo)."""
+        from teachtool.template import DEFAULT_THUMB_AXIS, Template, TemplateKeypoint
 
-        template_from_dict(tdict, n_samples=self.n)  # raises with the field that is wrong
-        kps = tdict.get("keypoints", [])
-        self.keypoints = [kpmod.Keypoint(int(k["index"]), str(k.get("reason", "")))
-                          for k in kps]
-        self.classes = [k.get("class") or None for k in kps]
-        self.extra = {k: v for k, v in tdict.items() if k != "keypoints"}
-        self.dirty = False
+        if not self.keypoints:
+            raise UserError("no keypoints yet: press p to propose them")
+        kps = [TemplateKeypoint(kp.index, kp.reason, c, s[0], s[1], self.pose[kp.index].copy())
+               for kp, c, s in zip(self.keypoints, self.classes, self.suggestions)]
+        return Template(self.n, kps, self.tol_mm, self.tol_deg,
+                        self.thumb_axis or DEFAULT_THUMB_AXIS, self.classes_file,
+                        self.class_table)
 
     def to_dict(self) -> dict:
         """The template as the session stores it (``template.toml``)."""
-        from teachtool.template import template_from_dict
+        from teachtool.template import template_from_dict, template_to_dict
 
-        d = dict(self.extra)
-        d["keypoints"] = [
-            {"index": int(kp.index), "reason": kp.reason,
-             **({"class": c} if c else {})}
-            for kp, c in zip(self.keypoints, self.classes)
-        ]
-        template_from_dict(d, n_samples=self.n)  # the same check a reader will make
+        d = template_to_dict(self.template())
+        template_from_dict(d, demo_pose=self.pose, classes=self.class_table)  # as a reader will
         return d
 
     def save(self, session) -> None:
         session.save_template(self.to_dict())
         self.dirty = False
 
+    def class_names(self) -> list[tuple[str, str]]:
+        """(name, description) of every interaction class available to this template."""
+        return [(c.name, c.description or c.effect()) for c in self.class_table.values()]
+
     # --- proposal and edits ------------------------------------------------------------------
 
+    def _suggest(self) -> list[tuple[str, str]]:
+        from teachtool.template import suggest_classes
+
+        return list(suggest_classes(self.t_s, self.pose, [kp.index for kp in self.keypoints],
+                                    self._act, self._motion))
+
+    def _resuggest(self, keep: dict[int, str]) -> None:
+        """Suggestions for the current keypoints; a keypoint keeps the class in ``keep`` (sample
+        index -> class) when it has one there, else takes its suggestion."""
+        self.suggestions = self._suggest()
+        self.classes = [keep.get(kp.index, s[0])
+                        for kp, s in zip(self.keypoints, self.suggestions)]
+
     def propose(self, k: int | None) -> kpmod.Proposal:
-        """Replace the keypoints by a proposal (k segments, or automatic when None); classes are
-        re-suggested from the sensor context."""
+        """Replace the keypoints by a proposal (k segments, or automatic when None). A new
+        keypoint at a sample that was already a keypoint keeps the class it had (an operator's
+        tag survives a re-proposal); the others take the suggested class."""
         prop = kpmod.propose_keypoints(self.t_s, self.pose, self.skin, k=k)
+        old = {kp.index: c for kp, c in zip(self.keypoints, self.classes)}
         self.keypoints = list(prop.keypoints)
-        self.classes = self.suggest_classes(prop)
+        self._resuggest(old)
         self.dirty = True
         return prop
-
-    def suggest_classes(self, proposal=None) -> list:
-        from teachtool import template as tmod
-
-        fn = getattr(tmod, "suggest_classes", None)
-        if fn is None:
-            return [None] * len(self.keypoints)
-        try:
-            out = fn(self.t_s, self.pose, self.skin, [kp.index for kp in self.keypoints])
-        except TypeError:
-            out = fn(proposal) if proposal is not None else [None] * len(self.keypoints)
-        return [getattr(c, "name", c) for c in out]
 
     def selected(self) -> int | None:
         """Position of the keypoint nearest the cursor (None without keypoints)."""
@@ -144,42 +170,50 @@ class AuthorModel:
         if not self.keypoints:
             raise UserError("no keypoints yet: press p to propose them")
 
+    def _by_index(self) -> dict[int, str]:
+        return {kp.index: c for kp, c in zip(self.keypoints, self.classes)}
+
     def add(self) -> int:
-        """Add a keypoint at the cursor. Returns its position."""
+        """Add a keypoint at the cursor (class: its suggestion). Returns its position."""
         self._need_keypoints()
-        new = kpmod.add_keypoint(self.keypoints, self.cursor, self.n)
-        pos = [kp.index for kp in new].index(self.cursor)
-        self.classes.insert(pos, None)
-        self.keypoints = new
+        keep = self._by_index()
+        self.keypoints = kpmod.add_keypoint(self.keypoints, self.cursor, self.n)
+        self._resuggest(keep)
         self.dirty = True
-        return pos
+        return [kp.index for kp in self.keypoints].index(self.cursor)
 
     def remove(self) -> int:
         """Remove the selected keypoint. Returns the sample it was at."""
         self._need_keypoints()
         pos = self.selected()
-        new = kpmod.remove_keypoint(self.keypoints, pos, self.n)
+        keep = self._by_index()
         at = self.keypoints[pos].index
-        del self.classes[pos]
-        self.keypoints = new
+        self.keypoints = kpmod.remove_keypoint(self.keypoints, pos, self.n)
+        self._resuggest(keep)
         self.dirty = True
         return at
 
     def nudge(self, delta: int) -> int:
-        """Move the selected keypoint by ``delta`` samples (the cursor follows). Returns the new
-        sample index."""
+        """Move the selected keypoint by ``delta`` samples; its class moves with it and the
+        cursor follows. Returns the new sample index."""
         self._need_keypoints()
         pos = self.selected()
+        keep = self._by_index()
+        cls_ = self.classes[pos]
         self.keypoints = kpmod.nudge_keypoint(self.keypoints, pos, delta, self.n)
+        keep[self.keypoints[pos].index] = cls_
+        self._resuggest(keep)
         self.cursor = self.keypoints[pos].index
         self.dirty = True
         return self.cursor
 
-    def tag(self, cls_name: str | None) -> int:
-        """Give the selected keypoint an interaction class. Returns its position."""
+    def tag(self, cls_name: str) -> int:
+        """Give the selected keypoint an interaction class (validated). Returns its position."""
+        from teachtool.template import resolve_class
+
         self._need_keypoints()
         pos = self.selected()
-        self.classes[pos] = cls_name
+        self.classes[pos] = resolve_class(cls_name, self.class_table).name
         self.dirty = True
         return pos
 
@@ -205,8 +239,7 @@ class AuthorModel:
     def adapted(self, taught, target, offset_m=(0.0, 0.0, 0.0)) -> np.ndarray:
         """Keypoint poses (K, 6) of the template adapted to ``target`` (ObjectSpec) placed at
         ``offset_m`` from the taught position (T = R + Δ)."""
-        from teachtool.template import adapt, template_from_dict
+        from teachtool.template import adapt
 
-        tpl = template_from_dict(self.to_dict(), n_samples=self.n)
-        return np.asarray(adapt(tpl, self.pose, taught, target,
+        return np.asarray(adapt(self.template(), taught, target,
                                 object_offset_m=tuple(float(v) for v in offset_m)), float)

@@ -19,26 +19,9 @@ from teachtool.tui.dialogs import AskDialog, ChoiceDialog, FormDialog
 from teachtool.tui.widgets import Timeline
 
 
-def class_options() -> list[tuple[str, str]]:
-    """(name, "name — what it does") for every interaction class the template module knows,
-    plus "none" to clear a tag."""
-    from teachtool import template as tmod
-
-    classes = None
-    for attr in ("INTERACTION_CLASSES", "CLASSES", "BUILTIN_CLASSES"):
-        classes = getattr(tmod, attr, None)
-        if classes:
-            break
-    if classes is None and hasattr(tmod, "interaction_classes"):
-        classes = tmod.interaction_classes()
-    items = classes.values() if isinstance(classes, dict) else (classes or [])
-    out = []
-    for c in items:
-        name = getattr(c, "name", None) or str(c)
-        desc = getattr(c, "description", None) or getattr(c, "meaning", "") or ""
-        out.append((name, f"{name} — {desc}" if desc else name))
-    out.append(("none", "none — clear the tag"))
-    return out
+def class_options(model) -> list[tuple[str, str]]:
+    """(name, "name — what it does") for every interaction class of the template."""
+    return [(name, f"{name} — {desc}" if desc else name) for name, desc in model.class_names()]
 
 
 class AuthorScreen(TeachtoolScreen):
@@ -261,13 +244,12 @@ class AuthorScreen(TeachtoolScreen):
             return
         pos = m.selected()
         with self.guard("interaction classes"):
-            opts = class_options()
+            opts = class_options(m)
 
             def done(name: str | None) -> None:
                 if name is None:
                     return
-                self._edit("tag", lambda mm: f"keypoint {mm.tag(None if name == 'none' else name)}"
-                                             f" tagged {name}")
+                self._edit("tag", lambda mm: f"keypoint {mm.tag(name)} tagged {name}")
 
             self.app.push_screen(ChoiceDialog(
                 f"Interaction class of keypoint {pos} (sample {m.keypoints[pos].index})", opts,
