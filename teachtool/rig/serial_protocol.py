@@ -152,18 +152,17 @@ def _plain_number(tok: str) -> bool:
 class DropCounter:
     """Counts frames the device sent that never arrived, from gaps in its timestamps.
 
-    The device period is learned from the median of the first ``learn`` steps between consecutive
-    good readings (or given as ``period``). A step of k periods between two good readings means
-    k - 1 frames are missing; those accounted for by bad lines seen in between are not counted
-    again (they are already in ``bad``). A timestamp that goes backwards (device reset) restarts
-    the learning and counts nothing.
+    The device period is the smallest step seen between consecutive good readings with no bad
+    line between them (or ``period`` if given): lost frames only make steps longer, so the
+    smallest step is the period, learnt from the first two readings on. A step of k periods
+    between two good readings means k - 1 frames are missing; those accounted for by bad lines
+    seen in between are not counted again (they are already in ``bad``). A timestamp that goes
+    backwards (device reset) counts nothing. Until a period is known nothing is counted.
     """
 
-    def __init__(self, period: float | None = None, learn: int = 8):
+    def __init__(self, period: float | None = None):
         self.fixed = period
         self.period = period
-        self.learn = learn
-        self._steps: list[float] = []
         self._last_t: float | None = None
         self._bad_since = 0
 
@@ -183,14 +182,10 @@ class DropCounter:
             return 0
         step = device_t - last
         if step <= 0:
-            self._steps.clear()
-            self.period = self.fixed
             return 0
+        if self.fixed is None and bad == 0 and (self.period is None or step < self.period):
+            self.period = step
         if self.period is None:
-            if bad == 0:
-                self._steps.append(step)
-            if len(self._steps) >= self.learn:
-                self.period = float(np.median(self._steps))
             return 0
         k = int(round(step / self.period))
         return max(0, k - 1 - bad)
