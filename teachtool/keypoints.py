@@ -58,7 +58,7 @@ class ProposalSettings:
     #: Contact runs shorter than this many samples are noise, not contact.
     min_contact_samples: int = 2
     #: Width of the bins of the drift-following baseline, seconds.
-    baseline_window_s: float = 20.0
+    baseline_window_s: float = 10.0
     #: Start (and end) of the demonstration assumed at rest for the first baseline pass, seconds.
     rest_window_s: float = 2.0
     #: Noise floor of a channel, ADC counts (integer ADCs can have zero sample-to-sample MAD).
@@ -211,8 +211,11 @@ def slerp(qa: np.ndarray, qb: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def angle_between(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
     """Geodesic angle (radians) between rows of two quaternion arrays (..., 4)."""
-    d = np.abs(np.sum(qa * qb, axis=-1))
-    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+    # |qa - qb| = 2 sin(theta / 4) on the same hemisphere: accurate for small angles, where
+    # 2 acos(|qa . qb|) loses half the float digits.
+    sign = np.where(np.sum(qa * qb, axis=-1) < 0, -1.0, 1.0)[..., None]
+    chord = np.linalg.norm(qa - sign * qb, axis=-1)
+    return 4.0 * np.arcsin(np.clip(chord / 2.0, 0.0, 1.0))
 
 
 def continuous_rotvec(q: np.ndarray) -> np.ndarray:
@@ -357,13 +360,16 @@ def _anchor_medians(tv, xv, mask, t0, t1):
 def _baseline(tv, xv, noise, st: ProposalSettings):
     """Per-channel drift-following baseline (counts) at the valid samples.
 
-    Pass 0: demonstrations start at rest (home pose) and end at rest (after the release), so the
-    medians of the first and last ``rest_window_s`` are two baseline anchors and a straight line
-    between them follows linear drift. Passes 1-2: samples within ``contact_off`` noise units of
-    the current baseline are 'rest'; medians of the rest samples in ``baseline_window_s`` bins
-    (plus the two anchors) are interpolated in time. Contact samples never pull the baseline,
-    however long the contact lasts, as long as a bin keeps some rest samples; a bin without
-    enough rest samples is bridged by its neighbours."""
+    Pass 0 separates drift from contact by speed: drift changes a channel by a fraction of its
+    noise per sample, a contact onset or release by many noise units within a sample or two. The
+    pass-0 baseline integrates the sample-to-sample changes clipped to ``contact_off`` noise
+    units, so it follows drift and noise but not steps, and is aligned to the median of the
+    first ``rest_window_s`` (demonstrations start at rest, at the home pose).
+    Passes 1-2: samples within ``contact_off`` noise units of the current baseline are 'rest';
+    per-channel medians of the rest samples in ``baseline_window_s`` bins, each placed at the
+    median time of its samples, plus anchors at the start and the end (the demonstration ends
+    at rest, after the release) are interpolated in time. Contact samples never pull the
+    baseline, however long the contact lasts, as long as some rest remains on either side."""
     m = len(tv)
     allm = np.ones_like(xv, dtype=bool)
     w = st.rest_window_s
@@ -371,17 +377,20 @@ def _baseline(tv, xv, noise, st: ProposalSettings):
     a1 = _anchor_medians(tv, xv, allm, tv[-1] - w, tv[-1])
     c0 = min(tv[0] + w / 2, tv[-1])
     c1 = max(tv[-1] - w / 2, tv[0])
-    if c1 > c0:
-        f = ((tv - c0) / (c1 - c0)).clip(0.0, 1.0)[:, None]
-        base = a0[None, :] * (1.0 - f) + a1[None, :] * f
-    else:
-        base = np.repeat(a0[None, :], m, axis=0)
+    c = st.contact_off * noise[None, :]
+    d = np.clip(np.diff(xv, axis=0), -c, c)
+    base = np.vstack([np.zeros((1, xv.shape[1])), np.cumsum(d, axis=0)])
+    early = tv <= tv[0] + w
+    base += np.median(xv[early] - base[early], axis=0)[None, :]
     span = tv[-1] - tv[0]
     nb = max(1, int(math.ceil(span / st.baseline_window_s)))
     edges = np.linspace(tv[0], tv[-1], nb + 1)
+    tcol = np.repeat(tv[:, None], xv.shape[1], axis=1)
     for _ in range(2):
         rest = np.abs(xv - base) < st.contact_off * noise[None, :]
-        knots_t = [c0]
+        # Each knot sits at the median time of the rest samples it summarises (per channel):
+        # at the bin centre it would be biased wherever drift is steep and rest is lopsided.
+        knots_t = [np.full(xv.shape[1], c0)]
         knots = [_masked_or(_anchor_medians(tv, xv, rest, tv[0], tv[0] + w), a0)]
         for i in range(nb):
             sel = (tv >= edges[i]) & (tv <= edges[i + 1])
@@ -389,20 +398,22 @@ def _baseline(tv, xv, noise, st: ProposalSettings):
             if cnt == 0:
                 continue
             med = _anchor_medians(tv, xv, rest, edges[i], edges[i + 1])
+            mt = _anchor_medians(tv, tcol, rest, edges[i], edges[i + 1])
             enough = rest[sel].sum(axis=0) >= max(3, 0.2 * cnt)
-            med = np.where(enough, med, np.nan)
-            knots_t.append(0.5 * (edges[i] + edges[i + 1]))
-            knots.append(med)
-        knots_t.append(c1)
+            knots_t.append(mt)
+            knots.append(np.where(enough, med, np.nan))
+        knots_t.append(np.full(xv.shape[1], c1))
         knots.append(_masked_or(_anchor_medians(tv, xv, rest, tv[-1] - w, tv[-1]), a1))
-        kt = np.asarray(knots_t)
+        kt = np.vstack(knots_t)
         kv = np.vstack(knots)
-        order = np.argsort(kt, kind="stable")
-        kt, kv = kt[order], kv[order]
         new = np.empty_like(base)
         for c in range(xv.shape[1]):
-            ok = np.isfinite(kv[:, c])
-            new[:, c] = np.interp(tv, kt[ok], kv[ok, c]) if ok.any() else base[:, c]
+            ok = np.isfinite(kv[:, c]) & np.isfinite(kt[:, c])
+            if not ok.any():
+                new[:, c] = base[:, c]
+                continue
+            order = np.argsort(kt[ok, c], kind="stable")
+            new[:, c] = np.interp(tv, kt[ok, c][order], kv[ok, c][order])
         base = new
     return base
 

@@ -356,10 +356,11 @@ def template_to_dict(template: Template) -> dict:
 def template_from_dict(d: Mapping, demo_pose: np.ndarray | None = None,
                        base_dir: str | Path | None = None,
                        classes: dict[str, InteractionClass] | None = None,
-                       source: str = "template") -> Template:
+                       source: str = "template", n_samples: int | None = None) -> Template:
     """Validate and read a stored template. ``demo_pose`` (N, 6), when given, is the source of the
     keypoint poses (and its length must match ``demo_samples``); else the stored poses are used.
-    ``classes_file`` is resolved against ``base_dir``. Errors name the field:
+    ``n_samples``, when given, must match ``demo_samples`` too (a template of another recording is
+    refused). ``classes_file`` is resolved against ``base_dir``. Errors name the field:
     FileFormatError(source, ..., column=FIELD)."""
 
     def bad(msg, col=None):
@@ -374,6 +375,9 @@ def template_from_dict(d: Mapping, demo_pose: np.ndarray | None = None,
     n = d.get("demo_samples")
     if not isinstance(n, int) or isinstance(n, bool) or n < 2:
         raise bad(f"demo_samples must be a whole number >= 2, got {n!r}", "demo_samples")
+    if n_samples is not None and int(n_samples) != n:
+        raise bad(f"demo_samples is {n} but the demonstration has {n_samples} samples: the "
+                  "template belongs to another recording; propose keypoints again", "demo_samples")
     if demo_pose is not None and len(demo_pose) != n:
         raise bad(f"demo_samples is {n} but the demonstration has {len(demo_pose)} samples: the "
                   "template belongs to another recording; propose keypoints again", "demo_samples")
@@ -451,14 +455,30 @@ def template_from_dict(d: Mapping, demo_pose: np.ndarray | None = None,
 # --------------------------------------------------------------------------- adaptation
 
 
-def adapt(template: Template, taught: ObjectSpec, target: ObjectSpec,
-          object_offset_m=(0.0, 0.0, 0.0), lift_height_m: float | None = None) -> np.ndarray:
-    """Keypoint poses T = R + Δ (K, 6) for ``target`` where the demo used ``taught``.
+def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 0.0),
+          lift_height_m: float | None = None) -> np.ndarray:
+    """Keypoint poses T = R + Δ (K, 6) for ``target`` where the demo used ``taught``:
+    ``adapt(template, taught, target, object_offset_m=..., lift_height_m=...)``.
 
     dr = target.radius_m - taught.radius_m; ``object_offset_m`` (3,) is where the target sits
     relative to the taught object (base frame, m); ``lift_height_m`` is an extra lift height for
-    classes with a lift gain (None: as taught). See the module docstring for each coefficient."""
-    R0 = template.poses
+    classes with a lift gain (None: as taught). See the module docstring for each coefficient.
+
+    Also accepted: ``adapt(template, demo_pose, taught, target, ...)`` with the demonstration's
+    poses (N, 6) as the source of R (the replay module calls it so)."""
+    if isinstance(taught, ObjectSpec):
+        R0 = template.poses
+        if more:
+            raise TypeError("adapt(template, taught, target, object_offset_m=, lift_height_m=)")
+    else:
+        demo_pose = np.asarray(taught, dtype=float)
+        if len(more) != 1:
+            raise TypeError("adapt(template, demo_pose, taught, target, ...) needs both objects")
+        if demo_pose.ndim != 2 or demo_pose.shape[1] != 6 or len(demo_pose) != template.n_samples:
+            raise UserError(f"demo poses must have shape ({template.n_samples}, 6), got "
+                            f"{demo_pose.shape}")
+        R0 = demo_pose[template.indices].copy()
+        taught, target = target, more[0]
     off = np.asarray(object_offset_m, dtype=float).reshape(-1)
     if off.shape != (3,) or not np.all(np.isfinite(off)):
         raise UserError(f"object offset must be 3 numbers (dx, dy, dz m), got {object_offset_m!r}")
