@@ -24,6 +24,7 @@ DEFAULT_MIX = {"S1": 0.45, "F1": 0.35, "F2": 0.15, "F3": 0.05}
 
 _THUMB = np.arange(0, 10)
 _INDEX = np.arange(10, 20)
+_SIGN = np.array([1, 1, -1, 1, 1, -1, 1, 1, 1, -1], dtype=float)
 
 
 def _ramp(t: np.ndarray, t0: float, width: float) -> np.ndarray:
@@ -39,8 +40,10 @@ def synthetic_sequence(label: str, rng: np.random.Generator, duration_s: float =
     skin = 6500.0 + rng.normal(0, 40, 32)[None, :] + rng.normal(0, 200)
     skin = skin + (rng.normal(0, 1.5) + rng.normal(0, 0.5, 32))[None, :] * t[:, None]
     sig = np.zeros((n, 32))
-    gain_i = rng.uniform(0.6, 1.4, 10) * rng.choice([-1.0, 1.0], 10, p=[0.3, 0.7])
-    gain_t = rng.uniform(0.6, 1.4, 10) * rng.choice([-1.0, 1.0], 10, p=[0.3, 0.7])
+    # a receptor is squeezed or stretched by a given contact (fixed sign per channel), by an
+    # amount that varies from trial to trial
+    gain_i = rng.uniform(0.6, 1.4, 10) * _SIGN
+    gain_t = rng.uniform(0.6, 1.4, 10) * _SIGN[::-1]
     t_touch = 3.0 + rng.normal(0, 0.4)
     a_touch = rng.uniform(40, 120)
     index = a_touch * _ramp(t, t_touch, 1.0)

@@ -1,0 +1,92 @@
+"""``teachtool train`` and ``teachtool eval`` on synthetic labelled trials written as real session
+folders; the CLI stays torch-free until a predictor command runs."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from teachtool.cli import main
+from teachtool.predict.synthetic import synthetic_dataset
+from teachtool.session import Session
+from teachtool.types import Sample
+
+
+def _write_session(root, name, n, seed, unlabelled=0):
+    s = Session.create(root, name, {"rate_hz": 10.0, "rig": "synthetic"})
+    seqs = synthetic_dataset(n + unlabelled, seed=seed, nan_fraction=0.2)
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    for i, q in enumerate(seqs):
+        w = s.new_trial({"seed": i})
+        for k in range(q.skin.shape[0]):
+            w.append(Sample(k, float(q.t_s[k]), pose, q.skin[k]))
+        w.finish({"label": q.label, "label_source": "auto"} if i < n else {})
+    return s.path
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sessions")
+    a = _write_session(root, "synthA", 50, seed=1, unlabelled=2)
+    b = _write_session(root, "synthB", 30, seed=2)
+    return root, a, b
+
+
+def test_train_then_eval(sessions, tmp_path, capsys):
+    root, a, b = sessions
+    out = tmp_path / "models" / "synth.pt"
+    rc = main(["train", "synthA", "--sessions-dir", str(root), "--out", str(out),
+               "--epochs", "2", "--held-out", "4", "--seed", "3", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    summary = json.loads(cap.out)
+    assert summary["n_train"] == 46 and summary["n_held_out"] == 4
+    assert summary["n_skipped"] == 2        # the unlabelled trials
+    assert summary["sessions"] == ["synthA"] and summary["seed"] == 3
+    assert len(summary["held_out_accuracy"]) == 11
+    assert out.exists() and out.with_suffix(".toml").exists()
+    import tomllib
+    card = tomllib.loads(out.with_suffix(".toml").read_text())
+    assert card["training"]["sources"] == ["synthA"]
+    assert card["inputs"]["n_skin_channels"] == 32
+
+    rc = main(["eval", str(out), str(b), "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    rep = json.loads(cap.out)
+    assert rep["n_trials"] == 30 and rep["lengths_s"][0] == 5.0 and rep["lengths_s"][-1] == 15.0
+    assert len(rep["accuracy"]) == 11 and set(rep["by_label"]) <= {"S1", "F1", "F2", "F3"}
+    assert sum(r["n"] for r in rep["by_label"].values()) == 30
+
+    # text output
+    rc = main(["eval", str(out), str(b)])
+    cap = capsys.readouterr()
+    assert rc == 0 and "data length s" in cap.out and "accuracy" in cap.out
+
+    # an existing model is not overwritten without --force
+    rc = main(["train", str(a), "--out", str(out), "--epochs", "1"])
+    cap = capsys.readouterr()
+    assert rc == 2 and "exists" in cap.err
+
+
+def test_user_errors(sessions, tmp_path, capsys):
+    root, a, b = sessions
+    assert main(["train", "nosuch", "--sessions-dir", str(root), "--out",
+                 str(tmp_path / "x.pt")]) == 2
+    assert "not found" in capsys.readouterr().err
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"garbage")
+    assert main(["eval", str(bad), str(b)]) == 2
+    assert "bad.pt" in capsys.readouterr().err
+    assert main(["eval", str(tmp_path / "none.pt"), str(b)]) == 2
+    assert main(["train", str(a), "--out", str(tmp_path / "x.onnx")]) == 2
+
+
+def test_cli_help_does_not_import_torch():
+    code = ("import sys; from teachtool.cli import build_parser; build_parser(); "
+            "import teachtool.predict.decision, teachtool.predict.dataset, "
+            "teachtool.predict.config, teachtool.predict.card; "
+            "sys.exit(1 if 'torch' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
