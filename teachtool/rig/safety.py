@@ -146,8 +146,7 @@ def rotation_angle_between(rv_a: np.ndarray, rv_b: np.ndarray) -> float:
     Differencing rotation vectors directly is wrong near pi, where UR flips the vector's sign
     (a recorded demo shows a naive "62 rad/s" there); this composes the rotations instead."""
     ra, rb = _rotvec_to_matrix(rv_a), _rotvec_to_matrix(rv_b)
-    c = (np.trace(ra.T @ rb) - 1.0) / 2.0
-    return float(math.acos(max(-1.0, min(1.0, c))))
+    return float(np.linalg.norm(_matrix_to_rotvec(ra.T @ rb)))
 
 
 def _rotvec_to_matrix(rv) -> np.ndarray:
@@ -158,6 +157,50 @@ def _rotvec_to_matrix(rv) -> np.ndarray:
     k = rv / th
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + math.sin(th) * kx + (1 - math.cos(th)) * (kx @ kx)
+
+
+def _matrix_to_rotvec(r: np.ndarray) -> np.ndarray:
+    c = (np.trace(r) - 1.0) / 2.0
+    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])  # 2 sin(th) k
+    th = math.atan2(float(np.linalg.norm(w)) / 2.0, c)  # better conditioned than acos
+    if th < 1e-12:
+        return np.zeros(3)
+    if th > 2.5:
+        # Near pi, sin(th) is small and w loses precision; the symmetric part
+        # (R + R^T) / 2 = cos(th) I + (1 - cos(th)) k k^T gives the axis, w only its sign.
+        kk = ((r + r.T) / 2.0 - c * np.eye(3)) / (1.0 - c)
+        i = int(np.argmax(np.diag(kk)))
+        k = kk[:, i] / math.sqrt(max(kk[i, i], 1e-300))
+        k /= np.linalg.norm(k)
+        if float(k @ w) < 0:
+            k = -k
+        return th * k
+    return th * w / (2.0 * math.sin(th))
+
+
+def interpolate_pose(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+    """The pose a fraction ``s`` (0..1) of the way from ``a`` to ``b``: straight line for the
+    position, shortest rotation (slerp) for the orientation, as a UR rotation vector."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    ra, rb = _rotvec_to_matrix(a[3:]), _rotvec_to_matrix(b[3:])
+    rel = _matrix_to_rotvec(ra.T @ rb)
+    r = ra @ _rotvec_to_matrix(s * rel)
+    return np.concatenate([a[:3] + s * (b[:3] - a[:3]), _matrix_to_rotvec(r)])
+
+
+def eased_steps(start: np.ndarray, goal: np.ndarray, duration_s: float,
+                step_s: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-steps of a move from rest to rest: (K, 6) poses and their (K,) times from the start,
+    the last being ``goal`` at ``duration_s``. The profile is a cosine ease (peak speed pi/2 times
+    the mean, peak acceleration pi^2/2 * distance / duration^2), so the first step does not ask
+    for a jump in speed."""
+    k = max(1, int(math.ceil(duration_s / step_s - 1e-9)))
+    times = np.linspace(duration_s / k, duration_s, k)
+    fr = 0.5 - 0.5 * np.cos(np.pi * times / duration_s)
+    poses = np.array([interpolate_pose(start, goal, float(f)) for f in fr])
+    poses[-1] = np.asarray(goal, dtype=float)
+    return poses, times
 
 
 @dataclass

@@ -53,7 +53,7 @@ import numpy as np
 
 from teachtool.rig.base import (Arm, Clock, NotConnectedError, RigError, RigFault, RigTimeout,
                                 WallClock)
-from teachtool.rig.safety import MotionGuard, SafetyLimits
+from teachtool.rig.safety import MotionGuard, SafetyLimits, eased_steps
 from teachtool.types import PoseReading
 
 log = logging.getLogger(__name__)
@@ -122,6 +122,8 @@ class UR5Arm(Arm):
     stop_accel_m_s2: deceleration for ``servoStop``/``stopL``.
     connect_timeout_s: how long ``connect`` waits for the first pose.
     poll_s: device-thread poll period (s); well under one controller period.
+    max_step_s: ``move_waypoints`` sends a segment up to this long as one ``servoL`` step and
+    splits longer ones into eased sub-steps of ``substep_s``.
     use_io: also build ``RTDEIOInterface`` (digital outputs).
     interfaces: ``RTDEInterfaces`` to use instead of ur_rtde. clock: the rig clock for pose
     timestamps (default: a new ``WallClock``).
@@ -132,7 +134,8 @@ class UR5Arm(Arm):
                  watchdog_hz: float = 10.0, stall_timeout_s: float = 0.5,
                  lookahead_time_s: float = 0.1, gain: float = 300.0,
                  stop_accel_m_s2: float = 2.0, connect_timeout_s: float = 2.0,
-                 poll_s: float = 0.001, use_io: bool = True,
+                 poll_s: float = 0.001, use_io: bool = True, max_step_s: float = 0.25,
+                 substep_s: float = 0.02,
                  interfaces: RTDEInterfaces | None = None, clock: Clock | None = None) -> None:
         self.host = host
         self.spec = f"ur5:{host}"
@@ -152,6 +155,8 @@ class UR5Arm(Arm):
         self.stop_accel_m_s2 = float(stop_accel_m_s2)
         self.connect_timeout_s = float(connect_timeout_s)
         self.poll_s = float(poll_s)
+        self.max_step_s = float(max_step_s)
+        self.substep_s = float(substep_s)
         self.use_io = use_io
         self._interfaces = interfaces
         self._clock = clock or WallClock()
@@ -437,22 +442,44 @@ class UR5Arm(Arm):
         raise RigFault(f"{self.spec}: {what}")
 
     def move_waypoints(self, poses: np.ndarray, times_s: np.ndarray, clock: Clock) -> None:
-        """Stream (N, 6) poses through ``servo`` (see ``Arm.move_waypoints``), then stop servo
-        mode so the arm holds the last pose under position control. Every pose is checked against
-        the limits before the first one is sent, so a refused plan never starts moving."""
-        poses = np.asarray(poses, dtype=float)
+        """Move through (N, 6) poses, reaching pose i at ``times_s[i]`` seconds from now, then
+        stop servo mode so the arm holds the last pose under position control.
+
+        Each segment longer than ``max_step_s`` is streamed as ``servoL`` sub-steps with a
+        cosine ease from rest to rest (``safety.eased_steps``): a single long ``servoL`` step
+        (e.g. a replay's 1 s approach to the start pose) would ask for an instant jump in speed.
+        Every waypoint is checked against the workspace before anything is sent, so a refused
+        plan never starts moving."""
+        poses = np.asarray(poses, dtype=float).reshape(-1, 6)
+        times_s = np.asarray(times_s, dtype=float).reshape(-1)
+        if len(poses) != len(times_s):
+            raise ValueError(f"{len(poses)} poses but {len(times_s)} times")
         for p in poses:
             self.limits.check_pose(p)
+        t_start = clock.now()
         try:
-            super().move_waypoints(poses, times_s, clock)
+            prev_pose = self.latest_pose().pose
+            prev_t = 0.0
+            for pose, t in zip(poses, times_s):
+                seg = float(t) - prev_t
+                if seg > self.max_step_s + 1e-9:
+                    sub, sub_t = eased_steps(prev_pose, pose, seg, self.substep_s)
+                else:
+                    sub, sub_t = pose[None, :], np.array([max(seg, self.limits.min_step_s)])
+                last = 0.0
+                for p, st in zip(sub, sub_t):
+                    self.servo(p, float(st) - last)
+                    last = float(st)
+                    clock.sleep_until(t_start + prev_t + last)
+                prev_pose, prev_t = pose, float(t)
         except BaseException:
             # Stop, but never let a failing stop (the script dies with a protective stop) hide
-            # the reason the replay ended.
+            # the reason the move ended.
             try:
                 with self._ctl_lock:
                     self._leave_servo()
             except Exception as e:
-                log.warning("%s: servoStop after a failed replay: %s", self.spec, e)
+                log.warning("%s: servoStop after a failed move: %s", self.spec, e)
             raise
         with self._ctl_lock:
             self._leave_servo()
@@ -487,6 +514,37 @@ class UR5Arm(Arm):
         ``check-rig``."""
         self._require()
         return _status_from_receive(self._rcv, self.rate_hz)
+
+
+def load_ur5_options(path) -> dict:
+    """UR5Arm keyword options from the ``[ur5]`` table of a TOML file, with its ``[ur5.safety]``
+    table as ``limits`` (a ``SafetyLimits``), ready for ``RigOptions.extra["ur5"]``. Unknown keys
+    are an error naming the file."""
+    import inspect
+    import tomllib
+
+    from teachtool.errors import FileFormatError
+
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as e:
+        raise FileFormatError(path, f"not valid TOML: {e}") from None
+    except OSError as e:
+        raise FileFormatError(path, f"cannot read: {e.strerror}") from None
+    table = dict(doc.get("ur5", {}))
+    opts: dict = {}
+    if "safety" in table:
+        opts["limits"] = SafetyLimits.from_dict(table.pop("safety"), source=f"{path} [ur5.safety]")
+    params = inspect.signature(UR5Arm.__init__).parameters
+    allowed = {n for n, p in params.items()
+               if p.kind is p.KEYWORD_ONLY and n not in ("interfaces", "clock", "limits")}
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise FileFormatError(path, f"[ur5]: unknown option(s) {', '.join(unknown)}; known: "
+                                    f"{', '.join(sorted(allowed))}")
+    opts.update(table)
+    return opts
 
 
 # ---------------------------------------------------------------------- exit paths
@@ -611,5 +669,5 @@ def _dashboard_info(host: str, ifs: RTDEInterfaces) -> dict:
     return info
 
 
-__all__ = ["UR5Arm", "RTDEInterfaces", "sdk_interfaces", "probe", "release_all",
+__all__ = ["UR5Arm", "RTDEInterfaces", "sdk_interfaces", "probe", "release_all", "load_ur5_options",
            "ROBOT_MODES", "SAFETY_MODES", "NotConnectedError"]

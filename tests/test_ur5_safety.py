@@ -1,0 +1,161 @@
+"""Safety limits: loading, refusal messages, rotation arithmetic, eased moves; and UR5Arm's
+approach moves staying inside them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rtde_standin import HOME_POSE, FakeController
+from teachtool.errors import FileFormatError
+from teachtool.rig.base import SafetyLimitError, WallClock
+from teachtool.rig.safety import (MotionGuard, SafetyLimits, eased_steps, interpolate_pose,
+                                  rotation_angle_between)
+from teachtool.rig.ur5 import UR5Arm
+
+
+def test_defaults_are_documented_and_positive():
+    lim = SafetyLimits()
+    assert lim.max_speed_m_s == 0.5 and lim.max_perturbation_m == 0.010
+    assert lim.workspace_min_m[2] == 0.05
+    d = lim.to_dict()
+    assert SafetyLimits.from_dict(d) == lim
+
+
+def test_toml_unknown_key_and_bad_values_name_the_file(tmp_path):
+    f = tmp_path / "rig.toml"
+    f.write_text("[safety]\nmax_sped_m_s = 0.2\n")
+    with pytest.raises(FileFormatError, match=r"rig.toml \[safety\].*unknown safety limit.*"
+                                              r"max_sped_m_s"):
+        SafetyLimits.from_toml(f)
+    f.write_text("[safety]\nmax_speed_m_s = -1\n")
+    with pytest.raises(FileFormatError, match="max_speed_m_s must be a positive number"):
+        SafetyLimits.from_toml(f)
+    f.write_text("[safety]\nworkspace_min_m = [0, 0, 0.5]\nworkspace_max_m = [1, 1, 0.4]\n")
+    with pytest.raises(FileFormatError, match="workspace z"):
+        SafetyLimits.from_toml(f)
+    f.write_text("[other]\n")
+    assert SafetyLimits.from_toml(f) == SafetyLimits()
+    f.write_text("not toml = = 1")
+    with pytest.raises(FileFormatError, match="not valid TOML"):
+        SafetyLimits.from_toml(f)
+
+
+def test_perturbation_and_recovery_shift_refused_with_values():
+    lim = SafetyLimits()
+    assert lim.check_perturbation(0.005) == 0.005
+    with pytest.raises(SafetyLimitError, match=r"max_perturbation_m.*12\.00 mm exceeds 10\.00"):
+        lim.check_perturbation(0.012)
+    assert lim.check_recovery_shift([0.01, 0.01, 0]) == pytest.approx(math.sqrt(2) * 0.01)
+    with pytest.raises(SafetyLimitError, match=r"max_recovery_shift_m.*25\.00 mm"):
+        lim.check_recovery_shift([0.0, 0.025, 0.0])
+
+
+def test_rotation_angle_across_the_pi_flip():
+    # UR flips the rotation vector near pi: these two are 0.02 rad apart, not ~2 pi.
+    a = np.array([0.0, 0.0, math.pi - 0.01])
+    b = np.array([0.0, 0.0, -(math.pi - 0.01)])
+    assert rotation_angle_between(a, b) == pytest.approx(0.02, abs=1e-9)
+    assert rotation_angle_between(a, a) == pytest.approx(0.0, abs=1e-7)
+
+
+def test_rotation_vector_roundtrip_near_pi():
+    from teachtool.rig.safety import _matrix_to_rotvec, _rotvec_to_matrix
+
+    rng = np.random.default_rng(0)
+    for i in range(500):
+        k = rng.normal(size=3)
+        k /= np.linalg.norm(k)
+        th = math.pi - 10 ** rng.uniform(-9, -0.3) if i % 2 else rng.uniform(0, math.pi)
+        r = _rotvec_to_matrix(k * th)
+        np.testing.assert_allclose(_rotvec_to_matrix(_matrix_to_rotvec(r)), r, atol=1e-12)
+
+
+def test_guard_speed_is_from_the_previous_target_and_refusal_keeps_reference():
+    g = MotionGuard(SafetyLimits(max_speed_m_s=0.1, max_accel_m_s2=100))
+    p0 = np.array(HOME_POSE)
+    g.reset(p0)
+    p1 = p0.copy()
+    p1[1] += 0.009
+    g.check(p1, 0.1)
+    p2 = p1.copy()
+    p2[1] += 0.02
+    with pytest.raises(SafetyLimitError, match=r"0\.200 m/s"):
+        g.check(p2, 0.1)
+    np.testing.assert_allclose(g.reference, p1)
+
+
+def test_interpolate_and_eased_steps():
+    a = np.array(HOME_POSE)
+    b = a.copy()
+    b[:3] += [0.1, 0.0, -0.05]
+    b[3:] = [1.0, 1.2, -2.5]
+    np.testing.assert_allclose(interpolate_pose(a, b, 0.0), a, atol=1e-9)
+    np.testing.assert_allclose(interpolate_pose(a, b, 1.0)[:3], b[:3])
+    assert rotation_angle_between(interpolate_pose(a, b, 1.0)[3:], b[3:]) < 1e-9
+    half = rotation_angle_between(a[3:], interpolate_pose(a, b, 0.5)[3:])
+    assert half == pytest.approx(rotation_angle_between(a[3:], b[3:]) / 2, rel=1e-6)
+    poses, times = eased_steps(a, b, 1.0, 0.02)
+    assert len(poses) == 50 and times[-1] == pytest.approx(1.0)
+    np.testing.assert_allclose(poses[-1], b)
+    g = MotionGuard(SafetyLimits())
+    g.reset(a)
+    last = 0.0
+    for p, t in zip(poses, times):  # the eased move passes the default limits
+        g.check(p, t - last)
+        last = t
+
+
+def test_long_approach_is_eased_and_passes_the_limits():
+    ctrl = FakeController()
+    start = np.array(HOME_POSE)
+    goal = start.copy()
+    goal[:3] += [0.15, -0.05, 0.05]
+    with UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), poll_s=0.001) as arm:
+        # One waypoint 1 s away, as the replay's approach does: a single servoL would need
+        # a jump to ~0.17 m/s in one step.
+        arm.move_waypoints(goal[None, :], np.array([1.0]), WallClock())
+    sent = ctrl.args_of("servoL")
+    assert len(sent) == 50
+    assert all(a[3] == pytest.approx(0.02) for a in sent)
+    np.testing.assert_allclose(sent[-1][0], goal)
+    assert not ctrl.violations
+
+
+def test_plan_leaving_the_box_is_refused_before_moving():
+    ctrl = FakeController()
+    goal = np.array(HOME_POSE)
+    goal[0] = 0.95
+    with UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), poll_s=0.001) as arm:
+        with pytest.raises(SafetyLimitError, match=r"x = 0\.9500 m is outside"):
+            arm.move_waypoints(goal[None, :], np.array([1.0]), WallClock())
+    assert ctrl.args_of("servoL") == []
+
+
+def test_ur5_options_from_toml(tmp_path):
+    from teachtool.rig.ur5 import load_ur5_options
+
+    f = tmp_path / "rig.toml"
+    f.write_text("[ur5]\nstale_timeout_s = 0.2\ngain = 500\n[ur5.safety]\nmax_speed_m_s = 0.25\n")
+    opts = load_ur5_options(f)
+    assert opts["stale_timeout_s"] == 0.2 and opts["limits"].max_speed_m_s == 0.25
+    arm = UR5Arm("192.0.2.10", interfaces=FakeController().interfaces(), **opts)
+    assert arm.gain == 500 and arm.limits.max_speed_m_s == 0.25
+    f.write_text("[ur5]\nstale_timeout = 0.2\n")
+    with pytest.raises(FileFormatError, match="unknown option.*stale_timeout"):
+        load_ur5_options(f)
+
+
+def test_factory_builds_ur5_on_the_rig_clock(monkeypatch):
+    import teachtool.rig.ur5 as ur5
+    from teachtool.rig.factory import RigOptions, make_rig
+
+    ctrl = FakeController()
+    monkeypatch.setattr(ur5, "INTERFACES_FACTORY", ctrl.interfaces)
+    rig = make_rig(arm="ur5:192.0.2.10", skin="serial:/dev/null-skin",
+                   options=RigOptions(extra={"ur5": {"stale_timeout_s": 0.3}}))
+    assert isinstance(rig.arm, UR5Arm) and rig.arm.stale_timeout_s == 0.3
+    assert rig.arm._clock is rig.clock and rig.skin._clock is rig.clock
+    assert rig.kind == "ur5:192.0.2.10+serial:/dev/null-skin"
