@@ -52,7 +52,8 @@ def _ur5_arm(arg: str, opts: RigOptions, clock):
         raise RigError("arm spec 'ur5' needs a host: --arm ur5:HOST (e.g. ur5:192.168.1.10)")
     from teachtool.rig.ur5 import UR5Arm  # lazy: imports ur_rtde
 
-    return UR5Arm(arg, **opts.extra.get("ur5", {}))
+    # The arm stamps poses on the rig clock, the same one the skin and the recorder use.
+    return UR5Arm(arg, **{"clock": clock, **opts.extra.get("ur5", {})})
 
 
 def _serial_skin(arg: str, opts: RigOptions, clock):
