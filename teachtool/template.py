@@ -145,8 +145,10 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
     unknown_top = set(data) - {"classes"}
     if unknown_top:
         k = sorted(unknown_top)[0]
+        kre = re.compile(r"^\s*(\[+\s*)?\"?" + re.escape(k) + r"\b")
+        line = next((i + 1 for i, ln in enumerate(lines) if kre.match(ln)), None)
         raise FileFormatError(path, f"unknown top-level key {k!r}: put classes under "
-                              "[classes.NAME] tables", line=_line_of(lines, None, k))
+                              "[classes.NAME] tables", line=line)
     tables = data.get("classes")
     if not isinstance(tables, dict) or not tables:
         raise FileFormatError(path, "no classes: expected one or more [classes.NAME] tables")
