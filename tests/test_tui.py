@@ -40,7 +40,7 @@ async def record_demo(pilot, app):
     """New session (defaults), then p: connect and record the scripted demonstration."""
     await pilot.press("n")
     await pilot.pause()
-    await pilot.press("enter", "enter", "enter")
+    await pilot.press("enter")
     await pilot.pause()
     assert app.session is not None and app.current_mode == "teach"
     await pilot.press("p")
@@ -72,17 +72,20 @@ def test_new_session_record_author_save_reopen(tmp_path):
             await pilot.pause()
             m = author.model
             assert len(m.keypoints) == 8 and m.dirty
-            # move to keypoint 2, nudge it one sample later, tag it
-            await pilot.press("j", "j")
-            before = m.keypoints[2].index
-            await pilot.press("comma")
-            assert m.keypoints[2].index == before - 1, ([n.message for n in app._notifications], m.cursor, m.selected(), [k.index for k in m.keypoints])
+            # pick an interior keypoint with room after it, jump to it, nudge it one later
+            idx = [kp.index for kp in m.keypoints]
+            pos = next(j for j in range(1, len(idx) - 1) if idx[j + 1] - idx[j] > 1)
+            await pilot.press(*["j"] * pos)
+            assert m.selected() == pos and m.cursor == idx[pos]
+            await pilot.press("full_stop")
+            assert m.keypoints[pos].index == idx[pos] + 1
+            assert m.cursor == idx[pos] + 1
             await pilot.press("t")
             await pilot.pause()
             names = [n for n, _ in m.class_names()]
             await pilot.press(str(names.index("lift") + 1))
             await pilot.pause()
-            assert m.classes[2] == "lift"
+            assert m.classes[pos] == "lift"
             await pilot.press("s")
             await pilot.pause()
             assert not m.dirty

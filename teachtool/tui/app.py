@@ -69,6 +69,8 @@ class TeachtoolApp(App):
     CSS_PATH = "app.tcss"
     TITLE = "teachtool"
     ENABLE_COMMAND_PALETTE = False
+    #: Short: at 80x24 a notification covers part of the screen.
+    NOTIFICATION_TIMEOUT = 4
     MODES = {"sessions": SessionsScreen, "teach": TeachScreen, "author": AuthorScreen}
 
     BINDINGS = [
@@ -77,7 +79,7 @@ class TeachtoolApp(App):
         Binding("3,f4", "goto('author')", "Author", show=False),
         Binding("question_mark,f1", "help", "Help"),
         Binding("q", "quit", "Quit"),
-        Binding("ctrl+q", "quit", "Quit", show=False, priority=True),
+        Binding("ctrl+q", "quit", "Quit (asks first if unsaved)", show=False, priority=True),
     ]
 
     def __init__(self, settings: UiSettings, rig_factory: Callable[[], object] | None = None):
@@ -104,7 +106,7 @@ class TeachtoolApp(App):
             self.open_session(start, quiet=True)
         else:
             self.notify("No recorded session yet: press n to start one, then record it on "
-                        "the Teach screen (2).", timeout=10)
+                        "the Teach screen (2).", timeout=6)
 
     def _install_signal_handlers(self) -> None:
         try:
@@ -190,8 +192,7 @@ class TeachtoolApp(App):
             return
         title = type(scr).__name__.replace("Screen", "") or "teachtool"
         self.push_screen(HelpScreen(title, binding_rows(getattr(scr, "BINDINGS", [])),
-                                    binding_rows(self.BINDINGS) + [("ctrl+q", "Quit at once "
-                                                                    "(asks if unsaved)")],
+                                    binding_rows(self.BINDINGS),
                                     getattr(scr, "HELP_INTRO", "")))
 
     # --- sessions -----------------------------------------------------------------------------

@@ -11,8 +11,11 @@ from textual.widgets.option_list import Option
 
 
 class FormDialog(ModalScreen[dict | None]):
-    """Text fields with defaults. enter in the last field (or ctrl+s) accepts; esc cancels.
-    ``fields``: (key, label, default) triples."""
+    """Text fields with defaults. enter (in any field) or ctrl+s accepts, tab moves to the next
+    field, esc cancels. ``fields``: (key, label, default) triples.
+
+    enter accepts from any field rather than moving on: over a slow link typed-ahead keys are
+    delivered before focus moves, so "enter to go to the next field" would lose keystrokes."""
 
     BINDINGS = [
         Binding("escape", "cancel", "Cancel"),
@@ -30,16 +33,12 @@ class FormDialog(ModalScreen[dict | None]):
             yield Label(self._title, classes="dialog-title")
             for key, label, default in self._fields:
                 yield Label(label)
-                yield Input(value=default, id=f"f-{key}")
-            yield Static(self._hint or "enter: next/accept   esc: cancel", classes="dialog-hint")
+                yield Input(value=default, id=f"f-{key}", select_on_focus=False)
+            yield Static(self._hint or "enter: accept   tab: next field   esc: cancel", classes="dialog-hint")
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
-        inputs = list(self.query(Input))
-        idx = inputs.index(event.input)
-        if idx + 1 < len(inputs):
-            inputs[idx + 1].focus()
-        else:
-            self.action_accept()
+        event.stop()
+        self.action_accept()
 
     def action_accept(self) -> None:
         self.dismiss({k: self.query_one(f"#f-{k}", Input).value.strip()

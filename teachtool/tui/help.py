@@ -44,11 +44,26 @@ def binding_rows(bindings) -> list[tuple[str, str]]:
     return rows
 
 
+def _two_columns(rows: list[tuple[str, str]]) -> Table:
+    t = Table.grid(padding=(0, 1))
+    for _ in range(2):
+        t.add_column(style="bold cyan", no_wrap=True)
+        t.add_column(no_wrap=True, overflow="ellipsis")
+    half = (len(rows) + 1) // 2
+    left, right = rows[:half], rows[half:]
+    for i, (k, d) in enumerate(left):
+        rk, rd = right[i] if i < len(right) else ("", "")
+        t.add_row(k, d + "  ", rk, rd)
+    return t
+
+
 class HelpScreen(ModalScreen[None]):
     """Lists the keys; any of esc, q, ? or enter closes it."""
 
     BINDINGS = [
         Binding("escape,question_mark,q,enter", "dismiss_help", "Close help", show=False),
+        Binding("down,j", "scroll(1)", show=False),
+        Binding("up,k", "scroll(-1)", show=False),
     ]
 
     def __init__(self, title: str, screen_rows: list[tuple[str, str]],
@@ -64,21 +79,21 @@ class HelpScreen(ModalScreen[None]):
             yield Static(self._render_help(), id="help-text")
 
     def _render_help(self):
-        t = Table.grid(padding=(0, 2))
-        t.add_column(style="bold cyan", no_wrap=True)
-        t.add_column()
-        t.add_row(Text(f"{self._title} — keys", style="bold"), "")
+        # Two key columns side by side so a whole screen's keys fit at 80x24 without scrolling.
+        out = Table.grid(padding=(0, 0))
+        out.add_column()
+        out.add_row(Text(f"{self._title} — keys", style="bold"))
         if self._intro:
-            t.add_row("", Text(self._intro, style="italic"))
-        for k, d in self._screen_rows:
-            t.add_row(k, d)
-        t.add_row("", "")
-        t.add_row(Text("Everywhere", style="bold"), "")
-        for k, d in self._global_rows:
-            t.add_row(k, d)
-        t.add_row("", "")
-        t.add_row("", Text("esc, q or ? closes this help", style="dim"))
-        return t
+            out.add_row(Text(self._intro, style="italic"))
+        out.add_row(_two_columns(self._screen_rows))
+        out.add_row(Text("Everywhere", style="bold"))
+        out.add_row(_two_columns(self._global_rows))
+        out.add_row(Text("esc, q or ? closes this help; j/k scroll", style="dim"))
+        return out
+
+    def action_scroll(self, step: int) -> None:
+        box = self.query_one("#help-box", VerticalScroll)
+        box.scroll_relative(y=step, animate=False)
 
     def action_dismiss_help(self) -> None:
         self.dismiss(None)

@@ -87,6 +87,8 @@ class RigController:
         self._rec_session = None
         self._demo_runs = 0
         self._stop_reason: str | None = None
+        self._last_seq: int | None = None  # newest skin frame the displays have seen
+        self._rec_base: list[np.ndarray] = []  # first samples of the recording (resting level)
         self.on_recording_end: Callable[[dict], None] | None = None
 
     # --- connection -------------------------------------------------------------------------
@@ -216,6 +218,7 @@ class RigController:
             self._state.elapsed_s = 0.0
             self._state.session_name = getattr(session, "name", None)
             self._history.clear()
+            self._rec_base = []
         t = threading.Thread(target=self._record_thread, args=(session, self._rec_stop,
                                                                scripted_seed),
                              name="teachtool-recorder", daemon=True)
@@ -244,13 +247,21 @@ class RigController:
         return self._rec_result
 
     def _on_tick(self, sample, stats=None) -> None:
-        """Recorder callback, once per sample, on the recorder thread: update counters only."""
+        """Recorder callback, once per sample, on the recorder thread: update counters only.
+
+        The resting level is re-taken from the recording's own first ``BASELINE_FRAMES``
+        samples (the operator starts at rest), so what the displays show during and after a
+        recording depends on the samples alone, not on when the UI happened to poll."""
         skin = np.asarray(sample.skin, float)
         with self._lock:
             self._state.samples = int(sample.n) + 1
             self._state.elapsed_s = float(sample.t_s)
-            if not np.isnan(skin).any():
-                self._history.append(aggregate_activity(skin, self._state.baseline))
+            if np.isnan(skin).any():
+                return
+            if len(self._rec_base) < BASELINE_FRAMES:
+                self._rec_base.append(skin)
+                self._state.baseline = np.mean(self._rec_base, axis=0)
+            self._history.append(aggregate_activity(skin, self._state.baseline))
 
     def _record_thread(self, session, stop: threading.Event, scripted_seed: int | None) -> None:
         from teachtool.record import record_demo
@@ -286,6 +297,7 @@ class RigController:
         never blocks on I/O)."""
         rig = self.rig
         pose = counts = None
+        fresh = False
         counters = None
         fd = False
         err = None
@@ -293,19 +305,24 @@ class RigController:
             try:
                 pose = np.asarray(rig.arm.latest_pose().pose, float)
                 fr = rig.skin.latest_frame()
-                counts = None if fr is None else np.asarray(fr.counts, float)
+                if fr is not None and fr.seq != self._last_seq:
+                    counts = np.asarray(fr.counts, float)
+                    self._last_seq = fr.seq
+                    fresh = True
+                elif fr is not None:
+                    counts = np.asarray(fr.counts, float)
                 counters = rig.skin.counters
                 fd = bool(rig.arm.free_drive_active)
             except Exception as e:  # a stale or faulted rig shows as an error line, not a crash
                 err = str(e)
         with self._lock:
             st = self._state
-            if counts is not None and st.baseline is None:
+            if fresh and st.baseline is None and not self.recording:
                 self._baseline_acc.append(counts)
                 if len(self._baseline_acc) >= BASELINE_FRAMES:
                     st.baseline = np.mean(self._baseline_acc, axis=0)
                     self._baseline_acc = []
-            if rig is not None and not self.recording and counts is not None:
+            if rig is not None and not self.recording and fresh:
                 # Between recordings the sparkline still follows the skin, at the poll rate.
                 self._history.append(aggregate_activity(counts, st.baseline))
             out = LiveState(
@@ -331,15 +348,15 @@ class RigController:
         flushed and closed), end free drive, disconnect. Safe to call twice and from a signal
         handler. Returns what was done, for the session log."""
         t0 = time.perf_counter()
-        was_recording = self.recording
-        summary = self.stop_recording(reason) if was_recording else None
         fd_before = False
         rig = self.rig
         if rig is not None:
             try:
                 fd_before = bool(rig.arm.free_drive_active)
-            except Exception:
+            except Exception:  # a faulted arm: we still stop and disconnect below
                 pass
+        was_recording = self.recording
+        summary = self.stop_recording(reason) if was_recording else None
         self.disconnect()
         fd_after = None
         if rig is not None:

@@ -73,7 +73,7 @@ class AuthorScreen(TeachtoolScreen):
 
     def on_mount(self) -> None:
         t = self.query_one(DataTable)
-        for c, w in (("#", 2), ("sample", 6), ("t s", 6), ("class", 12), ("err mm", 6),
+        for c, w in (("#", 2), ("sample", 6), ("t s", 6), ("class", 13), ("err mm", 6),
                      ("reason", None)):
             t.add_column(c, key=c, width=w)
         self.query_one("#author-preview").display = False
@@ -143,9 +143,9 @@ class AuthorScreen(TeachtoolScreen):
         c = Text(no_wrap=True, overflow="ellipsis")
         i = m.cursor
         p = m.pose[i]
-        c.append(f"cursor {i:4d}  t {m.t_s[i]:6.1f} s  ", style="bold")
-        c.append(f"xyz {p[0] * 1000:6.1f} {p[1] * 1000:6.1f} {p[2] * 1000:6.1f} mm  "
-                 f"speed {m.speed_m_s[i] * 1000:5.1f} mm/s  skin {m.activity[i]:5.1f}")
+        c.append(f"cursor {i} {m.t_s[i]:.1f} s ", style="bold")
+        c.append(f"xyz {p[0] * 1000:.1f} {p[1] * 1000:.1f} {p[2] * 1000:.1f} mm  "
+                 f"v {m.speed_m_s[i] * 1000:.1f} mm/s  skin {m.activity[i]:.1f}")
         self.query_one("#author-cursor", Static).update(c)
         table.clear()
         errs = m.segment_errors_mm()

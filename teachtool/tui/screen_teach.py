@@ -13,10 +13,10 @@ import numpy as np
 from rich.text import Text
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.widgets import Sparkline, Static
+from textual.widgets import Static
 
 from teachtool.tui.base import TeachtoolScreen
-from teachtool.tui.widgets import SkinHeatmap
+from teachtool.tui.widgets import ActivityPlot, SkinHeatmap
 
 #: Jog step sizes the operator cycles through: (translation m, rotation rad).
 STEPS: list[tuple[float, float]] = [
@@ -94,7 +94,7 @@ class TeachScreen(TeachtoolScreen):
                 yield Static("", id="teach-pose")
                 yield Static("", id="teach-step")
         yield Static("skin activity (sum of |counts − rest|)", id="teach-spark-label")
-        yield Sparkline([0.0], id="teach-spark")
+        yield ActivityPlot(id="teach-spark")
         yield Static("", id="teach-hint")
         yield from self.compose_footer()
 
@@ -117,10 +117,7 @@ class TeachScreen(TeachtoolScreen):
         dm, dr = STEPS[self._step]
         self.query_one("#teach-step", Static).update(
             Text(f"step {dm * 1000:g} mm / {math.degrees(dr):g}°", style="dim"))
-        spark = self.query_one(Sparkline)
-        hist = live.history[-120:] or [0.0]
-        if list(spark.data or []) != hist:
-            spark.data = hist
+        self.query_one(ActivityPlot).show(live.history)
         self._show_hint(live)
 
     def _show_status(self, live) -> None:

@@ -81,8 +81,10 @@ def heat_rows(delta: np.ndarray | None, scale: float) -> Text:
                 continue
             v = 0.0 if delta is None else float(delta[ch])
             t.append("  ", style=_heat_style(v, scale))
-        pad = 1 + 2 * (10 - len(chans)) + (1 if len(chans) <= 4 else 0)
-        t.append(" " * pad)
+        # Columns used: 2 per channel, 1 for the tips/joints gap (drawn even when a group has
+        # no joints, so every group's number lines up).
+        used = 2 * len(chans) + 1
+        t.append(" " * (2 * 10 + 1 - used + 1))
         if delta is None:
             t.append("    -")
         else:
@@ -92,6 +94,33 @@ def heat_rows(delta: np.ndarray | None, scale: float) -> Text:
         t.append("\n")
     t.rstrip()
     return t
+
+
+def activity_plot(history, width: int, height: int = 3, min_scale: float = 500.0) -> Text:
+    """The aggregate activity history as a block plot ``height`` rows high, newest on the right,
+    scaled to its own maximum but never below ``min_scale`` counts (so sensor noise at rest
+    stays flat)."""
+    h = np.asarray(list(history)[-max(width, 1):], float)
+    h = np.concatenate([np.zeros(max(width - len(h), 0)), h])
+    top = max(float(h.max()) if h.size else 0.0, min_scale)
+    rows = _plot_rows(h / top, height)
+    t = Text("\n".join(rows), style="green", no_wrap=True)
+    return t
+
+
+class ActivityPlot(Static):
+    """Renders ``activity_plot`` at the widget's width."""
+
+    def __init__(self, **kw) -> None:
+        super().__init__("", **kw)
+        self._history: list[float] = []
+
+    def show(self, history) -> None:
+        self._history = list(history)
+        self.refresh()
+
+    def render(self):
+        return activity_plot(self._history, max(self.size.width, 1), max(self.size.height, 1))
 
 
 class SkinHeatmap(Static):
