@@ -204,3 +204,70 @@ def test_pty_is_raw():
             assert not lflag & termios.ECHO and not lflag & termios.ICANON
         finally:
             os.close(fd)
+
+
+def _twin_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("teachtool.rig.twin.rig") is not None
+
+
+@pytest.mark.skipif(not _twin_available(), reason="the twin rig (teachtool.rig.twin.rig) is "
+                                                  "not built yet")
+def test_twin_source_streams_the_twins_skin():
+    from teachtool.rig.emulator import TwinSource
+
+    src = TwinSource(seed=0)
+    try:
+        rows = [src.next() for _ in range(40)]
+    finally:
+        src.close()
+    assert all(r is not None and r.shape == (32,) for r in rows)
+    arr = np.stack(rows)
+    assert np.all((arr >= 0) & (arr <= 65535))
+    with SkinEmulator(ArraySource(arr, loop=False), rate_hz=RATE_HZ) as emu:  # valid on the wire
+        with SerialSkin(emu.path) as skin:
+            skin.start_stream()
+            assert emu.finished.wait(10)
+            assert _wait(lambda: skin.counters.received == 40)
+            assert skin.counters.bad == 0
+
+
+@pytest.mark.skipif(not _twin_available(), reason="the twin rig (teachtool.rig.twin.rig) is "
+                                                  "not built yet")
+def test_cli_record_twin_arm_serial_skin_through_emulator(tmp_path):
+    """``teachtool record --arm twin --skin serial:/dev/pts/N`` records through pyserial."""
+    src = np.random.default_rng(8).integers(6400, 6700, size=(200, 32))
+    with SkinEmulator(ArraySource(src), rate_hz=20.0) as emu:
+        r = subprocess.run([sys.executable, "-m", "teachtool", "record", "--arm", "twin",
+                            "--skin", f"serial:{emu.path}", "--session", "viaserial",
+                            "--sessions-dir", str(tmp_path), "--duration", "1.0", "--json"],
+                           capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    from teachtool.session import Session
+
+    rec = Session.open(tmp_path / "viaserial").load_demo()
+    rows = {tuple(x) for x in src.tolist()}
+    ok = ~rec.missing_skin
+    assert ok.sum() >= 5
+    assert all(tuple(int(v) for v in row) in rows for row in rec.skin[ok])
+
+
+def test_check_rig_skin_through_emulator(capsys):
+    from teachtool.cli import main
+
+    src = np.random.default_rng(5).integers(6400, 6700, size=(100, 32))
+    with SkinEmulator(ArraySource(src), rate_hz=50.0, corrupt_rate=0.2, seed=4) as emu:
+        rc = main(["check-rig", "--skin", f"serial:{emu.path}", "--seconds", "0.5", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["skin"]["banner"] is True and out["skin"]["frames"] > 5
+    assert out["skin"]["bad"] > 0 and rc == 1 and not out["ok"]
+    assert any("bad line" in p for p in out["problems"])
+
+
+def test_check_rig_needs_a_device(capsys):
+    from teachtool.cli import main
+
+    assert main(["check-rig"]) == 2
+    assert "needs --arm" in capsys.readouterr().err
+    assert main(["check-rig", "--skin", "serial:/dev/nonexistent-skin"]) == 1

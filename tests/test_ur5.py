@@ -373,3 +373,28 @@ def test_against_real_controller():
             up = r.pose.copy()
             up[2] += 0.001
             arm.move_waypoints(np.array([up, r.pose]), np.array([0.5, 1.0]), WallClock())
+
+
+def test_signal_handler_chains_to_a_commands_own_handler_and_reinstalls():
+    """A CLI command's graceful-stop handler still runs (after free drive ends), and a command
+    that restored its old handlers in between does not leave free drive unguarded."""
+    import teachtool.rig.ur5 as ur5
+
+    seen = []
+    old = signal.signal(signal.SIGHUP, lambda s, f: seen.append(s))
+    try:
+        arm, ctrl = make_arm()
+        with arm:
+            arm.start_free_drive()
+            assert signal.getsignal(signal.SIGHUP) is ur5._on_signal
+            os.kill(os.getpid(), signal.SIGHUP)
+            assert wait_for(lambda: seen == [signal.SIGHUP])
+            assert not ctrl.teach and not arm.free_drive_active
+            signal.signal(signal.SIGHUP, lambda s, f: seen.append(-s))  # a command restores
+            arm.start_free_drive()
+            assert signal.getsignal(signal.SIGHUP) is ur5._on_signal
+            os.kill(os.getpid(), signal.SIGHUP)
+            assert wait_for(lambda: seen == [signal.SIGHUP, -signal.SIGHUP])
+            assert not ctrl.teach
+    finally:
+        signal.signal(signal.SIGHUP, old)

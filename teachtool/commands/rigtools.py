@@ -43,7 +43,7 @@ def register(subparsers) -> None:
                      help="replay the skin values of a session's demo.csv (or a CSV file, e.g. "
                           "a legacy _data.csv)")
     src.add_argument("--twin", action="store_true",
-                     help="stream the MuJoCo twin's skin (arm at rest)")
+                     help="stream the MuJoCo twin's skin while its scripted operator grasps")
     e.add_argument("--corrupt-rate", type=float, default=0.0, metavar="P",
                    help="fraction of lines to garble (truncate, wrong field count, non-numeric, "
                         "out of range, merged lines); default 0")
@@ -154,8 +154,8 @@ def skin_emulator(args) -> int:
         source = ArraySource(counts, loop=not args.no_loop)
         what = f"{args.from_session} ({len(source.counts)} rows)"
     elif args.twin:
-        source = TwinSource(args.rate_hz, seed=args.seed)
-        what = "the twin's skin"
+        source = TwinSource(seed=args.seed)
+        what = "the twin's skin (scripted grasps)"
     else:
         # No source named: a resting hand, 6500 counts +- a few, seeded.
         rng = np.random.default_rng(args.seed)

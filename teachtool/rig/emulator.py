@@ -10,7 +10,7 @@ checks (it never cuts a line inside its last number: see ``serial_protocol`` on 
 checksum).
 
 Sources: ``ArraySource`` (rows of counts, e.g. a session's demo.csv), ``TwinSource`` (the twin's
-skin, stepped in simulated time). Pure standard library + numpy; the twin is imported only by
+skin during scripted grasps, stepped in simulated time). Pure standard library + numpy; the twin is imported only by
 ``TwinSource``. Must not import pyserial (the emulator is the device side), torch or Textual.
 
 Reset behaviour: ``R0`` is answered with ``received``, then (as if the board had rebooted)
@@ -90,26 +90,40 @@ class ArraySource:
 
 
 class TwinSource:
-    """Counts from the MuJoCo twin's skin: each ``next`` advances the twin by one period of
-    simulated time and returns its newest frame (the arm rests at its home pose)."""
+    """Counts from the MuJoCo twin's skin, one per twin frame (the twin's skin runs at 10 Hz of
+    simulated time; the emulator's ``rate_hz`` only sets how fast they go out on the wire).
 
-    def __init__(self, rate_hz: float, seed: int = 0):
+    With ``scripted`` the twin's scripted operator performs a grasp, then the next one with the
+    next seed, so the stream shows contact; otherwise the hand rests at its home pose."""
+
+    def __init__(self, seed: int = 0, scripted: bool = True):
         from teachtool.rig.factory import RigOptions, make_rig
 
         self.rig = make_rig("twin", options=RigOptions(seed=seed))
         self.rig.connect()
         self.rig.skin.start_stream()
-        self.period = 1.0 / rate_hz
-        self._t = self.rig.clock.now()
-        self._last = None
+        self.seed = int(seed)
+        self.scripted = scripted and hasattr(self.rig, "start_scripted_demo")
+        self._demo_end = None
+        self._buf: list[np.ndarray] = []
+
+    def _start_demo(self) -> None:
+        self.rig.prepare_trial(self.seed)
+        demo = self.rig.start_scripted_demo(self.seed)
+        self._demo_end = self.rig.clock.now() + float(demo.duration_s)
+        self.seed += 1
 
     def next(self) -> np.ndarray | None:
-        self._t += self.period
-        self.rig.clock.sleep_until(self._t)
-        frames = self.rig.skin.read_frames()
-        if frames:
-            self._last = np.asarray(frames[-1].counts, dtype=np.int64)
-        return self._last
+        clock = self.rig.clock
+        for _ in range(1000):  # at most 10 s of simulated time without a frame
+            if self._buf:
+                return self._buf.pop(0)
+            if self.scripted and (self._demo_end is None or clock.now() >= self._demo_end):
+                self._start_demo()
+            clock.sleep_until(clock.now() + 0.01)
+            self._buf.extend(np.asarray(f.counts, dtype=np.int64)
+                             for f in self.rig.skin.read_frames())
+        return None
 
     def close(self) -> None:
         try:

@@ -578,19 +578,24 @@ def _on_signal(signum, frame) -> None:
 
 
 def _install_exit_handlers() -> None:
-    """Once per process: atexit, plus SIGHUP/SIGTERM handlers (main thread only; signal.signal
-    cannot be called elsewhere, and there the atexit hook and disconnect remain)."""
+    """At each free-drive start: the atexit hook (once per process), and SIGHUP/SIGTERM handlers
+    unless ours are already in place. Whatever handler was there is chained to (a CLI command's
+    own graceful-stop handler keeps working), and re-installing covers a command that restored
+    its previous handlers in between. Main thread only (``signal.signal`` cannot be called
+    elsewhere; there, the atexit hook and ``disconnect`` remain)."""
     global _handlers_installed
-    if _handlers_installed:
+    if not _handlers_installed:
+        atexit.register(release_all)
+        _handlers_installed = True
+    if threading.current_thread() is not threading.main_thread():
         return
-    atexit.register(release_all)
-    if threading.current_thread() is threading.main_thread():
-        for sig in (getattr(signal, "SIGHUP", None), signal.SIGTERM):
-            if sig is None:
-                continue
-            _previous_handlers[sig] = signal.getsignal(sig)
+    for sig in (getattr(signal, "SIGHUP", None), signal.SIGTERM):
+        if sig is None:
+            continue
+        cur = signal.getsignal(sig)
+        if cur is not _on_signal:
+            _previous_handlers[sig] = cur
             signal.signal(sig, _on_signal)
-    _handlers_installed = True
 
 
 # ---------------------------------------------------------------------- check-rig
