@@ -170,13 +170,16 @@ class ReplayRunner:
 
     def __init__(self, session, setup: ReplaySetup, rig_factory: Callable[[str], object] | None,
                  borrowed_rig=None, rig_spec: str = "twin", plan_inputs: dict | None = None,
-                 record_ticks: bool = False) -> None:
+                 record_ticks: bool = False, hook_factory: Callable | None = None) -> None:
         self.session = session
         self.setup = setup
         self._factory = rig_factory
         self._borrowed = borrowed_rig
         self._rig_spec = rig_spec
         self._plan_inputs = plan_inputs
+        #: ``hook_factory(cfg, arm)`` -> live hook or None; default ``experiment.make_hook``
+        #: (the model file through ``StreamingPredictor``). Tests pass a scripted predictor.
+        self._hook_factory = hook_factory
         self._lock = threading.Lock()
         self._state = ReplayLive(n_trials=int(setup.n_trials))
         self.stop_event = threading.Event()
@@ -276,7 +279,7 @@ class ReplayRunner:
         from teachtool.replay import StopRequested, make_plan, run_trial
 
         plan = make_plan(cfg.plan_inputs, spec.perturbation)
-        hook = make_hook(cfg, spec.arm)
+        hook = (self._hook_factory or make_hook)(cfg, spec.arm)
         warm = None
         if hook is not None:
             warm = getattr(getattr(hook.filter, "config", None), "warmup_samples", None)
