@@ -344,12 +344,14 @@ def _robust_noise(x: np.ndarray, floor: float) -> np.ndarray:
 def _anchor_medians(tv, xv, mask, t0, t1):
     """Per-channel median of the samples in [t0, t1] where ``mask`` holds (NaN where none).
     Sort-based: np.nanmedian goes through masked arrays and is ten times slower."""
-    sel = (tv >= t0) & (tv <= t1)
-    if not sel.any():
+    lo_i = int(np.searchsorted(tv, t0, side="left"))  # tv is sorted: a slice, no copy
+    hi_i = int(np.searchsorted(tv, t1, side="right"))
+    if hi_i <= lo_i:
         return None
-    block = np.where(mask[sel], xv[sel], np.inf)
+    mk = mask[lo_i:hi_i]
+    block = np.where(mk, xv[lo_i:hi_i], np.inf)
     block.sort(axis=0)
-    cnt = mask[sel].sum(axis=0)
+    cnt = mk.sum(axis=0)
     cols = np.arange(block.shape[1])
     lo = np.maximum((cnt - 1) // 2, 0)
     hi = np.maximum(cnt // 2, 0)
@@ -367,7 +369,7 @@ def _baseline(tv, xv, noise, st: ProposalSettings):
     first ``rest_window_s`` (demonstrations start at rest, at the home pose).
     Passes 1-2: samples within ``contact_off`` noise units of the current baseline are 'rest';
     per-channel medians of the rest samples in ``baseline_window_s`` bins, each placed at the
-    median time of its samples, plus anchors at the start and the end (the demonstration ends
+    mean time of its samples, plus anchors at the start and the end (the demonstration ends
     at rest, after the release) are interpolated in time. Contact samples never pull the
     baseline, however long the contact lasts, as long as some rest remains on either side."""
     m = len(tv)
@@ -384,28 +386,35 @@ def _baseline(tv, xv, noise, st: ProposalSettings):
     base += np.median(xv[early] - base[early], axis=0)[None, :]
     span = tv[-1] - tv[0]
     nb = max(1, int(math.ceil(span / st.baseline_window_s)))
-    edges = np.linspace(tv[0], tv[-1], nb + 1)
-    tcol = np.repeat(tv[:, None], xv.shape[1], axis=1)
+    # Bins of equal sample count (the rate is steady), padded to a (nb, L, channels) block so
+    # that one sort gives every bin's masked median.
+    L = int(math.ceil(m / nb))
+    pad = nb * L - m
+    xb = np.concatenate([xv, np.zeros((pad, xv.shape[1]))]).reshape(nb, L, -1)
+    tb = np.concatenate([tv, np.full(pad, tv[-1])]).reshape(nb, L)
+    valid_b = np.concatenate([np.ones(m, bool), np.zeros(pad, bool)]).reshape(nb, L)
+    cnt_b = valid_b.sum(axis=1)
+    cols = np.arange(xv.shape[1])
     for _ in range(2):
         rest = np.abs(xv - base) < st.contact_off * noise[None, :]
-        # Each knot sits at the median time of the rest samples it summarises (per channel):
-        # at the bin centre it would be biased wherever drift is steep and rest is lopsided.
-        knots_t = [np.full(xv.shape[1], c0)]
-        knots = [_masked_or(_anchor_medians(tv, xv, rest, tv[0], tv[0] + w), a0)]
-        for i in range(nb):
-            sel = (tv >= edges[i]) & (tv <= edges[i + 1])
-            cnt = sel.sum()
-            if cnt == 0:
-                continue
-            med = _anchor_medians(tv, xv, rest, edges[i], edges[i + 1])
-            mt = _anchor_medians(tv, tcol, rest, edges[i], edges[i + 1])
-            enough = rest[sel].sum(axis=0) >= max(3, 0.2 * cnt)
-            knots_t.append(mt)
-            knots.append(np.where(enough, med, np.nan))
-        knots_t.append(np.full(xv.shape[1], c1))
-        knots.append(_masked_or(_anchor_medians(tv, xv, rest, tv[-1] - w, tv[-1]), a1))
-        kt = np.vstack(knots_t)
-        kv = np.vstack(knots)
+        rb = np.concatenate([rest, np.zeros((pad, xv.shape[1]), bool)]).reshape(nb, L, -1)
+        srt = np.where(rb, xb, np.inf)
+        srt.sort(axis=1)
+        nr = rb.sum(axis=1)  # (nb, channels)
+        lo = np.maximum((nr - 1) // 2, 0)
+        hi = np.maximum(nr // 2, 0)
+        bi = np.arange(nb)[:, None]
+        med = 0.5 * (srt[bi, lo, cols[None, :]] + srt[bi, hi, cols[None, :]])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # Each knot sits at the mean time of the rest samples it summarises (per channel):
+            # at the bin centre it would be biased wherever drift is steep and rest is lopsided.
+            mt = (rb * tb[:, :, None]).sum(axis=1) / nr
+        enough = nr >= np.maximum(3, 0.2 * cnt_b)[:, None]
+        med = np.where(enough, med, np.nan)
+        k0 = _masked_or(_anchor_medians(tv, xv, rest, tv[0], tv[0] + w), a0)
+        k1 = _masked_or(_anchor_medians(tv, xv, rest, tv[-1] - w, tv[-1]), a1)
+        kt = np.vstack([np.full(xv.shape[1], c0), mt, np.full(xv.shape[1], c1)])
+        kv = np.vstack([k0, med, k1])
         new = np.empty_like(base)
         for c in range(xv.shape[1]):
             ok = np.isfinite(kv[:, c]) & np.isfinite(kt[:, c])
