@@ -282,7 +282,8 @@ class UR5Arm(Arm):
 
     def _poll(self, rcv, now: float) -> None:
         ts = float(rcv.getTimestamp())
-        if self._ctrl_ts is None or ts > self._ctrl_ts:
+        # ts 0 means no data package yet; after that only an advance is a new reading.
+        if ts > 0 and (self._ctrl_ts is None or ts > self._ctrl_ts):
             pose = np.asarray(rcv.getActualTCPPose(), dtype=float)
             with self._lock:
                 self._pose, self._ctrl_ts, self._pose_host_t = pose, ts, now
