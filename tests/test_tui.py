@@ -1,7 +1,7 @@
 """Pilot tests of the terminal UI flows: sessions, recording on a rig, authoring a template.
 
-Runs headless with a fast rig (the MuJoCo twin in fast mode when it is built, else a small
-deterministic stand-in) and a temporary sessions folder."""
+Runs headless on the MuJoCo twin in fast mode (simulated time, fixed seeds) with a temporary
+sessions folder; a small stand-in rig (``tui_fakes``) covers the failure paths."""
 
 from __future__ import annotations
 
@@ -13,9 +13,8 @@ import pytest
 
 from teachtool.session import Session
 from teachtool.tui.app import make_app
+from teachtool.tui.help import key_label
 from teachtool.tui.settings import UiSettings
-
-from tui_fakes import fake_factory
 
 FIXED_NOW = dt.datetime(2026, 12, 13, 9, 30, 0, tzinfo=dt.timezone.utc)
 
@@ -52,16 +51,16 @@ async def record_demo(pilot, app):
 def test_new_session_record_author_save_reopen(tmp_path):
     async def run():
         st = settings(tmp_path)
-        factory = fake_factory(seed=3)
-        app = make_app(st, rig_factory=factory)
+        app = make_app(st)  # the twin, built by the app's own factory from the settings
         async with app.run_test(size=(120, 40)) as pilot:
             await record_demo(pilot, app)
             sess = Session.open(app.session.path)
             assert sess.meta["status"] == "complete"
             assert sess.meta["samples"] > 50
             assert len(sess.load_demo()) == sess.meta["samples"]
-            # free drive was ended by the recorder
-            assert factory.made[0].arm.free_drive_active is False
+            assert sess.meta["rig"] == "twin" and sess.meta.get("demo") == "scripted"
+            # free drive was ended by the recorder; the twin stays connected
+            assert app.rigctl.rig.arm.free_drive_active is False
             await pilot.press("3")
             await pilot.pause()
             author = app.screen
@@ -92,7 +91,7 @@ def test_new_session_record_author_save_reopen(tmp_path):
             saved = [(kp.index, c) for kp, c in zip(m.keypoints, m.classes)]
             path = app.session.path
         # reopen in a new app: the same template comes back
-        app2 = make_app(settings(tmp_path, session=str(path)), rig_factory=fake_factory())
+        app2 = make_app(settings(tmp_path, session=str(path)))
         async with app2.run_test(size=(120, 40)) as pilot:
             await pilot.pause()
             assert app2.session.path == path
@@ -103,3 +102,160 @@ def test_new_session_record_author_save_reopen(tmp_path):
             assert not m2.dirty
 
     asyncio.run(run())
+
+
+def test_jog_in_free_drive_moves_the_recorded_wrist(tmp_path):
+    async def run():
+        app = make_app(settings(tmp_path))
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("n")
+            await pilot.pause()
+            await pilot.press("enter")
+            await pilot.press("c")
+            await wait_for(pilot, lambda: app.rigctl.connected)
+            await pilot.press("r")
+            await wait_for(pilot, lambda: app.rigctl.live().samples > 5)
+            for _ in range(4):  # +x four steps of 5 mm
+                await pilot.press("l")
+                await pilot.pause(0.05)
+            await wait_for(pilot, lambda: app.rigctl.live().samples > 200)
+            await pilot.press("r")
+            await wait_for(pilot, lambda: app.rigctl._rec_result is not None)
+            rec = Session.open(app.session.path).load_demo()
+            dx_mm = (rec.pose[-1, 0] - rec.pose[0, 0]) * 1000
+            assert 15.0 < dx_mm < 25.0
+            assert abs(rec.pose[-1, 1] - rec.pose[0, 1]) < 0.002
+
+    asyncio.run(run())
+
+
+def test_hangup_while_recording_keeps_data_and_ends_free_drive(tmp_path):
+    async def run():
+        app = make_app(settings(tmp_path))
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("n")
+            await pilot.pause()
+            await pilot.press("enter")
+            await pilot.press("r")  # connects, then records free drive until stopped
+            await wait_for(pilot, lambda: app.rigctl.live().samples > 30)
+            rig = app.rigctl.rig
+            assert rig.arm.free_drive_active
+            app.hangup("SIGHUP")  # what the SIGHUP handler runs
+            assert not rig.arm.free_drive_active
+            assert not app.rigctl.connected
+            path = app.session.path
+        sess = Session.open(path)
+        ui_exit = sess.meta["ui_exit"]
+        assert ui_exit["reason"] == "sighup" and ui_exit["was_recording"]
+        assert ui_exit["free_drive_was_on"] and ui_exit["free_drive_ended"]
+        assert sess.meta["status"] == "stopped"
+        rec = sess.load_demo()
+        assert len(rec) == sess.meta["samples"] > 30
+
+    asyncio.run(run())
+
+
+def test_rig_and_file_errors_are_notifications(tmp_path):
+    from teachtool.rig.base import RigError
+
+    def broken():
+        raise RigError("twin: scene failed to load (test)")
+
+    async def run():
+        root = tmp_path / "sessions"
+        (root / "broken").mkdir(parents=True)
+        (root / "broken" / "session.toml").write_text("name = [unclosed\n")
+        app = make_app(settings(tmp_path), rig_factory=broken)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.pause()
+            await pilot.press("enter")  # open the broken session: refused with a message
+            await pilot.pause()
+            assert any("broken" in n.message for n in app._notifications)
+            assert app.session is None
+            await pilot.press("2", "c")
+            await wait_for(pilot, lambda: any("scene failed" in n.message
+                                              for n in app._notifications))
+            assert app.is_running and not app.rigctl.connected
+            await pilot.press("l")  # jog while disconnected: a message, not a crash
+            await pilot.pause()
+            assert any("not connected" in n.message for n in app._notifications)
+
+    asyncio.run(run())
+
+
+def test_quit_asks_about_unsaved_template(tmp_path):
+    src = _recorded_session(tmp_path)
+
+    async def run():
+        app = make_app(settings(tmp_path, session=str(src)))
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("3", "A")  # automatic proposal: unsaved
+            await pilot.pause()
+            assert app.screen.dirty
+            await pilot.press("q")
+            await pilot.pause()
+            assert type(app.screen).__name__ == "AskDialog"
+            await pilot.press("n")  # stay
+            await pilot.pause()
+            assert app.is_running and type(app.screen).__name__ == "AuthorScreen"
+            await pilot.press("q")
+            await pilot.pause()
+            await pilot.press("s")  # save and quit
+            await pilot.pause()
+        assert Session.open(src).load_template()["keypoints"]
+
+    asyncio.run(run())
+
+
+def test_help_lists_every_key_of_each_screen(tmp_path):
+    async def run():
+        app = make_app(settings(tmp_path))
+        async with app.run_test(size=(80, 24)) as pilot:
+            for key, mode in (("1", "sessions"), ("2", "teach"), ("3", "author")):
+                await pilot.press(key)
+                await pilot.pause()
+                scr = app.screen
+                await pilot.press("question_mark")
+                await pilot.pause()
+                help_scr = app.screen
+                assert type(help_scr).__name__ == "HelpScreen"
+                listed = {d for _, d in help_scr._screen_rows}
+                for b in scr.BINDINGS:
+                    assert b.description in listed, (mode, b.key)
+                    # every action has a one-byte key (a letter or a printable character)
+                    assert any(len(key_label(k.strip())) == 1 for k in b.key.split(",")), \
+                        (mode, b.key)
+                await pilot.press("escape")
+                await pilot.pause()
+
+    asyncio.run(run())
+
+
+def test_start_opens_sample_else_newest_twin_session(tmp_path):
+    from teachtool.tui.app import pick_start_session
+
+    root = tmp_path / "sessions"
+    st = settings(tmp_path)
+    assert pick_start_session(st) is None
+    for name, created, rig in (("old", "2026-01-01T00:00:00+00:00", "twin"),
+                               ("new", "2026-06-01T00:00:00+00:00", "twin"),
+                               ("real", "2026-07-01T00:00:00+00:00", "ur5:10.0.0.2")):
+        s = Session.create(root, name, {"created": created, "rig": rig, "samples": 10})
+    assert pick_start_session(st).name == "new"
+    Session.create(root, "sample", {"created": "2025-01-01T00:00:00+00:00", "rig": "twin"})
+    assert pick_start_session(st).name == "sample"
+    assert pick_start_session(settings(tmp_path, session="old")).name == "old"
+    del s
+
+
+def _recorded_session(tmp_path, name="taught"):
+    """A session with a scripted twin demonstration, recorded without the UI (fast mode)."""
+    from teachtool.record import record_demo
+    from teachtool.rig.factory import RigOptions, make_rig
+
+    sess = Session.create(tmp_path / "sessions", name,
+                          {"created": FIXED_NOW.isoformat(), "object": "sphere:60:34"})
+    rig = make_rig("twin", options=RigOptions(seed=0, realtime=False))
+    with rig:
+        record_demo(rig, sess, scripted_seed=0)
+    return sess.path
