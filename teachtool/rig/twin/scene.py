@@ -144,7 +144,9 @@ class SceneParams:
     """Table, plate, recess, dowel and the physics options.
 
     ``timestep_s``: physics step (2 ms gave the same outcomes as 1 ms in the feasibility study at
-        twice the speed). ``integrator``: MuJoCo integrator name.
+        twice the speed). ``integrator``: MuJoCo integrator name. ``impratio``: ratio of
+        frictional to normal constraint impedance (higher = less creep in a held grasp);
+        ``noslip_iterations``: MuJoCo's no-slip post-solver passes (0 = off).
     ``plate_half_m``: half extents of the plate on the table (x, y, z); plate top at 2·hz.
     ``recess_ring_radius_m``, ``recess_tube_radius_m``, ``recess_segments``: the shallow recess
         is a ring of capsules lying on the plate around the rest position; the object sits on the
@@ -158,11 +160,13 @@ class SceneParams:
 
     timestep_s: float = 0.002
     integrator: str = "implicitfast"
+    impratio: float = 3.0
+    noslip_iterations: int = 0
     plate_half_m: tuple[float, float, float] = (0.15, 0.15, 0.004)
     recess_ring_radius_m: float = 0.012
     recess_tube_radius_m: float = 0.0025
-    recess_segments: int = 12
-    dowel_pos_m: tuple[float, float] = (0.0, -0.078)
+    recess_segments: int = 6
+    dowel_pos_m: tuple[float, float] = (0.0, 0.078)
     dowel_radius_m: float = 0.006
     dowel_top_m: float = 0.085
     object_friction: tuple[float, float, float] = (0.8, 0.005, 0.0002)
@@ -349,13 +353,17 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
     for i, name in enumerate(WRIST_JOINTS):
         kp = kp_s if i < 3 else kp_r
         kv = kv_s if i < 3 else kv_r
-        # position servo: force = kp (ctrl - q); velocity servo: force = kv (ctrl - qdot).
-        acts.append(f'<general name="p_{name}" joint="{name}" gainprm="{kp:.6g}"'
-                    f' biasprm="0 {-kp:.6g} 0" ctrllimited="false"/>')
+        # Position servo whose target is the actuator's activation, integrating the commanded
+        # velocity (ctrl): force = kp (act - q). A linear wrist segment is then computed inside
+        # MuJoCo and the physics can run many steps per Python call.
+        acts.append(f'<general name="p_{name}" joint="{name}" dyntype="integrator" actearly="true"'
+                    f' gainprm="{kp:.6g}" biastype="affine" biasprm="0 {-kp:.6g} 0"'
+                    f' ctrllimited="false" actlimited="false"/>')
     for i, name in enumerate(WRIST_JOINTS):
         kv = kv_s if i < 3 else kv_r
+        # Velocity servo, fed the same commanded velocity: force = kv (ctrl - qdot).
         acts.append(f'<general name="v_{name}" joint="{name}" gainprm="{kv:.6g}"'
-                    f' biasprm="0 0 {-kv:.6g}" ctrllimited="false"/>')
+                    f' biastype="affine" biasprm="0 0 {-kv:.6g}" ctrllimited="false"/>')
     sensors = [f'<touch name="rx_{s["name"]}" site="rx_{s["name"]}"/>'
                for s in receptor_layout(hand)]
     # Object contact sensors (C-side, cheap): net force and whether touching, per partner.
@@ -370,7 +378,7 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
     return f"""<mujoco model="teachtool_twin">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{scene.timestep_s:.6g}" integrator="{scene.integrator}" cone="elliptic"
-          impratio="1"/>
+          impratio="{scene.impratio:.6g}" noslip_iterations="{scene.noslip_iterations}"/>
   <size memory="8M"/>
   <default>
     <default class="skin">

@@ -1,0 +1,187 @@
+"""Tune and characterise the twin: run N replay trials of the scripted demonstration with the
+paper's perturbation and print outcome tables (overall, by perturbation direction and size), and
+run the recovery oracle experiment.
+
+Replay model (what the lead's ``replay`` module does): keypoints = the scripted demo's phase
+boundaries; trajectory = linear interpolation between keypoint poses at the demo's sample times;
+perturbation = constant planar shift (r ~ U(0, R), theta ~ U(-pi, pi)) up to the last keypoint,
+tapered to zero over the 1 s hold; the arm first holds the start pose for 1 s (the replay's
+approach). Trial k uses seed k for the twin (posture variation) and for the perturbation.
+
+Usage (2 worker processes; keep N small on the shared box):
+  nice -n 10 python benchmarks/tune_twin.py --n 60 [--radius-mm 5] [--start 0]
+  nice -n 10 python benchmarks/tune_twin.py --n 60 --radius-mm 0
+  nice -n 10 python benchmarks/tune_twin.py --oracle --n 120 --shift-mm -5,1 --decision-s 7.5
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing as mp
+import sys
+import time
+from collections import Counter
+
+import numpy as np
+
+DIRS = ("+x", "+y", "-x", "-y")
+
+
+def perturbation(seed: int, radius_m: float) -> tuple[float, float]:
+    rng = np.random.default_rng([int(seed), 0x9E27])
+    r = float(rng.uniform(0.0, radius_m))
+    th = float(rng.uniform(-math.pi, math.pi))
+    return r, th
+
+
+_RIG = None
+#: Tuning hooks: set to a HandParams / SceneParams / DemoPlan to try a variant (None: defaults).
+HAND = None
+SCENE = None
+PLAN = None
+
+
+def _rig():
+    global _RIG
+    if _RIG is None:
+        from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE
+        from teachtool.rig.factory import RigOptions
+        from teachtool.rig.twin.rig import make_twin_rig
+
+        class _NoSkin:  # outcomes do not depend on the skin: skip its cost while tuning
+            def reset(self, seed): ...
+            def step(self, f, b, t): return np.zeros(32, dtype=np.int64)
+
+        _RIG = make_twin_rig(RigOptions(), hand=HAND or DEFAULT_HAND, scene=SCENE or DEFAULT_SCENE,
+                             skin_model=_NoSkin())
+        _RIG.connect()
+    return _RIG
+
+
+def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
+              demo_seed: int = 0) -> dict:
+    """One replay trial. ``recovery``: (shift_x_m, shift_y_m, decision_s) ramped in over 4
+    samples from decision_s and out over 4 samples ending at the 'carry' keypoint."""
+    from teachtool.rig.twin.demo import DEFAULT_PLAN, keypoint_replay, scripted_demo
+
+    rig = _rig()
+    demo = scripted_demo(demo_seed, rig.sim.obj, plan=PLAN or DEFAULT_PLAN)
+    r, th = perturbation(seed, radius_m)
+    times, poses = keypoint_replay(demo, (r * math.cos(th), r * math.sin(th)))
+    shift = np.zeros((len(times), 2))
+    if recovery is not None:
+        sx, sy, t_dec = recovery
+        i0 = int(round(t_dec * demo.rate_hz))
+        i_out = demo.phase_boundaries["carry"]
+        ramp = np.zeros(len(times))
+        for i in range(len(times)):
+            a = np.clip((i - i0 + 1) / 4.0, 0.0, 1.0)
+            b = np.clip((i_out - i) / 4.0, 0.0, 1.0)
+            ramp[i] = min(a, b)
+        shift = np.outer(ramp, [sx, sy])
+    rig.prepare_trial(seed, start_pose=poses[0])
+    arm, clock = rig.arm, rig.clock
+    t0 = clock.now()
+    arm.servo(poses[0], 1.0)
+    clock.sleep_until(t0 + 1.0)
+    t0 = clock.now()
+    for i in range(1, len(times)):
+        p = poses[i].copy()
+        p[:2] += shift[i]
+        arm.servo(p, times[i] - times[i - 1])
+        clock.sleep_until(t0 + times[i])
+    code, reason, details = rig.judge()
+    return {"seed": seed, "r_mm": r * 1000, "theta": th, "code": code, "reason": reason,
+            **{k: v for k, v in details.items() if isinstance(v, float)}}
+
+
+def _direction(theta: float) -> str:
+    k = int(round(theta / (math.pi / 2))) % 4
+    return DIRS[k]
+
+
+def table(results: list[dict], title: str) -> str:
+    codes = ["S1", "F1", "F2", "F3", "F4"]
+    n = len(results)
+    c = Counter(r["code"] for r in results)
+    lines = [f"### {title} (n = {n})", "",
+             "| group | n | " + " | ".join(codes) + " |",
+             "| --- | --- | " + " | ".join("---" for _ in codes) + " |"]
+
+    def row(name, rs):
+        cc = Counter(r["code"] for r in rs)
+        m = max(len(rs), 1)
+        return (f"| {name} | {len(rs)} | "
+                + " | ".join(f"{cc[k]} ({100 * cc[k] / m:.0f}%)" for k in codes) + " |")
+
+    lines.append(row("all", results))
+    if any(r["r_mm"] > 0 for r in results):
+        for d in DIRS:
+            lines.append(row(f"towards {d}", [r for r in results if _direction(r["theta"]) == d]))
+        for lo, hi in ((0, 2), (2, 3.5), (3.5, 5.01)):
+            lines.append(row(f"r {lo}-{hi:g} mm",
+                             [r for r in results if lo <= r["r_mm"] < hi]))
+    del c
+    return "\n".join(lines)
+
+
+def _work(args):
+    seed, radius_m, recovery = args
+    return run_trial(seed, radius_m, recovery)
+
+
+def run_many(seeds, radius_m, recovery=None, workers=2):
+    jobs = [(s, radius_m, recovery) for s in seeds]
+    if workers <= 1:
+        return [_work(j) for j in jobs]
+    with mp.get_context("fork").Pool(workers) as pool:
+        return pool.map(_work, jobs, chunksize=4)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--n", type=int, default=60)
+    ap.add_argument("--start", type=int, default=0, help="first trial seed")
+    ap.add_argument("--radius-mm", type=float, default=5.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--oracle", action="store_true",
+                    help="rerun F1 trials (and a sample of S1 trials) with a recovery shift")
+    ap.add_argument("--shift-mm", default="-5,1", help="recovery shift x,y in mm")
+    ap.add_argument("--decision-s", type=float, default=7.5,
+                    help="recovery start, seconds into the trajectory")
+    ap.add_argument("--verbose", action="store_true")
+    a = ap.parse_args(argv)
+    seeds = list(range(a.start, a.start + a.n))
+    t = time.perf_counter()
+    base = run_many(seeds, a.radius_mm / 1000, None, a.workers)
+    wall = time.perf_counter() - t
+    print(table(base, f"Baseline, perturbation r <= {a.radius_mm:g} mm, seeds "
+                      f"{seeds[0]}..{seeds[-1]}"))
+    print(f"\n({wall:.1f} s wall, {len(base) / wall:.2f} trials/s)")
+    if a.verbose:
+        for r in base:
+            print(f"seed {r['seed']:4d} r={r['r_mm']:.1f} th={math.degrees(r['theta']):6.0f} "
+                  f"{r['code']}: {r['reason']}")
+    if a.oracle:
+        sx, sy = (float(v) / 1000 for v in a.shift_mm.split(","))
+        rec = (sx, sy, a.decision_s)
+        f1 = [r["seed"] for r in base if r["code"] == "F1"]
+        s1 = [r["seed"] for r in base if r["code"] == "S1"]
+        others = [r["seed"] for r in base if r["code"] not in ("F1", "S1")]
+        print(f"\n## Oracle: shift ({sx * 1000:+.1f}, {sy * 1000:+.1f}) mm from "
+              f"{a.decision_s:.1f} s")
+        for name, group in (("F1", f1), ("S1", s1), ("F2/F3/F4", others)):
+            if not group:
+                print(f"{name}: none")
+                continue
+            res = run_many(group, a.radius_mm / 1000, rec, a.workers)
+            c = Counter(r["code"] for r in res)
+            print(f"{name} trials ({len(group)}) with recovery -> "
+                  + ", ".join(f"{k} {v} ({100 * v / len(group):.0f}%)"
+                              for k, v in sorted(c.items())))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

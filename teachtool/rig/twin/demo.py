@@ -1,0 +1,151 @@
+"""The scripted demonstration: the twin's stand-in for kinesthetic teaching.
+
+``scripted_demo(seed, obj)`` returns a 6-DoF wrist trajectory sampled at 10 Hz (~20 s) that grasps
+the object the way the paper's demonstration does: approach from above and behind, contact (the
+thumb and the index/middle reach the object and press it against the plate), close (the wrist
+keeps pressing down so the tips slide round the object, which is squeezed between index and thumb),
+lift, carry to the dowel, release (push the object into the dowel, which knocks it out of the
+hand), retreat. Between keypoints the operator moves with minimum-jerk timing; a seeded jitter
+moves every keypoint by a fraction of a millimetre / degree and shifts its time, and a small
+seeded tremor rides on top, so two demonstrations are never identical.
+
+``phase_boundaries`` are the sample indices of the 8 keypoints (first and last sample included):
+the ground truth for keypoint-proposal scoring. Paper timing: contacts from ~5 s, closing until
+~8.5 s, lift after ~9-10 s, release ~16-17 s.
+
+Imports numpy, scipy and the twin's scene parameters (no MuJoCo).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from teachtool.rig.twin.scene import DEFAULT_SCENE, DEG, SceneParams, object_rest_z
+from teachtool.types import DEFAULT_OBJECT, ObjectSpec
+
+#: Phase names, one per keypoint (the segment after keypoint i is named by keypoint i+1).
+PHASES = ("start", "approach", "contact", "close", "lift", "carry", "release", "retreat")
+
+
+@dataclass(frozen=True)
+class DemoPlan:
+    """The nominal demonstration, relative to the object's rest position (m, s, rad).
+
+    Each keypoint: time (s), wrist x offset from the object centre (m), wrist y (m), wrist height
+    above the object centre (m), pitch (rad, rotation about world y: positive tips the fingers
+    down), roll and yaw (rad). ``jitter_*`` are the per-keypoint 1-sigma jitters; ``tremor_m`` the
+    1-sigma of the smoothed hand tremor.
+    """
+
+    times_s: tuple[float, ...] = (0.0, 5.5, 8.5, 10.0, 12.5, 15.0, 17.5, 20.0)
+    dx_m: tuple[float, ...] = (-0.120, -0.112, -0.112, -0.112, -0.112, -0.112, -0.112, -0.120)
+    y_m: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.022, 0.085, 0.085)
+    dz_m: tuple[float, ...] = (0.158, 0.090, 0.068, 0.050, 0.108, 0.108, 0.108, 0.158)
+    pitch_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
+    roll_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
+    yaw_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
+    jitter_pos_m: float = 0.0005
+    jitter_rot_rad: float = 0.3 * DEG
+    jitter_time_s: float = 0.12
+    tremor_m: float = 0.0002
+
+    def keypoint_poses(self, obj: ObjectSpec = DEFAULT_OBJECT,
+                       scene: SceneParams = DEFAULT_SCENE) -> np.ndarray:
+        """(8, 6) nominal keypoint tool poses (UR convention) for ``obj``."""
+        zc = object_rest_z(obj, scene)
+        # A bigger object is grasped with the wrist further back by the change in radius, so the
+        # index lands at the same place on its far side.
+        dr = obj.radius_m - DEFAULT_OBJECT.radius_m
+        out = []
+        for i in range(len(self.times_s)):
+            R = Rotation.from_euler("ZYX", [self.yaw_rad[i], self.pitch_rad[i], self.roll_rad[i]])
+            out.append([self.dx_m[i] - dr, self.y_m[i], zc + self.dz_m[i], *R.as_rotvec()])
+        return np.array(out)
+
+
+DEFAULT_PLAN = DemoPlan()
+
+
+@dataclass
+class ScriptedDemo:
+    """A demonstration: ``times_s`` (N,), ``poses`` (N, 6) UR tool poses, ``phase_boundaries``
+    (phase name -> sample index), ``rate_hz``, ``duration_s``."""
+
+    times_s: np.ndarray
+    poses: np.ndarray
+    phase_boundaries: dict[str, int]
+    rate_hz: float
+    duration_s: float
+    keypoint_poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+
+    @property
+    def boundary_indices(self) -> list[int]:
+        return [self.phase_boundaries[p] for p in PHASES]
+
+
+def _min_jerk(s: np.ndarray) -> np.ndarray:
+    return s ** 3 * (10 - 15 * s + 6 * s ** 2)
+
+
+def scripted_demo(seed: int, obj: ObjectSpec = DEFAULT_OBJECT, rate_hz: float = 10.0,
+                  plan: DemoPlan = DEFAULT_PLAN,
+                  scene: SceneParams = DEFAULT_SCENE) -> ScriptedDemo:
+    """The scripted operator's demonstration for ``obj``, jittered from ``seed``."""
+    rng = np.random.default_rng([int(seed), 0xDE30])
+    kp = plan.keypoint_poses(obj, scene)
+    n_kp = len(kp)
+    # Jitter every keypoint except the first (the start pose is where the arm is).
+    kp[1:, :3] += rng.normal(0.0, plan.jitter_pos_m, (n_kp - 1, 3))
+    kp[1:, 3:] += rng.normal(0.0, plan.jitter_rot_rad, (n_kp - 1, 3))
+    t_kp = np.array(plan.times_s, dtype=float)
+    t_kp[1:] += rng.uniform(-plan.jitter_time_s, plan.jitter_time_s, n_kp - 1)
+    dt = 1.0 / rate_hz
+    # Keypoints fall on samples: the demo is recorded at rate_hz.
+    idx = np.round(t_kp / dt).astype(int)
+    idx[0] = 0
+    for i in range(1, n_kp):
+        idx[i] = max(idx[i], idx[i - 1] + 5)
+    n = idx[-1] + 1
+    times = np.arange(n) * dt
+    poses = np.empty((n, 6))
+    for i in range(n_kp - 1):
+        a, b = idx[i], idx[i + 1]
+        s = _min_jerk((np.arange(a, b + 1) - a) / (b - a))
+        poses[a:b + 1] = kp[i] + (kp[i + 1] - kp[i]) * s[:, None]
+    # Tremor: white noise smoothed over ~0.5 s, zero at the keypoints so they stay exact.
+    if plan.tremor_m > 0:
+        raw = rng.normal(0.0, plan.tremor_m, (n + 10, 3))
+        k = np.hanning(7)
+        k /= k.sum()
+        sm = np.stack([np.convolve(raw[:, j], k, mode="same") for j in range(3)], axis=1)
+        sm = sm[5:n + 5] * math.sqrt(len(k) / 2.0)
+        w = np.ones(n)
+        w[idx] = 0.0
+        poses[:, :3] += sm * w[:, None]
+    bounds = {name: int(i) for name, i in zip(PHASES, idx)}
+    return ScriptedDemo(times_s=times, poses=poses, phase_boundaries=bounds, rate_hz=rate_hz,
+                        duration_s=float(times[-1]), keypoint_poses=kp)
+
+
+def keypoint_replay(demo: ScriptedDemo, shift_xy_m: tuple[float, float] = (0.0, 0.0),
+                    hold_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The replay model used to tune the twin (the lead's ``replay`` module does the same):
+    linear interpolation between the demo's keypoint poses at the demo's sample times, a constant
+    planar shift added up to the last keypoint and tapered linearly to zero over ``hold_s`` while
+    the final pose is held. Returns (times_s (M,), poses (M, 6))."""
+    bi = demo.boundary_indices
+    kt = demo.times_s[bi]
+    kp = demo.poses[bi]
+    dt = 1.0 / demo.rate_hz
+    n_hold = int(round(hold_s / dt))
+    times = np.concatenate([demo.times_s, demo.times_s[-1] + dt * np.arange(1, n_hold + 1)])
+    poses = np.stack([np.interp(np.minimum(times, kt[-1]), kt, kp[:, j]) for j in range(6)], 1)
+    t_end = kt[-1]
+    taper = np.clip(1.0 - (times - t_end) / hold_s, 0.0, 1.0)
+    poses[:, 0] += shift_xy_m[0] * taper
+    poses[:, 1] += shift_xy_m[1] * taper
+    return times, poses
