@@ -76,9 +76,10 @@ def test_one_percent_corruption_is_counted_and_never_recorded(counts):
     assert st.bad_lines >= 2, "seed should corrupt a few lines"  # fixed seed: deterministic
     assert c.bad == st.bad_lines
     assert c.received == st.good_lines == len(frames)
-    # A merged line holds two readings: one bad line, one frame lost on top of it.
-    assert c.dropped == st.frames_in_bad_lines - st.bad_lines
-    assert c.received + c.bad + c.dropped == st.frames_sent == 300
+    # A merged line holds two readings: one bad line, one frame lost on top of it. (Overflowed:
+    # readings the emulator could not write because the host stalled; normally 0.)
+    assert c.dropped == st.frames_in_bad_lines - st.bad_lines + st.overflowed
+    assert c.received + c.bad + c.dropped == st.frames_sent + st.overflowed == 300
     _check_against_source(frames, counts, emu)
 
 
@@ -87,7 +88,7 @@ def test_every_corruption_kind_is_caught(counts):
     st = emu.stats
     assert all(st.corrupted[k] > 0 for k in CORRUPTIONS), st.corrupted
     assert c.bad == st.bad_lines and c.received == st.good_lines
-    assert c.dropped == st.frames_in_bad_lines - st.bad_lines
+    assert c.dropped == st.frames_in_bad_lines - st.bad_lines + st.overflowed
     _check_against_source(frames, counts, emu)
 
 
@@ -102,7 +103,7 @@ def test_record_demo_through_ur5_standin_and_emulator(tmp_path):
     ctrl = FakeController()
     with SkinEmulator(ArraySource(src, loop=False), rate_hz=20.0, corrupt_rate=0.05,
                       seed=1) as emu:
-        arm = UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), clock=clock)
+        arm = UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), clock=clock, stale_timeout_s=2.0)
         rig = Rig(arm=arm, skin=SerialSkin(emu.path, clock=clock), clock=clock,
                   kind=f"ur5:192.0.2.10+serial:{emu.path}")
         session = Session.create(tmp_path, "demo1")

@@ -26,6 +26,9 @@ TESTS = Path(__file__).resolve().parent
 def make_arm(ctrl: FakeController | None = None, **kw) -> tuple[UR5Arm, FakeController]:
     ctrl = ctrl or FakeController()
     kw.setdefault("poll_s", 0.001)
+    # Generous staleness for tests that are not about it: two shared CPU cores can starve the
+    # device thread for longer than the 0.1 s default.
+    kw.setdefault("stale_timeout_s", 2.0)
     return UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), **kw), ctrl
 
 
@@ -67,6 +70,8 @@ def test_frozen_timestamp_is_stale_never_fresh():
     with arm:
         arm.latest_pose()
         ctrl.freeze_timestamp()
+        frozen = ctrl.timestamp()
+        assert wait_for(lambda: arm.controller_timestamp_s == frozen)
         ctrl.pose = [v + 0.01 for v in HOME_POSE]  # a changed pose under a frozen timestamp
         assert wait_for(lambda: raises_fault(arm))
         with pytest.raises(RigFault, match="stale"):
