@@ -8,7 +8,9 @@ for units and ranges the way the real controller would misbehave on them: a pose
 or a servo time out of range raises ``StandinArgumentError`` and is listed in ``violations``.
 
 Faults to inject: ``disconnect()`` (lost link), ``protective_stop()``, ``emergency_stop()``,
-``freeze_timestamp()`` (controller timestamp stops advancing while the link stays up).
+``freeze_timestamp()`` (controller timestamp stops advancing while the link stays up). The
+watchdog is modelled: once ``setWatchdog(f)`` was called, a gap of more than 1/f s between kicks
+stops the control script (``watchdog_tripped``), ending servo and teach mode.
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ class FakeController:
         self.script_running = False
         self.watchdog_hz = None
         self.kicks = 0
+        self.last_kick = None
+        self.watchdog_tripped = False
         self._frozen_ts = None
         self._t0 = time.monotonic()
 
@@ -164,7 +168,21 @@ class FakeControl:
         ctrl.script_running = True
         ctrl.record("control", "__init__", (host, frequency))
 
+    def _check_watchdog(self):
+        c = self.c
+        if (c.watchdog_hz and c.script_running and c.last_kick is not None
+                and time.monotonic() - c.last_kick > 1.0 / c.watchdog_hz):
+            c.script_running = False  # what the real control script does: stop everything
+            c.watchdog_tripped = True
+            c.servoing = False
+            c.teach = False
+
+    def isProgramRunning(self):
+        self._check_watchdog()
+        return self._open and self.c.script_running
+
     def _script(self, name):
+        self._check_watchdog()
         if not self._open:
             raise RuntimeError(f"{name}: RTDEControlInterface used after disconnect()")
         if not self.c.linked:
@@ -180,11 +198,13 @@ class FakeControl:
         if not 1.0 <= min_frequency <= 500.0:
             self.c.violate(f"setWatchdog min_frequency {min_frequency} Hz out of range")
         self.c.watchdog_hz = min_frequency
+        self.c.last_kick = time.monotonic()
         return True
 
     def kickWatchdog(self):
         self._script("kickWatchdog")
         self.c.kicks += 1
+        self.c.last_kick = time.monotonic()
         return True
 
     def teachMode(self):

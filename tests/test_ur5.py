@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rtde_standin import HOME_POSE, FakeController
+from rtde_standin import HOME_POSE, FakeControl, FakeController
 from teachtool.rig.base import RigError, RigFault, SafetyLimitError, WallClock
 from teachtool.rig.safety import SafetyLimits
 from teachtool.rig.ur5 import UR5Arm
@@ -307,16 +307,35 @@ def test_refused_plan_never_starts_moving():
 
 
 def test_watchdog_set_at_connect_kicked_and_stall_stops_the_arm():
-    arm, ctrl = make_arm(stall_timeout_s=0.05, watchdog_hz=20.0)
+    arm, ctrl = make_arm(stall_timeout_s=0.05, watchdog_hz=5.0)
     with arm:
         names = ctrl.names("control")
-        assert names[:2] == ["__init__", "setWatchdog"] and ctrl.watchdog_hz == 20.0
+        assert names[:2] == ["__init__", "setWatchdog"] and ctrl.watchdog_hz == 5.0
         assert wait_for(lambda: ctrl.kicks > 0)
         arm.servo(_step(HOME_POSE, dx=0.0001), 0.01)
         assert wait_for(lambda: arm.fault is not None)
         assert "no servo command" in arm.fault
         assert "servoStop" in ctrl.names("control")
         assert not ctrl.servoing
+
+
+def test_a_frozen_process_trips_the_watchdog_and_is_reported(monkeypatch):
+    """If teachtool stops kicking (here: the kick is disabled, as in a frozen process), the
+    controller-side watchdog stops the script; the arm reports it instead of sending into the
+    void."""
+    arm, ctrl = make_arm(watchdog_hz=5.0)
+    with arm:
+        arm.start_free_drive()
+        kicks = ctrl.kicks
+        assert wait_for(lambda: ctrl.kicks > kicks + 3)  # kept alive while idle in free drive
+        assert not ctrl.watchdog_tripped
+        monkeypatch.setattr(FakeControl, "kickWatchdog",
+                            lambda self: True)  # kicks no longer reach the controller
+        assert wait_for(lambda: arm.fault is not None)
+        assert ctrl.watchdog_tripped and not ctrl.teach
+        assert "control script on the controller stopped" in arm.fault
+        with pytest.raises(RigFault, match="control script"):
+            arm.latest_pose()
 
 
 def test_digital_out_through_io():

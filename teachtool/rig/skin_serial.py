@@ -25,6 +25,7 @@ Implements ``teachtool.rig.base.Skin``. Must not import MuJoCo, ur_rtde, torch o
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
@@ -43,8 +44,10 @@ def _open_serial(port: str, baud: int, timeout_s: float):
 
     try:
         # serial_for_url takes plain device paths and pyserial URLs (loop://, socket://, rfc2217://).
+        # exclusive (flock) is POSIX-only; Windows opens COM ports exclusively anyway.
+        extra = {"exclusive": True} if os.name == "posix" and "://" not in port else {}
         return serial.serial_for_url(port, baudrate=baud, bytesize=8, parity="N", stopbits=1,
-                                     timeout=timeout_s, exclusive=True)
+                                     timeout=timeout_s, **extra)
     except (serial.SerialException, OSError, ValueError) as e:
         raise RigFault(f"serial:{port}: cannot open the skin's port ({e}); check the cable, the "
                        "port name, and that no other program holds it") from None

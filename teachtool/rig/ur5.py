@@ -24,7 +24,7 @@ Choices, and why:
   velocity profile (its timing changes with blend radii and speed scaling) and cannot take a
   recovery shift half-way; ``servoL`` with ``time`` = the step duration makes the controller reach
   each waypoint when the host's clock says so, and the next command can carry the shift.
-* **Watchdog.** ``setWatchdog(watchdog_hz)`` right after the control interface is built; the
+* **Watchdog.** ``setWatchdog(watchdog_hz)`` (2 Hz: see the parameter) right after the control interface is built; the
   device thread kicks it, so if the process dies or freezes the kicks stop and the controller
   stops the arm. A stalled replay loop in a live process is caught too: if no ``servo`` command
   has come for ``stall_timeout_s`` past the last step's duration, the device thread calls
@@ -115,7 +115,10 @@ class UR5Arm(Arm):
     host: controller address. limits: ``SafetyLimits`` (or a dict of them, as from TOML).
     frequency_hz: RTDE rate to ask for (-1: the controller's own, 125 or 500 Hz).
     stale_timeout_s: a pose older than this (no controller timestamp advance) raises RigFault.
-    watchdog_hz: the controller-side watchdog's minimum kick rate.
+    watchdog_hz: the controller-side watchdog's minimum kick rate (Hz). 2 Hz, not ur_rtde's
+    10 Hz default: ``stopL``/``servoStop`` block until the arm is at rest (up to ~0.25 s at the
+    default deceleration) and the kicks share that connection, so a tighter watchdog would trip
+    on an ordinary stop.
     stall_timeout_s: while streaming, the longest gap between servo commands before the device
     thread stops the arm.
     lookahead_time_s, gain: ``servoL`` smoothing (0.03..0.2 s) and gain (100..2000).
@@ -131,7 +134,7 @@ class UR5Arm(Arm):
 
     def __init__(self, host: str, *, limits: SafetyLimits | dict | None = None,
                  frequency_hz: float = -1.0, stale_timeout_s: float = 0.1,
-                 watchdog_hz: float = 10.0, stall_timeout_s: float = 0.5,
+                 watchdog_hz: float = 2.0, stall_timeout_s: float = 0.5,
                  lookahead_time_s: float = 0.1, gain: float = 300.0,
                  stop_accel_m_s2: float = 2.0, connect_timeout_s: float = 2.0,
                  poll_s: float = 0.001, use_io: bool = True, max_step_s: float = 0.25,
@@ -323,6 +326,13 @@ class UR5Arm(Arm):
                                     f"{self.stall_timeout_s} s); the arm was stopped")
             # A few kicks per watchdog period are enough; each kick is an RTDE package.
             if self._last_kick is None or now - self._last_kick >= 0.25 / self.watchdog_hz:
+                if not ctl.isProgramRunning():
+                    # The control script is gone (watchdog tripped, a stop, or stopped on the
+                    # pendant): nothing sent from now on would be executed.
+                    self._set_fault(self._diagnose(
+                        "the control script on the controller stopped (watchdog tripped, or "
+                        "stopped from the pendant); reconnect"))
+                    return
                 ctl.kickWatchdog()
                 self._last_kick = now
 
@@ -428,19 +438,27 @@ class UR5Arm(Arm):
             self._last_servo_dur = float(duration_s)
         return target
 
-    def _raise_motion_failure(self, what: str) -> None:
-        # The device thread may not have seen the stop yet: ask the controller directly.
+    def _diagnose(self, otherwise: str) -> str:
+        """The most specific reason the controller gives for a failure (a stop wins over the
+        symptom), else ``otherwise``."""
         rcv = self._rcv
         try:
+            if rcv is not None and rcv.isEmergencyStopped():
+                return f"{self.spec}: emergency stop is pressed; release it, then reconnect"
             if rcv is not None and rcv.isProtectiveStopped():
-                self._set_fault(f"{self.spec}: protective stop during motion; unlock it on the "
-                                "pendant, then reconnect")
-            elif rcv is not None and rcv.isEmergencyStopped():
-                self._set_fault(f"{self.spec}: emergency stop during motion")
+                return (f"{self.spec}: protective stop (the arm hit something or exceeded a "
+                        "controller limit); unlock it on the pendant, then reconnect")
         except Exception:
             pass
+        return f"{self.spec}: {otherwise}"
+
+    def _raise_motion_failure(self, what: str) -> None:
+        # The device thread may not have seen the stop yet: ask the controller directly.
+        msg = self._diagnose(what)
+        if msg != f"{self.spec}: {what}":
+            self._set_fault(msg)
         self._check_fault()
-        raise RigFault(f"{self.spec}: {what}")
+        raise RigFault(msg)
 
     def move_waypoints(self, poses: np.ndarray, times_s: np.ndarray, clock: Clock) -> None:
         """Move through (N, 6) poses, reaching pose i at ``times_s[i]`` seconds from now, then
