@@ -3,7 +3,12 @@ samples and appends them, crash-safely, to a session.
 
 Pairing rule (one row per tick, nothing repeated, nothing hidden):
 
-* Ticks are at ``t0 + k / rate_hz`` on the rig's clock. At each tick the recorder takes the
+* The recorder first waits (up to ``sync_timeout_s``) for the skin's first frame and sets the
+  tick phase from it: ticks are at ``t0 + k / rate_hz`` on the rig's clock with ``t0`` the first
+  frame's time on a simulated clock (the twin delivers each frame exactly at its tick), or half
+  a period after it on a real-time clock (so arrival jitter of up to half a period never moves a
+  frame into the wrong tick). That first frame is row 0's skin. No frame in time: it starts
+  anyway and the ticks without frames are counted as below. At each tick the recorder takes the
   arm's newest pose and drains *every* skin frame that arrived since the previous tick.
 * The row's skin is the newest of those frames. Each frame is used at most once: a frame is never
   repeated into a second row.
@@ -103,6 +108,7 @@ class RecorderStats:
     overrun_ticks: int = 0
     realtime: bool = False
     stopped_by: str = ""
+    synced: bool = False
     jitter: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -134,15 +140,50 @@ class Recorder:
     def stop(self) -> None:
         self.stop_event.set()
 
+    def _first_frames(self, timeout_s: float) -> list:
+        """Wait (on the rig clock) for the skin's first frame; [] on timeout."""
+        clock, skin = self.rig.clock, self.rig.skin
+        end = clock.now() + timeout_s
+        while not self.stop_event.is_set():
+            frames = skin.read_frames()
+            if frames:
+                return frames
+            if clock.now() >= end:
+                return []
+            clock.sleep_until(clock.now() + 0.001)
+        return []
+
     def run(self, writer: SampleWriter, *, duration_s: float | None = None,
-            max_samples: int | None = None) -> RecorderStats:
+            max_samples: int | None = None, sync_timeout_s: float | None = 2.0,
+            on_begin: Callable[[], float | None] | None = None) -> RecorderStats:
         """Record until the stop event, ``duration_s`` seconds (samples at t = 0 .. duration
-        inclusive) or ``max_samples`` rows. Does not close ``writer``."""
+        inclusive) or ``max_samples`` rows. Does not close ``writer``.
+
+        ``sync_timeout_s``: first wait up to this long for a skin frame and set the tick phase
+        from it (see the module docstring); None starts at once. ``on_begin()`` is called at the
+        first tick's time, just before it is taken (the scripted operator starts there); if it
+        returns a number, that is the duration."""
         rig, clock, st = self.rig, self.rig.clock, self.stats
         period = 1.0 / self.rate_hz
         c0 = rig.skin.counters
         last_seq: int | None = None
-        t0 = clock.now()
+        carry: list = []
+        if sync_timeout_s is not None:
+            carry = self._first_frames(sync_timeout_s)
+            st.synced = bool(carry)
+        if carry:
+            # Simulated clocks deliver a frame exactly at its tick; on a real-time clock put the
+            # ticks half a period after the frame arrivals so arrival jitter cannot move a frame
+            # into the wrong tick.
+            t0 = carry[-1].t_s + (period / 2.0 if clock.realtime else 0.0)
+            t0 = max(t0, clock.now())
+        else:
+            t0 = clock.now()
+        clock.sleep_until(t0)
+        if on_begin is not None:
+            d = on_begin()
+            if d is not None:
+                duration_s = d if duration_s is None else min(duration_s, d)
         k = 0
         first_t = last_t = 0.0
         try:
@@ -171,7 +212,8 @@ class Recorder:
                         break
                 self.jitter.add(late)
                 pose = rig.arm.latest_pose()
-                frames = rig.skin.read_frames()
+                frames = carry + rig.skin.read_frames()
+                carry = []
                 if st.samples == 0:
                     # Frames queued long before the recording began belong to no row.
                     frames = [f for f in frames if f.t_s >= t0 - period - 1e-9]
@@ -252,18 +294,28 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
         rig.skin.start_stream()
         rig.arm.start_free_drive()
         started_fd = True
+        begin = None
         if scripted_seed is not None:
             start = getattr(rig, "start_scripted_demo", None)
             if start is None:
                 from teachtool.errors import UserError
 
                 raise UserError(f"rig {rig.kind!r} has no scripted demonstration (twin only)")
-            demo = start(int(scripted_seed))
-            planned = float(demo.duration_s)
-            duration_s = planned if duration_s is None else min(duration_s, planned)
-        if on_start is not None:
-            on_start({"duration_s": duration_s})
-        st = rec.run(writer, duration_s=duration_s)
+
+            def begin():
+                nonlocal demo
+                demo = start(int(scripted_seed))
+                return float(demo.duration_s)
+
+        def begin_and_report():
+            d = begin() if begin is not None else None
+            if on_start is not None:
+                planned = duration_s if d is None else (d if duration_s is None
+                                                        else min(d, duration_s))
+                on_start({"duration_s": planned})
+            return d
+
+        st = rec.run(writer, duration_s=duration_s, on_begin=begin_and_report)
         status = "complete" if st.stopped_by in ("duration", "max_samples") else "stopped"
     finally:
         try:

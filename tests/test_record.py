@@ -86,10 +86,46 @@ def test_fast_stream_uses_newest_frame(tmp_path):
     np.testing.assert_array_equal(r.skin[4], rig.skin.counts_for(12))
 
 
-def test_offset_stream_pairs_previous_frame_first_tick_missing(tmp_path):
+def test_tick_phase_follows_first_frame(tmp_path):
+    # frames at 0.05, 0.15, ...: the ticks follow them, so every row gets its own frame
     rig, st, r = _record(tmp_path, offset_s=0.05)
-    assert st.missing_frames == 1  # nothing had arrived at t = 0
+    assert st.synced and st.missing_frames == 0 and st.samples == 31
+    np.testing.assert_array_equal(r.skin[0], rig.skin.counts_for(0))
+    np.testing.assert_array_equal(r.skin[3], rig.skin.counts_for(3))
+
+
+def test_without_sync_first_tick_has_no_frame(tmp_path):
+    rig = make_fake_rig(offset_s=0.05)
+    rig.connect()
+    with SampleWriter(tmp_path / "d.csv") as w:
+        st = Recorder(rig, 10.0).run(w, duration_s=3.0, sync_timeout_s=None)
+    r = read_samples_csv(tmp_path / "d.csv")
+    assert st.missing_frames == 1 and np.isnan(r.skin[0]).all()  # nothing had arrived at t=0
     np.testing.assert_array_equal(r.skin[3], rig.skin.counts_for(2))
+
+
+def test_realtime_phase_tolerates_arrival_jitter(tmp_path):
+    # a real-time clock: ticks sit half a period after the frames, so frames arriving up to
+    # 45 ms late still land in their own tick
+    rng = np.random.default_rng(5)
+    late = {k: float(rng.uniform(0, 0.045)) for k in range(1, 40)}
+    rig = make_fake_rig(late=late)
+    rig.clock.realtime = True
+    rig.connect()
+    with SampleWriter(tmp_path / "d.csv") as w:
+        st = Recorder(rig, 10.0).run(w, duration_s=3.0)
+    r = read_samples_csv(tmp_path / "d.csv")
+    assert st.missing_frames == 0 and st.superseded_frames == 0
+    for k in range(len(r)):
+        np.testing.assert_array_equal(r.skin[k], rig.skin.counts_for(k))
+
+
+def test_silent_skin_times_out_and_counts_every_tick(tmp_path):
+    rig = make_fake_rig(missing=set(range(1000)))
+    rig.connect()
+    with SampleWriter(tmp_path / "d.csv") as w:
+        st = Recorder(rig, 10.0).run(w, duration_s=1.0, sync_timeout_s=0.5)
+    assert not st.synced and st.samples == 11 and st.missing_frames == 11
 
 
 def test_rate_is_configurable(tmp_path):
