@@ -21,6 +21,7 @@ from teachtool.tui.help import HelpScreen, binding_rows
 from teachtool.tui.messages import RecordingStopped, RigConnected, RigFailed, SessionOpened
 from teachtool.tui.rigctl import RigController
 from teachtool.tui.screen_author import AuthorScreen
+from teachtool.tui.screen_replay import register_part2, stop_background_work
 from teachtool.tui.screen_sessions import SessionsScreen
 from teachtool.tui.screen_teach import TeachScreen
 from teachtool.tui.settings import UiSettings
@@ -133,6 +134,7 @@ class TeachtoolApp(App):
     def shutdown_rig(self, reason: str) -> dict:
         """Stop the recorder and disconnect; write what happened into the session's metadata
         (``ui_exit``) so a later look can tell a clean stop from a crash."""
+        stop_background_work(reason)  # part 2: replays stop the arm first, training cancels
         state = self.rigctl.shutdown(reason)
         sess = self.session
         if state.get("was_recording") and state.get("recording"):
@@ -356,6 +358,9 @@ def _toml_safe(obj):
         return obj.item()
     except AttributeError:
         return str(obj)
+
+
+register_part2(TeachtoolApp)  # Replay 4/F6, Label 5/F7, Train 6/F8, Results 7/F9
 
 
 def make_app(settings: UiSettings, rig_factory: Callable[[], object] | None = None
