@@ -181,7 +181,7 @@ class ReplayFakeRig(Rig):
         self.skin.push(t, self._seq.skin[k])
 
     def judge(self):
-        if self._label is None:
+        if self._label is None or self.kind != "twin":  # a real rig has no judge
             return None
         return self._label, "fake judge: the scripted outcome", {"outcome": self._label}
 

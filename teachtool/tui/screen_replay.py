@@ -829,7 +829,8 @@ class ReplayScreen(TeachtoolScreen):
         factory = self._rig_factory or getattr(self.app, "replay_rig_factory", None) or \
             default_replay_rig_factory(self.settings)
         self.runner = ReplayRunner(sess, st, factory, borrowed_rig=borrowed,
-                                   rig_spec=self.settings.rig_label)
+                                   rig_spec=self.settings.rig_label,
+                                   hook_factory=getattr(self.app, "replay_hook_factory", None))
         runner = self.runner
 
         def work() -> None:
@@ -901,7 +902,8 @@ class ReplayScreen(TeachtoolScreen):
         if self._busy():
             return
         st = self._ensure_setup()
-        folder = self._models_dir or models_folder(self.settings)
+        folder = self._models_dir or getattr(self.app, "models_dir", None) or \
+            models_folder(self.settings)
         opts = [("", "none (open loop)")] + list_models(Path(folder))
 
         def done(choice: str | None) -> None:

@@ -510,7 +510,8 @@ class TrainScreen(TeachtoolScreen):
             return
         from teachtool.tui.screen_replay import models_folder
 
-        folder = Path(self._models_dir or models_folder(self.settings))
+        folder = Path(self._models_dir or getattr(self.app, "models_dir", None)
+                      or models_folder(self.settings))
         names = sorted({p.name for p in job.session_paths})
         default = ("-".join(n for n in names)[:40] or "model") + f"-s{self.setup.seed}"
 

@@ -1,0 +1,475 @@
+"""Pilot tests of the part-2 screens (Replay, Label, Train, Results) in the real app, headless:
+run trials with the model and recovery on, stop a batch, label by hand with undo, train a small
+model for one epoch and save it, open the report.
+
+The replay rig is the fast kinematic stand-in of ``test_tui_part2_fakes`` (seeded synthetic skin,
+a judge that returns the scripted outcome), so these tests do not depend on the MuJoCo twin's
+physics and stay fast."""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import math
+
+import numpy as np
+import pytest
+
+from teachtool.session import Session
+from teachtool.tui.app import TeachtoolApp, make_app
+from teachtool.tui.screen_replay import (ReplayRunner, ReplaySetup, arm_rates, is_real_rig,
+                                         register_part2, stop_background_work)
+from teachtool.tui.settings import UiSettings
+
+from test_tui_part2_fakes import OUTCOMES, make_session, replay_factory, train_tiny_model
+
+FIXED_NOW = dt.datetime(2026, 12, 13, 9, 30, 0, tzinfo=dt.timezone.utc)
+
+register_part2(TeachtoolApp)  # idempotent; app.py does it too once wired
+
+
+class ScriptedPredictor:
+    """Z = 0.05 throughout, or (``failing``) 1.0 from sample 20 on, so the decision comes at the
+    end of the warm-up and the recovery fires at a known sample."""
+
+    def __init__(self, failing: bool) -> None:
+        self.failing = failing
+        self.i = 0
+
+    def reset(self) -> None:
+        self.i = 0
+
+    def step(self, skin) -> float:
+        self.i += 1
+        return 1.0 if (self.failing and self.i > 20) else 0.05
+
+
+def scripted_hooks(warmup: int = 30):
+    """``hook_factory(cfg, arm)`` with the real LiveHook and DecisionFilter around a scripted
+    predictor: intervention trials fail (Z → 1), baseline ones succeed (Z → 0)."""
+    from teachtool.live import LiveHook
+    from teachtool.predict.decision import DecisionFilter
+
+    def make(cfg, arm):
+        if arm == "open-loop":
+            return None
+        return LiveHook(ScriptedPredictor(failing=(arm == "intervention")),
+                        DecisionFilter(warmup_samples=warmup), cfg.recovery,
+                        intervene=(arm == "intervention"))
+
+    return make
+
+
+def settings(tmp_path, **kw) -> UiSettings:
+    kw.setdefault("realtime", False)
+    kw.setdefault("session", "s1")
+    return UiSettings(sessions_dir=tmp_path / "sessions", now=lambda: FIXED_NOW,
+                      hangup_exit=False, **kw)
+
+
+async def wait_for(pilot, cond, timeout_s=30.0):
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout_s
+    while not cond():
+        if loop.time() > end:
+            notes = [n.message for n in pilot.app._notifications]
+            raise AssertionError(f"condition not reached; notifications: {notes}")
+        await pilot.pause(0.05)
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory):
+    return train_tiny_model(tmp_path_factory.mktemp("models") / "tiny.pt")
+
+
+def build_app(tmp_path, models=None, hooks=None, **kw):
+    make_session(tmp_path / "sessions")
+    app = make_app(settings(tmp_path, **kw))
+    app.replay_rig_factory = replay_factory()
+    if models is not None:
+        app.models_dir = models
+    if hooks is not None:
+        app.replay_hook_factory = hooks
+    return app
+
+
+async def set_replay(pilot, app, trials="5", radius="5", seed="0", warmup="30"):
+    await pilot.press("e")
+    await pilot.pause()
+    dlg = app.screen
+    for key, val in (("radius", radius), ("trials", trials), ("seed", seed),
+                     ("warmup", warmup)):
+        dlg.query_one(f"#f-{key}").value = val
+    await pilot.press("ctrl+s")
+    await pilot.pause()
+
+
+# --------------------------------------------------------------------------- replay
+
+
+def test_replay_five_trials_with_model_and_recovery(tmp_path, tiny_model):
+    async def run():
+        app = build_app(tmp_path, models=tiny_model.parent)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            assert scr.MODE == "replay"
+            await set_replay(pilot, app)
+            await pilot.press("m")
+            await pilot.pause()
+            await pilot.press("2")  # 1: none, 2: the tiny model
+            await pilot.pause()
+            assert scr.setup.model_path == str(tiny_model)
+            assert scr.setup.mode == "recover"  # picking a model turns prediction on
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
+            await pilot.pause(0.1)
+            s = scr.runner.summary
+            assert s["done"] == 5 and not s["error"] and not s["stopped"]
+            sess = Session.open(app.session.path)
+            trials = sess.trials()
+            assert [t.index for t in trials] == [0, 1, 2, 3, 4]
+            for t in trials:
+                assert t.meta["mode"] == "intervention" and t.meta["model"] == "tiny.pt"
+                assert t.meta["label_source"] == "auto"
+                z = t.recording.extra.get("pred_z", t.recording.extra.get("z"))
+                assert np.isfinite(z[5:]).all()  # the predictor ran on every sample
+                assert "decision" in t.meta and "recovery" in t.meta
+            # labels come from the (fake) judge, per trial seed
+            labels = [t.meta["label"] for t in trials]
+            assert set(labels) <= set(OUTCOMES)
+            # the screen shows the running success rate of the arm
+            live = scr.runner.live()
+            rates = arm_rates(live.finished)
+            assert rates["intervention"]["n"] == 5
+            assert rates["intervention"]["s"] == sum(lab.startswith("S") for lab in labels)
+            rig = app.replay_rig_factory.made[0]
+            assert rig.disconnected_count == 1  # the replay's own rig is let go at the end
+
+    asyncio.run(run())
+
+
+def test_replay_decision_and_recovery_are_shown(tmp_path):
+    async def run():
+        app = build_app(tmp_path, hooks=scripted_hooks())
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="2")
+            scr.setup.model_path = "scripted"  # the hook factory ignores the path
+            scr.setup.mode = "alternate"
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
+            live = scr.runner.live()
+            base, inter = live.finished
+            assert base.arm == "baseline" and base.decision == 0 and not base.recovered
+            assert inter.arm == "intervention" and inter.decision == 1 and inter.recovered
+            # the last trial's trace: Zf sits in the failure band when the warm-up (30 samples)
+            # ends, so failure is decided at sample 30; recovery starts the sample after
+            assert live.decision_value == 1 and live.decision_sample == 30
+            assert live.recovery_sample == live.decision_sample + 1
+            text = str(app.screen.query_one("#replay-pred").render())
+            assert "FAILURE" in text and "recovery FIRED" in text
+            meta = Session.open(app.session.path).load_trial_meta(1)
+            assert meta["recovery"]["fired"] is True
+            assert meta["decision"]["sample"] == live.decision_sample
+
+    asyncio.run(run())
+
+
+def test_stop_key_halts_at_once_and_keeps_finished_trials(tmp_path):
+    async def run():
+        app = build_app(tmp_path)
+        factory = replay_factory()
+        slow = factory
+
+        def build(obj):
+            rig = slow(obj)
+            inner = rig.clock.sleep_until
+
+            def sleep_until(t):  # let the UI run between samples
+                import time
+
+                time.sleep(0.004)
+                inner(t)
+
+            rig.clock.sleep_until = sleep_until
+            return rig
+
+        app.replay_rig_factory = build
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="20")
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None
+                           and len(scr.runner.live().finished) >= 1
+                           and scr.runner.live().sample > 10)
+            await pilot.press("s")
+            await wait_for(pilot, lambda: scr.runner.summary is not None)
+            s = scr.runner.summary
+            assert s["stopped"] and s["stop_reason"] == "operator" and not s["error"]
+            assert 1 <= s["done"] < 20 and s["aborted"] == 1
+            rig = slow.made[0]
+            assert rig.arm.stops >= 1 and rig.disconnected_count == 1
+            sess = Session.open(app.session.path)
+            metas = [sess.load_trial_meta(i) for i in sess.trial_indices()]
+            assert [m["status"] for m in metas] == ["done"] * s["done"] + ["aborted"]
+            assert "stopped" in metas[-1]["abort_reason"]
+
+    asyncio.run(run())
+
+
+def test_hangup_stops_the_replay_and_keeps_trials(tmp_path):
+    """SIGHUP → the app's shutdown path → stop event → StopRequested → rig disconnected."""
+    async def run():
+        app = build_app(tmp_path)
+        factory = replay_factory()
+
+        def build(obj):
+            rig = factory(obj)
+            inner = rig.clock.sleep_until
+
+            def sleep_until(t):
+                import time
+
+                time.sleep(0.004)
+                inner(t)
+
+            rig.clock.sleep_until = sleep_until
+            return rig
+
+        app.replay_rig_factory = build
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="20")
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None
+                           and len(scr.runner.live().finished) >= 1)
+            app.hangup("SIGHUP")
+            assert scr.runner.summary is not None  # stopped before the hangup returned
+            s = scr.runner.summary
+            assert s["stopped"] and s["stop_reason"] == "sighup" and s["done"] >= 1
+            assert factory.made[0].disconnected_count == 1
+
+    asyncio.run(run())
+
+
+def test_real_rig_asks_before_the_first_motion(tmp_path):
+    async def run():
+        app = build_app(tmp_path, rig="ur5:10.0.0.2", skin="serial:/dev/null")
+        app.replay_rig_factory = replay_factory(kind="ur5:10.0.0.2+serial:/dev/null")
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="1")
+            await pilot.press("g")
+            await pilot.pause()
+            assert "AskDialog" in type(app.screen).__name__
+            assert scr.runner is None  # nothing moves before the answer
+            await pilot.press("n")
+            await pilot.pause()
+            assert scr.runner is None
+            await pilot.press("g")
+            await pilot.pause()
+            await pilot.press("y")
+            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
+            assert scr.runner.summary["done"] == 1
+            meta = Session.open(app.session.path).load_trial_meta(0)
+            assert "label" not in meta  # no judge on a real rig: the operator labels
+
+    asyncio.run(run())
+
+
+def test_is_real_rig():
+    assert not is_real_rig("twin")
+    assert is_real_rig("ur5:1.2.3.4+serial:/dev/ttyACM0")
+    assert is_real_rig("twin+serial:/dev/ttyACM0")
+
+
+# --------------------------------------------------------------------------- label
+
+
+def run_batch_headless(sess, n=4, mode="open-loop", hooks=None, model=None):
+    r = ReplayRunner(sess, ReplaySetup(n_trials=n, mode=mode, model_path=model,
+                                       warmup_samples=30), replay_factory(), hook_factory=hooks)
+    s = r.run()
+    assert s["done"] == n, s
+    return s
+
+
+def test_label_by_hand_override_and_undo(tmp_path):
+    async def run():
+        app = build_app(tmp_path)
+        run_batch_headless(Session.open(tmp_path / "sessions" / "s1"), n=4, mode="alternate",
+                           hooks=scripted_hooks(), model="scripted")
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("5")
+            await pilot.pause()
+            scr = app.screen
+            assert scr.MODE == "label"
+            sess = app.session
+            judge0 = sess.load_trial_meta(0)["label"]
+            assert judge0 in OUTCOMES
+            detail = str(scr.query_one("#label-detail").render())
+            assert f"judge (twin): {judge0}" in detail and "perturbation r" in detail
+            await pilot.press("d")  # F2 on trial 0 (every trial has the judge's label)
+            await pilot.pause()
+            m = sess.load_trial_meta(0)
+            assert m["label"] == "F2" and m["label_source"] == "operator"
+            assert m["label_history"][-1]["label"] == judge0
+            assert m["label_history"][-1]["label_source"] == "auto"
+            await pilot.press("j")
+            await pilot.press("s")  # S1 on trial 1
+            await pilot.pause()
+            assert sess.load_trial_meta(1)["label"] == "S1"
+            assert sess.load_trial_meta(1)["label_source"] == "operator"
+            await pilot.press("u")  # undo the last (trial 1)
+            await pilot.pause()
+            m1 = sess.load_trial_meta(1)
+            assert m1["label_source"] == "auto" and m1.get("label_history", []) == \
+                Session.open(sess.path).load_trial_meta(1).get("label_history", [])
+            assert m1["label"] == OUTCOMES[0] or m1["label"] in OUTCOMES
+            await pilot.press("u")  # undo trial 0 too: back to the judge's label
+            await pilot.pause()
+            m0 = sess.load_trial_meta(0)
+            assert m0["label"] == judge0 and m0["label_source"] == "auto"
+            assert not m0.get("label_history")
+            await pilot.press("u")
+            await pilot.pause()
+            assert any("nothing to undo" in n.message for n in app._notifications)
+
+    asyncio.run(run())
+
+
+def test_label_lab_defined_code(tmp_path):
+    async def run():
+        app = build_app(tmp_path)
+        sess = Session.open(tmp_path / "sessions" / "s1")
+        sess.meta["outcomes"] = {"F5": "slipped out sideways"}
+        sess.save_meta()
+        run_batch_headless(Session.open(sess.path), n=1)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("5")
+            await pilot.pause()
+            keys = str(app.screen.query_one("#label-keys").render())
+            assert "F5" in keys
+            await pilot.press("a")  # first spare key
+            await pilot.pause()
+            assert Session.open(sess.path).load_trial_meta(0)["label"] == "F5"
+
+    asyncio.run(run())
+
+
+# --------------------------------------------------------------------------- train
+
+
+def test_train_one_epoch_in_background_and_save(tmp_path):
+    async def run():
+        app = build_app(tmp_path)
+        run_batch_headless(Session.open(tmp_path / "sessions" / "s1"), n=12)
+        app.models_dir = tmp_path / "models"
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("6")
+            await pilot.pause()
+            scr = app.screen
+            assert scr.MODE == "train"
+            assert scr._picked == {"s1"}  # the current session is picked
+            ds = scr._summary
+            assert ds["n"] == 12 and sum(ds["counts"].values()) == 12
+            await pilot.press("e")
+            await pilot.pause()
+            dlg = app.screen
+            dlg.query_one("#f-epochs").value = "1"
+            dlg.query_one("#f-held_out").value = "3"
+            dlg.query_one("#f-augment").value = "10"
+            dlg.query_one("#f-threads").value = "1"
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            assert scr.setup.epochs == 1 and scr._summary["n_held_out"] == 3
+            await pilot.press("g")
+            # the UI keeps answering while the worker trains
+            await pilot.press("j", "k")
+            await wait_for(pilot, lambda: scr.job is not None and not scr.job.running,
+                           timeout_s=60)
+            live = scr.job.live()
+            assert live.status == "done", live.error
+            assert live.epoch == 1 and len(live.train_loss) == 1
+            assert math.isfinite(live.train_loss[0])
+            assert live.card["training"]["n_held_out"] == 3
+            await pilot.pause(0.1)
+            await pilot.press("w")
+            await pilot.pause()
+            app.screen.query_one("#f-name").value = "ui-model"
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            assert (tmp_path / "models" / "ui-model.pt").exists()
+            assert (tmp_path / "models" / "ui-model.toml").exists()
+            from teachtool.predict.stream import StreamingPredictor
+
+            StreamingPredictor(tmp_path / "models" / "ui-model.pt")  # loads back
+
+    asyncio.run(run())
+
+
+def test_train_cancel(tmp_path):
+    async def run():
+        app = build_app(tmp_path)
+        run_batch_headless(Session.open(tmp_path / "sessions" / "s1"), n=8)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("6")
+            await pilot.pause()
+            scr = app.screen
+            scr.setup.epochs = 200
+            scr.setup.threads = 1
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.job is not None
+                           and scr.job.live().status == "training")
+            await pilot.press("c")
+            await wait_for(pilot, lambda: not scr.job.running, timeout_s=60)
+            assert scr.job.live().status == "cancelled"
+            assert scr.job.live().epoch < 200
+
+    asyncio.run(run())
+
+
+# --------------------------------------------------------------------------- results
+
+
+def test_results_pages(tmp_path):
+    async def run():
+        app = build_app(tmp_path)
+        run_batch_headless(Session.open(tmp_path / "sessions" / "s1"), n=6, mode="alternate",
+                           hooks=scripted_hooks(), model="scripted")
+        async with app.run_test(size=(100, 34)) as pilot:
+            await pilot.press("7")
+            scr = app.screen
+            await wait_for(pilot, lambda: scr.report is not None)
+            await pilot.pause()
+            assert scr.report["trials"] == 6
+            body = lambda: str(scr.query_one("#results-body").render())  # noqa: E731
+            await pilot.press("c")
+            await pilot.pause()
+            assert scr.page == "rates"
+            await pilot.press("h")
+            await pilot.pause()
+            assert scr.page == "times"
+            await pilot.press("m")
+            await pilot.pause()
+            assert scr.page == "map"
+            await pilot.press("n")
+            await pilot.pause()
+            assert scr.page == "outcome"
+            assert body() is not None
+
+    asyncio.run(run())
+
+
+def test_stop_background_work_with_nothing_running():
+    assert stop_background_work("quit") == {"replays_stopped": 0, "trainings_cancelled": 0}
