@@ -7,7 +7,8 @@ points. Here they are proposed from the data instead of typed by hand:
   aggregate contact activity. Raw ADC counts are first made comparable across channels and over
   time: a per-channel baseline that follows slow drift (see ``skin_activity``) is subtracted and
   the difference is divided by a per-channel noise scale, so thresholds are in noise units.
-- **Motion events** (wrist pose): the wrist starts, stops, or changes direction.
+- **Motion events** (wrist pose): the wrist starts, stops, pauses or slows down between two
+  motions, or changes direction.
 - **Geometry**: points that keep linear interpolation between keypoints (slerp for rotations)
   close to the demonstration.
 
@@ -85,7 +86,8 @@ DEFAULT_SETTINGS = ProposalSettings()
 @dataclass(frozen=True)
 class Event:
     """Something that happened at a sample: ``kind`` is one of contact_onset, contact_release,
-    activity_peak (sensor events) or wrist_starts, wrist_stops, direction_change (motion)."""
+    activity_peak (sensor events) or wrist_starts, wrist_stops, wrist_pauses, wrist_slows,
+    direction_change (motion)."""
 
     index: int
     kind: str
@@ -565,9 +567,15 @@ def wrist_motion(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS) -> Mo
     return Motion(velocity=vel, speed_m_s=speed, ang_speed_rad_s=ang, moving=moving)
 
 
+def _times(t_s, n: int) -> np.ndarray:
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    return t if len(t) == n and n > 1 else np.arange(max(n, 2)) * 0.1
+
+
 def motion_events(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS,
                   motion: Motion | None = None) -> list[Event]:
-    """Wrist starts (last still sample before motion), stops (first still sample) and direction
+    """Wrist starts (last still sample before motion), stops (first still sample), pauses and
+    slow-downs (speed minima below 30 % of the motion within 2 s on both sides) and direction
     changes (local maxima of the turning angle of the path above ``turn_deg``)."""
     st = settings
     mo = motion if motion is not None else wrist_motion(t_s, pose, st)
@@ -576,6 +584,29 @@ def motion_events(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS,
     d = np.diff(mv.astype(np.int8))
     ev = [Event(int(i), "wrist_starts", "wrist starts") for i in np.flatnonzero(d == 1)]
     ev += [Event(int(i) + 1, "wrist_stops", "wrist stops") for i in np.flatnonzero(d == -1)]
+    # Pauses and slow-downs: minima of the wrist's speed (in units of the moving thresholds)
+    # well below the motion on both sides. A hand-guided or scripted operator slows down or
+    # stops between interactions, so these are the likeliest phase boundaries, and they sit in
+    # the middle of a stop where the start/stop threshold crossings bracket it.
+    sn = np.maximum(mo.speed_m_s / (st.move_mm_s / 1000.0),
+                    mo.ang_speed_rad_s / math.radians(st.move_deg_s))
+    if n >= 5:
+        sm = np.convolve(np.pad(sn, 1, mode="edge"), np.ones(3) / 3.0, mode="valid")
+        win = max(2, int(round(2.0 / max(float(np.median(np.diff(_times(t_s, n)))), 1e-3))))
+        mins, _ = signal.find_peaks(-sm, distance=max(1, st.merge_samples))
+        for i in mins:
+            before = sm[max(0, i - win):i]
+            after = sm[i + 1:i + 1 + win]
+            if len(before) == 0 or len(after) == 0:
+                continue
+            ref = min(before.max(), after.max())
+            if ref < 2.0 or sm[i] > 0.3 * ref:
+                continue  # not a real slow-down between two motions
+            if sm[i] < 1.0:
+                ev.append(Event(int(i), "wrist_pauses", "wrist pauses"))
+            else:
+                v_mm = mo.speed_m_s[i] * 1000.0
+                ev.append(Event(int(i), "wrist_slows", f"wrist slows ({v_mm:.0f} mm/s)"))
     # Direction changes: angle between the mean velocity over the w samples before and after.
     w = 2
     if n > 2 * w + 1:
@@ -646,15 +677,80 @@ def _snap(j, a, b, cand: np.ndarray, e: np.ndarray, m: int) -> int:
     return j
 
 
+def _sse(segs: "_Segments", a: int, b: int) -> float:
+    """Sum over the samples of a..b of the squared normalised error (position / tol, rotation /
+    tol): how much of the demonstration the segment misses, not only its worst sample."""
+    key = ("sse", a, b)
+    if key not in segs.cache:
+        pe, re = _segment_errors(segs.t, segs.pos, segs.q, a, b)
+        segs.cache[key] = float(np.sum((pe / segs.tol_m) ** 2 + (re / segs.tol_rad) ** 2))
+    return segs.cache[key]
+
+
+def _best_event_split(segs: "_Segments", cand: np.ndarray) -> int | None:
+    """The event whose insertion removes the most squared error over the whole demonstration
+    (None when no event lies strictly inside a segment)."""
+    best, best_gain = None, -1.0
+    idx = segs.idx
+    for a, b in zip(idx[:-1], idx[1:]):
+        inside = cand[(cand > a) & (cand < b)]
+        if not len(inside):
+            continue
+        whole = _sse(segs, a, b)
+        for c in inside:
+            c = int(c)
+            gain = whole - _sse(segs, a, c) - _sse(segs, c, b)
+            if gain > best_gain:
+                best, best_gain = c, gain
+    return best
+
+
+def _k_candidates(t, mo: Motion, events: list[Event], n: int, st: ProposalSettings):
+    """Candidate keypoints of k mode in order of trust: (1) one per pause of the wrist (a still
+    spell between two motions: its slowest pause event, else its slowest sample; both ends of a
+    hold longer than 2 s), (2)
+    skin events, (3) every other motion event. Returns (tiers, still-spell labels (N,), extra
+    pause events {index: reason} for spells that had no pause event)."""
+    still_lab, nl = ndimage.label(~mo.moving)
+    sn = np.maximum(mo.speed_m_s / (st.move_mm_s / 1000.0),
+                    mo.ang_speed_rad_s / math.radians(st.move_deg_s))
+    pauses = {e.index for e in events if e.kind == "wrist_pauses"}
+    tier1, extra = [], {}
+    for lab in range(1, nl + 1):
+        run = np.flatnonzero(still_lab == lab)
+        a, b = int(run[0]), int(run[-1])
+        if a == 0 or b == n - 1:
+            continue  # rest before the first or after the last motion: the ends cover it
+        if t[b] - t[a] > 2.0:
+            tier1 += [a, b]
+            continue
+        inside = sorted(p for p in pauses if a <= p <= b)
+        if inside:
+            tier1.append(min(inside, key=lambda p: sn[p]))
+        else:
+            i = a + int(np.argmin(sn[a:b + 1]))
+            tier1.append(i)
+            extra[i] = "wrist pauses"
+    tier2 = sorted({e.index for e in events if e.sensor})
+    used = set(tier1) | set(tier2)
+    tier3 = sorted({e.index for e in events if not e.sensor} - used)
+    tiers = [np.array([i for i in tr if 0 < i < n - 1], dtype=int)
+             for tr in (sorted(set(tier1)), tier2, tier3)]
+    return tiers, still_lab, {i: r for i, r in extra.items() if 0 < i < n - 1}
+
+
 def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
                       settings: ProposalSettings = DEFAULT_SETTINGS) -> Proposal:
     """Propose keypoints for a demonstration.
 
     ``k`` given: exactly ``k`` segments, i.e. ``k + 1`` keypoints including the first and last
-    sample (the paper's seven keypoints = ``k=7`` gives 8 indices). Points are added greedily
-    where interpolation between the current keypoints deviates most (position in units of
-    ``tol_mm``, rotation in units of ``tol_deg``, whichever is worse), each snapped to a sensor or
-    motion event within ``merge_samples`` when there is one.
+    sample (the paper's seven keypoints = ``k=7`` gives 8 indices). Keypoints are added one at a
+    time, each the event that removes the most squared interpolation error (position in units of
+    ``tol_mm``, rotation in units of ``tol_deg``), drawing first on pauses of the wrist (one per
+    still spell between motions: operators stop between interactions), then on skin events, then
+    on the other motion events; when no event is left inside any segment, at the sample where
+    interpolation deviates most. A pause, not a contact onset, comes first because contact
+    usually begins mid-motion while the phase changes where the wrist stops.
 
     ``k`` None (automatic): every sensor event is a keypoint; points are then added as above until
     the interpolation error is within both tolerances, and finally every added point whose removal
@@ -689,9 +785,31 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
         mandatory |= {e.index for e in sev}
         segs.idx = sorted(mandatory)
     cand = np.array(sorted({e.index for e in events if 0 < e.index < n - 1}), dtype=int)
+    extra: dict[int, str] = {}
+    if k is not None:
+        tiers, still_lab, extra = _k_candidates(t, mo, events, n, st)
     while True:
         if k is not None and len(segs.idx) >= k + 1:
             break
+        if k is not None:
+            # k segments: the events (pauses, stops, contacts, turns) are where interactions
+            # change, so pick among them by the squared error they remove; a max-error pick
+            # would chase the speed profile of each motion rather than its boundaries. One
+            # keypoint per stop: the other events of the same still spell (its start, pause and
+            # end) and those within merge_samples leave the pool.
+            c = None
+            for tier in tiers:
+                c = _best_event_split(segs, tier)
+                if c is not None:
+                    break
+            if c is not None:
+                segs.insert(c)
+                for ti, tier in enumerate(tiers):
+                    drop = np.abs(tier - c) <= st.merge_samples
+                    if still_lab[c]:
+                        drop |= still_lab[tier] == still_lab[c]
+                    tiers[ti] = tier[~drop]
+                continue
         e, j, a, b = segs.worst()
         if k is None and e <= 1.0:
             break
@@ -707,6 +825,9 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     if k is None:
         _prune(segs, mandatory)
     idx = segs.idx
+    have = {e.index for e in events}
+    events += [Event(i, "wrist_pauses", extra[i]) for i in idx if i in extra and i not in have]
+    events.sort(key=lambda e: (e.index, e.kind))
     by_index: dict[int, list[Event]] = {}
     for ev in events:
         by_index.setdefault(ev.index, []).append(ev)

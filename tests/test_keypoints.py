@@ -346,3 +346,36 @@ def test_real_recordings(stem):
     else:
         # The first 7 rows have no skin: no event there.
         assert all(e.index >= 7 for e in pr.events if e.sensor)
+
+
+# --------------------------------------------------------------------------- scripted twin demo
+
+
+def test_k7_on_the_twins_scripted_demo_finds_its_phase_boundaries():
+    # The scripted operator's trajectory (numpy only; the MuJoCo twin is not needed): 8 phase
+    # boundaries, the ground truth for the paper's 7-segment template.
+    demo_mod = pytest.importorskip("teachtool.rig.twin.demo",
+                                   reason="the twin's scripted demo is not built")
+    scores = []
+    for seed in range(4):
+        d = demo_mod.scripted_demo(seed)
+        pr = propose_keypoints(d.times_s, d.poses, None, k=7)
+        assert len(pr.indices) == 8
+        scores.append(score_keypoints(pr.indices, d.boundary_indices))
+    assert min(scores) >= 6, scores
+    assert sum(scores) >= 28, scores
+
+
+def test_pauses_between_motions_are_events():
+    n = 80
+    t = np.arange(n) * 0.1
+    pose = np.zeros((n, 6))
+    s = np.clip((np.arange(n) - 5) / 30.0, 0, 1)
+    s2 = np.clip((np.arange(n) - 40) / 30.0, 0, 1)
+    mj = lambda u: u ** 3 * (10 - 15 * u + 6 * u ** 2)  # noqa: E731 (minimum-jerk profile)
+    pose[:, 2] = -0.1 * mj(s) - 0.05 * mj(s2)  # down, stop at ~35-40, further down
+    ev = motion_events(t, pose)
+    pauses = [e.index for e in ev if e.kind == "wrist_pauses"]
+    assert any(33 <= i <= 42 for i in pauses), [(e.index, e.kind) for e in ev]
+    pr = propose_keypoints(t, pose, None, k=2)
+    assert 33 <= pr.indices[1] <= 42 and "pause" in pr.keypoints[1].reason
