@@ -522,8 +522,9 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
     it (over ``window_s`` before, bounded by the previous keypoint): a keypoint's class says how
     its pose adapts, and the pose is where that motion ended.
 
-    Rules, first match wins: first/last sample -> free; contact ending at the keypoint ->
-    release; no contact yet -> approach; no contact any more -> free; in contact and arrived
+    Rules, first match wins: first/last sample -> free; the last contact of the demonstration
+    ends between the previous keypoint and ``window_s`` after this one, or all contact ends
+    here -> release; no contact yet -> approach; no contact any more -> free; in contact and arrived
     rotating -> reorient; rising -> lift; moving sideways after a lift -> carry; otherwise the
     newest contact decides: thumb -> thumb_contact, index/middle/palm -> finger_contact."""
     t = np.asarray(t_s, dtype=float)
@@ -555,8 +556,15 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
         lin = float(np.linalg.norm(v) * 1000.0)
         vz = float(v[2] * 1000.0)
         groups = "+".join(now) if now else ""
-        if at and not after and i >= (last_contact or 0) - m:
-            out.append(("release", f"contact ends here ({'+'.join(at)}): the object is let go"))
+        j_end = int(np.searchsorted(t, t[i] + window_s, side="right")) - 1
+        if (last_contact is not None and first_contact is not None and first_contact < i
+                and prev < last_contact <= j_end):
+            # The demonstration's last contact ends on the way here or within window_s after:
+            # this is where the object is let go (pushed into the dowel).
+            when = ("on the way here" if last_contact <= i else
+                    f"{t[last_contact] - t[i]:.1f} s after this keypoint")
+            out.append(("release", f"the last contact ends {when} (sample {last_contact}): "
+                        "the object is let go"))
             continue
         if at and not after:
             out.append(("release", f"{'+'.join(at)} contact ends here"))
@@ -567,8 +575,20 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
                             if lin > 1 else "no contact yet; before the object"))
             elif i > (last_contact or 0):
                 out.append(("free", "after the last contact: moving away, kept as taught"))
+                continue
             else:
-                out.append(("approach", "between contacts: no contact at this keypoint"))
+                # Between contacts with none sensed here (a light hold can stay under the
+                # contact threshold): judge by the motion alone.
+                z_first = p[first_contact, 2]
+                if vz > 5.0 and vz > 0.7 * lin:
+                    out.append(("lift", f"between contacts (none sensed here); the wrist arrived "
+                                f"rising ({vz:.0f} mm/s)"))
+                elif p[i, 2] - z_first > 0.01 and lin > 5.0:
+                    out.append(("carry", f"between contacts (none sensed here), "
+                                f"{1000 * (p[i, 2] - z_first):.0f} mm above the first contact; "
+                                f"the wrist arrived moving ({lin:.0f} mm/s)"))
+                else:
+                    out.append(("approach", "between contacts: no contact at this keypoint"))
             continue
         z_first = p[first_contact, 2] if first_contact is not None else p[i, 2]
         if ang > 10.0 and lin < 20.0:
