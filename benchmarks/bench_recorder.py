@@ -80,6 +80,10 @@ def run(args) -> dict:
         finally:
             rig.disconnect()
         rss.append((st.duration_s, rss_mib()))
+        # The twin keeps a physics log for its outcome judge (100 Hz) that grows during a long
+        # recording; measure it so the recorder's own memory can be told apart.
+        log = getattr(getattr(rig, "sim", None), "_log", None)
+        twin_log_mib = (sum(sys.getsizeof(a) + 8 for a in log) / 2**20) if log else 0.0
         rec = Session.open(s.path).load_demo()
         return {
             "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
@@ -101,6 +105,7 @@ def run(args) -> dict:
             "rss_after_first_30s_mib": round(rss[1][1], 1) if len(rss) > 2 else None,
             "rss_end_mib": round(rss[-1][1], 1),
             "rss_max_mib": round(max(r for _, r in rss), 1),
+            "twin_judge_log_mib": round(twin_log_mib, 1),
             "rss_series_mib": [[round(t, 1), round(r, 1)] for t, r in rss],
         }
     finally:
@@ -114,7 +119,10 @@ def markdown(r: dict) -> str:
     flat = "n/a"
     if r.get("rss_after_first_30s_mib") is not None:
         growth = r["rss_end_mib"] - r["rss_after_first_30s_mib"]
-        flat = f"{'flat' if abs(growth) < 2.0 else 'GROWS'} ({growth:+.1f} MiB after the first 30 s)"
+        own = growth - r.get("twin_judge_log_mib", 0.0)
+        flat = (f"{growth:+.1f} MiB after the first 30 s, of which the twin's judge log (100 Hz "
+                f"physics log kept for the outcome judge) is {r.get('twin_judge_log_mib', 0.0):.1f}"
+                f" MiB in all; the rest ({own:+.1f} MiB) is everything else")
     return "\n".join([
         "## Recorder",
         "",
