@@ -145,23 +145,27 @@ _CHILD = textwrap.dedent("""
     from rtde_standin import FakeController
     from teachtool.rig.ur5 import UR5Arm
     ctrl = FakeController(journal_path={journal!r})
-    arm = UR5Arm("192.0.2.10", interfaces=ctrl.interfaces())
+    arm = UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), watchdog_hz=1.0)
     arm.connect()
     arm.start_free_drive()
     print("ready", flush=True)
     if {mode!r} == "exit":
         sys.exit(0)          # no disconnect: only the atexit hook is left
+    def idle():  # short sleeps, like a command's loop: a signal taken by another thread
+        for _ in range(300):  # only runs its Python handler when the main thread wakes
+            time.sleep(0.1)
     if {mode!r} == "unwind":
         try:
-            time.sleep(30)
+            idle()
         finally:
             arm.disconnect()
-    time.sleep(30)
+    idle()
 """)
 
 
 @pytest.mark.parametrize("mode,sig", [("sleep", signal.SIGHUP), ("unwind", signal.SIGHUP),
-                                      ("sleep", signal.SIGTERM), ("exit", None)])
+                                      ("sleep", signal.SIGTERM), ("sleep", signal.SIGINT),
+                                      ("exit", None)])
 def test_free_drive_ends_on_sighup_sigterm_and_exit(tmp_path, mode, sig):
     journal = tmp_path / "calls.txt"
     code = _CHILD.format(tests=str(TESTS), journal=str(journal), mode=mode)
@@ -175,11 +179,15 @@ def test_free_drive_ends_on_sighup_sigterm_and_exit(tmp_path, mode, sig):
     finally:
         if p.poll() is None:
             p.kill()
+    err = p.stderr.read()
     calls = journal.read_text().split()
-    assert "control.teachMode" in calls
-    assert "control.endTeachMode" in calls, calls
+    assert "control.teachMode" in calls, err
+    assert "control.endTeachMode" in calls, (calls, rc, err)
     assert calls.index("control.endTeachMode") > calls.index("control.teachMode")
-    assert rc == (0 if sig is None else 128 + sig)
+    if sig == signal.SIGINT:  # Ctrl-C: an uncaught KeyboardInterrupt; atexit ends free drive
+        assert rc in (-signal.SIGINT, 128 + signal.SIGINT, 1), (rc, err)
+    else:
+        assert rc == (0 if sig is None else 128 + sig), (rc, err)
 
 
 # ---------------------------------------------------------------------- servo and limits

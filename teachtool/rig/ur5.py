@@ -40,7 +40,11 @@ Choices, and why:
 from __future__ import annotations
 
 import atexit
+import contextlib
+import ctypes
 import logging
+import os
+import sys
 import math
 import signal
 import threading
@@ -103,6 +107,28 @@ def sdk_interfaces() -> RTDEInterfaces:
         io=lambda host: rtde_io.RTDEIOInterface(host),
         dashboard=dashboard,
     )
+
+
+@contextlib.contextmanager
+def _sdk_output_to_stderr():
+    """Send whatever the C++ SDK prints on stdout (connection chatter) to stderr while it is
+    being set up, so a ``--json`` command's stdout stays one JSON object."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):  # no real stdout (e.g. under a test runner)
+        yield
+        return
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        try:
+            ctypes.CDLL(None).fflush(None)  # C stdio buffers hold the SDK's output
+        except Exception:
+            pass
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 #: What ``UR5Arm`` and ``probe`` use when no ``interfaces`` is given (tests may replace it).
@@ -200,12 +226,13 @@ class UR5Arm(Arm):
         self._reset_state()
         self._stop_evt.clear()
         try:
-            self._rcv = ifs.receive(self.host, self.frequency_hz)
-            self._ctl = ifs.control(self.host, self.frequency_hz)
-            if not self._ctl.setWatchdog(self.watchdog_hz):
-                raise RigFault(f"{self.spec}: the controller refused the RTDE watchdog")
-            if self.use_io and ifs.io is not None:
-                self._io = ifs.io(self.host)
+            with _sdk_output_to_stderr():
+                self._rcv = ifs.receive(self.host, self.frequency_hz)
+                self._ctl = ifs.control(self.host, self.frequency_hz)
+                if not self._ctl.setWatchdog(self.watchdog_hz):
+                    raise RigFault(f"{self.spec}: the controller refused the RTDE watchdog")
+                if self.use_io and ifs.io is not None:
+                    self._io = ifs.io(self.host)
         except RigError:
             self._teardown()
             raise
@@ -641,7 +668,8 @@ def probe(host: str, seconds: float = 0.5, interfaces: RTDEInterfaces | None = N
     stops, and the measured RTDE rate over ``seconds``."""
     ifs = interfaces or INTERFACES_FACTORY()
     try:
-        rcv = ifs.receive(host, -1.0)
+        with _sdk_output_to_stderr():
+            rcv = ifs.receive(host, -1.0)
     except Exception as e:
         raise RigFault(f"ur5:{host}: cannot reach the RTDE interface ({e}); check the cable, "
                        "the IP address and that the controller is on") from None
@@ -675,8 +703,9 @@ def _dashboard_info(host: str, ifs: RTDEInterfaces) -> dict:
         return {}
     info: dict = {}
     try:
-        db = ifs.dashboard(host)
-        db.connect()
+        with _sdk_output_to_stderr():
+            db = ifs.dashboard(host)
+            db.connect()
         try:
             for key, call in (("controller_version", "polyscopeVersion"),
                               ("robot_model", "getRobotModel"),
