@@ -112,23 +112,27 @@ def sdk_interfaces() -> RTDEInterfaces:
 @contextlib.contextmanager
 def _sdk_output_to_stderr():
     """Send whatever the C++ SDK prints on stdout (connection chatter) to stderr while it is
-    being set up, so a ``--json`` command's stdout stays one JSON object."""
+    being set up, so a ``--json`` command's stdout stays one JSON object. Only when stdout is
+    not a terminal: the redirection is process-wide, and on a terminal (the UI draws there) the
+    chatter is harmless."""
+    saved = None
     try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError, AttributeError):  # no real stdout (e.g. under a test runner)
-        yield
-        return
+        if not os.isatty(1):
+            sys.stdout.flush()
+            saved = os.dup(1)
+            os.dup2(2, 1)
+    except (OSError, ValueError, AttributeError):  # no usable fd 1 (e.g. closed)
+        saved = None
     try:
-        os.dup2(2, 1)
         yield
     finally:
-        try:
-            ctypes.CDLL(None).fflush(None)  # C stdio buffers hold the SDK's output
-        except Exception:
-            pass
-        os.dup2(saved, 1)
-        os.close(saved)
+        if saved is not None:
+            try:
+                ctypes.CDLL(None).fflush(None)  # C stdio buffers hold the SDK's output
+            except Exception:
+                pass
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
 #: What ``UR5Arm`` and ``probe`` use when no ``interfaces`` is given (tests may replace it).
