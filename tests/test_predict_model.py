@@ -168,3 +168,31 @@ def test_streaming_from_file_and_bad_row(tmp_path):
     assert np.allclose(_stream_all(sp, s.skin[:50]), p.predict_sequence(s.skin[:50]), atol=1e-5)
     with pytest.raises(ValueError, match="expected 32"):
         sp.step(np.zeros(31))
+    # a sample without skin (None) holds the previous reading
+    other = StreamingPredictor(p)
+    rows = s.skin[:30]
+    _stream_all(sp, rows)
+    _stream_all(other, rows)
+    assert sp.step(None) == other.step(rows[-1])
+    sp.reset()
+    assert np.isnan(sp.step(None)) and sp.n == 0
+
+
+_REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+
+
+@pytest.mark.skipif(not (_REAL / "test_1629809747_data.csv").exists(),
+                    reason="real recordings (../shared/data/sensing_hand) not present")
+def test_streaming_on_real_legacy_recording_with_missing_skin_rows():
+    from teachtool.legacy import read_legacy_csv
+
+    rec = read_legacy_csv(_REAL / "test_1629809747_data.csv").recording
+    assert np.isnan(rec.skin[:7]).all()          # the file starts without skin
+    p = _predictor(seed=5)
+    zs = _stream_all(StreamingPredictor(p), rec.skin)
+    zb = p.predict_sequence(rec.skin)
+    assert np.isnan(zs[:7]).all() and np.isnan(zb[:7]).all()
+    assert np.allclose(zs[7:], zb[7:], atol=1e-5)
+    x = p.norm.transform(rec.skin)
+    assert x.shape[0] == rec.skin.shape[0] - 7
+    assert np.abs(x[:20]).max() < 5   # the baseline removes the ~7800-count resting level

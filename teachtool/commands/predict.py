@@ -43,7 +43,9 @@ def register(sub) -> None:
                         "(the paper kept 40 of 650)")
     p.add_argument("--mode-head", action="store_true",
                    help="also train a small head that classifies the outcome code")
-    p.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = all cores)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (0 = all cores; 1 is usually fastest on a shared "
+                        "2-core machine)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     add_common(p)

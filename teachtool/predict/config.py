@@ -133,8 +133,11 @@ class TrainConfig:
     mode_loss_weight: float = 0.3
     """Weight of the outcome-code cross-entropy when ``model.mode_head`` is on."""
 
-    threads: int = 0
-    """torch CPU threads while training; 0 = all cores."""
+    threads: int = 1
+    """torch CPU threads while training; 0 = all cores. Default 1: at these sizes (batch 128,
+    60 units) a second thread gains about 30 % on an idle 2-core machine but can lose several
+    times that when the cores are shared (OpenMP threads wait on each other), and one thread
+    leaves a core to the UI and the rig."""
 
     eval_lengths_s: tuple[float, ...] = tuple(float(s) for s in range(5, 16))
     """Data lengths, seconds, at which held-out accuracy is reported (paper Fig 6A: 5..15 s)."""

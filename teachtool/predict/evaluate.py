@@ -15,6 +15,7 @@ import numpy as np
 
 from teachtool.predict.dataset import LabelledSequence
 from teachtool.predict.model import Predictor
+from teachtool.types import LEGACY_MODE_CODES
 
 THRESHOLD = 0.5
 
@@ -43,7 +44,9 @@ def evaluate(pred: Predictor, seqs: Sequence[LabelledSequence],
              lengths_s: Sequence[float] = tuple(float(s) for s in range(5, 16))) -> dict:
     """A report dict (JSON/TOML-ready): ``lengths_s``, ``accuracy`` per length, ``by_label``
     {code: {n, accuracy per length, mean_z per length}}, confusion counts at the longest
-    length, and ``mode_accuracy`` per length when the model has a mode head."""
+    length, and ``mode_accuracy`` per length when the model has a mode head.
+    ``legacy_mode_code`` is the original lab's class number (0 success, 1 rolling, 2 grip
+    failure; -1 for codes it had none for)."""
     lengths_s = [float(s) for s in lengths_s]
     z, probs = predict_at_lengths(pred, seqs, lengths_s)
     fail = np.array([s.failure for s in seqs], dtype=bool)
@@ -63,6 +66,7 @@ def evaluate(pred: Predictor, seqs: Sequence[LabelledSequence],
         rep["by_label"][code] = {
             "n": int(m.sum()),
             "failure": bool(fail[m][0]),
+            "legacy_mode_code": LEGACY_MODE_CODES.get(code, -1),
             "accuracy": [_frac(correct[m, j]) for j in range(len(lengths_s))],
             "mean_z": [float(np.mean(z[m, j])) for j in range(len(lengths_s))],
         }

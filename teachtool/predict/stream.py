@@ -98,9 +98,13 @@ class StreamingPredictor:
         return h, c
 
     def step(self, skin_counts) -> float:
-        """Consume one sample of raw counts (the full skin row, ``n_skin_channels`` values);
-        returns Z after it (1 = failure, 0 = success)."""
-        row = np.asarray(skin_counts, dtype=np.float64)
+        """Consume one sample of raw counts (the full skin row, ``n_skin_channels`` values, or
+        None / NaN where the sample has no skin reading); returns Z after it (1 = failure,
+        0 = success)."""
+        if skin_counts is None:  # a sample without a skin reading
+            row = np.full(self.n_skin_channels, np.nan)
+        else:
+            row = np.asarray(skin_counts, dtype=np.float64)
         if row.shape != (self.n_skin_channels,):
             raise ValueError(f"expected {self.n_skin_channels} skin values, got {row.shape}")
         x = row[self._chans]

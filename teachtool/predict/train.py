@@ -17,6 +17,7 @@ same seed on the same machine and thread count gives the same model.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterable
@@ -104,7 +105,7 @@ def train_model(trials: Iterable, config: TrainConfig | None = None, seed: int =
     t0 = time.perf_counter()
     history: list[dict] = []
     try:
-        torch.set_num_threads(cfg.threads if cfg.threads > 0 else max(1, threads_before))
+        torch.set_num_threads(cfg.threads if cfg.threads > 0 else (os.cpu_count() or 1))
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(int(seed))
             net = FailureNet(mcfg, n_codes=len(codes))
