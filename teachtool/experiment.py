@@ -132,6 +132,12 @@ def run_spec(cfg: BatchConfig, spec: TrialSpec, writer=None,
              stop_event: threading.Event | None = None, on_tick=None) -> TrialData:
     """Run one trial spec on this process's rig."""
     rig = _get_rig(cfg)
+    limits = getattr(rig.arm, "limits", None)
+    if limits is not None:
+        # A real arm only sees absolute poses, so the replay checks the shifts it adds.
+        limits.check_perturbation(spec.perturbation.r_m)
+        if cfg.model_path and spec.arm == "intervention":
+            limits.check_recovery_shift(cfg.recovery.full_shift_m)
     plan: ReplayPlan = make_plan(cfg.plan_inputs, spec.perturbation)
     hook = make_hook(cfg, spec.arm)
     data = run_trial(rig, plan, seed=spec.seed, hook=hook, writer=writer, stop_event=stop_event,
