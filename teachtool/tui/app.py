@@ -125,7 +125,7 @@ class TeachtoolApp(App):
         if self._hung_up:
             return
         self._hung_up = True
-        self.final_state = self.shutdown_rig(why.lower())
+        self.shutdown_rig(why.lower())
         if self.settings.hangup_exit:
             # If the terminal is gone, restoring it may block or fail; the data is already safe.
             threading.Timer(3.0, os._exit, args=(129,)).start()
@@ -133,22 +133,25 @@ class TeachtoolApp(App):
 
     def shutdown_rig(self, reason: str) -> dict:
         """Stop the recorder and disconnect; write what happened into the session's metadata
-        (``ui_exit``) so a later look can tell a clean stop from a crash."""
+        (``ui_exit``) so a later look can tell a clean stop from a crash. The first call wins
+        (a hangup, then the exit path, must not overwrite what the hangup found)."""
+        if self.final_state is not None:
+            return self.final_state
         stop_background_work(reason)  # part 2: replays stop the arm first, training cancels
         state = self.rigctl.shutdown(reason)
+        self.final_state = state
         sess = self.session
-        if state.get("was_recording") and state.get("recording"):
-            sess_name = state["recording"].get("session")
-            if sess is None or sess.name != sess_name:
-                sess = None
-        if sess is not None and (state.get("was_recording") or self.rigctl.rig is None):
+        rec = state.get("recording") or {}
+        if rec.get("session") and (sess is None or sess.name != rec["session"]):
+            sess = None  # the recording went elsewhere; never note it in the wrong session
+        had_rig = state.get("free_drive_ended") is not None
+        if sess is not None and (state.get("was_recording") or had_rig):
             write_exit_state(sess.path, state)
         log.info("rig shut down: %s", state)
         return state
 
     def on_unmount(self) -> None:
-        if not self._hung_up:
-            self.final_state = self.shutdown_rig("quit")
+        self.shutdown_rig("quit")
 
     async def action_quit(self) -> None:
         reasons = []

@@ -33,7 +33,9 @@ class FormDialog(ModalScreen[dict | None]):
             yield Label(self._title, classes="dialog-title")
             for key, label, default in self._fields:
                 yield Label(label)
-                yield Input(value=default, id=f"f-{key}", select_on_focus=False)
+                inp = Input(value=default, id=f"f-{key}", select_on_focus=False)
+                inp.cursor_blink = bool(getattr(self.app.settings, "cursor_blink", True))
+                yield inp
             yield Static(self._hint or "enter: accept   tab: next field   esc: cancel", classes="dialog-hint")
 
     def on_input_submitted(self, event: Input.Submitted) -> None:

@@ -73,7 +73,7 @@ class AuthorScreen(TeachtoolScreen):
 
     def on_mount(self) -> None:
         t = self.query_one(DataTable)
-        for c, w in (("#", 2), ("sample", 6), ("t s", 6), ("class", 13), ("err mm", 6),
+        for c, w in (("#", 2), ("sample", 6), ("t s", 6), ("class", 14), ("err mm", 6),
                      ("reason", None)):
             t.add_column(c, key=c, width=w)
         self.query_one("#author-preview").display = False

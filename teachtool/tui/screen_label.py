@@ -24,6 +24,8 @@ from teachtool.tui.widgets_live import ZPlot
 BUILTIN_KEYS: dict[str, str] = {"S1": "s", "F1": "e", "F2": "d", "F3": "m", "F4": "o"}
 #: Letters handed to lab-defined codes, in order (none of them used by the screen or the app).
 SPARE_KEYS = "abcfiwxyz"
+#: One word per built-in code for the key legend.
+SHORT = {"S1": "success", "F1": "trapped", "F2": "dropped", "F3": "missed", "F4": "other"}
 
 COLUMNS = ("#", "arm", "r mm", "θ°", "pred", "at s", "recov", "label", "by", "judge")
 
@@ -114,7 +116,7 @@ class LabelScreen(TeachtoolScreen):
     BASE_BINDINGS = [
         Binding("down,j", "cursor(1)", "Next trial", show=False),
         Binding("up,k", "cursor(-1)", "Previous trial", show=False),
-        Binding("n,tab", "next_unlabelled", "Next unlabelled"),
+        Binding("n", "next_unlabelled", "Next unlabelled"),
         Binding("u,backspace", "undo", "Undo label"),
         Binding("r,f5", "refresh", "Reload", show=False),
     ]
@@ -309,7 +311,7 @@ class LabelScreen(TeachtoolScreen):
         t = Text(overflow="ellipsis")
         for ok in self._keys:
             t.append(f" {ok.key} ", style="bold black on cyan")
-            t.append(f" {ok.code} {_short(ok.meaning)}  ")
+            t.append(f" {ok.code} {SHORT.get(ok.code) or _short(ok.meaning)}  ")
         t.append(" u ", style="bold black on grey70")
         t.append(" undo  ")
         t.append(" n ", style="bold black on grey70")

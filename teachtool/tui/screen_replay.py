@@ -21,11 +21,13 @@ the app: modes, tab strip, keys; ``stop_background_work(reason)`` stops replays 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
 import time
 import weakref
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -170,7 +172,7 @@ class ReplayRunner:
 
     def __init__(self, session, setup: ReplaySetup, rig_factory: Callable[[str], object] | None,
                  borrowed_rig=None, rig_spec: str = "twin", plan_inputs: dict | None = None,
-                 record_ticks: bool = False, hook_factory: Callable | None = None) -> None:
+                 hook_factory: Callable | None = None) -> None:
         self.session = session
         self.setup = setup
         self._factory = rig_factory
@@ -182,17 +184,26 @@ class ReplayRunner:
         self._hook_factory = hook_factory
         self._lock = threading.Lock()
         self._state = ReplayLive(n_trials=int(setup.n_trials))
+        #: Bumped on every change of the live state, so a reader can tell nothing changed.
+        self.version = 0
         self.stop_event = threading.Event()
         self._done = threading.Event()
         self._plan = None
         self._kp_classes: list[str] = []
-        self.record_ticks = record_ticks
-        #: perf_counter() at each sample callback and the sample's planned time (for jitter).
-        self.ticks: list[tuple[int, float, float]] = []
+        #: (trial k, sample i, perf_counter() at its callback, its planned time s) for the last
+        #: samples: what the loop's tick jitter is measured from (bounded, a few MB at most).
+        self.ticks: deque[tuple[int, int, float, float]] = deque(maxlen=50_000)
         self.summary: dict | None = None
         _RUNNERS.add(self)
 
     # --- reading ---------------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def _changing(self):
+        """The lock, for a write: readers see ``version`` move."""
+        with self._lock:
+            self.version += 1
+            yield
 
     def live(self) -> ReplayLive:
         with self._lock:
@@ -207,7 +218,7 @@ class ReplayRunner:
 
     def stop(self, reason: str = "operator") -> None:
         """Ask the loop to stop now (the arm stops at the next sample, ≤ one sample period)."""
-        with self._lock:
+        with self._changing():
             if self._state.stop_reason is None:
                 self._state.stop_reason = reason
             if self._state.status in ("starting", "running"):
@@ -228,7 +239,7 @@ class ReplayRunner:
         from teachtool.types import ObjectSpec
 
         st = self.setup
-        with self._lock:
+        with self._changing():
             self._state.status = "starting"
         rig = None
         owned = False
@@ -257,7 +268,7 @@ class ReplayRunner:
                 rig = self._factory(st.object_spec)
                 owned = True
                 rig.connect()
-            with self._lock:
+            with self._changing():
                 self._state.rig_kind = str(getattr(rig, "kind", self._rig_spec))
                 if self._state.status == "starting":
                     self._state.status = "running"
@@ -284,7 +295,7 @@ class ReplayRunner:
         if hook is not None:
             warm = getattr(getattr(hook.filter, "config", None), "warmup_samples", None)
             warm = cfg.warmup_samples if cfg.warmup_samples is not None else warm
-        with self._lock:
+        with self._changing():
             s = self._state
             s.trial_k, s.number, s.arm = k, spec.number, spec.arm
             s.r_mm = spec.perturbation.r_m * 1000.0
@@ -306,13 +317,13 @@ class ReplayRunner:
         except StopRequested:
             w.abort(f"stopped: {self._state.stop_reason or 'operator'}")
             line.status, line.samples = "aborted", w.rows
-            with self._lock:
+            with self._changing():
                 self._state.finished.append(line)
             raise _Stopped() from None
         except BaseException as e:
             w.abort(f"{type(e).__name__}: {e}")
             line.status, line.samples = "aborted", w.rows
-            with self._lock:
+            with self._changing():
                 self._state.finished.append(line)
             raise
         w.finish(trial_meta(spec, cfg, data))
@@ -322,18 +333,16 @@ class ReplayRunner:
         line.recovered = bool((data.meta.get("recovery") or {}).get("fired", False))
         line.label = data.meta.get("label")
         line.samples = len(data.samples)
-        with self._lock:
+        with self._changing():
             self._state.finished.append(line)
 
     def _on_tick(self, i: int, sample, extra: dict) -> None:
         """Called by ``run_trial`` after every sample, on the replay thread: a few appends under
         the lock, nothing that can wait on the UI."""
-        now = time.perf_counter()
-        if self.record_ticks:
-            self.ticks.append((i, now, float(sample.t_s)))
+        self.ticks.append((self._state.trial_k, i, time.perf_counter(), float(sample.t_s)))
         plan = self._plan
         kp = plan.keypoint_at(i) if plan is not None else 0
-        with self._lock:
+        with self._changing():
             s = self._state
             s.sample, s.t_s = i, float(sample.t_s)
             s.keypoint = max(kp, 0)
@@ -365,7 +374,7 @@ class ReplayRunner:
         return err
 
     def _finish(self, err: str | None) -> dict:
-        with self._lock:
+        with self._changing():
             s = self._state
             s.error = err
             stopped = self.stop_event.is_set()
@@ -536,12 +545,11 @@ def status_text(live: ReplayLive) -> Text:
     t.append(badge[0], style=badge[1])
     if live.trial_k:
         t.append(f"  trial {live.trial_k}/{live.n_trials}", style="bold")
-        t.append(f" #{live.number} {live.arm}")
-        t.append(f"  r {live.r_mm:.1f} mm θ {live.theta_deg:+.0f}°")
+        t.append(f" {live.arm}  r {live.r_mm:.1f} mm {live.theta_deg:+.0f}°")
         if live.sample >= 0:
-            t.append(f"  sample {live.sample + 1}/{live.n_samples}  {live.t_s:5.1f} s")
+            t.append(f"  {live.sample + 1}/{live.n_samples} {live.t_s:5.1f} s")
             kc = f" {live.keypoint_class}" if live.keypoint_class else ""
-            t.append(f"  keypoint {live.keypoint + 1}/{live.n_keypoints}{kc}")
+            t.append(f"  kp {live.keypoint + 1}/{live.n_keypoints}{kc}")
     return t
 
 
@@ -652,6 +660,7 @@ class ReplayScreen(TeachtoolScreen):
         self.setup: ReplaySetup | None = None
         self._timer = None
         self._tpl_info = ""
+        self._drawn = None
 
     # --- context -----------------------------------------------------------------------------
 
@@ -708,7 +717,7 @@ class ReplayScreen(TeachtoolScreen):
     def on_screen_resume(self) -> None:
         super().on_screen_resume()
         self._refresh_setup()
-        self.poll()
+        self.poll(force=True)
 
     def on_unmount(self) -> None:
         if self.runner is not None and self.runner.running:
@@ -722,8 +731,8 @@ class ReplayScreen(TeachtoolScreen):
         t = Text(no_wrap=True, overflow="ellipsis")
         t.append(self._tpl_info + "\n", style="bold")
         model = Path(st.model_path).stem if st.model_path else "none"
-        t.append(f"object {st.object_spec}  R {st.perturb_mm:g} mm  {st.n_trials} trials  "
-                 f"seed {st.seed}  model {model}  mode {st.mode}  rig {self._rig_label()}")
+        t.append(f"{st.object_spec} · R {st.perturb_mm:g} mm · {st.n_trials} trials · seed "
+                 f"{st.seed} · model {model} · {st.mode} · {self._rig_label()}")
         self.query_one("#replay-setup", Static).update(t)
 
     def _rig_label(self) -> str:
@@ -734,8 +743,16 @@ class ReplayScreen(TeachtoolScreen):
 
     # --- live refresh (timer) -----------------------------------------------------------------
 
-    def poll(self) -> None:
-        live = self.runner.live() if self.runner is not None else ReplayLive()
+    def poll(self, force: bool = False) -> None:
+        runner = self.runner
+        if runner is not None and not force:
+            # Between samples nothing changed: skip the redraw (the replay ticks at 10 Hz, the
+            # poll may run at up to 30 Hz; every redraw costs the replay's thread CPU time).
+            key = (runner.version, self.size)
+            if key == self._drawn:
+                return
+            self._drawn = key
+        live = runner.live() if runner is not None else ReplayLive()
         self.query_one("#replay-status", Static).update(status_text(live))
         self.query_one("#replay-pred", Static).update(prediction_text(live))
         self.query_one(ZPlot).show(live.z, live.zf, n_expected=live.n_samples or None,
@@ -851,7 +868,7 @@ class ReplayScreen(TeachtoolScreen):
             self.notify(f"replay {how}: {s['done']} trials saved ({counts})"
                         + (f", {s['aborted']} aborted kept" if s.get("aborted") else "")
                         + "; label them on Label (5)", timeout=8)
-        self.poll()
+        self.poll(force=True)
         if self.session is not None:
             # Sessions list counts and other screens read trials from disk; tell the app.
             handler = getattr(self.app, "on_part2_trials_changed", None)

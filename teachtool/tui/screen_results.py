@@ -267,8 +267,10 @@ class ResultsScreen(TeachtoolScreen):
             body.update(Text("building the report…", style="dim"))
         else:
             w = max(40, (self.size.width or 80) - 4)
+            radius = max(5, min(12, ((self.size.height or 24) - 9) // 2))
             body.update({"outcome": page_outcome, "rates": page_rates,
-                         "times": lambda r: page_times(r, w), "map": page_map}[self.page](rep))
+                         "times": lambda r: page_times(r, w),
+                         "map": lambda r: page_map(r, radius)}[self.page](rep))
 
     def action_page(self, pid: str) -> None:
         self.page = pid

@@ -36,6 +36,7 @@ class UiSettings:
     now: the clock used for default session names and "today" (injectable for snapshots).
     hangup_exit: on SIGHUP/SIGTERM, exit the process after cleaning up (the real program);
         tests that drive the app in-process set False.
+    cursor_blink: blink the text cursor in dialogs (snapshots turn it off).
     """
 
     sessions_dir: Path = Path("sessions")
@@ -50,6 +51,7 @@ class UiSettings:
     poll_hz: float = 20.0
     now: Callable[[], _dt.datetime] = field(default=_utc_now)
     hangup_exit: bool = True
+    cursor_blink: bool = True
 
     @property
     def rig_label(self) -> str:

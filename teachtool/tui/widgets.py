@@ -26,33 +26,52 @@ SCREEN_TABS: list[tuple[str, str, str]] = [
 _BLOCKS = " ▁▂▃▄▅▆▇█"
 
 
-class ScreenTabs(Static):
+def tabs_text(current: str, session: str, width: int) -> Text:
+    """The tab strip for ``width`` columns: every screen with its key, the current one
+    highlighted, then the session. When it does not fit, the other screens shrink to their
+    first letters, then to their keys alone, so the session name is never cut off."""
+    tail = "  ? help" if not session else f"  │ {session}"
+    for style in ("full", "short", "keys"):
+        t = Text(no_wrap=True, overflow="ellipsis")
+        for key, mode, title in SCREEN_TABS:
+            if mode == current:
+                t.append(f" {key} {title} ", style="bold reverse")
+            elif style == "full":
+                t.append(f" {key} {title} ")
+            elif style == "short":
+                t.append(f" {key} {title[:3]} ")
+            else:
+                t.append(f" {key} ")
+        if session:
+            t.append("  │ ", style="dim")
+            t.append(session, style="bold")
+        else:
+            t.append(tail, style="dim")
+        if t.cell_len <= width:
+            return t
+    return t
+
+
+class ScreenTabs(Widget):
     """One line naming every screen and its key, the current one highlighted, and the current
     session on the right."""
 
+    DEFAULT_CSS = "ScreenTabs { height: 1; }"
+
     def __init__(self, current: str, **kw) -> None:
-        super().__init__("", **kw)
+        super().__init__(**kw)
         self._current = current
         self._session = ""
 
-    def on_mount(self) -> None:
-        self.refresh_tabs()
-
     def set_session(self, name: str | None) -> None:
         self._session = name or ""
-        self.refresh_tabs()
+        self.refresh()
 
     def refresh_tabs(self) -> None:
-        t = Text(no_wrap=True, overflow="ellipsis")
-        for key, mode, title in SCREEN_TABS:
-            style = "bold reverse" if mode == self._current else ""
-            t.append(f" {key} {title} ", style=style)
-            t.append(" ")
-        t.append(" ? help", style="dim")
-        if self._session:
-            t.append("  │ session: ", style="dim")
-            t.append(self._session, style="bold")
-        self.update(t)
+        self.refresh()
+
+    def render(self):
+        return tabs_text(self._current, self._session, max(self.size.width, 1))
 
 
 def _heat_style(v: float, scale: float) -> str:

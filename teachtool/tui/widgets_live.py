@@ -49,7 +49,8 @@ def zplot_text(z: Sequence[float], zf: Sequence[float], width: int, height: int,
                warmup_samples: int | None = None, y_range: tuple[float, float] = (-0.4, 1.4)
                ) -> Text:
     """The prediction of one trial: raw Z as ``·``, filtered Zf as ``●``, over the failure band
-    (0.8-1.2, red background) and the success band (−0.2-0.2, green background); the decision
+    (0.8-1.2, red background) and the success band (−0.2-0.2, green background), the rows of the
+    class levels labelled ``F 1`` and ``S 0``; the decision
     sample as a yellow ``│`` column, the recovery start as ``R`` on the bottom row and the end of
     the warm-up as ``┊``. ``width`` includes the 5-column axis label. ``n_expected``: samples the
     trial will have (so the plot does not rescale as it grows)."""
@@ -101,16 +102,26 @@ def zplot_text(z: Sequence[float], zf: Sequence[float], width: int, height: int,
         c = int(cols[recovery_sample])
         grid[h - 1][c] = "R"
         style[h - 1][c] += " bold black on yellow"
-    marks = {_row_of(1.2, lo, hi, h): " 1.2", _row_of(0.8, lo, hi, h): " 0.8",
-             _row_of(0.2, lo, hi, h): " 0.2", _row_of(-0.2, lo, hi, h): "-0.2"}
+    # Axis: the class levels (failure 1, success 0); band rows are shaded.
+    marks = {_row_of(1.0, lo, hi, h): "F 1", _row_of(0.0, lo, hi, h): "S 0"}
     t = Text(no_wrap=True)
     for r in range(h):
         t.append(f"{marks.get(r, ''):>4} ", style="dim")
-        for c in range(used_w):
-            t.append(grid[r][c], style=style[r][c].strip())
+        _append_runs(t, grid[r], style[r])
         if r < h - 1:
             t.append("\n")
     return t
+
+
+def _append_runs(t: Text, chars: list[str], styles: list[str]) -> None:
+    """Append a row of cells, one span per run of equal style (a 120-column plot is a few
+    dozen spans instead of a thousand: it is redrawn at the poll rate)."""
+    start = 0
+    n = len(chars)
+    for c in range(1, n + 1):
+        if c == n or styles[c] != styles[start]:
+            t.append("".join(chars[start:c]), style=styles[start].strip())
+            start = c
 
 
 class ZPlot(Widget):
@@ -194,8 +205,7 @@ def line_plot_text(series: dict[str, Sequence[float]], width: int, height: int,
         elif r == h - 1:
             lab = y_fmt.format(lo)
         t.append(f"{lab:>6} ", style="dim")
-        for c in range(w):
-            t.append(grid[r][c], style=style[r][c])
+        _append_runs(t, grid[r], style[r])
         t.append("\n")
     left, right = x_labels or ("", "")
     t.append(" " * label_w + left + " " * max(1, w - len(left) - len(right)) + right + "\n",
