@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -259,3 +260,35 @@ def _recorded_session(tmp_path, name="taught"):
     with rig:
         record_demo(rig, sess, scripted_seed=0)
     return sess.path
+
+
+LEGACY = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+
+
+@pytest.mark.skipif(not (LEGACY / "test_1629809747_data.csv").exists(),
+                    reason="real legacy recordings (../shared/data/sensing_hand) not present")
+def test_import_legacy_recording_from_sessions_screen(tmp_path):
+    from textual.widgets import Input
+
+    async def run():
+        app = make_app(settings(tmp_path))
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("i")
+            await pilot.pause()
+            dlg = app.screen
+            dlg.query_one("#f-data", Input).value = str(LEGACY / "test_1629809747_data.csv")
+            dlg.query_one("#f-name", Input).value = "legacy-1"
+            await pilot.press("enter")
+            await pilot.pause()
+            assert app.session is not None and app.session.name == "legacy-1"
+            assert (app.session.path / "demo.csv").exists()
+            table = app.screen.query_one("#sessions-table")
+            assert table.row_count == 1
+            await pilot.press("3")  # author it: the timeline and proposal work on it too
+            await pilot.pause()
+            assert app.screen.model is not None and app.screen.model.n > 50
+            await pilot.press("A")
+            await pilot.pause()
+            assert len(app.screen.model.keypoints) >= 2
+
+    asyncio.run(run())
