@@ -2,7 +2,7 @@
 
 Target: under 100 ms per proposal (the UI re-proposes when the operator changes the tolerance).
 The demo is ``teachtool.keypoints.synthetic_demo`` (drift, per-channel offsets, noise, four
-contacts, a tool orientation near 180 degrees) stretched to N samples; the figure is the median
+contacts per grasp, a tool orientation near 180 degrees), one 25 s grasp repeated to N samples; the figure is the median
 of several repeats after one warm-up, for --k 7, automatic mode (2 mm / 2°), and the class
 suggestions that ``teachtool keypoints`` adds.
 
@@ -40,7 +40,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
-    d = synthetic_demo(a.samples, seed=a.seed)
+    # One grasp every 25 s (realistic speeds), repeated over the whole demonstration.
+    d = synthetic_demo(a.samples, seed=a.seed, cycles=max(1, round(a.samples / 250)))
     print(f"demo: {a.samples} samples ({(d.t_s[-1] - d.t_s[0]) / 60:.1f} min), "
           f"{platform.machine()} {platform.processor() or ''}, Python {platform.python_version()}")
     rows = []

@@ -294,30 +294,13 @@ def _align_rotvec_start(rv: np.ndarray, start: np.ndarray) -> np.ndarray:
     return rv
 
 
-def _segment_errors(t, pos, q, a, b):
-    """Position error (m) and rotation error (rad) of samples a..b against the straight
-    interpolation between a and b."""
-    s = _fractions(t, a, b)
-    lin = pos[a] + s[:, None] * (pos[b] - pos[a])
-    perr = np.linalg.norm(lin - pos[a:b + 1], axis=1)
-    rerr = angle_between(slerp(q[a], q[b], s), q[a:b + 1])
-    return perr, rerr
-
-
 def interpolation_error(t_s, pose, indices: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample error of interpolating between keypoints, over samples
     ``indices[0]..indices[-1]``: (position error metres (M,), rotation error radians (M,),
     geodesic angle)."""
     t, p, _ = _check_inputs(t_s, pose)
     idx = validate_indices(indices, len(t), require_ends=False)
-    q = quaternions(p[:, 3:])
-    pe = np.zeros(idx[-1] - idx[0] + 1)
-    re = np.zeros_like(pe)
-    for a, b in zip(idx[:-1], idx[1:]):
-        e1, e2 = _segment_errors(t, p[:, :3], q, a, b)
-        pe[a - idx[0]:b - idx[0] + 1] = np.maximum(pe[a - idx[0]:b - idx[0] + 1], e1)
-        re[a - idx[0]:b - idx[0] + 1] = np.maximum(re[a - idx[0]:b - idx[0] + 1], e2)
-    return pe, re
+    return _errors_of(_Track(t, p[:, :3], quaternions(p[:, 3:]), 1.0, 1.0), idx)
 
 
 def max_error(t_s, pose, indices) -> tuple[float, float]:
@@ -339,7 +322,9 @@ def _robust_noise(x: np.ndarray, floor: float) -> np.ndarray:
     d = d[np.any(d != 0, axis=1)]
     if len(d) < 2:
         return np.full(x.shape[1], floor)
-    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+    # Median absolute change about zero: drift moves a channel by a small fraction of its noise
+    # per sample, so centring on the median change first (a second median) buys nothing.
+    mad = np.median(np.abs(d), axis=0)
     return np.maximum(1.4826 * mad / math.sqrt(2.0), floor)
 
 
@@ -634,95 +619,113 @@ def motion_events(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS,
 # --------------------------------------------------------------------------- selection
 
 
-class _Segments:
-    """Keypoints with cached per-segment worst normalised error, for greedy insertion."""
+class _Track:
+    """The demonstration prepared for batched segment errors. Every segment question (the worst
+    sample of many segments, their squared errors, the error a split leaves) is answered for all
+    segments in one vectorised pass: a Python loop per segment would cost ~30 µs each, and a
+    10-minute demonstration needs a thousand keypoints at 2 mm."""
 
-    def __init__(self, t, pos, q, tol_m, tol_rad, idx):
+    def __init__(self, t, pos, q, tol_m: float, tol_rad: float):
         self.t, self.pos, self.q = t, pos, q
         self.tol_m, self.tol_rad = tol_m, tol_rad
-        self.idx = sorted(set(idx))
-        self.cache: dict[tuple[int, int], tuple[float, int, np.ndarray]] = {}
 
-    def seg(self, a, b):
-        key = (a, b)
-        if key not in self.cache:
-            pe, re = _segment_errors(self.t, self.pos, self.q, a, b)
-            e = np.maximum(pe / self.tol_m, re / self.tol_rad)
-            j = int(np.argmax(e))
-            self.cache[key] = (float(e[j]), a + j, e)
-        return self.cache[key]
+    def batch(self, a, b, max_samples: int | None = None):
+        """Errors of segments a[k]..b[k] (a < b; they may overlap).
 
-    def worst(self):
-        best = (-1.0, -1, -1, -1)
-        for a, b in zip(self.idx[:-1], self.idx[1:]):
-            e, j, _ = self.seg(a, b)
-            if e > best[0]:
-                best = (e, j, a, b)
-        return best
+        Returns (emax (S,) worst normalised error, argmax (S,) its sample, sse (S,) sum of
+        squared normalised errors, flat) where flat = (starts, samp, perr m, rerr rad) over the
+        evaluated samples, segment k occupying flat[starts[k]:starts[k] + its count]. With
+        ``max_samples`` each segment is evaluated at no more than that many evenly spread samples
+        (its sse scaled to the full length): for ranking splits, never for tolerance checks."""
+        a = np.asarray(a, dtype=int).reshape(-1)
+        b = np.asarray(b, dtype=int).reshape(-1)
+        S = len(a)
+        if S == 0:
+            z = np.zeros(0)
+            return z, np.zeros(0, dtype=int), z, (np.zeros(0, dtype=int), np.zeros(0, dtype=int),
+                                                   z, z)
+        t, pos, q = self.t, self.pos, self.q
+        L = b - a + 1
+        M = np.minimum(L, max_samples) if max_samples else L
+        starts = np.concatenate([[0], np.cumsum(M)[:-1]])
+        T = int(M.sum())
+        seg = np.repeat(np.arange(S), M)
+        kk = np.arange(T) - starts[seg]
+        if max_samples:
+            off = np.rint(kk * (L[seg] - 1) / np.maximum(M[seg] - 1, 1)).astype(int)
+        else:
+            off = kk
+        samp = a[seg] + off
+        dt = t[b] - t[a]
+        timed = dt > 0
+        s = np.where(timed[seg], (t[samp] - t[a][seg]) / np.where(timed, dt, 1.0)[seg],
+                     off / np.maximum(L - 1, 1)[seg])  # repeated timestamps: by sample count
+        pa, pb = pos[a], pos[b]
+        lin = pa[seg] + s[:, None] * (pb - pa)[seg]
+        perr = np.linalg.norm(lin - pos[samp], axis=1)
+        qa, qb = q[a], q[b].copy()
+        d = np.einsum("ij,ij->i", qa, qb)
+        qb[d < 0] *= -1.0
+        om = np.arccos(np.clip(np.abs(d), 0.0, 1.0))
+        so = np.sin(om)
+        near = so < 1e-6  # the same rotation: normalised lerp is exact
+        oms, sos, nears = om[seg], np.where(near, 1.0, so)[seg], near[seg]
+        w1 = np.where(nears, 1.0 - s, np.sin((1.0 - s) * oms) / sos)
+        w2 = np.where(nears, s, np.sin(s * oms) / sos)
+        qi = w1[:, None] * qa[seg] + w2[:, None] * qb[seg]
+        qi /= np.linalg.norm(qi, axis=1, keepdims=True)
+        rerr = angle_between(qi, q[samp])
+        en_p, en_r = perr / self.tol_m, rerr / self.tol_rad
+        e = np.maximum(en_p, en_r)
+        emax = np.maximum.reduceat(e, starts)
+        sse = np.add.reduceat(en_p ** 2 + en_r ** 2, starts) * (L / M)
+        hit = np.flatnonzero(e >= emax[seg])
+        first = hit[np.searchsorted(seg[hit], np.arange(S))]
+        return emax, samp[first], sse, (starts, samp, perr, rerr)
 
-    def insert(self, i):
-        import bisect
 
-        bisect.insort(self.idx, i)
-
-
-def _snap(j, a, b, cand: np.ndarray, e: np.ndarray, m: int) -> int:
-    """A candidate event within ``m`` samples of the geometric pick ``j`` (strictly inside the
-    segment a..b) if one exists and carries at least half the pick's error; else ``j``."""
-    near = cand[(cand > a) & (cand < b) & (np.abs(cand - j) <= m)]
-    if len(near):
-        c = int(near[np.argmin(np.abs(near - j))])
-        if e[c - a] >= 0.5 * e[j - a]:
-            return c
-    return j
+def _segments_of(idx: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    arr = np.asarray(idx, dtype=int)
+    return arr[:-1], arr[1:]
 
 
-def _sse(segs: "_Segments", a: int, b: int) -> float:
-    """Sum over the samples of a..b of the squared normalised error (position / tol, rotation /
-    tol): how much of the demonstration the segment misses, not only its worst sample."""
-    key = ("sse", a, b)
-    if key not in segs.cache:
-        pe, re = _segment_errors(segs.t, segs.pos, segs.q, a, b)
-        segs.cache[key] = float(np.sum((pe / segs.tol_m) ** 2 + (re / segs.tol_rad) ** 2))
-    return segs.cache[key]
-
-
-def _best_event_split(segs: "_Segments", cand: np.ndarray) -> int | None:
-    """The event whose insertion removes the most squared error over the whole demonstration
-    (None when no event lies strictly inside a segment)."""
-    best, best_gain = None, -1.0
-    idx = segs.idx
-    for a, b in zip(idx[:-1], idx[1:]):
-        inside = cand[(cand > a) & (cand < b)]
-        if not len(inside):
-            continue
-        whole = _sse(segs, a, b)
-        for c in inside:
-            c = int(c)
-            gain = whole - _sse(segs, a, c) - _sse(segs, c, b)
-            if gain > best_gain:
-                best, best_gain = c, gain
-    return best
+def _snap_batch(j, a, b, e_at, cand: np.ndarray, m: int) -> np.ndarray:
+    """For each geometric pick j (inside a..b), the nearest candidate event within ``m`` samples,
+    strictly inside the segment and carrying at least half the pick's error; else j."""
+    if not len(cand) or not len(j):
+        return j
+    p = np.searchsorted(cand, j)
+    lo = cand[np.clip(p - 1, 0, len(cand) - 1)]
+    hi = cand[np.clip(p, 0, len(cand) - 1)]
+    c = np.where(np.abs(lo - j) <= np.abs(hi - j), lo, hi)
+    ok = (np.abs(c - j) <= m) & (c > a) & (c < b)
+    if ok.any():
+        ok[ok] &= e_at(np.flatnonzero(ok), c[ok]) >= 0.5 * e_at(np.flatnonzero(ok), j[ok])
+    return np.where(ok, c, j)
 
 
 def _k_candidates(t, mo: Motion, events: list[Event], n: int, st: ProposalSettings):
     """Candidate keypoints of k mode in order of trust: (1) one per pause of the wrist (a still
     spell between two motions: its slowest pause event, else its slowest sample; both ends of a
-    hold longer than 2 s), (2)
-    skin events, (3) every other motion event. Returns (tiers, still-spell labels (N,), extra
-    pause events {index: reason} for spells that had no pause event)."""
+    hold longer than 2 s), (2) skin events, (3) every other motion event. Returns (tiers,
+    still-spell labels (N,; 0 outside spells and on holds) that group candidates of which only
+    one may be picked, extra pause events {index: reason} for spells that had no pause event)."""
     still_lab, nl = ndimage.label(~mo.moving)
     sn = np.maximum(mo.speed_m_s / (st.move_mm_s / 1000.0),
                     mo.ang_speed_rad_s / math.radians(st.move_deg_s))
     pauses = {e.index for e in events if e.kind == "wrist_pauses"}
     tier1, extra = [], {}
-    for lab in range(1, nl + 1):
-        run = np.flatnonzero(still_lab == lab)
-        a, b = int(run[0]), int(run[-1])
+    objs = ndimage.find_objects(still_lab)
+    group = still_lab.copy()
+    for sl in objs:
+        if sl is None:
+            continue
+        a, b = sl[0].start, sl[0].stop - 1
         if a == 0 or b == n - 1:
             continue  # rest before the first or after the last motion: the ends cover it
         if t[b] - t[a] > 2.0:
             tier1 += [a, b]
+            group[a:b + 1] = 0  # a hold: both ends are keypoints, not one per spell
             continue
         inside = sorted(p for p in pauses if a <= p <= b)
         if inside:
@@ -736,7 +739,86 @@ def _k_candidates(t, mo: Motion, events: list[Event], n: int, st: ProposalSettin
     tier3 = sorted({e.index for e in events if not e.sensor} - used)
     tiers = [np.array([i for i in tr if 0 < i < n - 1], dtype=int)
              for tr in (sorted(set(tier1)), tier2, tier3)]
-    return tiers, still_lab, {i: r for i, r in extra.items() if 0 < i < n - 1}
+    return tiers, group, {i: r for i, r in extra.items() if 0 < i < n - 1}
+
+
+def _best_event_split(trk: _Track, idx: list[int], cand: np.ndarray,
+                      cache: dict[int, tuple[int, int, float]]) -> int | None:
+    """The candidate whose insertion removes the most squared error over the whole
+    demonstration (None when no candidate lies strictly inside a segment). Squared errors are
+    estimated on at most 32 samples per segment (ranking only); ``cache`` keeps each
+    candidate's gain until its segment is split."""
+    arr = np.asarray(idx, dtype=int)
+    cand = cand[~np.isin(cand, arr)]
+    if not len(cand):
+        return None
+    pos_ = np.searchsorted(arr, cand)
+    a, b = arr[pos_ - 1], arr[pos_]
+    stale = np.array([cache.get(int(c), (-1, -1, 0.0))[:2] != (int(aa), int(bb))
+                      for c, aa, bb in zip(cand, a, b)], dtype=bool)
+    if stale.any():
+        cs, as_, bs = cand[stale], a[stale], b[stale]
+        _, _, sse, _ = trk.batch(np.concatenate([as_, as_, cs]), np.concatenate([bs, cs, bs]),
+                                 max_samples=32)
+        m = len(cs)
+        gain = sse[:m] - sse[m:2 * m] - sse[2 * m:]
+        for c, aa, bb, g in zip(cs, as_, bs, gain):
+            cache[int(c)] = (int(aa), int(bb), float(g))
+    gains = np.array([cache[int(c)][2] for c in cand])
+    return int(cand[int(np.argmax(gains))])
+
+
+def _auto_select(trk: _Track, n: int, mandatory: set[int], cand: np.ndarray,
+                 m: int) -> list[int]:
+    """Split every segment whose worst sample is out of tolerance at that sample (snapped to a
+    nearby event), until none is: the recursive Ramer-Douglas-Peucker order, done a level at a
+    time for all segments together."""
+    idx = set(mandatory)
+    A, B = _segments_of(sorted(idx))
+    keep = B - A > 1
+    A, B = A[keep], B[keep]
+    while len(A):
+        emax, amax, _, (starts, _, perr, rerr) = trk.batch(A, B)
+        bad = (emax > 1.0) & (amax > A) & (amax < B)
+        if not bad.any():
+            break
+        sidx = np.flatnonzero(bad)
+        a, b, j = A[bad], B[bad], amax[bad]
+
+        def e_at(rows, samples, sidx=sidx, a=a, starts=starts, perr=perr, rerr=rerr):
+            f = starts[sidx[rows]] + (samples - a[rows])
+            return np.maximum(perr[f] / trk.tol_m, rerr[f] / trk.tol_rad)
+
+        j = _snap_batch(j, a, b, e_at, cand, m)
+        idx.update(int(x) for x in j)
+        A = np.concatenate([a, j])
+        B = np.concatenate([j, b])
+        keep = B - A > 1
+        A, B = A[keep], B[keep]
+    return sorted(idx)
+
+
+def _prune(trk: _Track, idx: list[int], mandatory: set[int]) -> list[int]:
+    """Drop every keypoint whose removal keeps the merged segment within tolerance. Alternate
+    positions are tried together (removing non-neighbours never changes each other's merged
+    segment), until a round removes nothing."""
+    arr = np.asarray(idx, dtype=int)
+    for _ in range(200):
+        removed = False
+        for parity in (1, 0):
+            mand = np.isin(arr, list(mandatory))
+            posn = np.arange(1, len(arr) - 1)
+            posn = posn[(posn % 2 == parity) & ~mand[posn]]
+            if not len(posn):
+                continue
+            emax, _, _, _ = trk.batch(arr[posn - 1], arr[posn + 1])
+            drop = posn[emax <= 1.0]
+            if len(drop):
+                arr = np.delete(arr, drop)
+                removed = True
+        if not removed:
+            break
+    return [int(x) for x in arr]
 
 
 def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
@@ -752,10 +834,11 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     interpolation deviates most. A pause, not a contact onset, comes first because contact
     usually begins mid-motion while the phase changes where the wrist stops.
 
-    ``k`` None (automatic): every sensor event is a keypoint; points are then added as above until
-    the interpolation error is within both tolerances, and finally every added point whose removal
-    keeps its merged segment within tolerance is dropped again (greedy-then-prune: few keypoints,
-    not a proven minimum).
+    ``k`` None (automatic): every sensor event is a keypoint; every segment whose worst sample
+    is out of tolerance is then split there (snapped to a motion or sensor event within
+    ``merge_samples``), recursively, and finally every added point whose removal keeps its
+    merged segment within tolerance is dropped again (split-then-prune: few keypoints, not a
+    proven minimum).
 
     ``skin`` None or all-NaN: motion and geometry only.
     """
@@ -778,100 +861,90 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     mev = motion_events(t, p, st, mo)
     events = sorted(sev + mev, key=lambda e: (e.index, e.kind))
     q = quaternions(p[:, 3:])
-    pos = p[:, :3]
-    segs = _Segments(t, pos, q, st.tol_mm / 1000.0, math.radians(st.tol_deg), [0, n - 1])
-    mandatory = {0, n - 1}
-    if k is None:
-        mandatory |= {e.index for e in sev}
-        segs.idx = sorted(mandatory)
+    trk = _Track(t, p[:, :3], q, st.tol_mm / 1000.0, math.radians(st.tol_deg))
     cand = np.array(sorted({e.index for e in events if 0 < e.index < n - 1}), dtype=int)
     extra: dict[int, str] = {}
-    if k is not None:
+    if k is None:
+        mandatory = {0, n - 1} | {e.index for e in sev}
+        idx = _prune(trk, _auto_select(trk, n, mandatory, cand, st.merge_samples), mandatory)
+    else:
         tiers, still_lab, extra = _k_candidates(t, mo, events, n, st)
-    while True:
-        if k is not None and len(segs.idx) >= k + 1:
-            break
-        if k is not None:
-            # k segments: the events (pauses, stops, contacts, turns) are where interactions
-            # change, so pick among them by the squared error they remove; a max-error pick
-            # would chase the speed profile of each motion rather than its boundaries. One
-            # keypoint per stop: the other events of the same still spell (its start, pause and
-            # end) and those within merge_samples leave the pool.
+        idx = [0, n - 1]
+        gains: dict[int, tuple[int, int, float]] = {}
+        while len(idx) < k + 1:
+            # The events (pauses, stops, contacts, turns) are where interactions change, so
+            # pick among them by the squared error they remove; a max-error pick would chase the
+            # speed profile of each motion rather than its boundaries. One keypoint per stop:
+            # the other events of its still spell and those within merge_samples leave the pool.
             c = None
             for tier in tiers:
-                c = _best_event_split(segs, tier)
+                c = _best_event_split(trk, idx, tier, gains)
                 if c is not None:
                     break
-            if c is not None:
-                segs.insert(c)
+            if c is None:
+                A, B = _segments_of(idx)
+                emax, amax, _, _ = trk.batch(A, B)
+                w = int(np.argmax(emax))
+                c = int(amax[w])
+                if not A[w] < c < B[w]:  # no deviation anywhere: halve the longest segment
+                    w = int(np.argmax(B - A))
+                    c = int((A[w] + B[w]) // 2)
+            else:
                 for ti, tier in enumerate(tiers):
                     drop = np.abs(tier - c) <= st.merge_samples
                     if still_lab[c]:
                         drop |= still_lab[tier] == still_lab[c]
                     tiers[ti] = tier[~drop]
-                continue
-        e, j, a, b = segs.worst()
-        if k is None and e <= 1.0:
-            break
-        if j <= a or j >= b:  # worst segment has no interior sample (error 0 everywhere)
-            if k is None:
-                break
-            gaps = [(bb - aa, aa, bb) for aa, bb in zip(segs.idx[:-1], segs.idx[1:]) if bb - aa > 1]
-            _, a, b = max(gaps)
-            j = (a + b) // 2
-        else:
-            j = _snap(j, a, b, cand, segs.seg(a, b)[2], st.merge_samples)
-        segs.insert(j)
-    if k is None:
-        _prune(segs, mandatory)
-    idx = segs.idx
+            idx = sorted(set(idx) | {c})
     have = {e.index for e in events}
     events += [Event(i, "wrist_pauses", extra[i]) for i in idx if i in extra and i not in have]
     events.sort(key=lambda e: (e.index, e.kind))
-    by_index: dict[int, list[Event]] = {}
-    for ev in events:
-        by_index.setdefault(ev.index, []).append(ev)
-    kps = []
-    for i in idx:
-        kps.append(Keypoint(i, _reason(i, n, by_index, segs)))
-    pe, re = interpolation_error(t, p, idx)
+    kps = _with_reasons(trk, idx, n, events)
+    pe, re = _errors_of(trk, idx)
     return Proposal(kps, float(pe.max() * 1000.0), float(np.degrees(re.max())), events, act, mo,
                     st)
 
 
-def _prune(segs: _Segments, mandatory: set[int]) -> None:
-    changed = True
-    while changed:
-        changed = False
-        idx = segs.idx
-        for pos_ in range(1, len(idx) - 1):
-            i = idx[pos_]
-            if i in mandatory:
-                continue
-            e, _, _ = segs.seg(idx[pos_ - 1], idx[pos_ + 1])
-            if e <= 1.0:
-                del idx[pos_]
-                changed = True
-                break
+def _errors_of(trk: _Track, idx: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample (position m, rotation rad) errors over samples idx[0]..idx[-1]."""
+    A, B = _segments_of(idx)
+    pe = np.zeros(int(idx[-1]) - int(idx[0]) + 1)
+    re = np.zeros_like(pe)
+    if len(A):
+        _, _, _, (_, samp, perr, rerr) = trk.batch(A, B)
+        np.maximum.at(pe, samp - idx[0], perr)
+        np.maximum.at(re, samp - idx[0], rerr)
+    return pe, re
 
 
-def _reason(i: int, n: int, by_index: dict[int, list[Event]], segs: _Segments) -> str:
-    parts = []
-    if i == 0:
-        parts.append(FIRST_REASON)
-    if i == n - 1:
-        parts.append(LAST_REASON)
-    evs = by_index.get(i, [])
-    # Sensor reasons first: they name the interaction.
-    parts += [e.reason for e in sorted(evs, key=lambda e: (not e.sensor, e.kind))]
-    if not parts:
-        pos_ = segs.idx.index(i)
-        a, b = segs.idx[pos_ - 1], segs.idx[pos_ + 1]
-        pe, re = _segment_errors(segs.t, segs.pos, segs.q, a, b)
-        j = i - a
-        parts.append(f"largest deviation from a straight path ({pe[j] * 1000:.1f} mm, "
-                     f"{math.degrees(re[j]):.1f}°)")
-    return "; ".join(parts)
+def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event]) -> list[Keypoint]:
+    by_index: dict[int, list[Event]] = {}
+    for ev in events:
+        by_index.setdefault(ev.index, []).append(ev)
+    parts_of: list[list[str]] = []
+    plain = []
+    for j, i in enumerate(idx):
+        parts = []
+        if i == 0:
+            parts.append(FIRST_REASON)
+        if i == n - 1:
+            parts.append(LAST_REASON)
+        # Sensor reasons first: they name the interaction.
+        evs = sorted(by_index.get(i, []), key=lambda e: (not e.sensor, e.kind))
+        parts += [e.reason for e in evs]
+        if not parts:
+            plain.append(j)
+        parts_of.append(parts)
+    if plain:
+        pj = np.asarray(plain)
+        arr = np.asarray(idx)
+        a, b, c = arr[pj - 1], arr[pj + 1], arr[pj]
+        _, _, _, (starts, _, perr, rerr) = trk.batch(a, b)
+        f = starts + (c - a)
+        for j, pe_, re_ in zip(plain, perr[f], rerr[f]):
+            parts_of[j].append(f"largest deviation from a straight path ({pe_ * 1000:.1f} mm, "
+                               f"{math.degrees(re_):.1f}°)")
+    return [Keypoint(i, "; ".join(parts)) for i, parts in zip(idx, parts_of)]
 
 
 # --------------------------------------------------------------------------- scoring
@@ -1018,24 +1091,36 @@ _SYNTH_PHASES = (
 
 
 def synthetic_demo(n: int = 250, rate_hz: float = 10.0, seed: int = 0, drift_counts: float = 40.0,
-                   noise_counts: float = 3.0, skin_missing_rows: int = 0) -> SyntheticDemo:
-    """A piecewise-linear grasp with stops between phases, a tool orientation near 180 degrees
-    (rotation vectors flip sign there), and a skin with per-channel offsets (6300-7900 counts),
-    white noise, slow drift and three contacts: index+middle from the press to the release, thumb
-    from the reorient to the release, palm during the lift. ``skin_missing_rows`` leading rows
-    have NaN skin (like legacy recordings)."""
+                   noise_counts: float = 3.0, skin_missing_rows: int = 0,
+                   cycles: int = 1) -> SyntheticDemo:
+    """A grasp of smooth straight moves with stops between phases, a tool orientation near 180
+    degrees (rotation vectors flip sign there), and a skin with per-channel offsets (6300-7900
+    counts), white noise, slow drift and four contacts: index+middle from the press to the
+    release, thumb from the reorient to the release, palm during the lift. ``skin_missing_rows``
+    leading rows have NaN skin (like legacy recordings). ``cycles`` > 1 repeats the grasp (each
+    cycle returns to the start; names of later cycles get a ``#c`` suffix), e.g. a 10-minute
+    demonstration of realistic speed for the benchmark."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) / rate_hz + 0.1 + rng.uniform(-0.003, 0.003, n)
     t.sort()
-    shares = np.array([ph[1] for ph in _SYNTH_PHASES])
+    cycles = max(1, int(cycles))
+    back = -np.sum([ph[2] for ph in _SYNTH_PHASES], axis=0)
+    phases = []
+    for c in range(cycles):
+        sfx = "" if c == 0 else f"#{c + 1}"
+        for j, (name, share, dp, dyaw) in enumerate(_SYNTH_PHASES):
+            if j == len(_SYNTH_PHASES) - 1 and c < cycles - 1:
+                dp, dyaw = tuple(back), -sum(ph[3] for ph in _SYNTH_PHASES)
+            phases.append((name + sfx, share, dp, dyaw))
+    shares = np.array([ph[1] for ph in phases])
     starts = np.concatenate([[0], np.round(np.cumsum(shares) / shares.sum() * (n - 1))]).astype(int)
-    boundaries = {ph[0]: int(starts[i]) for i, ph in enumerate(_SYNTH_PHASES)}
+    boundaries = {ph[0]: int(starts[i]) for i, ph in enumerate(phases)}
     boundaries["end"] = n - 1
     pos = np.zeros((n, 3))
     yaw = np.zeros(n)
     cur = np.array([-0.45, -0.36, 0.30])
     cyaw = 0.0
-    for i, (_, _, dp, dyaw) in enumerate(_SYNTH_PHASES):
+    for i, (_, _, dp, dyaw) in enumerate(phases):
         a, b = starts[i], starts[i + 1]
         s = np.linspace(0.0, 1.0, b - a + 1)
         s = 0.5 - 0.5 * np.cos(np.pi * s)  # smooth start and stop, like a hand-guided motion
@@ -1051,13 +1136,16 @@ def synthetic_demo(n: int = 250, rate_hz: float = 10.0, seed: int = 0, drift_cou
     tt = (t - t[0]) / max(t[-1] - t[0], 1e-9)
     drift = drift_counts * (tt + 0.3 * np.sin(2 * np.pi * tt))[:, None] * rng.uniform(0.5, 1.0, N_CHANNELS)
     skin = offsets + drift + rng.normal(0.0, noise_counts, (n, N_CHANNELS))
-    contacts = {
-        "index": (boundaries["press"], boundaries["release"]),
-        "middle": (boundaries["press"], boundaries["release"]),
-        "thumb": (boundaries["reorient"], boundaries["release"]),
-        "palm": (boundaries["lift"], boundaries["carry"]),
-    }
-    for g, (on, off) in contacts.items():
+    contacts = {}
+    for c in range(cycles):
+        sfx = "" if c == 0 else f"#{c + 1}"
+        b = {k: boundaries[k + sfx] for k in ("press", "release", "reorient", "lift", "carry")}
+        contacts["index" + sfx] = (b["press"], b["release"])
+        contacts["middle" + sfx] = (b["press"], b["release"])
+        contacts["thumb" + sfx] = (b["reorient"], b["release"])
+        contacts["palm" + sfx] = (b["lift"], b["carry"])
+    for key, (on, off) in contacts.items():
+        g = key.split("#")[0]
         chs = list(CHANNEL_GROUPS[g])[:4] if g != "palm" else list(CHANNEL_GROUPS[g])
         amp = rng.uniform(80, 300, len(chs)) * rng.choice([-1.0, 1.0], len(chs))
         ramp = np.clip((np.arange(n) - on + 1) / 2.0, 0.0, 1.0) * (np.arange(n) <= off)
