@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tomllib
 from collections import Counter
 from datetime import datetime, timezone
@@ -89,13 +90,24 @@ def build_card(pred, cfg, seed: int, train, test, skipped: list[str], held: dict
             "n_skipped": len(skipped),
             "skipped": list(skipped)[:50],
             "train_time_s": round(train_time_s, 1),
-            "loss_curve": [_num(h["train_loss"]) for h in history],
-            "held_out_loss_curve": [_num(h["held_out_loss"]) for h in history],
+            "loss_curve": [_round(_num(h["train_loss"]), 5) for h in history],
+            "held_out_loss_curve": [_round(_num(h["held_out_loss"]), 5) for h in history],
         },
     }
     if held is not None:
-        card["held_out"] = _clean(held)
+        card["held_out"] = _round(_clean(held), 4)
     return card
+
+
+def _round(obj, nd: int):
+    """Floats rounded to ``nd`` decimals, through dicts and lists (a card is for reading)."""
+    if isinstance(obj, dict):
+        return {k: _round(v, nd) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_round(v, nd) for v in obj]
+    if isinstance(obj, float) and math.isfinite(obj):
+        return round(obj, nd)
+    return obj
 
 
 def _num(v):
@@ -113,12 +125,37 @@ def _clean(obj):
     return obj
 
 
+_ARRAY = re.compile(r"\[\n((?:[ ]+[^\[\]{}\n]+,\n)+)[ ]*\]")
+
+
+def _compact_arrays(text: str, width: int = 96) -> str:
+    """tomli_w puts every array item on its own line; a card with 32 scales and loss curves
+    reads better with arrays of scalars packed onto lines of ``width`` characters."""
+
+    def pack(m: re.Match) -> str:
+        items = [ln.strip()[:-1] for ln in m.group(1).splitlines()]
+        one = "[" + ", ".join(items) + "]"
+        if len(one) <= width - 30:
+            return one
+        lines, cur = [], ""
+        for it in items:
+            if cur and len(cur) + len(it) + 2 > width - 4:
+                lines.append(cur)
+                cur = ""
+            cur = f"{cur}, {it}" if cur else it
+        lines.append(cur)
+        return "[\n" + ",\n".join("    " + ln for ln in lines) + ",\n]"
+
+    out = _ARRAY.sub(pack, text)
+    return out if tomllib.loads(out) == tomllib.loads(text) else text
+
+
 def write_card(card: dict, path: str | os.PathLike) -> Path:
     """Write ``card`` as TOML (write-then-rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(tomli_w.dumps(_clean(card)), encoding="utf-8")
+    tmp.write_text(_compact_arrays(tomli_w.dumps(_clean(card))), encoding="utf-8")
     os.replace(tmp, path)
     return path
 
