@@ -117,8 +117,6 @@ def _warn(msg: str) -> None:
 
 
 def run_keypoints(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from teachtool.keypoints import (
         Keypoint, ProposalSettings, max_error, propose_keypoints, score_keypoints,
         validate_indices,
