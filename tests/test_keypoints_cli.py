@@ -189,3 +189,25 @@ def test_real_recordings_imported(tmp_path, capsys, stem):
     assert mm <= 2.0 + 1e-9 and deg <= 2.0 + 1e-9
     rc, out, _ = _run(capsys, "keypoints", "real", "--k", "7", "--json", "--sessions-dir", sd)
     assert rc == 0 and len(json.loads(out)["indices"]) == 8
+
+
+def test_thumb_axis_option_and_session_meta(tmp_path, capsys):
+    s, _ = _make_session(tmp_path)
+    sd = str(tmp_path)
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "3", "--json", "--sessions-dir", sd)
+    assert json.loads(out)["thumb_axis"] == [0.0, 1.0, 0.0]
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "3", "--json", "--thumb-axis", "-2,0,0",
+                      "--sessions-dir", sd)
+    assert rc == 0 and json.loads(out)["thumb_axis"] == [-1.0, 0.0, 0.0]
+    # Kept by the template on a re-proposal.
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "4", "--json", "--sessions-dir", sd)
+    assert json.loads(out)["thumb_axis"] == [-1.0, 0.0, 0.0]
+    rc, _, err = _run(capsys, "keypoints", "syn", "--thumb-axis", "0,0", "--sessions-dir", sd)
+    assert rc == 2 and "--thumb-axis" in err
+    # A session that says where its thumb is (e.g. the twin) sets a new template's axis.
+    (s.path / "template.toml").unlink()
+    meta = session_mod.Session.open(s.path)
+    meta.meta["thumb_axis"] = [0.0, 0.0, 1.0]
+    meta.save_meta()
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "3", "--json", "--sessions-dir", sd)
+    assert json.loads(out)["thumb_axis"] == [0.0, 0.0, 1.0]

@@ -43,6 +43,10 @@ def register(subparsers) -> None:
                    help="position tolerance of --auto, millimetres (default 2)")
     p.add_argument("--tol-deg", type=float, default=2.0, metavar="DEG",
                    help="rotation tolerance of --auto, degrees (default 2)")
+    p.add_argument("--thumb-axis", default=None, metavar="X,Y,Z",
+                   help="direction toward the thumb in the tool frame, used by the thumb/finger "
+                        "contact classes (default: the existing template's, else the session's "
+                        "'thumb_axis', else +y: 0,1,0)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run_keypoints)
 
@@ -93,6 +97,17 @@ def _parse_set(text: str) -> list[int]:
     if not out:
         raise UserError("--set: no sample indices given")
     return out
+
+
+def _thumb_axis(text: str) -> list[float]:
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 3 or not any(v):
+        raise UserError(f"--thumb-axis {text!r}: expected three numbers X,Y,Z in the tool frame, "
+                        "not all zero (e.g. 0,1,0)")
+    return v
 
 
 def _previous_template(session, demo, warn):
@@ -153,8 +168,10 @@ def run_keypoints(args: argparse.Namespace) -> int:
             f"auto, within {args.tol_mm:g} mm / {args.tol_deg:g}°"
     indices = [kp.index for kp in kps]
     sugg = suggest_classes(demo.t_s, demo.pose, indices, prop.activity, prop.motion)
+    axis = _thumb_axis(args.thumb_axis) if args.thumb_axis else (
+        None if prev is not None else session.meta.get("thumb_axis"))
     tpl = make_template(kps, demo.pose, sugg, previous=prev, tol_mm=args.tol_mm,
-                        tol_deg=args.tol_deg)
+                        tol_deg=args.tol_deg, thumb_axis=axis)
     session.save_template(template_to_dict(tpl))
     err_mm, err_deg = max_error(demo.t_s, demo.pose, indices)
     bounds = session.meta.get("phase_boundaries") or {}
@@ -166,7 +183,8 @@ def run_keypoints(args: argparse.Namespace) -> int:
              "suggestion_reason": kp.suggestion_reason} for kp in tpl.keypoints]
     if args.json:
         out = {"session": session.name, "mode": mode, "keypoints": rows, "indices": indices,
-               "max_error_mm": round(err_mm, 3), "max_error_deg": round(err_deg, 3)}
+               "max_error_mm": round(err_mm, 3), "max_error_deg": round(err_deg, 3),
+               "thumb_axis": list(tpl.thumb_axis)}
         if score is not None:
             out["score"] = score
             out["score_of"] = len(indices)
