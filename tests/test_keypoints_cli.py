@@ -196,7 +196,7 @@ def test_thumb_axis_option_and_session_meta(tmp_path, capsys):
     sd = str(tmp_path)
     rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "3", "--json", "--sessions-dir", sd)
     assert json.loads(out)["thumb_axis"] == [0.0, 1.0, 0.0]
-    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "3", "--json", "--thumb-axis", "-2,0,0",
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "3", "--json", "--thumb-axis=-2,0,0",
                       "--sessions-dir", sd)
     assert rc == 0 and json.loads(out)["thumb_axis"] == [-1.0, 0.0, 0.0]
     # Kept by the template on a re-proposal.

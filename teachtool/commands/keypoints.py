@@ -46,7 +46,8 @@ def register(subparsers) -> None:
     p.add_argument("--thumb-axis", default=None, metavar="X,Y,Z",
                    help="direction toward the thumb in the tool frame, used by the thumb/finger "
                         "contact classes (default: the existing template's, else the session's "
-                        "'thumb_axis', else +y: 0,1,0)")
+                        "'thumb_axis', else +y: 0,1,0; write --thumb-axis=-1,0,0 when the first "
+                        "value is negative)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run_keypoints)
 
