@@ -254,6 +254,8 @@ def markdown(r: dict) -> str:
             f"| held-out accuracy by data length (synthetic data: only shows it learns) | {acc} |",
             "",
         ]
+    if r.get("note"):
+        lines += [r["note"], ""]
     return "\n".join(lines)
 
 
@@ -278,8 +280,11 @@ def main(argv=None) -> int:
                    help="take the training figures from an earlier run's JSON output")
     p.add_argument("--write-md", metavar="FILE", default=None,
                    help="write the figures into FILE's '## Predictor' section")
+    p.add_argument("--note", default=None, help="a paragraph to add under the figures")
     args = p.parse_args(argv)
     r = {"date": dt.date.today().isoformat(), "machine": machine()}
+    if args.note:
+        r["note"] = args.note
     if args.reuse_train:
         r["train"] = json.loads(Path(args.reuse_train).read_text())["train"]
     elif not args.skip_train:
