@@ -899,7 +899,7 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     have = {e.index for e in events}
     events += [Event(i, "wrist_pauses", extra[i]) for i in idx if i in extra and i not in have]
     events.sort(key=lambda e: (e.index, e.kind))
-    kps = _with_reasons(trk, idx, n, events)
+    kps = _with_reasons(trk, idx, n, events, st.merge_samples)
     pe, re = _errors_of(trk, idx)
     return Proposal(kps, float(pe.max() * 1000.0), float(np.degrees(re.max())), events, act, mo,
                     st)
@@ -917,7 +917,10 @@ def _errors_of(trk: _Track, idx: Sequence[int]) -> tuple[np.ndarray, np.ndarray]
     return pe, re
 
 
-def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event]) -> list[Keypoint]:
+def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event],
+                  merge: int = 3) -> list[Keypoint]:
+    idx_set = set(idx)
+    near: dict[int, list[str]] = {}
     by_index: dict[int, list[Event]] = {}
     for ev in events:
         by_index.setdefault(ev.index, []).append(ev)
@@ -934,6 +937,15 @@ def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event]) -> l
         parts += [e.reason for e in evs]
         if not parts:
             plain.append(j)
+        # Skin events just beside a keypoint (not keypoints themselves) say what it is near.
+        for d in range(1, merge + 1):
+            for jj in (i - d, i + d):
+                if jj in idx_set:
+                    continue
+                for e in by_index.get(jj, []):
+                    if e.sensor:
+                        when = f"{d} sample{'s' if d > 1 else ''} {'later' if jj > i else 'earlier'}"
+                        near.setdefault(j, []).append(f"{e.reason} {when}")
         parts_of.append(parts)
     if plain:
         pj = np.asarray(plain)
@@ -944,6 +956,8 @@ def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event]) -> l
         for j, pe_, re_ in zip(plain, perr[f], rerr[f]):
             parts_of[j].append(f"largest deviation from a straight path ({pe_ * 1000:.1f} mm, "
                                f"{math.degrees(re_):.1f}°)")
+    for j, extra in near.items():
+        parts_of[j] += extra[:2]
     return [Keypoint(i, "; ".join(parts)) for i, parts in zip(idx, parts_of)]
 
 

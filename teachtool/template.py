@@ -312,14 +312,18 @@ def make_template(keypoints: Sequence[Keypoint], demo_pose: np.ndarray,
                   thumb_axis=None, classes_file: str | None = None,
                   classes: dict[str, InteractionClass] | None = None) -> Template:
     """A template from proposed keypoints and the demo's poses. Classes: a keypoint at the same
-    sample as one of ``previous`` keeps that one's class (the operator's tag survives a
-    re-proposal); others take their suggestion (``free`` without one)."""
+    sample as one of ``previous`` whose class the operator changed (it differs from its
+    suggestion) keeps that class (the tag survives a re-proposal); others take their suggestion
+    (``free`` without one)."""
     pose = np.asarray(demo_pose, dtype=float)
     n = len(pose)
     validate_indices([kp.index for kp in keypoints], n)
     classes = classes if classes is not None else (
         previous.classes if previous is not None else load_classes(classes_file))
-    old = {kp.index: kp.class_name for kp in previous.keypoints} if previous else {}
+    # Only an operator's choice survives: a class equal to its old suggestion was never
+    # changed, so the new suggestion (made with the new neighbours) replaces it.
+    old = {kp.index: kp.class_name for kp in previous.keypoints
+           if kp.class_name != kp.suggested_class} if previous else {}
     out = []
     for j, kp in enumerate(keypoints):
         sc, sr = suggestions[j] if suggestions else ("free", "")

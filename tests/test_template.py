@@ -320,3 +320,15 @@ def test_perturbation_draw_is_seeded():
     a = Perturbation.draw(np.random.default_rng(7), 0.005)
     b = Perturbation.draw(np.random.default_rng(7), 0.005)
     assert (a.r_m, a.theta_rad) == (b.r_m, b.theta_rad) and 0 <= a.r_m <= 0.005
+
+
+def test_untouched_suggestions_are_renewed_on_reproposal():
+    d = synthetic_demo(150, seed=4)
+    pr = propose_keypoints(d.t_s, d.pose, d.skin, k=6)
+    first = make_template(pr.keypoints, d.pose, [("approach", "old")] * len(pr.keypoints))
+    first.tag(3, "lift")
+    again = make_template(pr.keypoints, d.pose, [("carry", "new")] * len(pr.keypoints),
+                          previous=first)
+    assert again.keypoints[3].class_name == "lift"  # the operator's tag stays
+    assert again.keypoints[2].class_name == "carry"  # an unchanged suggestion is renewed
+    assert again.keypoints[2].suggestion_reason == "new"
