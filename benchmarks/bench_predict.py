@@ -43,7 +43,7 @@ def bench_train(n_trials: int, epochs: int | None, seed: int, threads: int) -> d
     import numpy as np
 
     from teachtool.predict.config import TrainConfig
-    from teachtool.predict.dataset import Augmenter, Normaliser
+    from teachtool.predict.dataset import Augmenter
     from teachtool.predict.synthetic import synthetic_dataset
     from teachtool.predict.train import train_model
 
