@@ -17,6 +17,14 @@ paper's "seven keypoints" of Figure 5B are 7 segments between 8 points), or, in 
 the fewest keypoints it finds such that interpolation stays within a position/rotation tolerance
 while keeping every sensor event. Every keypoint says why it was chosen.
 
+Interpolation is what the replay does: position linear in time between keypoints at the
+recorded sample times, rotation by slerp on the shortest arc (not component-wise: UR rotation
+vectors flip sign through 180 degrees, where component-wise interpolation would swing the hand
+through a different orientation). The error is measured at the same times (the replayed sample i
+against demo sample i) as distance (mm) and geodesic angle (degrees), so a hand-guided motion
+that speeds up and slows down along a straight line still needs keypoints to be reproduced in
+time.
+
 Editing helpers (add, remove, nudge, set) validate a keypoint list for the UI and the CLI and
 raise ``UserError`` with a message saying what is wrong.
 
