@@ -123,9 +123,9 @@ def cmd_trials(args) -> int:
         mp = resolve_model(args.predict, getattr(args, "models_dir", None))
         if not mp.exists():
             raise UserError(f"model {args.predict!r} not found (looked for {mp})")
-        from teachtool.predict.io import check_model_file  # lazy: torch
+        from teachtool.predict.io import load_model  # lazy: torch
 
-        check_model_file(mp)
+        load_model(mp, expect_channels=32)  # refuse a bad model before any motion
         model_path = str(mp)
     mode = "open-loop"
     if args.predict:
