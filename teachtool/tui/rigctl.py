@@ -277,6 +277,14 @@ class RigController:
             summary["error"] = str(e)
             with self._lock:
                 self._state.error = f"recording stopped: {e}"
+        try:
+            # Frames up to the end of the recording are in the history already; between
+            # recordings the displays only add frames that arrive after it.
+            last = self.rig.skin.latest_frame()
+            with self._lock:
+                self._last_seq = last.seq if last is not None else self._last_seq
+        except Exception:  # a faulted skin: the poll will report it
+            pass
         summary["stopped_by_ui"] = self._stop_reason or (
             "end of scripted demonstration" if scripted_seed is not None else "end")
         with self._lock:

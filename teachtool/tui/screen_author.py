@@ -68,6 +68,7 @@ class AuthorScreen(TeachtoolScreen):
         t = DataTable(id="author-table", cursor_type="row", zebra_stripes=True)
         t.can_focus = False  # the screen's keys drive it; a focused table would eat j/k/enter
         yield t
+        yield Static("", id="author-selected")
         yield Static("", id="author-preview")
         yield from self.compose_footer()
 
@@ -124,6 +125,7 @@ class AuthorScreen(TeachtoolScreen):
             else:
                 info.update(f"{sess.name} has no demonstration yet: record it on Teach (2).")
             self.query_one("#author-cursor", Static).update("")
+            self.query_one("#author-selected", Static).update("")
             return
         sel = m.selected()
         emm, edeg = m.errors()
@@ -155,6 +157,7 @@ class AuthorScreen(TeachtoolScreen):
                           "" if math.isnan(errs[j]) else f"{errs[j]:.1f}", kp.reason)
         if sel is not None:
             table.move_cursor(row=sel)
+        self.query_one("#author-selected", Static).update(selected_text(m, sel, errs))
         pv = self.query_one("#author-preview", Static)
         if self._preview is not None:
             pv.update(self._preview)
@@ -322,15 +325,33 @@ class AuthorScreen(TeachtoolScreen):
                                        [("y", "discard"), ("n", "keep editing")]), done)
 
 
+def selected_text(m, sel: int | None, errs: list[float]) -> Text:
+    """Two lines about the keypoint nearest the cursor: its class, the suggested class and why,
+    and the interpolation error of the segment that ends at it."""
+    t = Text(overflow="ellipsis")
+    if sel is None:
+        t.append("no keypoints: p proposes them (k segments or automatic)", style="dim")
+        return t
+    kp = m.keypoints[sel]
+    sug, why = m.suggestions[sel] if sel < len(m.suggestions) else ("", "")
+    t.append(f"keypoint {sel} @ {kp.index}: ", style="bold")
+    t.append(f"{m.classes[sel]}", style="bold yellow")
+    if not math.isnan(errs[sel]):
+        t.append(f"  segment error {errs[sel]:.1f} mm")
+    if sug:
+        t.append(f"\nsuggested {sug}" + (f": {why}" if why else ""), style="dim")
+    return t
+
+
 def preview_text(m, poses: np.ndarray, taught: str, target: str, off_m) -> Text:
     """The adapted keypoints next to the taught ones: Δ position per keypoint, mm."""
     t = Text(no_wrap=True)
     t.append(f"{taught} → {target}, moved ({off_m[0] * 1000:g}, {off_m[1] * 1000:g}) mm\n",
              style="bold")
-    t.append(" #  class        Δx mm  Δy mm  Δz mm  Δrot °\n", style="dim")
+    t.append(" #  class           Δx mm  Δy mm  Δz mm  Δrot °\n", style="dim")
     for j, (kp, cls) in enumerate(zip(m.keypoints, m.classes)):
         d = poses[j] - m.pose[kp.index]
-        t.append(f"{j:2d}  {(cls or '-')[:11]:<11} {d[0] * 1000:6.1f} {d[1] * 1000:6.1f} "
+        t.append(f"{j:2d}  {(cls or '-')[:14]:<14} {d[0] * 1000:6.1f} {d[1] * 1000:6.1f} "
                  f"{d[2] * 1000:6.1f} {math.degrees(float(np.linalg.norm(d[3:]))):6.1f}\n")
     t.rstrip()
     return t

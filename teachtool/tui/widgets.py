@@ -142,26 +142,24 @@ class ActivityPlot(Static):
         return activity_plot(self._history, max(self.size.width, 1), max(self.size.height, 1))
 
 
+#: Departure from rest (ADC counts) drawn at full colour. Fixed rather than auto-scaled: an
+#: auto-scale makes resting noise look like touch, and the numbers on the right give the size.
+HEAT_FULL_SCALE = 150.0
+
+
 class SkinHeatmap(Static):
-    """The 32 channels grouped by finger, coloured by departure from their resting level.
+    """The 32 channels grouped by finger, coloured by departure from their resting level
+    (``full_scale`` counts is full colour)."""
 
-    The colour scale follows the largest departure seen recently (never below ``min_scale``
-    counts) so both light touches and firm grasps are visible."""
-
-    def __init__(self, min_scale: float = 50.0, **kw) -> None:
+    def __init__(self, full_scale: float = HEAT_FULL_SCALE, **kw) -> None:
         super().__init__("", **kw)
-        self.min_scale = float(min_scale)
-        self._scale = float(min_scale)
+        self.full_scale = float(full_scale)
 
     def on_mount(self) -> None:
-        self.update(heat_rows(None, self._scale))
+        self.update(heat_rows(None, self.full_scale))
 
     def show(self, delta: np.ndarray | None) -> None:
-        if delta is not None and len(delta):
-            peak = float(np.max(np.abs(delta)))
-            # Rise at once, decay slowly: a flicker of the scale would read as a flicker of touch.
-            self._scale = max(self.min_scale, peak, self._scale * 0.97)
-        self.update(heat_rows(delta, self._scale))
+        self.update(heat_rows(delta, self.full_scale))
 
 
 def _plot_rows(values: np.ndarray, height: int) -> list[str]:
