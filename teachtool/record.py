@@ -52,11 +52,11 @@ from teachtool.types import DEFAULT_RATE_HZ, N_CHANNELS, Sample
 
 class JitterStats:
     """Tick lateness (actual minus scheduled time) in a fixed histogram, so a long recording
-    uses constant memory. Resolution 0.01 ms up to 2 s; later ticks land in the last bin (the max
-    is kept exactly)."""
+    uses constant memory (160 KB). Resolution 0.01 ms up to 200 ms; later ticks land in the last
+    bin (the max is kept exactly; a tick a whole period late is an overrun anyway)."""
 
     BIN_MS = 0.01
-    NBINS = 200_000
+    NBINS = 20_000
 
     def __init__(self) -> None:
         self._hist = np.zeros(self.NBINS, dtype=np.int64)

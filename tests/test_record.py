@@ -274,3 +274,26 @@ def test_kill_9_leaves_readable_session(tmp_path):
     from teachtool.session import list_sessions
     summ = list_sessions(tmp_path)[0]
     assert summ["incomplete"] and summ["samples"] >= len(rec)
+
+
+def test_recorder_memory_is_flat(tmp_path):
+    import tracemalloc
+
+    rig = make_fake_rig()
+    rig.connect()
+    s = Session.create(tmp_path, "m", {})
+    snaps = {}
+
+    def cb(sample, st):
+        if st.samples in (200, 2000):
+            snaps[st.samples] = tracemalloc.take_snapshot()
+
+    tracemalloc.start()
+    try:
+        record_demo(rig, s, duration_s=250.0, on_sample=cb)
+    finally:
+        tracemalloc.stop()
+    diff = snaps[2000].compare_to(snaps[200], "filename")
+    ours = sum(d.size_diff for d in diff
+               if d.traceback[0].filename.endswith(("record.py", "session.py")))
+    assert ours < 4096, f"recorder/session memory grew {ours} B over 1800 samples"

@@ -13,7 +13,8 @@ from teachtool.types import N_CHANNELS, PoseReading, SkinCounters, SkinFrame
 
 
 class SimClock(Clock):
-    """Simulated time: ``sleep_until`` jumps there (in 1 ms steps, calling ``on_step``)."""
+    """Simulated time: ``sleep_until`` jumps there and calls ``on_step(t)`` (the skin then
+    emits every frame due by t)."""
 
     realtime = False
 
@@ -25,10 +26,10 @@ class SimClock(Clock):
         return self.t
 
     def sleep_until(self, t_s: float) -> None:
-        while self.t < t_s - 1e-12:
-            self.t = min(t_s, round(self.t + 0.001, 9))
-            for cb in self.on_step:
-                cb(self.t)
+        if t_s > self.t:
+            self.t = t_s
+        for cb in self.on_step:
+            cb(self.t)
 
 
 class FakeArm(Arm):
