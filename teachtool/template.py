@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
 from teachtool.errors import FileFormatError, UserError
@@ -519,6 +520,24 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
 # --------------------------------------------------------------------------- suggestions
 
 
+def _runs(mask: np.ndarray, bridge: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends) (inclusive) of the True runs of ``mask``, gaps of at most ``bridge`` samples
+    bridged."""
+    m = np.asarray(mask, dtype=bool)
+    if bridge > 0 and m.any():
+        lab, nl = ndimage.label(~m)
+        if nl:
+            sizes = np.bincount(lab.ravel(), minlength=nl + 1)
+            gap = (sizes <= bridge)
+            gap[0] = False
+            for edge in (lab[0], lab[-1]):  # gaps at the ends are not between contacts
+                if edge:
+                    gap[edge] = False
+            m = m | gap[lab]
+    d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
+
+
 def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, motion: Motion,
                     window_s: float = 1.0, merge_samples: int = 3) -> list[tuple[str, str]]:
     """A (class, reason) suggestion for each keypoint, from the contact state at the keypoint
@@ -526,20 +545,31 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
     it (over ``window_s`` before, bounded by the previous keypoint): a keypoint's class says how
     its pose adapts, and the pose is where that motion ended.
 
-    Rules, first match wins: first/last sample -> free; the last contact of the demonstration
-    ends between the previous keypoint and ``window_s`` after this one, or all contact ends
-    here -> release; no contact yet -> approach; no contact any more -> free; in contact and arrived
-    rotating -> reorient; rising -> lift; moving sideways after a lift -> carry; otherwise the
-    newest contact decides: thumb -> thumb_contact, index/middle/palm -> finger_contact."""
+    Contact is read in *episodes*: runs of any contact, gaps up to ``window_s`` bridged (a
+    flickering receptor does not end a grasp). Rules, first match wins: first/last sample ->
+    free; an episode ends between the previous keypoint and ``window_s`` after this one, and it
+    is the last one or the wrist is now over 10 mm higher than where it began -> release; no contact here: before the first episode -> approach, after the last -> free,
+    between episodes -> by motion (rising -> lift, moving above the episode's start -> carry, else
+    approach); in contact: arrived rotating -> reorient; rising -> lift; moving while above where
+    the episode began -> carry; otherwise the newest group in contact decides: thumb ->
+    thumb_contact, index/middle/palm -> finger_contact."""
     t = np.asarray(t_s, dtype=float)
     p = np.asarray(pose, dtype=float)
     n = len(t)
     idx = list(indices)
     gc = activity.group_contact()
     anyc = activity.contact.any(axis=1)
-    first_contact = int(np.argmax(anyc)) if anyc.any() else None
-    last_contact = int(n - 1 - np.argmax(anyc[::-1])) if anyc.any() else None
+    rate = 1.0 / max(float(np.median(np.diff(t))), 1e-3) if n > 1 else 10.0
+    ep_s, ep_e = _runs(anyc, bridge=int(round(window_s * rate)))
+    # Per group, the start of the contact run each sample is in (for "which group is newest").
+    run_start = {}
+    for g, m_ in gc.items():
+        rs = np.full(n, -1)
+        for a_, b_ in zip(*_runs(m_)):
+            rs[a_:b_ + 1] = a_
+        run_start[g] = rs
     m = merge_samples
+    ang_cs = np.concatenate([[0.0], np.cumsum(motion.ang_speed_rad_s)])
     out = []
     for j, i in enumerate(idx):
         if i == 0:
@@ -549,70 +579,71 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
             out.append(("free", f"{LAST_REASON}: the end pose is kept as taught"))
             continue
         now = [g for g in CHANNEL_GROUPS if gc[g][i:min(n, i + m + 1)].any()]
-        at = [g for g in CHANNEL_GROUPS if gc[g][i]]
-        after = anyc[min(n - 1, i + 1):min(n, i + m + 2)].any()
         prev = idx[j - 1] if j > 0 else 0
         a = max(prev, int(np.searchsorted(t, t[i] - window_s)))
         a = min(a, i - 1)
         dt = max(t[i] - t[a], 1e-6)
         v = (p[i, :3] - p[a, :3]) / dt
-        ang = float(np.degrees(np.mean(motion.ang_speed_rad_s[a:i + 1])))
+        ang = float(np.degrees((ang_cs[i + 1] - ang_cs[a]) / (i + 1 - a)))
         lin = float(np.linalg.norm(v) * 1000.0)
         vz = float(v[2] * 1000.0)
-        groups = "+".join(now) if now else ""
+        groups = "+".join(now)
         j_end = int(np.searchsorted(t, t[i] + window_s, side="right")) - 1
-        if (last_contact is not None and first_contact is not None and first_contact < i
-                and prev < last_contact <= j_end):
-            # The demonstration's last contact ends on the way here or within window_s after:
-            # this is where the object is let go (pushed into the dowel).
-            when = ("on the way here" if last_contact <= i else
-                    f"{t[last_contact] - t[i]:.1f} s after this keypoint")
-            out.append(("release", f"the last contact ends {when} (sample {last_contact}): "
-                        "the object is let go"))
+        # The episode that ends between the previous keypoint and window_s after this one.
+        ending = np.flatnonzero((ep_e > prev) & (ep_e <= j_end) & (ep_s < i))
+        if len(ending):
+            # A let-go, not a light hold dropping under the threshold: the last contact of the
+            # demonstration, or one that ends with the wrist higher than where it began.
+            k_ = ending[-1]
+            if not (k_ == len(ep_e) - 1 or p[i, 2] - p[ep_s[k_], 2] > 0.01):
+                ending = ending[:0]
+        if len(ending):
+            e_end = int(ep_e[ending[-1]])
+            when = ("on the way here" if e_end <= i else
+                    f"{t[e_end] - t[i]:.1f} s after this keypoint")
+            out.append(("release", f"contact ends {when} (sample {e_end}): the object is let go"))
             continue
-        if at and not after:
-            out.append(("release", f"{'+'.join(at)} contact ends here"))
-            continue
-        if not now:
-            if first_contact is None or i < first_contact:
+        cur = np.flatnonzero((ep_s <= i + m) & (ep_e >= i))
+        before = np.flatnonzero(ep_e < i)
+        after = np.flatnonzero(ep_s > i + m)
+        if not now and not len(cur):
+            if not len(before):
                 out.append(("approach", "no contact yet; the wrist moves toward the object"
                             if lin > 1 else "no contact yet; before the object"))
-            elif i > (last_contact or 0):
+            elif not len(after):
                 out.append(("free", "after the last contact: moving away, kept as taught"))
-                continue
             else:
-                # Between contacts with none sensed here (a light hold can stay under the
-                # contact threshold): judge by the motion alone.
-                z_first = p[first_contact, 2]
+                z0 = p[ep_s[before[-1]], 2]
                 if vz > 5.0 and vz > 0.7 * lin:
                     out.append(("lift", f"between contacts (none sensed here); the wrist arrived "
                                 f"rising ({vz:.0f} mm/s)"))
-                elif p[i, 2] - z_first > 0.01 and lin > 5.0:
+                elif p[i, 2] - z0 > 0.01 and lin > 5.0:
                     out.append(("carry", f"between contacts (none sensed here), "
-                                f"{1000 * (p[i, 2] - z_first):.0f} mm above the first contact; "
-                                f"the wrist arrived moving ({lin:.0f} mm/s)"))
+                                f"{1000 * (p[i, 2] - z0):.0f} mm above where the last contact "
+                                f"began; the wrist arrived moving ({lin:.0f} mm/s)"))
                 else:
                     out.append(("approach", "between contacts: no contact at this keypoint"))
             continue
-        z_first = p[first_contact, 2] if first_contact is not None else p[i, 2]
+        if not now:  # inside a bridged episode, no receptor above threshold right here
+            now = [g for g in CHANNEL_GROUPS if gc[g][max(0, i - m):i + m + 1].any()] or ["palm"]
+            groups = "+".join(now)
+        z0 = p[ep_s[cur[0]], 2] if len(cur) else p[i, 2]
         if ang > 10.0 and lin < 20.0:
             out.append(("reorient", f"{groups} in contact; the wrist arrived turning "
                         f"({ang:.0f}°/s, {lin:.0f} mm/s)"))
         elif vz > 5.0 and vz > 0.7 * lin:
             out.append(("lift", f"{groups} in contact; the wrist arrived rising ({vz:.0f} mm/s)"))
-        elif p[i, 2] - z_first > 0.01 and lin > 5.0:
-            out.append(("carry", f"{groups} in contact, {1000 * (p[i, 2] - z_first):.0f} mm above "
-                        f"the first contact; the wrist arrived moving ({lin:.0f} mm/s)"))
+        elif p[i, 2] - z0 > 0.01 and lin > 5.0:
+            out.append(("carry", f"{groups} in contact, {1000 * (p[i, 2] - z0):.0f} mm above "
+                        f"where the contact began; the wrist arrived moving ({lin:.0f} mm/s)"))
         else:
             # The newest group in contact names the interaction.
-            onset = {}
-            for g in now:
-                run = gc[g][:i + m + 1]
-                k_ = len(run) - 1
-                while k_ > 0 and run[k_ - 1]:
-                    k_ -= 1
-                onset[g] = k_ if run[-1] or gc[g][i] else i
-            newest = max(now, key=lambda g: (onset[g], g == "thumb"))
+            def onset(g):
+                w = run_start[g][i:min(n, i + m + 1)]
+                w = w[w >= 0]
+                return int(w[0]) if len(w) else -1
+
+            newest = max(now, key=lambda g: (onset(g), g == "thumb"))
             pressing = vz < -2.0
             how = f"pressing (descending {-vz:.0f} mm/s)" if pressing else "contact"
             if newest == "thumb":
