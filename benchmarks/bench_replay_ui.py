@@ -9,7 +9,8 @@ N trials of mode "recover" with a predictor (a small LSTM trained here on synthe
 
 * headless: ``ReplayRunner.run()`` on a thread, nothing else running;
 * UI attached: the full app (``make_app``) headless at 120x40, Replay screen, polling the shared
-  state at ``poll_hz`` (20 Hz) and redrawing the trace, status and log every poll.
+  state at ``poll_hz`` (20 Hz) and redrawing the trace, status and log when it changed;
+* the same with the runner's garbage-collector freeze turned off (what the freeze buys).
 
 Tick lateness of sample i = (wall time of its callback − that of sample 0) − (planned time of
 sample i − planned time of sample 0); jitter = lateness minus its trial median (a constant
@@ -116,9 +117,9 @@ def run_with_ui(sess_path: Path, model: Path, n: int, settings) -> tuple[dict, d
             scr = app.screen
             inner = scr.poll
 
-            def timed_poll():
+            def timed_poll(force: bool = False):
                 t0 = time.perf_counter()
-                inner()
+                inner(force)
                 polls.append(time.perf_counter() - t0)
 
             scr.poll = timed_poll
@@ -156,6 +157,13 @@ def main() -> int:
         st = UiSettings(sessions_dir=root, realtime=True, session="bench", hangup_exit=False)
         head = run_headless(sess_path, model, args.trials, st)
         ui_ticks, ui = run_with_ui(sess_path, model, args.trials, st)
+        from teachtool.tui.screen_replay import ReplayRunner
+
+        ReplayRunner.FREEZE_GC = False
+        try:
+            ui_nofreeze, ui2 = run_with_ui(sess_path, model, args.trials, st)
+        finally:
+            ReplayRunner.FREEZE_GC = True
     load = os.getloadavg()[0]
     print(f"# {time.strftime('%Y-%m-%d')}, {platform.machine()}, {os.cpu_count()} cores, "
           f"Python {platform.python_version()}, load avg {load:.1f}; {args.trials} realtime "
@@ -163,7 +171,8 @@ def main() -> int:
     print("| run | ticks | jitter p50 ms | p99 ms | max ms | interval mean ± std ms | "
           "interval min..max ms |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
-    for name, s in (("headless", head), ("UI attached (20 Hz poll)", ui_ticks)):
+    for name, s in (("headless", head), ("UI attached (20 Hz poll)", ui_ticks),
+                    ("UI attached, garbage collector not frozen", ui_nofreeze)):
         print(f"| {name} | {s['ticks']} | {s['p50']:.2f} | {s['p99']:.2f} | {s['max']:.2f} | "
               f"{s['iv_mean']:.2f} ± {s['iv_std']:.2f} | {s['iv_min']:.1f}..{s['iv_max']:.1f} |")
     print(f"\nUI: {ui['polls']} polls at {ui['hz']:.1f} Hz achieved, one poll (read state + "

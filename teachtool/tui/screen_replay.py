@@ -7,7 +7,9 @@ Two halves:
   writes every sample to the session as it is taken (``TrialWriter``), and keeps a small
   ``ReplayLive`` state under a lock that the screen reads from a timer at 10-30 Hz. The replay's
   own 10 Hz loop (``replay.run_trial``) never waits for the UI: its per-sample callback only
-  appends a few floats under that lock. A stop (key, SIGHUP, quit) sets an event that
+  appends a few floats under that lock, the screen redraws only when that state changed, and
+  the garbage collector is frozen for the batch (a full collection of the UI's heap would
+  otherwise stall the loop for up to a third of a second; see BENCHMARKS.md). A stop (key, SIGHUP, quit) sets an event that
   ``run_trial`` checks every sample: the arm stops at once, the trial in progress is kept as
   "aborted", every finished trial stays.
 * ``ReplayScreen``: settings (object, perturbation radius, trials, seed, model, mode), a
@@ -22,6 +24,7 @@ the app: modes, tab strip, keys; ``stop_background_work(reason)`` stops replays 
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import math
 import threading
@@ -168,11 +171,14 @@ class ReplayRunner:
     ``session``: a ``teachtool.session.Session`` with a template. ``rig_factory(object_spec)``
     builds an unconnected rig (connected and disconnected here); or ``borrowed_rig``, an already
     connected rig owned by someone else (the Teach screen's real arm), which is stopped but not
-    disconnected at the end. ``rig_kind`` names the rig for trial metadata."""
+    disconnected at the end. ``rig_spec`` names the rig for trial metadata."""
+
+    #: Default of ``freeze_gc`` (the benchmark turns it off to show what it buys).
+    FREEZE_GC = True
 
     def __init__(self, session, setup: ReplaySetup, rig_factory: Callable[[str], object] | None,
                  borrowed_rig=None, rig_spec: str = "twin", plan_inputs: dict | None = None,
-                 hook_factory: Callable | None = None) -> None:
+                 hook_factory: Callable | None = None, freeze_gc: bool | None = None) -> None:
         self.session = session
         self.setup = setup
         self._factory = rig_factory
@@ -182,6 +188,8 @@ class ReplayRunner:
         #: ``hook_factory(cfg, arm)`` -> live hook or None; default ``experiment.make_hook``
         #: (the model file through ``StreamingPredictor``). Tests pass a scripted predictor.
         self._hook_factory = hook_factory
+        #: Freeze the garbage collector's view of the heap for the batch (see ``run``).
+        self.freeze_gc = self.FREEZE_GC if freeze_gc is None else bool(freeze_gc)
         self._lock = threading.Lock()
         self._state = ReplayLive(n_trials=int(setup.n_trials))
         #: Bumped on every change of the live state, so a reader can tell nothing changed.
@@ -233,7 +241,8 @@ class ReplayRunner:
     def run(self) -> dict:
         """Run the batch; returns the summary dict. Never raises: an error ends the batch and is
         kept in ``live().error`` and the summary."""
-        from teachtool.experiment import BatchConfig, extra_columns, trial_specs
+        from teachtool.experiment import (BatchConfig, _worker_init_local, extra_columns,
+                                          make_hook, trial_specs)
         from teachtool.recovery import RecoveryConfig
         from teachtool.replay import plan_inputs_from_session
         from teachtool.types import ObjectSpec
@@ -244,6 +253,7 @@ class ReplayRunner:
         rig = None
         owned = False
         err = None
+        frozen = False
         try:
             st.validate()
             pi = self._plan_inputs
@@ -258,8 +268,19 @@ class ReplayRunner:
             specs = trial_specs(int(st.n_trials), int(st.seed), float(st.perturb_mm) / 1000.0,
                                 st.mode, first_number=first)
             cols = _SafeColumns(extra_columns(cfg))
+            _worker_init_local(cfg)  # a fresh predictor cache: the model may have changed
+            if cfg.model_path:
+                # Load the model (torch) now, before anything moves, not at the first trial.
+                (self._hook_factory or make_hook)(cfg, "baseline")
             if self.stop_event.is_set():
                 raise _Stopped()
+            if self.freeze_gc:
+                # A full garbage collection of the UI's heap (Textual, torch) holds the GIL for
+                # 100-350 ms and stalls this loop; collect once now and freeze what exists, so
+                # the collections during the batch only scan what the batch allocates.
+                gc.collect()
+                gc.freeze()
+                frozen = True
             if self._borrowed is not None:
                 rig = self._borrowed
                 if rig.arm.free_drive_active:
@@ -283,6 +304,8 @@ class ReplayRunner:
             err = str(e) or type(e).__name__
         finally:
             err = self._release(rig, owned, err)
+            if frozen:
+                gc.unfreeze()
         return self._finish(err)
 
     def _run_one(self, rig, cfg, spec, k: int, cols) -> None:
@@ -348,8 +371,8 @@ class ReplayRunner:
             s.keypoint = max(kp, 0)
             if 0 <= kp < len(self._kp_classes):
                 s.keypoint_class = self._kp_classes[kp]
-            s.z.append(float(extra.get("z", math.nan)))
-            s.zf.append(float(extra.get("zf", math.nan)))
+            s.z.append(float(extra.get("pred_z", extra.get("z", math.nan))))
+            s.zf.append(float(extra.get("pred_zf", extra.get("zf", math.nan))))
             dec = extra.get("decision", -1.0)
             if s.decision_sample is None and dec is not None and dec >= 0:
                 s.decision_sample, s.decision_value = i, int(dec)
