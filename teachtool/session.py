@@ -646,7 +646,9 @@ class Session:
     def __init__(self, path, meta: dict) -> None:
         self.path = Path(path)
         self.meta = meta
-        self.name = str(meta.get("name", self.path.name))
+        # The folder name is the session's name (a copied or renamed folder is its own
+        # session); meta["name"] keeps the name it was recorded under.
+        self.name = self.path.name or str(meta.get("name", ""))
         self.warnings: list[str] = []
 
     # -- creating and opening --
