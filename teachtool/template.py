@@ -548,9 +548,10 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
     Contact is read in *episodes*: runs of any contact, gaps up to ``window_s`` bridged (a
     flickering receptor does not end a grasp). Rules, first match wins: first/last sample ->
     free; an episode ends between the previous keypoint and ``window_s`` after this one, and it
-    is the last one or the wrist is now over 10 mm higher than where it began -> release; no contact here: before the first episode -> approach, after the last -> free,
-    between episodes -> by motion (rising -> lift, moving above the episode's start -> carry, else
-    approach); in contact: arrived rotating -> reorient; rising -> lift; moving while above where
+    is the last one or the wrist ended it over 10 mm higher than it began -> release; no contact here: before the first episode -> approach, after the last -> free,
+    after a release and before the next episode -> approach; between episodes otherwise (a light
+    hold under the threshold) -> by motion (rising -> lift, moving above the episode's start ->
+    carry, else approach); in contact: arrived rotating -> reorient; rising -> lift; moving while above where
     the episode began -> carry; otherwise the newest group in contact decides: thumb ->
     thumb_contact, index/middle/palm -> finger_contact."""
     t = np.asarray(t_s, dtype=float)
@@ -568,6 +569,10 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
         for a_, b_ in zip(*_runs(m_)):
             rs[a_:b_ + 1] = a_
         run_start[g] = rs
+    # An episode ends in a let-go, not a light hold dropping under the threshold, when it is the
+    # last one or the wrist ends it over 10 mm higher than it began (the object was lifted).
+    released = np.array([k_ == len(ep_e) - 1 or p[ep_e[k_], 2] - p[ep_s[k_], 2] > 0.01
+                         for k_ in range(len(ep_e))], dtype=bool)
     m = merge_samples
     ang_cs = np.concatenate([[0.0], np.cumsum(motion.ang_speed_rad_s)])
     out = []
@@ -594,8 +599,7 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
         if len(ending):
             # A let-go, not a light hold dropping under the threshold: the last contact of the
             # demonstration, or one that ends with the wrist higher than where it began.
-            k_ = ending[-1]
-            if not (k_ == len(ep_e) - 1 or p[i, 2] - p[ep_s[k_], 2] > 0.01):
+            if not released[ending[-1]]:
                 ending = ending[:0]
         if len(ending):
             e_end = int(ep_e[ending[-1]])
@@ -612,6 +616,8 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
                             if lin > 1 else "no contact yet; before the object"))
             elif not len(after):
                 out.append(("free", "after the last contact: moving away, kept as taught"))
+            elif released[before[-1]]:
+                out.append(("approach", "after a release, before the next contact"))
             else:
                 z0 = p[ep_s[before[-1]], 2]
                 if vz > 5.0 and vz > 0.7 * lin:

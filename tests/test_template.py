@@ -332,3 +332,17 @@ def test_untouched_suggestions_are_renewed_on_reproposal():
     assert again.keypoints[3].class_name == "lift"  # the operator's tag stays
     assert again.keypoints[2].class_name == "carry"  # an unchanged suggestion is renewed
     assert again.keypoints[2].suggestion_reason == "new"
+
+
+def test_suggestions_in_a_two_grasp_demo():
+    d = synthetic_demo(500, seed=2, cycles=2)
+    b = d.boundaries
+    idx = sorted({0, b["release"], b["approach#2"] + 10, b["press#2"], b["carry#2"],
+                  b["release#2"], 499})
+    pr = propose_keypoints(d.t_s, d.pose, d.skin)
+    got = dict(zip(idx, (c for c, _ in suggest_classes(d.t_s, d.pose, idx, pr.activity,
+                                                        pr.motion))))
+    assert got[b["release"]] == "release" and got[b["release#2"]] == "release"
+    assert got[b["approach#2"] + 10] == "approach"  # after a release, before the next grasp
+    assert got[b["press#2"]] == "finger_contact"
+    assert got[b["carry#2"]] == "lift"
