@@ -83,6 +83,10 @@ def test_record_refuses_existing_session_and_bad_args(tmp_path, capsys, fake_fac
                  "--sessions-dir", str(tmp_path)]) == 2
     assert main(["record", "--session", "x", "--object", "cube",
                  "--sessions-dir", str(tmp_path)]) == 2
+    capsys.readouterr()
+    assert main(["record", "--session", "x", "--sessions-dir", str(tmp_path)]) == 2
+    assert "needs --duration" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
 
 
 def test_sessions_and_show(tmp_path, capsys, fake_factory):
@@ -232,6 +236,8 @@ def test_twin_realtime_kill_9_leaves_readable_session(tmp_path):
     assert last >= 20
     s = Session.open(tmp_path / "k")
     rec = s.load_demo()
-    # progress lines lag the file (they are throttled), so every reported row must be there
-    assert len(rec) >= last - 10
+    # a progress line is printed after its row was appended and flushed, so every reported row
+    # is on disk (the brief allows losing up to the last second; nothing is lost here)
+    assert len(rec) >= last
+    assert s.meta["status"] == "recording"  # killed before the final metadata
     assert list(rec.n) == list(range(len(rec)))

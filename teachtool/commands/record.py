@@ -121,6 +121,11 @@ def run(args: argparse.Namespace) -> int:
     opts = RigOptions(seed=args.seed, object=obj, temperature_c=args.temperature_c,
                       realtime=args.realtime)
     rig = make_rig(args.rig, arm=args.arm, skin=args.skin, options=opts)
+    if args.demo is None and args.duration is None and not rig.clock.realtime:
+        # Nobody moves a fast-mode twin in free drive, and it would fill the disk as fast as the
+        # physics runs until Ctrl-C.
+        raise UserError("free drive on a fast (simulated-time) rig needs --duration S, or "
+                        "--realtime, or --demo scripted")
     stop = threading.Event()
     prog = _Progress(quiet=False)
     with stop_on_signals(stop):
