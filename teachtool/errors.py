@@ -20,3 +20,7 @@ class FileFormatError(UserError):
         where = self.path + (f":{line}" if line is not None else "")
         col = f" column {column!r}:" if column is not None else ""
         super().__init__(f"{where}:{col} {message}")
+
+
+class SpecError(UserError, ValueError):
+    """A malformed spec string on the command line (object, rig, keypoint list)."""

@@ -21,7 +21,10 @@ class LiveHook:
     intervene: False for baseline trials (predict, never act), True for intervention trials.
     """
 
-    extra_columns = ("z", "zf", "dzf", "decision")
+    #: Stored per sample: the network output Z, the filtered Zf and its per-sample derivative,
+    #: and the decision (−1 none yet, 0 success, 1 failure). "pred_" keeps them apart from the
+    #: pose column z.
+    extra_columns = ("pred_z", "pred_zf", "pred_dzf", "decision")
 
     def __init__(self, predictor, decision_filter, recovery: RecoveryConfig | None = None,
                  intervene: bool = False) -> None:
@@ -52,7 +55,7 @@ class LiveHook:
         shift = None
         if self._profile is not None and i + 1 < len(self._profile):
             shift = self._profile[i + 1]
-        extra = {"z": z, "zf": float(zf), "dzf": float(dzf),
+        extra = {"pred_z": z, "pred_zf": float(zf), "pred_dzf": float(dzf),
                  "decision": float(-1 if decision is None else decision)}
         return shift, extra
 

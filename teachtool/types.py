@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from teachtool.errors import SpecError
+
 #: Number of barometric receptors on the hand (10 thumb, 10 index, 10 middle, 2 palm).
 N_CHANNELS = 32
 #: Pose vector layout: UR tool pose, x, y, z in metres and a rotation vector in radians (base frame).
@@ -133,7 +135,7 @@ class ObjectSpec:
         rx = _OBJ_RE.get(shape)
         m = rx.match(text) if rx else None
         if not m:
-            raise ValueError(
+            raise SpecError(
                 f"bad object spec {text!r}: expected sphere:DIAMETER_MM[:MASS_G], "
                 "box:WxDxH_MM[:MASS_G] or cylinder:DIAMETERxH_MM[:MASS_G] (e.g. sphere:60:34)"
             )
@@ -145,10 +147,10 @@ class ObjectSpec:
         else:
             size = (float(g["d"]) / 1000.0, float(g["h"]) / 1000.0)
         if any(v <= 0 for v in size) or any(v > 0.3 for v in size):
-            raise ValueError(f"bad object spec {text!r}: dimensions must be between 0 and 300 mm")
+            raise SpecError(f"bad object spec {text!r}: dimensions must be between 0 and 300 mm")
         mass = float(g["m"]) / 1000.0 if g.get("m") else DEFAULT_MASS_KG
         if mass <= 0 or mass > 5.0:
-            raise ValueError(f"bad object spec {text!r}: mass must be between 0 and 5000 g")
+            raise SpecError(f"bad object spec {text!r}: mass must be between 0 and 5000 g")
         return cls(shape=shape, size_m=size, mass_kg=mass)
 
 

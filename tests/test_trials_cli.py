@@ -1,0 +1,120 @@
+"""The trials → label → report chain on the twin through the CLI, including a tiny predictor
+with recovery in alternating mode. Small N: the figures live in benchmarks/."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+from teachtool.cli import main
+from teachtool.session import Session
+
+
+def run_json(capsys, argv):
+    capsys.readouterr()
+    rc = main(argv)
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    return json.loads(out)
+
+
+@pytest.fixture(scope="module")
+def base_session(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sessions")
+    assert main(["--sessions-dir", str(root), "record", "--rig", "twin", "--demo", "scripted",
+                 "--session", "demo", "--seed", "1", "--json"]) == 0
+    assert main(["--sessions-dir", str(root), "keypoints", "demo", "--k", "7", "--json"]) == 0
+    return root
+
+
+def clone(base_root, tmp_path, name="s"):
+    dst = tmp_path / "sessions"
+    shutil.copytree(base_root / "demo", dst / name)
+    return dst
+
+
+def test_trials_label_report_chain(base_session, tmp_path, capsys):
+    root = clone(base_session, tmp_path)
+    a = run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "4", "--seed", "3",
+                          "--workers", "2", "--json"])
+    assert a["trials"] == 4 and sum(a["counts"].values()) == 4
+    assert a["seconds_per_trial"] > 0
+    s = Session.open(root / "s")
+    assert s.trial_indices() == [0, 1, 2, 3]
+    t = s.load_trial(0)
+    assert t.meta["label_source"] == "auto" and t.meta["label"] in ("S1", "F1", "F2", "F3", "F4")
+    assert len(t.recording) >= 150 and t.recording.skin.shape[1] == 32
+    assert "cmd_x" in t.recording.extra
+    # the same seed in one worker gives the same outcomes, trial for trial
+    root2 = clone(base_session, tmp_path / "b")
+    run_json(capsys, ["--sessions-dir", str(root2), "trials", "s", "--n", "4", "--seed", "3",
+                      "--workers", "1", "--json"])
+    s2 = Session.open(root2 / "s")
+    assert [s2.load_trial(i).meta["label"] for i in range(4)] == \
+        [s.load_trial(i).meta["label"] for i in range(4)]
+    assert [s2.load_trial(i).meta["perturbation"] for i in range(4)] == \
+        [s.load_trial(i).meta["perturbation"] for i in range(4)]
+    # operator label overrides the judge, history kept
+    run_json(capsys, ["--sessions-dir", str(root), "label", "s", "1", "f4", "--json"])
+    t1 = Session.open(root / "s").load_trial(1)
+    assert t1.meta["label"] == "F4" and t1.meta["label_source"] == "operator"
+    rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json"])
+    assert rep["trials"] == 4 and rep["labelled"] == 4
+    assert sum(sum(p.values()) for a in rep["outcome_by_prediction"].values()
+               for p in a.values()) == 4
+
+
+def test_trials_refuses_bad_arguments(base_session, tmp_path, capsys):
+    root = clone(base_session, tmp_path)
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "2", "--recover"]) == 2
+    assert "--predict" in capsys.readouterr().err
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "2", "--predict",
+                 str(tmp_path / "nope.pt")]) == 2
+    assert "not found" in capsys.readouterr().err
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "2", "--predict",
+                 str(bad)]) == 2
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "2", "--object",
+                 "pyramid:3"]) == 2
+    assert "object spec" in capsys.readouterr().err
+    assert main(["--sessions-dir", str(root), "label", "s", "9", "S1"]) == 2
+    assert main(["--sessions-dir", str(root), "report", "s"]) == 2  # no trials yet
+    # a session without a template
+    assert main(["--sessions-dir", str(root), "record", "--rig", "twin", "--demo", "scripted",
+                 "--session", "bare", "--seed", "2", "--json"]) == 0
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "trials", "bare", "--n", "1"]) == 2
+    assert "keypoints" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
+    root = clone(base_session, tmp_path)
+    run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "8", "--seed", "5",
+                      "--json"])
+    s = Session.open(root / "s")
+    labels = [s.load_trial(i).meta["label"] for i in s.trial_indices()]
+    if len({lab[0] for lab in labels}) < 2:
+        # train needs both classes; make one by hand, as an operator would after review
+        main(["--sessions-dir", str(root), "label", "s", "0",
+              "F4" if labels[0].startswith("S") else "S1"])
+    model = tmp_path / "m.pt"
+    run_json(capsys, ["--sessions-dir", str(root), "train", "s", "--out", str(model), "--epochs",
+                      "1", "--held-out", "2", "--seed", "0", "--json"])
+    out = run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "2", "--seed",
+                            "7", "--predict", str(model), "--alternate", "--warmup", "10",
+                            "--json"])
+    assert out["mode"] == "alternate"
+    assert set(out["by_arm"]) == {"baseline", "intervention"}
+    s = Session.open(root / "s")
+    new = [s.load_trial(i) for i in s.trial_indices()[-2:]]
+    for t in new:
+        assert {"pred_z", "pred_zf", "pred_dzf", "decision"} <= set(t.recording.extra)
+        assert "decision" in t.meta and "recovery" in t.meta
+    assert new[0].meta["mode"] == "baseline" and not new[0].meta["recovery"]["fired"]
+    rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json", "--plot",
+                            str(tmp_path / "plots")])
+    assert rep["plots"] and all((tmp_path / "plots").exists() for _ in rep["plots"])
