@@ -128,7 +128,10 @@ class TeachtoolApp(App):
         self.shutdown_rig(why.lower())
         if self.settings.hangup_exit:
             # If the terminal is gone, restoring it may block or fail; the data is already safe.
-            threading.Timer(3.0, os._exit, args=(129,)).start()
+            # Daemon: a normal exit does not wait for it.
+            killer = threading.Timer(3.0, os._exit, args=(129,))
+            killer.daemon = True
+            killer.start()
             self.exit(return_code=129)
 
     def shutdown_rig(self, reason: str) -> dict:
