@@ -287,6 +287,14 @@ def read_samples_csv(path, extra_columns: Sequence[str] | None = None) -> Record
         raise FileFormatError(path, "header names a column twice", line=1)
     width = len(header)
     rows = len(lines) - 1
+    fast = _fast_parse(lines[1:], width, ncore, len(extras))
+    if fast is not None:
+        n_f, t_f, pose_f, skin_f, extra_f, no_skin_rows = fast
+        if no_skin_rows:
+            warnings.append(f"{path}: {len(no_skin_rows)} row(s) without a skin reading "
+                            f"(lines {_ranges([r + 2 for r in no_skin_rows])})")
+        return Recording(n_f, t_f, pose_f, skin_f,
+                         {c: extra_f[:, j].copy() for j, c in enumerate(extras)}, warnings)
     n = np.zeros(rows, dtype=np.int64)
     t = np.zeros(rows)
     pose = np.zeros((rows, 6))
@@ -346,6 +354,46 @@ def read_samples_csv(path, extra_columns: Sequence[str] | None = None) -> Record
                         f"(lines {_ranges(no_skin)})")
     return Recording(n, t, pose, skin, {c: extra[:, j].copy() for j, c in enumerate(extras)},
                      warnings)
+
+
+_EMPTY_FIELD = re.compile(r"(?:(?<=,)|^)(?=,|$)", re.M)
+
+
+def _fast_parse(body: list[str], width: int, ncore: int, nextra: int):
+    """Vectorised parse of well-formed rows; None when anything looks off, so the line-by-line
+    reader can name the exact problem. Same acceptance rules as that reader."""
+    rows = len(body)
+    if rows == 0:
+        return None
+    text = "\n".join(body).replace("\r", "")
+    low = text.lower()
+    if "nan" in low or "inf" in low or "\n\n" in text or not text.strip():
+        return None
+    if any(line.count(",") != width - 1 or not line[:line.find(",")].isdigit()
+           for line in body):
+        return None
+    text = _EMPTY_FIELD.sub("nan", text)
+    try:
+        a = np.array(text.replace("\n", ",").split(","), dtype=float).reshape(rows, width)
+    except ValueError:
+        return None
+    n = a[:, 0]
+    if np.isnan(a[:, :8]).any() or not np.all(n == np.round(n)) or np.abs(n).max() > 2**53:
+        return None
+    if rows > 1 and (np.any(np.diff(n) <= 0) or np.any(np.diff(a[:, 1]) <= 0)):
+        return None
+    if np.any(np.abs(a[:, 2:8]) > POSE_ABS_MAX):
+        return None
+    skin = a[:, 8:ncore]
+    miss = np.isnan(skin)
+    none = miss.all(axis=1)
+    if np.any(miss.any(axis=1) & ~none):
+        return None
+    ok = skin[~none]
+    if ok.size and (ok.min() < COUNT_MIN or ok.max() > COUNT_MAX):
+        return None
+    return (n.astype(np.int64), a[:, 1].copy(), a[:, 2:8].copy(), skin.copy(),
+            a[:, ncore:ncore + nextra].copy(), np.flatnonzero(none).tolist())
 
 
 def _num(path, lineno: int, column: str, text: str) -> float | None:

@@ -410,3 +410,20 @@ def test_atomic_write_failure_keeps_old_version(tmp_path, monkeypatch):
         write_toml_atomic(p, {"v": 2})
     assert read_toml(p) == {"v": 1}
     assert [x.name for x in tmp_path.iterdir()] == ["a.toml"]
+
+
+def test_fast_and_line_by_line_readers_agree(tmp_path, monkeypatch):
+    import teachtool.session as sm
+
+    p = tmp_path / "t.csv"
+    with SampleWriter(p, extra_columns=["a", "b"]) as w:
+        for k in range(50):
+            w.append(_sample(k, skin=k % 7 != 3), {"a": 0.5 * k} if k % 3 else {"b": -1.0})
+    fast = read_samples_csv(p)
+    monkeypatch.setattr(sm, "_fast_parse", lambda *a: None)
+    slow = read_samples_csv(p)
+    for name in ("n", "t_s", "pose", "skin"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
+    for c in ("a", "b"):
+        np.testing.assert_array_equal(fast.extra[c], slow.extra[c])
+    assert fast.warnings == slow.warnings and fast.n.dtype == slow.n.dtype
