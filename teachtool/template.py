@@ -547,8 +547,8 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
 
     Contact is read in *episodes*: runs of any contact, gaps up to ``window_s`` bridged (a
     flickering receptor does not end a grasp). Rules, first match wins: first/last sample ->
-    free; an episode ends between the previous keypoint and ``window_s`` after this one, and it
-    is the last one or the wrist ended it over 10 mm higher than it began -> release; no contact here: before the first episode -> approach, after the last -> free,
+    free; an episode ends after the previous keypoint and by ``window_s`` after this one (each
+    episode released once), and it is the last one or the wrist ended it over 10 mm higher than it began -> release; no contact here: before the first episode -> approach, after the last -> free,
     after a release and before the next episode -> approach; between episodes otherwise (a light
     hold under the threshold) -> by motion (rising -> lift, moving above the episode's start ->
     carry, else approach); in contact: arrived rotating -> reorient; rising -> lift; moving while above where
@@ -573,6 +573,7 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
     # last one or the wrist ends it over 10 mm higher than it began (the object was lifted).
     released = np.array([k_ == len(ep_e) - 1 or p[ep_e[k_], 2] - p[ep_s[k_], 2] > 0.01
                          for k_ in range(len(ep_e))], dtype=bool)
+    claimed = np.zeros(len(ep_e), dtype=bool)
     m = merge_samples
     ang_cs = np.concatenate([[0.0], np.cumsum(motion.ang_speed_rad_s)])
     out = []
@@ -594,14 +595,16 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
         vz = float(v[2] * 1000.0)
         groups = "+".join(now)
         j_end = int(np.searchsorted(t, t[i] + window_s, side="right")) - 1
-        # The episode that ends between the previous keypoint and window_s after this one.
-        ending = np.flatnonzero((ep_e > prev) & (ep_e <= j_end) & (ep_s < i))
+        # An episode that ends after the previous keypoint and by window_s after this one, and
+        # whose release no earlier keypoint took.
+        ending = np.flatnonzero((ep_e > prev) & (ep_e <= j_end) & (ep_s < i) & ~claimed)
         if len(ending):
             # A let-go, not a light hold dropping under the threshold: the last contact of the
             # demonstration, or one that ends with the wrist higher than where it began.
             if not released[ending[-1]]:
                 ending = ending[:0]
         if len(ending):
+            claimed[ending[-1]] = True
             e_end = int(ep_e[ending[-1]])
             when = ("on the way here" if e_end <= i else
                     f"{t[e_end] - t[i]:.1f} s after this keypoint")
