@@ -292,3 +292,23 @@ def test_import_legacy_recording_from_sessions_screen(tmp_path):
             assert len(app.screen.model.keypoints) >= 2
 
     asyncio.run(run())
+
+
+def test_an_error_in_a_key_action_is_a_notification(tmp_path, monkeypatch):
+    from teachtool.tui.screen_sessions import SessionsScreen
+
+    def boom(self, step):
+        raise RuntimeError("simulated bug")
+
+    monkeypatch.setattr(SessionsScreen, "action_cursor", boom, raising=True)
+
+    async def run():
+        app = make_app(settings(tmp_path))
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.pause()
+            await pilot.press("j")
+            await pilot.pause()
+            assert app.is_running
+            assert any("simulated bug" in n.message for n in app._notifications)
+
+    asyncio.run(run())

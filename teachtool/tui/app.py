@@ -185,6 +185,22 @@ class TeachtoolApp(App):
                 return s
         return None
 
+    async def run_action(self, action, default_namespace=None, namespaces=None) -> bool:
+        """Every key goes through here: an error a key causes becomes a notification (and, if
+        it is not one the operator can act on, a traceback in the log) instead of ending the
+        program with the robot in front of the operator."""
+        try:
+            return await super().run_action(action, default_namespace, namespaces)
+        except Exception as e:  # noqa: BLE001 - see docstring
+            from teachtool.tui.base import operator_error
+
+            msg = operator_error(e)
+            if msg is None:
+                log.exception("action %r failed", action)
+                msg = f"internal error ({type(e).__name__}: {e}); details in the log"
+            self.notify(msg, severity="error", timeout=8)
+            return False
+
     # --- navigation -----------------------------------------------------------------------------
 
     def goto(self, mode: str) -> None:
