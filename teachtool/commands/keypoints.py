@@ -21,14 +21,16 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "keypoints", help="propose (or set) the keypoints of a session's demonstration",
         description="Propose keypoints from the demonstration's skin events (contact onsets, "
-                    "releases, activity peaks), wrist motion (starts, stops, direction changes) "
-                    "and interpolation error, suggest an interaction class for each, and store "
-                    "them in the session's template (a keypoint that stays where it was keeps "
-                    "its class). --k K: K segments = K+1 keypoints including the first and last "
-                    "sample (the paper: --k 7). --auto (default): the fewest keypoints found "
-                    "whose linear interpolation stays within --tol-mm / --tol-deg of the "
-                    "demonstration, keeping every skin event. A scripted twin session is scored "
-                    "against its phase boundaries.")
+                    "releases, activity peaks), wrist motion (starts, stops, pauses, direction "
+                    "changes) and interpolation error, suggest an interaction class for each, and "
+                    "store them in the session's template (a keypoint that stays where it was "
+                    "keeps a class you set with 'teachtool tag'). --k K: K segments = K+1 "
+                    "keypoints including the first and last sample (the paper: --k 7), chosen "
+                    "among the wrist's pauses first, then skin events, then other motion events. "
+                    "--auto (default): the fewest keypoints found whose linear interpolation "
+                    "stays within --tol-mm / --tol-deg of the demonstration at every sample, "
+                    "keeping every skin event. A scripted twin session is scored against its "
+                    "phase boundaries.")
     add_common(p)
     p.add_argument("session", metavar="SESSION", help="session name or folder")
     mode = p.add_mutually_exclusive_group()
