@@ -241,3 +241,21 @@ def test_twin_realtime_kill_9_leaves_readable_session(tmp_path):
     assert len(rec) >= last
     assert s.meta["status"] == "recording"  # killed before the final metadata
     assert list(rec.n) == list(range(len(rec)))
+
+
+REAL = TESTS.resolve().parents[1] / "shared" / "data" / "sensing_hand"
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason=f"real recordings not present at {REAL}")
+def test_real_recording_import_show_cli(tmp_path, capsys):
+    sd = str(tmp_path)
+    assert main(["import-legacy", str(REAL / "test_1629809747_data.csv"), "--traj",
+                 str(REAL / "test_1629809747_traj.json"), "--session", "r", "--json",
+                 "--sessions-dir", sd]) == 0
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)
+    assert d["short_rows"] == 7 and d["short_lines"] == list(range(2, 9))
+    assert "7 row(s) without skin values (lines 2-8)" in cap.err
+    assert main(["show", "r", "--json", "--sessions-dir", sd]) == 0
+    sh = _json(capsys)
+    assert sh["demo"]["samples"] == 76 and sh["demo"]["rows_without_skin"] == 7

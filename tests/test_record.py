@@ -297,3 +297,27 @@ def test_recorder_memory_is_flat(tmp_path):
     ours = sum(d.size_diff for d in diff
                if d.traceback[0].filename.endswith(("record.py", "session.py")))
     assert ours < 4096, f"recorder/session memory grew {ours} B over 1800 samples"
+
+
+def test_rig_fault_mid_recording_keeps_rows_and_ends_free_drive(tmp_path):
+    from teachtool.rig.base import RigFault
+
+    rig = make_fake_rig()
+    rig.connect()
+    real = rig.arm.latest_pose
+    calls = {"n": 0}
+
+    def flaky():
+        calls["n"] += 1
+        if calls["n"] > 12:
+            raise RigFault("protective stop")
+        return real()
+
+    rig.arm.latest_pose = flaky
+    s = Session.create(tmp_path, "f", {})
+    with pytest.raises(RigFault):
+        record_demo(rig, s, duration_s=10.0)
+    assert not rig.arm.free_drive_active and rig.arm.free_drive_stops == 1
+    s2 = Session.open(s.path)
+    assert s2.meta["status"] == "error" and s2.meta["samples"] == 12
+    assert len(s2.load_demo()) == 12
