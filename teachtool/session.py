@@ -175,6 +175,7 @@ class SampleWriter:
             raise UserError(f"{self.path}: already exists; refusing to overwrite recorded data")
         self.rows = 0
         self._last_n: int | None = None
+        self._last_t: float | None = None
         self._f.write(",".join(DEMO_COLUMNS + self.extra_columns) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
@@ -188,8 +189,16 @@ class SampleWriter:
         if pose.size != 6:
             raise ValueError(f"pose has {pose.size} values, expected 6")
         skin = _skin_row(sample.skin)
+        # The same rules the reader enforces, so a file this writes always reads back.
         if self._last_n is not None and int(sample.n) <= self._last_n:
             raise ValueError(f"sample n={sample.n} does not follow n={self._last_n}")
+        if self._last_t is not None and not float(sample.t_s) > self._last_t:
+            raise ValueError(f"sample t={sample.t_s} s does not follow t={self._last_t} s")
+        if np.any(np.abs(pose) > POSE_ABS_MAX):
+            raise ValueError(f"pose {pose.tolist()} is out of range (|value| <= {POSE_ABS_MAX})")
+        fin = skin[~np.isnan(skin)]
+        if fin.size and (fin.min() < COUNT_MIN or fin.max() > COUNT_MAX):
+            raise ValueError("skin counts outside the ADC range 0..65535")
         fields = [str(int(sample.n)), _fmt(sample.t_s), *(_fmt(v) for v in pose)]
         if np.isnan(skin).any():
             fields += [""] * N_CHANNELS
@@ -207,6 +216,7 @@ class SampleWriter:
         self._f.flush()
         self.rows += 1
         self._last_n = int(sample.n)
+        self._last_t = float(sample.t_s)
         now = time.monotonic()
         if now - self._last_sync >= FSYNC_INTERVAL_S:
             os.fsync(self._f.fileno())

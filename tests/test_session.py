@@ -84,6 +84,12 @@ def test_writer_extra_columns_and_rejects_bad_input(tmp_path):
             w.append(_sample(2), {"nope": 1.0})
         with pytest.raises(ValueError, match="does not follow"):
             w.append(_sample(1))
+        with pytest.raises(ValueError, match="t=0.1 s does not follow"):
+            w.append(Sample(5, 0.1, _sample(5).pose, None))
+        with pytest.raises(ValueError, match="ADC range"):
+            w.append(Sample(5, 0.5, _sample(5).pose, np.full(32, 70000.0)))
+        with pytest.raises(ValueError, match="out of range"):
+            w.append(Sample(5, 0.5, np.full(6, 100.0), None))
     r = read_samples_csv(p, extra_columns=["p_fail", "shift_x_m"])
     np.testing.assert_array_equal(r.extra["p_fail"], [0.25, np.nan])
     assert math.isnan(r.extra["shift_x_m"][0]) and r.extra["shift_x_m"][1] == 0.001
