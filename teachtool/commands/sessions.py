@@ -47,7 +47,7 @@ def run_sessions(args: argparse.Namespace) -> int:
             continue
         print(f"{r['name']:24} {str(r['created']):25} {r['rig'][:10]:10} {r['object'][:16]:16} "
               f"{float(r['duration_s']):7.1f} {r['samples']:7d} {r['trials']:6d} "
-              f"{r['labelled']:8d}")
+              f"{r['labelled']:8d}" + ("  (incomplete recording)" if r.get("incomplete") else ""))
     return 0
 
 
@@ -112,6 +112,9 @@ def run_show(args: argparse.Namespace) -> int:
               + ("  (INCOMPLETE: recording did not finish)" if demo.get("incomplete") else ""))
         print(f"  frames           dropped {m.get('dropped_frames', 0)}, missing "
               f"{m.get('missing_frames', 0)}")
+        if m.get("realtime") and "jitter_p99_ms" in m:
+            print(f"  tick jitter      p50 {m.get('jitter_p50_ms', 0):.2f} ms, p99 "
+                  f"{m['jitter_p99_ms']:.2f} ms, max {m.get('jitter_max_ms', 0):.2f} ms")
     else:
         print("  demo             none")
     if "phase_boundaries" in d:
