@@ -389,11 +389,15 @@ def _baseline(tv, xv, noise, st: ProposalSettings):
     tb = np.concatenate([tv, np.full(pad, tv[-1])]).reshape(nb, L)
     valid_b = np.concatenate([np.ones(m, bool), np.zeros(pad, bool)]).reshape(nb, L)
     cnt_b = valid_b.sum(axis=1)
+    # Bin medians from every other sample once bins are long: the median of 50+ rest samples
+    # hardly moves, and the sort is most of the baseline's cost.
+    step = 2 if L >= 64 else 1
     cols = np.arange(xv.shape[1])
     for _ in range(2):
         rest = np.abs(xv - base) < st.contact_off * noise[None, :]
         rb = np.concatenate([rest, np.zeros((pad, xv.shape[1]), bool)]).reshape(nb, L, -1)
-        srt = np.where(rb, xb, np.inf)
+        rb = rb[:, ::step]
+        srt = np.where(rb, xb[:, ::step], np.inf)
         srt.sort(axis=1)
         nr = rb.sum(axis=1)  # (nb, channels)
         lo = np.maximum((nr - 1) // 2, 0)
@@ -403,8 +407,8 @@ def _baseline(tv, xv, noise, st: ProposalSettings):
         with np.errstate(invalid="ignore", divide="ignore"):
             # Each knot sits at the mean time of the rest samples it summarises (per channel):
             # at the bin centre it would be biased wherever drift is steep and rest is lopsided.
-            mt = (rb * tb[:, :, None]).sum(axis=1) / nr
-        enough = nr >= np.maximum(3, 0.2 * cnt_b)[:, None]
+            mt = (rb * tb[:, ::step, None]).sum(axis=1) / nr
+        enough = nr >= np.maximum(3, 0.2 * cnt_b / step)[:, None]
         med = np.where(enough, med, np.nan)
         k0 = _masked_or(_anchor_medians(tv, xv, rest, tv[0], tv[0] + w), a0)
         k1 = _masked_or(_anchor_medians(tv, xv, rest, tv[-1] - w, tv[-1]), a1)
@@ -809,20 +813,30 @@ def _auto_select(trk: _Track, n: int, mandatory: set[int], cand: np.ndarray,
 def _prune(trk: _Track, idx: list[int], mandatory: set[int]) -> list[int]:
     """Drop every keypoint whose removal keeps the merged segment within tolerance. Alternate
     positions are tried together (removing non-neighbours never changes each other's merged
-    segment), until a round removes nothing."""
+    segment); after the first pass only the neighbours of removed keypoints are tried again,
+    until nothing more can go."""
     arr = np.asarray(idx, dtype=int)
-    for _ in range(200):
+    dirty = np.ones(len(arr), dtype=bool)  # per position: worth trying (again)
+    for _ in range(400):
         removed = False
         for parity in (1, 0):
             mand = np.isin(arr, list(mandatory))
             posn = np.arange(1, len(arr) - 1)
-            posn = posn[(posn % 2 == parity) & ~mand[posn]]
+            posn = posn[(posn % 2 == parity) & ~mand[posn] & dirty[posn]]
             if not len(posn):
                 continue
             emax, _, _, _ = trk.batch(arr[posn - 1], arr[posn + 1])
+            dirty[posn] = False
             drop = posn[emax <= 1.0]
             if len(drop):
-                arr = np.delete(arr, drop)
+                # The neighbours of a removed keypoint get a longer merged segment to test.
+                nb = np.zeros(len(arr), dtype=bool)
+                nb[drop - 1] = True
+                nb[np.minimum(drop + 1, len(arr) - 1)] = True
+                dirty |= nb
+                keep = np.ones(len(arr), dtype=bool)
+                keep[drop] = False
+                arr, dirty = arr[keep], dirty[keep]
                 removed = True
         if not removed:
             break
@@ -932,6 +946,12 @@ def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event],
     by_index: dict[int, list[Event]] = {}
     for ev in events:
         by_index.setdefault(ev.index, []).append(ev)
+    # Samples with a skin event within merge samples (so most keypoints skip the neighbour scan).
+    smask = np.zeros(n + 2 * merge + 1)
+    for ev in events:
+        if ev.sensor:
+            smask[ev.index:ev.index + 2 * merge + 1] = 1.0
+    near_sensor = smask[merge:merge + n] > 0
     parts_of: list[list[str]] = []
     plain = []
     for j, i in enumerate(idx):
@@ -945,6 +965,9 @@ def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event],
         parts += [e.reason for e in evs]
         if not parts:
             plain.append(j)
+        parts_of.append(parts)
+        if not near_sensor[i]:
+            continue
         # Skin events just beside a keypoint (not keypoints themselves) say what it is near.
         for d in range(1, merge + 1):
             for jj in (i - d, i + d):
@@ -954,7 +977,6 @@ def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event],
                     if e.sensor:
                         when = f"{d} sample{'s' if d > 1 else ''} {'later' if jj > i else 'earlier'}"
                         near.setdefault(j, []).append(f"{e.reason} {when}")
-        parts_of.append(parts)
     if plain:
         pj = np.asarray(plain)
         arr = np.asarray(idx)
