@@ -76,7 +76,7 @@ def test_teach_screen_after_scripted_recording(snap_compare, tmp_path, recorded,
         app = pilot.app
         await pilot.press("2", "n")
         await pilot.pause()
-        await pilot.press("enter")  # new session demo-20261213-093000
+        await pilot.press("enter")  # new session demo-1213-0930
         await pilot.press("p")  # connect the twin and record its scripted demonstration
         for _ in range(600):
             if app.session.has_demo() and app.rigctl._rec_result is not None:

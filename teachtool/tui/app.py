@@ -249,7 +249,13 @@ class TeachtoolApp(App):
 
     def new_session_dialog(self, then: str | None = "teach", record: bool = False) -> None:
         st = self.settings
-        default_name = "demo-" + st.now().strftime("%Y%m%d-%H%M%S")
+        # Short (the year is in the session's date) so the sessions table fits 80 columns.
+        default_name = "demo-" + st.now().strftime("%m%d-%H%M")
+        n = 2
+        base = default_name
+        while (st.sessions_dir / default_name).exists():
+            default_name = f"{base}-{n}"
+            n += 1
 
         def done(ans: dict | None) -> None:
             if not ans:

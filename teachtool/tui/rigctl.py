@@ -58,12 +58,18 @@ class LiveState:
         return np.asarray(self.counts, float) - np.asarray(base, float)
 
 
-def aggregate_activity(counts: np.ndarray, baseline: np.ndarray | None) -> float:
+#: Per-channel departure from rest (ADC counts) ignored by the activity plot: resting noise and
+#: slow drift on 32 channels would otherwise add up to a level that looks like touch.
+DEAD_BAND_COUNTS = 10.0
+
+
+def aggregate_activity(counts: np.ndarray, baseline: np.ndarray | None,
+                       dead_band: float = DEAD_BAND_COUNTS) -> float:
     """One number for "how much is the skin touched": the sum over channels of the absolute
-    departure from the resting level, ADC counts."""
+    departure from the resting level beyond ``dead_band``, ADC counts."""
     c = np.asarray(counts, float)
     b = c if baseline is None else np.asarray(baseline, float)
-    return float(np.abs(c - b).sum())
+    return float(np.maximum(np.abs(c - b) - dead_band, 0.0).sum())
 
 
 class RigController:

@@ -11,7 +11,9 @@ from textual.widgets import DataTable, Static
 from teachtool.tui.base import TeachtoolScreen
 from teachtool.tui.dialogs import FormDialog
 
-COLUMNS = ("name", "created", "rig", "object", "dur s", "samples", "trials", "labelled", "tmpl")
+#: Table columns. Kept narrow so the whole row fits at 80 columns; samples and the creation
+#: time of day are on the detail line below the table.
+COLUMNS = ("name", "date", "rig", "object", "dur s", "trials", "labelled", "tmpl")
 
 
 def _created(text) -> str:
@@ -23,13 +25,12 @@ def _created(text) -> str:
 def session_row(info: dict) -> tuple:
     """One table row from a ``list_sessions`` entry."""
     if info.get("error"):
-        return (info.get("name", "?"), "", "", "", "", "", "", "", "broken")
+        return (info.get("name", "?"), "", "", "", "", "", "", "broken")
     dur = info.get("duration_s") or 0.0
     return (
-        info.get("name", ""), _created(info.get("created")), info.get("rig", ""),
-        info.get("object", ""), f"{float(dur):.1f}", str(info.get("samples", 0)),
-        str(info.get("trials", 0)), str(info.get("labelled", 0)),
-        "yes" if info.get("has_template") else "",
+        info.get("name", ""), _created(info.get("created"))[:10], info.get("rig", ""),
+        info.get("object", ""), f"{float(dur):.1f}", str(info.get("trials", 0)),
+        str(info.get("labelled", 0)), "yes" if info.get("has_template") else "",
     )
 
 
@@ -115,7 +116,8 @@ class SessionsScreen(TeachtoolScreen):
             return
         nxt = ("a: author its template" if s.get("samples") else
                "t: record its demonstration on the Teach screen")
-        d.update(f"{s.get('path')}   enter: open   {nxt}")
+        d.update(f"{s.get('path')}  {_created(s.get('created'))}  {s.get('samples', 0)} samples"
+                 f"  {s.get('status', '')}\nenter: open   {nxt}")
 
     def on_data_table_row_highlighted(self, _event) -> None:
         self._show_detail()

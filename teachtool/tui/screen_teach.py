@@ -93,7 +93,8 @@ class TeachScreen(TeachtoolScreen):
             with Vertical(id="teach-pose-box"):
                 yield Static("", id="teach-pose")
                 yield Static("", id="teach-step")
-        yield Static("skin activity (sum of |counts − rest|)", id="teach-spark-label")
+        yield Static("skin activity: Σ |counts − rest| beyond 10 counts per channel",
+                     id="teach-spark-label")
         yield ActivityPlot(id="teach-spark")
         yield Static("", id="teach-hint")
         yield from self.compose_footer()

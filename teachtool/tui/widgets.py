@@ -115,7 +115,7 @@ def heat_rows(delta: np.ndarray | None, scale: float) -> Text:
     return t
 
 
-def activity_plot(history, width: int, height: int = 3, min_scale: float = 500.0) -> Text:
+def activity_plot(history, width: int, height: int = 3, min_scale: float = 200.0) -> Text:
     """The aggregate activity history as a block plot ``height`` rows high, newest on the right,
     scaled to its own maximum but never below ``min_scale`` counts (so sensor noise at rest
     stays flat)."""
