@@ -473,3 +473,91 @@ def test_results_pages(tmp_path):
 
 def test_stop_background_work_with_nothing_running():
     assert stop_background_work("quit") == {"replays_stopped": 0, "trainings_cancelled": 0}
+
+
+# --------------------------------------------------------------------------- on the twin
+
+
+@pytest.fixture(scope="module")
+def twin_sessions(tmp_path_factory):
+    """A twin session made the way an operator would: ``teachtool record --rig twin --demo
+    scripted`` then ``teachtool keypoints --k 7``."""
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("mujoco")
+    root = tmp_path_factory.mktemp("twin") / "sessions"
+    env = dict(os.environ, TEACHTOOL_SESSIONS=str(root))
+    for cmd in (["record", "--rig", "twin", "--session", "tw", "--demo", "scripted",
+                 "--seed", "0"], ["keypoints", "tw", "--k", "7"]):
+        r = subprocess.run([sys.executable, "-m", "teachtool", *cmd], env=env,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+    return root
+
+
+@pytest.mark.slow
+def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_model):
+    """On the MuJoCo twin (fast mode): 5 trials with the model and recovery on, one labelled by
+    hand, a small model trained for one epoch, the report opened."""
+    import shutil
+
+    async def run():
+        root = tmp_path / "sessions"
+        shutil.copytree(twin_sessions, root)
+        st = UiSettings(sessions_dir=root, realtime=False, session="tw", now=lambda: FIXED_NOW,
+                        hangup_exit=False)
+        app = make_app(st)  # the default rig factory: the twin
+        app.models_dir = tiny_model.parent
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="5", warmup="")
+            await pilot.press("m")
+            await pilot.pause()
+            await pilot.press("2")
+            await pilot.pause()
+            assert scr.setup.mode == "recover"
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary,
+                           timeout_s=150)
+            s = scr.runner.summary
+            assert s["done"] == 5 and not s["error"], s
+            sess = Session.open(app.session.path)
+            metas = [sess.load_trial_meta(i) for i in sess.trial_indices()]
+            assert all(m["label_source"] == "auto" and m["mode"] == "intervention"
+                       for m in metas)
+            assert all(m["rig"] == "twin" and m["model"] == "tiny.pt" for m in metas)
+            # label trial 0 by hand (F3 "missed"), overriding the judge
+            await pilot.press("5")
+            await pilot.pause()
+            lab = app.screen
+            lab.query_one("DataTable").move_cursor(row=0)
+            await pilot.pause()
+            await pilot.press("m")
+            await pilot.pause()
+            m0 = Session.open(sess.path).load_trial_meta(0)
+            assert m0["label"] == "F3" and m0["label_source"] == "operator"
+            # train for one epoch on these 5 trials
+            await pilot.press("6")
+            await pilot.pause()
+            tr = app.screen
+            tr.setup.epochs = 1
+            tr.setup.threads = 1
+            tr._update_dataset()
+            assert tr._summary["n"] == 5 and tr._summary["counts"].get("F3") == 1
+            await pilot.press("g")
+            await wait_for(pilot, lambda: tr.job is not None and not tr.job.running,
+                           timeout_s=120)
+            assert tr.job.live().status == "done", tr.job.live().error
+            # the report
+            await pilot.press("7")
+            res = app.screen
+            await wait_for(pilot, lambda: res.report is not None)
+            assert res.report["trials"] == 5 and res.report["labelled"] == 5
+            arms = res.report["success_rates"]["arms"]
+            assert arms["intervention"]["n"] == 5
+
+    asyncio.run(run())

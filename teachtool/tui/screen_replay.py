@@ -480,10 +480,11 @@ def stop_all_replays(reason: str = "quit", timeout: float = STOP_JOIN_S) -> int:
 def stop_background_work(reason: str = "quit") -> dict:
     """Everything part 2 runs in the background, stopped: replays (arm stopped, finished trials
     kept) and training (cancelled). For the app's shutdown path (quit, SIGHUP, SIGTERM)."""
-    from teachtool.tui import screen_train
+    import sys
 
+    train = sys.modules.get("teachtool.tui.screen_train")  # never trained: nothing to cancel
     return {"replays_stopped": stop_all_replays(reason),
-            "trainings_cancelled": screen_train.cancel_all_training()}
+            "trainings_cancelled": train.cancel_all_training() if train is not None else 0}
 
 
 # =========================================================================== rig and models
@@ -989,13 +990,24 @@ PART2_TABS = [("4", "replay", "Replay", "f6"), ("5", "label", "Label", "f7"),
               ("6", "train", "Train", "f8"), ("7", "results", "Results", "f9")]
 
 
-def part2_screens() -> dict[str, type]:
-    from teachtool.tui.screen_label import LabelScreen
-    from teachtool.tui.screen_results import ResultsScreen
-    from teachtool.tui.screen_train import TrainScreen
+def _lazy_screen(module: str, name: str) -> Callable[[], object]:
+    """A screen factory that imports its module when the screen is first shown (keeps the
+    app's start fast)."""
 
-    return {"replay": ReplayScreen, "label": LabelScreen, "train": TrainScreen,
-            "results": ResultsScreen}
+    def make():
+        import importlib
+
+        return getattr(importlib.import_module(module), name)()
+
+    make.__name__ = name
+    return make
+
+
+def part2_screens() -> dict[str, Callable[[], object]]:
+    return {"replay": ReplayScreen,
+            "label": _lazy_screen("teachtool.tui.screen_label", "LabelScreen"),
+            "train": _lazy_screen("teachtool.tui.screen_train", "TrainScreen"),
+            "results": _lazy_screen("teachtool.tui.screen_results", "ResultsScreen")}
 
 
 def register_part2(app_cls) -> None:

@@ -252,7 +252,7 @@ class TrainScreen(TeachtoolScreen):
     TrainScreen #train-sessions { height: 6; }
     TrainScreen #train-dataset { height: 2; padding: 0 1; }
     TrainScreen #train-progress-row { height: 1; padding: 0 1; }
-    TrainScreen #train-bar { width: 34; }
+    TrainScreen #train-bar { width: 24; }
     TrainScreen #train-status { width: 1fr; }
     TrainScreen #train-plots { height: 1fr; min-height: 6; }
     TrainScreen #train-loss { width: 1fr; height: 1fr; padding: 0 1; }
@@ -289,7 +289,7 @@ class TrainScreen(TeachtoolScreen):
         yield DataTable(id="train-sessions", cursor_type="row")
         yield Static("", id="train-dataset")
         with Horizontal(id="train-progress-row"):
-            yield ProgressBar(total=1, show_eta=False, id="train-bar")
+            yield ProgressBar(total=1, show_eta=False, show_percentage=False, id="train-bar")
             yield Static("", id="train-status")
         with Horizontal(id="train-plots"):
             yield LinePlot(id="train-loss")
@@ -384,11 +384,11 @@ class TrainScreen(TeachtoolScreen):
         name, style = badge.get(live.status, (live.status, ""))
         t.append(f" {name}", style=style)
         if live.status in ("training", "done", "cancelled") and live.epochs:
-            t.append(f"  epoch {live.epoch}/{live.epochs}")
+            t.append(f" {live.epoch}/{live.epochs}")
         if live.train_loss:
-            t.append(f"  loss {live.train_loss[-1]:.4f}")
+            t.append(f"  loss {live.train_loss[-1]:.3f}")
         if live.held_out_acc and math.isfinite(live.held_out_acc[-1]):
-            t.append(f"  held-out acc {100 * live.held_out_acc[-1]:.0f} %")
+            t.append(f"  held-out {100 * live.held_out_acc[-1]:.0f} %")
         if live.status == "done":
             t.append("  w: save" if not live.saved_to else f"  saved {Path(live.saved_to).name}",
                      style="yellow" if not live.saved_to else "green")
@@ -398,8 +398,10 @@ class TrainScreen(TeachtoolScreen):
         n = max(live.epochs, 1)
         loss = self.query_one("#train-loss", LinePlot)
         if live.train_loss:
-            loss.show({"train loss": live.train_loss, "held-out loss": live.held_out_loss},
-                      x_labels=("epoch 1", f"{n}"), n_expected=n, y_fmt="{:.3f}")
+            series = {"train loss": live.train_loss}
+            if any(math.isfinite(v) for v in live.held_out_loss):
+                series["held-out loss"] = live.held_out_loss
+            loss.show(series, x_labels=("epoch 1", f"{n}"), n_expected=n, y_fmt="{:.3f}")
         else:
             loss.show({})
         acc = self.query_one("#train-acc", LinePlot)
