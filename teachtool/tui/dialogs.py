@@ -55,7 +55,7 @@ class ChoiceDialog(ModalScreen[str | None]):
     digit keys 1-9 pick the n-th option directly."""
 
     BINDINGS = [
-        Binding("escape", "cancel", "Cancel"),
+        Binding("escape,q", "cancel", "Cancel"),
         Binding("j", "down", "Down", show=False),
         Binding("k", "up", "Up", show=False),
     ] + [Binding(str(i), f"pick({i})", show=False) for i in range(1, 10)]
@@ -71,7 +71,7 @@ class ChoiceDialog(ModalScreen[str | None]):
             yield Label(self._title, classes="dialog-title")
             yield OptionList(*[Option(f"{i + 1}. {lab}", id=oid)
                                for i, (oid, lab) in enumerate(self._options)], id="choices")
-            yield Static("enter: pick   1-9: pick by number   esc: cancel",
+            yield Static("enter: pick   1-9: pick by number   esc or q: cancel",
                          classes="dialog-hint")
 
     def on_mount(self) -> None:
