@@ -539,21 +539,29 @@ def _runs(mask: np.ndarray, bridge: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, motion: Motion,
-                    window_s: float = 1.0, merge_samples: int = 3) -> list[tuple[str, str]]:
+                    window_s: float = 1.0, merge_samples: int = 3,
+                    arrive_s: float = 5.0) -> list[tuple[str, str]]:
     """A (class, reason) suggestion for each keypoint, from the contact state at the keypoint
     (finger groups of ``types.CHANNEL_GROUPS`` in contact) and the wrist motion that *arrives* at
-    it (over ``window_s`` before, bounded by the previous keypoint): a keypoint's class says how
-    its pose adapts, and the pose is where that motion ended.
+    it (the whole segment from the previous keypoint, at most ``arrive_s``): a keypoint's class
+    says how its pose adapts, and the pose is where that motion ended. (The whole segment, not
+    its last second: a hand-guided move slows down before each keypoint.)
 
     Contact is read in *episodes*: runs of any contact, gaps up to ``window_s`` bridged (a
-    flickering receptor does not end a grasp). Rules, first match wins: first/last sample ->
-    free; an episode ends after the previous keypoint and by ``window_s`` after this one (each
-    episode released once), and it is the last one or the wrist ended it over 10 mm higher than it began -> release; no contact here: before the first episode -> approach, after the last -> free,
-    after a release and before the next episode -> approach; between episodes otherwise (a light
-    hold under the threshold) -> by motion (rising -> lift, moving above the episode's start ->
-    carry, else approach); in contact: arrived rotating -> reorient; rising -> lift; moving while above where
-    the episode began -> carry; otherwise the newest group in contact decides: thumb ->
-    thumb_contact, index/middle/palm -> finger_contact."""
+    flickering receptor does not end a grasp); the episodes from a grasp to its let-go form one
+    grasp. Rules, first match wins:
+
+    - first or last sample -> free;
+    - an episode ends after the previous keypoint and by ``window_s`` after this one (each
+      episode released once), and it is the last episode or the wrist ended it over 10 mm above
+      its grasp's lowest point -> release;
+    - no contact here: before the first episode -> approach; after the last -> free; after a
+      release and before the next episode -> approach; otherwise (a light hold under the
+      threshold) by motion: rising -> lift, moving over 10 mm above the grasp's lowest point ->
+      carry, else approach;
+    - in contact: arrived turning -> reorient; rising -> lift; moving over 10 mm above the
+      grasp's lowest point -> carry; otherwise the newest group in contact decides: thumb ->
+      thumb_contact, index/middle/palm -> finger_contact."""
     t = np.asarray(t_s, dtype=float)
     p = np.asarray(pose, dtype=float)
     n = len(t)
@@ -569,10 +577,19 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
         for a_, b_ in zip(*_runs(m_)):
             rs[a_:b_ + 1] = a_
         run_start[g] = rs
-    # An episode ends in a let-go, not a light hold dropping under the threshold, when it is the
-    # last one or the wrist ends it over 10 mm higher than it began (the object was lifted).
-    released = np.array([k_ == len(ep_e) - 1 or p[ep_e[k_], 2] - p[ep_s[k_], 2] > 0.01
-                         for k_ in range(len(ep_e))], dtype=bool)
+    # Episodes from one grasp to its let-go belong together (a light hold can drop under the
+    # threshold and come back): gs[k] is where episode k's grasp began. An episode ends in a
+    # let-go when it is the last one or the wrist ends it over 10 mm above the lowest point of
+    # its grasp (the object was lifted).
+    released = np.zeros(len(ep_e), dtype=bool)
+    gs = np.zeros(len(ep_e), dtype=int)
+    start = int(ep_s[0]) if len(ep_s) else 0
+    for k_ in range(len(ep_e)):
+        gs[k_] = start
+        released[k_] = (k_ == len(ep_e) - 1
+                        or p[ep_e[k_], 2] - p[start:ep_e[k_] + 1, 2].min() > 0.01)
+        if released[k_] and k_ + 1 < len(ep_s):
+            start = int(ep_s[k_ + 1])
     claimed = np.zeros(len(ep_e), dtype=bool)
     m = merge_samples
     ang_cs = np.concatenate([[0.0], np.cumsum(motion.ang_speed_rad_s)])
@@ -586,7 +603,7 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
             continue
         now = [g for g in CHANNEL_GROUPS if gc[g][i:min(n, i + m + 1)].any()]
         prev = idx[j - 1] if j > 0 else 0
-        a = max(prev, int(np.searchsorted(t, t[i] - window_s)))
+        a = max(prev, int(np.searchsorted(t, t[i] - arrive_s)))
         a = min(a, i - 1)
         dt = max(t[i] - t[a], 1e-6)
         v = (p[i, :3] - p[a, :3]) / dt
@@ -622,21 +639,21 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
             elif released[before[-1]]:
                 out.append(("approach", "after a release, before the next contact"))
             else:
-                z0 = p[ep_s[before[-1]], 2]
+                z0 = p[gs[before[-1]]:i + 1, 2].min()
                 if vz > 5.0 and vz > 0.7 * lin:
                     out.append(("lift", f"between contacts (none sensed here); the wrist arrived "
                                 f"rising ({vz:.0f} mm/s)"))
                 elif p[i, 2] - z0 > 0.01 and lin > 5.0:
                     out.append(("carry", f"between contacts (none sensed here), "
-                                f"{1000 * (p[i, 2] - z0):.0f} mm above where the last contact "
-                                f"began; the wrist arrived moving ({lin:.0f} mm/s)"))
+                                f"{1000 * (p[i, 2] - z0):.0f} mm above the grasp's lowest point; "
+                                f"the wrist arrived moving ({lin:.0f} mm/s)"))
                 else:
                     out.append(("approach", "between contacts: no contact at this keypoint"))
             continue
         if not now:  # inside a bridged episode, no receptor above threshold right here
             now = [g for g in CHANNEL_GROUPS if gc[g][max(0, i - m):i + m + 1].any()] or ["palm"]
             groups = "+".join(now)
-        z0 = p[ep_s[cur[0]], 2] if len(cur) else p[i, 2]
+        z0 = p[gs[cur[0]]:i + 1, 2].min() if len(cur) else p[i, 2]
         if ang > 10.0 and lin < 20.0:
             out.append(("reorient", f"{groups} in contact; the wrist arrived turning "
                         f"({ang:.0f}°/s, {lin:.0f} mm/s)"))
@@ -644,7 +661,7 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
             out.append(("lift", f"{groups} in contact; the wrist arrived rising ({vz:.0f} mm/s)"))
         elif p[i, 2] - z0 > 0.01 and lin > 5.0:
             out.append(("carry", f"{groups} in contact, {1000 * (p[i, 2] - z0):.0f} mm above "
-                        f"where the contact began; the wrist arrived moving ({lin:.0f} mm/s)"))
+                        f"the grasp's lowest point; the wrist arrived moving ({lin:.0f} mm/s)"))
         else:
             # The newest group in contact names the interaction.
             def onset(g):
