@@ -475,17 +475,23 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
     poses (N, 6) as the source of R (the replay module calls it so)."""
     if isinstance(taught, ObjectSpec):
         R0 = template.poses
-        if more:
-            raise TypeError("adapt(template, taught, target, object_offset_m=, lift_height_m=)")
+        rest = more
     else:
         demo_pose = np.asarray(taught, dtype=float)
-        if len(more) != 1:
+        if not more:
             raise TypeError("adapt(template, demo_pose, taught, target, ...) needs both objects")
+        rest = more[1:]
         if demo_pose.ndim != 2 or demo_pose.shape[1] != 6 or len(demo_pose) != template.n_samples:
             raise UserError(f"demo poses must have shape ({template.n_samples}, 6), got "
                             f"{demo_pose.shape}")
         R0 = demo_pose[template.indices].copy()
         taught, target = target, more[0]
+    if len(rest) > 2:
+        raise TypeError("adapt(template, taught, target, object_offset_m, lift_height_m)")
+    if len(rest) >= 1:
+        object_offset_m = rest[0]
+    if len(rest) == 2:
+        lift_height_m = rest[1]
     off = np.asarray(object_offset_m, dtype=float).reshape(-1)
     if off.shape != (3,) or not np.all(np.isfinite(off)):
         raise UserError(f"object offset must be 3 numbers (dx, dy, dz m), got {object_offset_m!r}")

@@ -120,6 +120,13 @@ def test_adapt_accepts_the_demo_poses_form():
     np.testing.assert_allclose(a, b)
     with pytest.raises(UserError, match="demo poses"):
         adapt(tpl, d.pose[:10], S60, S70)
+    # Offset and lift height also positionally, as in adapt(template, taught, target, off, lift).
+    tpl.keypoints[1].class_name = "lift"
+    np.testing.assert_allclose(adapt(tpl, S60, S60, (0.01, 0, 0), 0.02),
+                               adapt(tpl, S60, S60, object_offset_m=(0.01, 0, 0),
+                                     lift_height_m=0.02))
+    np.testing.assert_allclose(adapt(tpl, S60, S60, (0.01, 0, 0), 0.02)[1] - tpl.poses[1],
+                               [0.01, 0, 0.02, 0, 0, 0], atol=1e-12)
 
 
 # --------------------------------------------------------------------------- class files
