@@ -1,0 +1,125 @@
+"""The part-2 drawing functions and screen helpers without an app: the prediction plot, line
+plot, histogram, polar map, label-table rows and key map, dataset summary."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from teachtool.session import Session
+from teachtool.tui.screen_label import BUILTIN_KEYS, judge_of, outcome_keys, trial_row
+from teachtool.tui.screen_replay import TrialLine, arm_rates, trace_columns
+from teachtool.tui.screen_train import accuracy_curve, dataset_summary
+from teachtool.tui.widgets_live import (histogram_text, line_plot_text, polar_map_text,
+                                        zplot_text)
+
+
+def rows_of(text) -> list[str]:
+    return text.plain.split("\n")
+
+
+def test_zplot_marks_decision_recovery_and_levels():
+    z = [0.0] * 20 + [1.0] * 20
+    t = zplot_text(z, z, width=45, height=8, decision_sample=25, decision_value=1,
+                   recovery_sample=26)
+    rows = rows_of(t)
+    assert len(rows) == 8
+    col = 5 + 25  # 5-column axis, one column per sample while they fit
+    assert all(r[col] in "│●·" for r in rows)
+    assert rows[-1][col + 1] == "R"
+    f_row = next(i for i, r in enumerate(rows) if r.startswith(" F 1 "))
+    s_row = next(i for i, r in enumerate(rows) if r.startswith(" S 0 "))
+    assert rows[f_row][5 + 30] == "●" and rows[s_row][5 + 5] == "●"
+    # the failure band row carries the band's background
+    band = [s for s in t.spans if "rgb(70,20,20)" in str(s.style)]
+    assert band
+
+
+def test_zplot_bins_long_trials_and_ignores_nan():
+    z = [math.nan] * 5 + list(np.linspace(0, 1, 395))
+    rows = rows_of(zplot_text(z, z, width=85, height=6))
+    assert all(len(r) <= 85 for r in rows)
+    assert sum(r.count("●") for r in rows) >= 70
+
+
+def test_line_plot_spreads_points_and_skips_nan():
+    t = line_plot_text({"a": [1.0, 0.5, math.nan, 0.0]}, width=27, height=7)
+    rows = rows_of(t)
+    grid = [r[7:] for r in rows[:5]]
+    assert grid[0][0] == "●" and grid[-1][-1] == "●"
+    assert "● a" in rows[-1]
+
+
+def test_histogram_tallest_bin_is_full_height():
+    t = histogram_text([0.0, 0.5, 1.0, 1.5], {"x": [1, 4, 0], "y": [0, 0, 2]}, height=4,
+                       width=40)
+    rows = rows_of(t)
+    assert rows[0].startswith("   4") and "█" in rows[0]
+    assert "x  (n=5)" in t.plain and "y  (n=2)" in t.plain
+
+
+def test_polar_map_colours_the_right_sector():
+    grid = [[[0, 0] for _ in range(8)] for _ in range(3)]
+    grid[2][2] = [4, 4]  # outer ring, θ in [-90°, -45°): lower right of the disc, all success
+    t = polar_map_text(grid, [0.0, 1.67, 3.33, 5.1], radius_chars=6)
+    green = [s for s in t.spans if "rgb(30,170,40)" in str(s.style)]
+    assert green
+    plain = t.plain
+    lines = plain.split("\n")
+    # the green cells are below the x axis (rows after the centre row) and right of centre
+    for s in green:
+        row = plain.count("\n", 0, s.start)
+        col = s.start - (plain.rfind("\n", 0, s.start) + 1)
+        assert row > 6 and col >= 12, (row, col, lines[row])
+
+
+def test_trial_row_and_judge():
+    meta = {"index": 3, "mode": "intervention", "status": "done",
+            "perturbation": {"r_m": 0.0021, "theta_rad": math.pi / 4},
+            "decision": {"value": 1, "t_s": 7.25, "sample": 72},
+            "recovery": {"fired": True, "at_sample": 72}, "label": "S1",
+            "label_source": "operator",
+            "label_history": [{"label": "F1", "label_source": "auto"}]}
+    assert trial_row(meta) == ("3", "intervention", "2.1", "+45", "F", "7.2", "yes", "S1",
+                               "you", "F1")
+    assert judge_of(meta)[0] == "F1"
+    assert judge_of({"label": "F2", "label_source": "auto", "judge_reason": "dropped"}) == \
+        ("F2", "dropped")
+
+
+def test_outcome_keys_builtin_and_lab_defined(tmp_path):
+    s = Session.create(tmp_path, "k", {"outcomes": {"F7": "hit the plate", "S2": "regrasp"}})
+    keys = outcome_keys(Session.open(s.path))
+    assert [(k.code, k.key) for k in keys[:5]] == list(BUILTIN_KEYS.items())
+    assert [(k.code, k.key) for k in keys[5:]] == [("F7", "a"), ("S2", "b")]
+    assert len({k.key for k in keys}) == len(keys)
+
+
+def test_arm_rates_counts_labelled_done_trials():
+    lines = [TrialLine(0, 0, "baseline", 1, 0, label="S1"),
+             TrialLine(1, 1, "intervention", 1, 0, label="F1"),
+             TrialLine(2, 2, "baseline", 1, 0, label="F2"),
+             TrialLine(3, 3, "baseline", 1, 0, label=None),
+             TrialLine(4, 4, "baseline", 1, 0, status="aborted")]
+    r = arm_rates(lines)
+    assert r == {"baseline": {"n": 2, "s": 1, "unlabelled": 1},
+                 "intervention": {"n": 1, "s": 0, "unlabelled": 0}}
+
+
+def test_trace_columns_reads_either_name():
+    assert trace_columns({"pred_z": [1.0], "zf": [0.5]}) == ([1.0], [0.5])
+    assert trace_columns({}) == ([], [])
+
+
+def test_dataset_summary_and_accuracy_curve(tmp_path):
+    s = Session.create(tmp_path, "d")
+    for k, lab in enumerate(["S1", "S1", "S1", "F1", "F1", None]):
+        w = s.new_trial({"seed": k})
+        w.finish({} if lab is None else {"label": lab})
+    d = dataset_summary([s.path], held_out=2, seed=0)
+    assert d["n"] == 5 and d["counts"] == {"F1": 2, "S1": 3} and d["unlabelled"] == 1
+    assert d["n_held_out"] == 2 and d["held_out"] == {"F1": 1, "S1": 1}
+    assert accuracy_curve({"held_out": {"lengths_s": [5, 6], "accuracy": [0.5, None]}})[1][0] \
+        == 0.5
+    assert accuracy_curve(None) == ([], [])
