@@ -53,7 +53,10 @@ from teachtool.types import CHANNEL_GROUPS, ObjectSpec, Perturbation
 #: Version of the template storage dict.
 SCHEMA_VERSION = 1
 #: Default thumb direction in the tool frame: +y. The twin's hand model (or a lab's mounting)
-#: sets the template's ``thumb_axis`` when its thumb points elsewhere.
+#: sets the template's ``thumb_axis`` when its thumb points elsewhere: a session's
+#: ``thumb_axis`` (session.toml) or ``teachtool keypoints --thumb-axis`` sets a new template's.
+#: (In the twin the thumb opposes the fingers along tool x, so there (-1, 0, 0) is the
+#: direction from the fingertips toward the thumb.)
 DEFAULT_THUMB_AXIS = (0.0, 1.0, 0.0)
 #: Class names accepted as another name of a class.
 ALIASES = {"none": "free"}
@@ -339,7 +342,11 @@ def make_template(keypoints: Sequence[Keypoint], demo_pose: np.ndarray,
 
 
 def template_to_dict(template: Template) -> dict:
-    """The storage form (TOML-friendly: no None values) for ``Session.save_template``."""
+    """The storage form (TOML-friendly: no None values) for ``Session.save_template``:
+    ``schema_version``, ``demo_samples`` (length of the demo the indices point into),
+    ``tolerance_mm``, ``tolerance_deg``, ``thumb_axis`` [3] (tool frame), ``classes_file`` (only
+    with user classes) and ``keypoints``: a list of tables {index, reason, class,
+    suggested_class, suggestion_reason, pose [x, y, z m, rx, ry, rz rad]}."""
     d: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
         "demo_samples": int(template.n_samples),
