@@ -530,16 +530,33 @@ def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_mode
             assert all(m["label_source"] == "auto" and m["mode"] == "intervention"
                        for m in metas)
             assert all(m["rig"] == "twin" and m["model"] == "tiny.pt" for m in metas)
-            # label trial 0 by hand (F3 "missed"), overriding the judge
+            # label trial 0 by hand, overriding the judge (with a code it did not give)
+            # (a trial and code such that successes and failures both remain, whatever the
+            # twin's judge said: training needs both)
+            judge = [m["label"] for m in metas]
+
+            def both(labels):
+                return any(c.startswith("S") for c in labels) and \
+                    any(c.startswith("F") for c in labels)
+
+            t, code, key = next((t, c, k) for t in range(5)
+                                for c, k in (("F3", "m"), ("S1", "s"), ("F2", "d"))
+                                if c != judge[t] and both(judge[:t] + [c] + judge[t + 1:]))
+            final = judge[:t] + [code] + judge[t + 1:]
             await pilot.press("5")
             await pilot.pause()
             lab = app.screen
-            lab.query_one("DataTable").move_cursor(row=0)
+            lab.query_one("DataTable").move_cursor(row=t)
             await pilot.pause()
-            await pilot.press("m")
+            await pilot.press(key)
             await pilot.pause()
-            m0 = Session.open(sess.path).load_trial_meta(0)
-            assert m0["label"] == "F3" and m0["label_source"] == "operator"
+            mt = Session.open(sess.path).load_trial_meta(t)
+            assert mt["label"] == code and mt["label_source"] == "operator"
+            assert mt["label_history"][-1] == {**mt["label_history"][-1], "label": judge[t],
+                                               "label_source": "auto"}
+            expect: dict = {}
+            for lab_code in final:
+                expect[lab_code] = expect.get(lab_code, 0) + 1
             # train for one epoch on these 5 trials
             await pilot.press("6")
             await pilot.pause()
@@ -547,11 +564,13 @@ def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_mode
             tr.setup.epochs = 1
             tr.setup.threads = 1
             tr._update_dataset()
-            assert tr._summary["n"] == 5 and tr._summary["counts"].get("F3") == 1
+            assert tr._summary["n"] == 5 and tr._summary["counts"] == expect
             await pilot.press("g")
             await wait_for(pilot, lambda: tr.job is not None and not tr.job.running,
                            timeout_s=120)
-            assert tr.job.live().status == "done", tr.job.live().error
+            live = tr.job.live()
+            assert live.status == "done", live.error
+            assert live.epoch == 1 and live.card["training"]["n_train"] == 5
             # the report
             await pilot.press("7")
             res = app.screen
@@ -559,5 +578,41 @@ def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_mode
             assert res.report["trials"] == 5 and res.report["labelled"] == 5
             arms = res.report["success_rates"]["arms"]
             assert arms["intervention"]["n"] == 5
+
+    asyncio.run(run())
+
+
+def test_stop_key_works_from_another_screen(tmp_path):
+    async def run():
+        app = build_app(tmp_path)
+        factory = replay_factory()
+
+        def build(obj):
+            rig = factory(obj)
+            inner = rig.clock.sleep_until
+
+            def sleep_until(t):
+                import time
+
+                time.sleep(0.004)
+                inner(t)
+
+            rig.clock.sleep_until = sleep_until
+            return rig
+
+        app.replay_rig_factory = build
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="20")
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None
+                           and scr.runner.live().sample > 5)
+            await pilot.press("1")  # Sessions screen: s is not one of its keys
+            await pilot.pause()
+            await pilot.press("s")
+            await wait_for(pilot, lambda: scr.runner.summary is not None)
+            assert scr.runner.summary["stopped"] and scr.runner.summary["done"] < 20
 
     asyncio.run(run())

@@ -466,11 +466,14 @@ class _Stopped(Exception):
 
 
 def stop_all_replays(reason: str = "quit", timeout: float = STOP_JOIN_S) -> int:
-    """Stop every running replay and wait (up to ``timeout`` s in all) for their trial files to
-    be closed. Returns how many were running. Safe from the event loop or a signal handler."""
+    """Stop every running replay and wait (up to ``timeout`` s in all; 0: do not wait) for their
+    trial files to be closed. Returns how many were running. Safe from the event loop or a
+    signal handler."""
     running = [r for r in list(_RUNNERS) if r.running]
     for r in running:
         r.stop(reason)
+    if timeout <= 0:
+        return len(running)
     deadline = time.monotonic() + timeout
     for r in running:
         r.join(max(0.0, deadline - time.monotonic()))
@@ -1032,3 +1035,17 @@ def register_part2(app_cls) -> None:
     for k, mode, title, _fk in PART2_TABS:
         if all(m != mode for _k, m, _t in widgets.SCREEN_TABS):
             widgets.SCREEN_TABS.append((k, mode, title))
+    if not hasattr(app_cls, "action_stop_replay"):
+        # The stop key works on every screen while a replay runs (and over the help overlay):
+        # an app binding, so a screen that uses s or space for itself still gets it first and
+        # a text field still types it.
+        app_cls.action_stop_replay = _action_stop_replay
+        app_cls.BINDINGS = list(app_cls.BINDINGS) + [
+            Binding("s,space", "stop_replay", "Stop a running replay (arm halts)", show=False)]
+        app_cls._merged_bindings = app_cls._merge_bindings()
+
+
+def _action_stop_replay(app) -> None:
+    if stop_all_replays("operator", timeout=0):
+        app.notify("stopping the replay: the arm halts now; finished trials are kept",
+                   severity="warning")
