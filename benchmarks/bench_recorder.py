@@ -51,6 +51,13 @@ def machine() -> str:
            f"Python {platform.python_version()}"
 
 
+def twin_log_mib(rig) -> float:
+    """Size of the twin's physics log (kept at 100 Hz for its outcome judge, so it grows during
+    a long recording): measured so the recorder's own memory can be told apart."""
+    log = getattr(getattr(rig, "sim", None), "_log", None)
+    return (len(log) * (sys.getsizeof(log[0]) + 8) / 2**20) if log else 0.0
+
+
 def run(args) -> dict:
     from teachtool.record import record_demo
     from teachtool.rig.factory import RigOptions, make_rig
@@ -60,12 +67,15 @@ def run(args) -> dict:
     try:
         rig = make_rig(args.rig, options=RigOptions(seed=args.seed, realtime=not args.fast))
         rig.connect()
+        load0 = os.getloadavg()[0]
         rss = [(0.0, rss_mib())]
+        logs = [twin_log_mib(rig)]
         every = max(1, int(args.rate_hz * 30))  # a memory reading every 30 s of recording
 
         def on_sample(sample, st):
             if st.samples % every == 0:
                 rss.append((sample.t_s, rss_mib()))
+                logs.append(twin_log_mib(rig))
                 if args.progress:
                     print(f"  t={sample.t_s:7.1f} s samples={st.samples} "
                           f"missing={st.missing_frames} rss={rss[-1][1]:.1f} MiB",
@@ -80,12 +90,10 @@ def run(args) -> dict:
         finally:
             rig.disconnect()
         rss.append((st.duration_s, rss_mib()))
-        # The twin keeps a physics log for its outcome judge (100 Hz) that grows during a long
-        # recording; measure it so the recorder's own memory can be told apart.
-        log = getattr(getattr(rig, "sim", None), "_log", None)
-        twin_log_mib = (sum(sys.getsizeof(a) + 8 for a in log) / 2**20) if log else 0.0
+        logs.append(twin_log_mib(rig))
         rec = Session.open(s.path).load_demo()
         return {
+            "loadavg_1min_start_end": [round(load0, 2), round(os.getloadavg()[0], 2)],
             "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
             "machine": machine(),
             "rig": rig.kind,
@@ -105,7 +113,9 @@ def run(args) -> dict:
             "rss_after_first_30s_mib": round(rss[1][1], 1) if len(rss) > 2 else None,
             "rss_end_mib": round(rss[-1][1], 1),
             "rss_max_mib": round(max(r for _, r in rss), 1),
-            "twin_judge_log_mib": round(twin_log_mib, 1),
+            "twin_judge_log_end_mib": round(logs[-1], 1),
+            "twin_judge_log_growth_after_30s_mib": round(logs[-1] - logs[1], 1)
+            if len(logs) > 2 else None,
             "rss_series_mib": [[round(t, 1), round(r, 1)] for t, r in rss],
         }
     finally:
@@ -119,10 +129,10 @@ def markdown(r: dict) -> str:
     flat = "n/a"
     if r.get("rss_after_first_30s_mib") is not None:
         growth = r["rss_end_mib"] - r["rss_after_first_30s_mib"]
-        own = growth - r.get("twin_judge_log_mib", 0.0)
-        flat = (f"{growth:+.1f} MiB after the first 30 s, of which the twin's judge log (100 Hz "
-                f"physics log kept for the outcome judge) is {r.get('twin_judge_log_mib', 0.0):.1f}"
-                f" MiB in all; the rest ({own:+.1f} MiB) is everything else")
+        lg = r.get("twin_judge_log_growth_after_30s_mib") or 0.0
+        flat = (f"RSS {growth:+.1f} MiB after the first 30 s; the twin's judge log (a 100 Hz "
+                f"physics log the twin keeps for its outcome judge) grew {lg:+.1f} MiB of that, "
+                f"leaving {growth - lg:+.1f} MiB for the recorder, writer and everything else")
     return "\n".join([
         "## Recorder",
         "",
@@ -143,7 +153,11 @@ def markdown(r: dict) -> str:
         f"| memory over the run | {flat} |",
         "",
         "Jitter is the lateness of each tick (time after `clock.sleep_until` returned minus the "
-        "scheduled tick time). The machine was shared with other work during the run.",
+        "scheduled tick time). The machine was shared with other work during the run "
+        f"(1-minute load average {r['loadavg_1min_start_end'][0]} at the start, "
+        f"{r['loadavg_1min_start_end'][1]} at the end, on {os.cpu_count()} CPUs). The recorder's "
+        "own allocations are checked flat by `tests/test_record.py::test_recorder_memory_is_flat` "
+        "(tracemalloc over 1800 samples).",
         "",
     ])
 
