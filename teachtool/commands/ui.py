@@ -82,6 +82,9 @@ def _run(args: argparse.Namespace) -> int:
                         "(teachtool --help lists them)")
     from teachtool.tui.app import make_app
 
+    # The recorder (and the twin's physics) share the interpreter with the UI: a shorter
+    # switch interval (default 5 ms) bounds how long a repaint can keep them from their tick.
+    sys.setswitchinterval(0.001)
     app = make_app(settings)
     try:
         rc = app.run()

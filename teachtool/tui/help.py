@@ -19,6 +19,8 @@ _KEY_NAMES = {
     "end": "End", "left": "←", "right": "→", "up": "↑", "down": "↓", "tab": "tab",
     "slash": "/", "number_sign": "#", "underscore": "_",
 }
+#: Function keys as the help shows them (F1, not f1).
+_KEY_NAMES.update({f"f{i}": f"F{i}" for i in range(1, 13)})
 
 
 def key_label(key: str) -> str:
@@ -44,16 +46,22 @@ def binding_rows(bindings) -> list[tuple[str, str]]:
     return rows
 
 
-def _two_columns(rows: list[tuple[str, str]]) -> Table:
+def _columns(rows: list[tuple[str, str]], n: int = 2) -> Table:
+    """``rows`` of (keys, description) laid out in ``n`` side-by-side key columns."""
     t = Table.grid(padding=(0, 1))
-    for _ in range(2):
-        t.add_column(style="bold cyan", no_wrap=True)
+    per = max(1, -(-len(rows) // n))
+    cols = [rows[i * per:(i + 1) * per] for i in range(n)]
+    for c in cols:
+        # Keys never shrink (they are what the operator needs); descriptions take the squeeze.
+        t.add_column(style="bold cyan", no_wrap=True,
+                     min_width=max((len(k) for k, _ in c), default=1))
         t.add_column(no_wrap=True, overflow="ellipsis")
-    half = (len(rows) + 1) // 2
-    left, right = rows[:half], rows[half:]
-    for i, (k, d) in enumerate(left):
-        rk, rd = right[i] if i < len(right) else ("", "")
-        t.add_row(k, d + "  ", rk, rd)
+    for r in range(per):
+        cells = []
+        for c in cols:
+            k, d = c[r] if r < len(c) else ("", "")
+            cells += [k, d + " "]
+        t.add_row(*cells)
     return t
 
 
@@ -85,9 +93,9 @@ class HelpScreen(ModalScreen[None]):
         out.add_row(Text(f"{self._title} — keys", style="bold"))
         if self._intro:
             out.add_row(Text(self._intro, style="italic"))
-        out.add_row(_two_columns(self._screen_rows))
+        out.add_row(_columns(self._screen_rows, 2))
         out.add_row(Text("Everywhere", style="bold"))
-        out.add_row(_two_columns(self._global_rows))
+        out.add_row(_columns(self._global_rows, 3))
         out.add_row(Text("esc, q or ? closes this help; j/k scroll", style="dim"))
         return out
 

@@ -83,6 +83,7 @@ class TeachScreen(TeachtoolScreen):
         super().__init__()
         self._step = DEFAULT_STEP
         self._timer = None
+        self._last: dict = {}  # what each panel shows now, to skip unchanged repaints
 
     def compose(self):
         yield from self.compose_tabs()
@@ -112,16 +113,32 @@ class TeachScreen(TeachtoolScreen):
 
     def poll(self) -> None:
         live = self.ctl.live()
-        self._show_status(live)
-        self.query_one(SkinHeatmap).show(live.delta)
-        self.query_one("#teach-pose", Static).update(pose_text(live.pose))
+        # Redraw only what changed: the recorder shares the interpreter with the UI, and every
+        # skipped repaint is time it keeps for sampling on schedule.
+        self._update("status", self._status_text(live), "#teach-status")
+        delta = live.delta
+        key = None if delta is None else np.round(delta).tobytes()
+        if self._changed("heat", key):
+            self.query_one(SkinHeatmap).show(delta)
+        self._update("pose", pose_text(live.pose), "#teach-pose")
         dm, dr = STEPS[self._step]
-        self.query_one("#teach-step", Static).update(
-            Text(f"step {dm * 1000:g} mm / {math.degrees(dr):g}°", style="dim"))
-        self.query_one(ActivityPlot).show(live.history)
-        self._show_hint(live)
+        self._update("step", Text(f"step {dm * 1000:g} mm / {math.degrees(dr):g}°",
+                                  style="dim"), "#teach-step")
+        if self._changed("hist", (len(live.history), live.history[-1:] or None)):
+            self.query_one(ActivityPlot).show(live.history)
+        self._update("hint", self._hint_text(live), "#teach-hint")
 
-    def _show_status(self, live) -> None:
+    def _changed(self, key: str, value) -> bool:
+        if self._last.get(key, object()) == value:
+            return False
+        self._last[key] = value
+        return True
+
+    def _update(self, key: str, text: Text, selector: str) -> None:
+        if self._changed(key, text.markup if hasattr(text, "markup") else str(text)):
+            self.query_one(selector, Static).update(text)
+
+    def _status_text(self, live) -> Text:
         t = Text(no_wrap=True, overflow="ellipsis")
         if live.status == "connected":
             t.append(f" {live.rig_kind or 'rig'} ", style="bold black on green")
@@ -143,9 +160,9 @@ class TeachScreen(TeachtoolScreen):
                  f"{live.dropped} dropped")
         if live.bad:
             t.append(f"  {live.bad} bad", style="yellow")
-        self.query_one("#teach-status", Static).update(t)
+        return t
 
-    def _show_hint(self, live) -> None:
+    def _hint_text(self, live) -> Text:
         sess = self.app.session
         if live.error:
             msg = Text(live.error, style="bold red")
@@ -164,7 +181,7 @@ class TeachScreen(TeachtoolScreen):
         else:
             msg = Text(f"p: record the scripted demo into {sess.name} (twin), or r: record free "
                        "drive")
-        self.query_one("#teach-hint", Static).update(msg)
+        return msg
 
     # --- actions ----------------------------------------------------------------------------------
 
@@ -215,6 +232,4 @@ class TeachScreen(TeachtoolScreen):
 
     def action_step(self, direction: int) -> None:
         self._step = max(0, min(len(STEPS) - 1, self._step + int(direction)))
-        dm, dr = STEPS[self._step]
-        self.query_one("#teach-step", Static).update(
-            Text(f"step {dm * 1000:g} mm / {math.degrees(dr):g}°", style="dim"))
+        self.poll()

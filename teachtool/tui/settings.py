@@ -48,7 +48,7 @@ class UiSettings:
     temperature_c: float = 22.0
     realtime: bool = True
     session: str | None = None
-    poll_hz: float = 20.0
+    poll_hz: float = 15.0
     now: Callable[[], _dt.datetime] = field(default=_utc_now)
     hangup_exit: bool = True
     cursor_blink: bool = True
