@@ -572,19 +572,21 @@ def status_text(live: ReplayLive) -> Text:
     t.append(badge[0], style=badge[1])
     if live.trial_k:
         t.append(f"  trial {live.trial_k}/{live.n_trials}", style="bold")
-        t.append(f" {live.arm}  r {live.r_mm:.1f} mm {live.theta_deg:+.0f}°")
+        t.append(f" {live.arm}")
         if live.sample >= 0:
-            t.append(f"  {live.sample + 1}/{live.n_samples} {live.t_s:5.1f} s")
+            t.append(f"  {live.sample + 1}/{live.n_samples} {live.t_s:.1f} s")
             kc = f" {live.keypoint_class}" if live.keypoint_class else ""
             t.append(f"  kp {live.keypoint + 1}/{live.n_keypoints}{kc}")
     return t
 
 
 def prediction_text(live: ReplayLive) -> Text:
-    """Z, Zf, the decision (when and which) and whether recovery fired."""
+    """The trial's perturbation, Z, Zf, the decision (when and which), whether recovery
+    fired."""
     t = Text(no_wrap=True, overflow="ellipsis")
     if not live.trial_k:
         return t
+    t.append(f"r {live.r_mm:.1f} mm {live.theta_deg:+.0f}°  ", style="dim")
     z = live.z[-1] if live.z else math.nan
     zf = live.zf[-1] if live.zf else math.nan
     if math.isnan(z) and math.isnan(zf):

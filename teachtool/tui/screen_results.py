@@ -24,6 +24,11 @@ PAGES = [("o", "outcome", "outcome × prediction"), ("c", "rates", "success & χ
          ("h", "times", "decision times"), ("m", "map", "direction map")]
 
 
+def _titled(title: str, table: Table) -> Group:
+    """A bold heading line above a table (a table title would wrap to the table's width)."""
+    return Group(Text(title, style="bold"), table)
+
+
 def _pct(x) -> str:
     return "—" if x is None else f"{100 * x:.0f} %"
 
@@ -39,8 +44,7 @@ def page_outcome(rep: dict):
     if not obp:
         return Text("No finished trials yet: run some on Replay (4).", style="dim")
     labs = _labels(obp)
-    t = Table(title="Real outcome × prediction (paper, Table 5)", title_justify="left",
-              expand=False, pad_edge=False)
+    t = Table(expand=False, pad_edge=False)
     t.add_column("arm", style="bold")
     t.add_column("prediction")
     for lab in labs:
@@ -57,17 +61,16 @@ def page_outcome(rep: dict):
             t.add_row(arm if first else "", pname, *[str(c.get(lab, 0)) for lab in labs],
                       str(sum(c.values())))
             first = False
-    parts = [t]
+    parts = [_titled("Real outcome × prediction (paper, Table 5)", t)]
     pa = rep.get("prediction_accuracy") or {}
     if any(v.get("decided") for v in pa.values()):
-        a = Table(title="Prediction true-positive rates (decided trials)", title_justify="left",
-                  pad_edge=False)
+        a = Table(pad_edge=False)
         for c in ("arm", "success TPR", "failure TPR", "decided", "undecided"):
             a.add_column(c, justify="left" if c == "arm" else "right")
         for arm, v in pa.items():
             a.add_row(arm, _pct(v.get("success_tpr")), _pct(v.get("failure_tpr")),
                       str(v.get("decided", 0)), str(v.get("undecided", 0)))
-        parts += [Text(""), a]
+        parts += [Text(""), _titled("Prediction true-positive rates (decided trials)", a)]
     return Group(*parts)
 
 
@@ -88,13 +91,13 @@ def page_rates(rep: dict):
     arms = sr.get("arms") or {}
     if not arms:
         return Text("No labelled trials yet: label them on Label (5).", style="dim")
-    t = Table(title="Success rate by arm", title_justify="left", pad_edge=False)
+    t = Table(pad_edge=False)
     for c in ("arm", "successes", "labelled", "rate", ""):
         t.add_column(c, justify="left" if c in ("arm", "") else "right")
     for arm, a in arms.items():
         t.add_row(arm, str(a["successes"]), str(a["n"]), _pct(a["success_rate"]),
                   _bar(a["success_rate"]))
-    parts = [t, Text("")]
+    parts = [_titled("Success rate by arm", t), Text("")]
     lines = Text()
     if "chi2" in sr:
         imp = sr.get("relative_improvement")
@@ -117,8 +120,7 @@ def page_rates(rep: dict):
     parts.append(lines)
     rec = rep.get("recovery_by_decision_time") or []
     if rec:
-        r = Table(title="Recovery by how early failure was decided (intervention)",
-                  title_justify="left", pad_edge=False)
+        r = Table(pad_edge=False)
         for c in ("decided by", "decided", "succeeded", "rate"):
             r.add_column(c, justify="right")
         step = max(1, len(rec) // 6)
@@ -126,7 +128,7 @@ def page_rates(rep: dict):
         for x in shown:
             r.add_row(f"{x['by_t_s']:.1f} s", str(x["decided"]), str(x["succeeded"]),
                       _pct(x["rate"]))
-        parts.append(r)
+        parts.append(_titled("Recovery by how early failure was decided (intervention)", r))
     return Group(*parts)
 
 
