@@ -312,3 +312,40 @@ def test_an_error_in_a_key_action_is_a_notification(tmp_path, monkeypatch):
             assert any("simulated bug" in n.message for n in app._notifications)
 
     asyncio.run(run())
+
+
+def test_free_drive_toggle_and_quit_while_recording_asks(tmp_path):
+    async def run():
+        app = make_app(settings(tmp_path))
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("n")
+            await pilot.pause()
+            await pilot.press("enter", "c")
+            await wait_for(pilot, lambda: app.rigctl.connected)
+            arm = app.rigctl.rig.arm
+            await pilot.press("f")
+            assert arm.free_drive_active
+            await pilot.press("f")
+            assert not arm.free_drive_active
+            await pilot.press("r")
+            await wait_for(pilot, lambda: app.rigctl.live().samples > 10)
+            await pilot.press("f")  # refused while recording: free drive stays on
+            await pilot.pause()
+            assert arm.free_drive_active
+            await pilot.press("q")
+            await pilot.pause()
+            assert type(app.screen).__name__ == "AskDialog" and app.rigctl.recording
+            await pilot.press("n")
+            await pilot.pause()
+            assert app.rigctl.recording
+            await pilot.press("q")
+            await pilot.pause()
+            await pilot.press("y")  # quit: the recording is stopped and kept
+            await pilot.pause()
+            path = app.session.path
+        meta = Session.open(path).meta
+        assert meta["status"] == "stopped" and meta["ui_exit"]["reason"] == "quit"
+        assert meta["ui_exit"]["free_drive_ended"] is True
+        assert len(Session.open(path).load_demo()) == meta["samples"] > 10
+
+    asyncio.run(run())
