@@ -285,6 +285,10 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
     meta.update({"rate_hz": float(rate_hz), "status": "recording", "rig": rig.kind})
     if rig.info:
         meta["rig_info"] = _plain(rig.info)
+        # The hand's "toward the thumb" direction in the tool frame, when the rig knows it (the
+        # twin does): template adaptation (thumb/finger contact classes) needs it.
+        if "thumb_axis" in rig.info and "thumb_axis" not in meta:
+            meta["thumb_axis"] = [float(v) for v in rig.info["thumb_axis"]]
     session.save_meta()
     writer = session.demo_writer()
     started_fd = False
