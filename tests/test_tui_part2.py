@@ -169,6 +169,7 @@ def test_replay_decision_and_recovery_are_shown(tmp_path):
             # the last trial's trace: Zf sits in the failure band when the warm-up (30 samples)
             # ends, so failure is decided at sample 30; recovery starts the sample after
             assert live.decision_value == 1 and live.decision_sample == 30
+            assert live.z[-1] == 1.0 and np.isfinite(live.zf).all()  # the trace is drawn
             assert live.recovery_sample == live.decision_sample + 1
             text = str(app.screen.query_one("#replay-pred").render())
             assert "FAILURE" in text and "recovery FIRED" in text

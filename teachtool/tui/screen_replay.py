@@ -267,7 +267,7 @@ class ReplayRunner:
             first = len(self.session.trial_indices())
             specs = trial_specs(int(st.n_trials), int(st.seed), float(st.perturb_mm) / 1000.0,
                                 st.mode, first_number=first)
-            cols = _SafeColumns(extra_columns(cfg))
+            cols = extra_columns(cfg)
             _worker_init_local(cfg)  # a fresh predictor cache: the model may have changed
             if cfg.model_path:
                 # Load the model (torch) now, before anything moves, not at the first trial.
@@ -331,11 +331,11 @@ class ReplayRunner:
             s.warmup = warm
         self._plan = plan
         self._t_wall0 = None
-        w = self.session.new_trial(trial_meta(spec, cfg), extra_columns=cols.columns)
+        w = self.session.new_trial(trial_meta(spec, cfg), extra_columns=cols)
         line = TrialLine(spec.number, w.index, spec.arm, spec.perturbation.r_m * 1000.0,
                          math.degrees(spec.perturbation.theta_rad))
         try:
-            data = run_trial(rig, plan, seed=spec.seed, hook=hook, writer=cols.wrap(w),
+            data = run_trial(rig, plan, seed=spec.seed, hook=hook, writer=w,
                              stop_event=self.stop_event, on_tick=self._on_tick)
         except StopRequested:
             w.abort(f"stopped: {self._state.stop_reason or 'operator'}")
@@ -421,33 +421,6 @@ class ReplayRunner:
         }
         self._done.set()
         return self.summary
-
-
-class _SafeColumns:
-    """Writes a trial through a ``TrialWriter`` whose extra column names cannot clash with the
-    sample columns: a hook column named like a pose field (``LiveHook``'s ``z``) is stored as
-    ``pred_z``. A no-op when no name clashes."""
-
-    def __init__(self, cols) -> None:
-        from teachtool.session import DEMO_COLUMNS
-
-        self.names = {c: (f"pred_{c}" if c in DEMO_COLUMNS else c) for c in cols}
-        self.columns = tuple(self.names.values())
-        self.identity = all(k == v for k, v in self.names.items())
-
-    def wrap(self, writer):
-        return writer if self.identity else _RenamingWriter(writer, self.names)
-
-
-class _RenamingWriter:
-    def __init__(self, writer, names: dict) -> None:
-        self._w = writer
-        self._names = names
-
-    def append(self, sample, extra=None) -> None:
-        self._w.append(sample, None if extra is None else
-                       {self._names.get(k, k): v for k, v in extra.items()
-                        if self._names.get(k, k) in self._names.values()})
 
 
 def trace_columns(extra: dict) -> tuple[list, list]:
