@@ -34,7 +34,7 @@ def register(subparsers) -> None:
 
 
 def settings_from_args(args: argparse.Namespace):
-    from teachtool.config import sessions_dir
+    from teachtool.config import models_dir, sessions_dir
     from teachtool.errors import UserError
     from teachtool.tui.settings import UiSettings
     from teachtool.types import DEFAULT_OBJECT, ObjectSpec
@@ -45,6 +45,7 @@ def settings_from_args(args: argparse.Namespace):
         raise UserError(f"--object: {e}") from None
     return UiSettings(
         sessions_dir=sessions_dir(getattr(args, "sessions_dir", None)),
+        models_dir=models_dir(getattr(args, "models_dir", None)),
         rig=getattr(args, "rig", None) or "twin",
         arm=getattr(args, "arm", None),
         skin=getattr(args, "skin", None),

@@ -23,6 +23,7 @@ class UiSettings:
     """What the UI needs to know at start.
 
     sessions_dir: folder of sessions (``teachtool.config.sessions_dir``).
+    models_dir: folder of models (None: ``teachtool.config.models_dir()``).
     rig / arm / skin: rig spec strings as on the command line (``twin``, ``ur5:HOST``,
         ``serial:PORT``); the Teach screen connects them through ``rig_factory``.
     seed: seeds the twin (posture variation, skin noise) and its scripted demonstration.
@@ -40,6 +41,7 @@ class UiSettings:
     """
 
     sessions_dir: Path = Path("sessions")
+    models_dir: Path | None = None
     rig: str = "twin"
     arm: str | None = None
     skin: str | None = None
