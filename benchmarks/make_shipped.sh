@@ -10,6 +10,10 @@ cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}
 mkdir -p "$OUT"
 W=${WORKERS:-2}
+N_TRAIN=${N_TRAIN:-650}
+N_EVAL=${N_EVAL:-200}
+N_ALT=${N_ALT:-250}
+EPOCHS_ARG=${EPOCHS:+--epochs $EPOCHS}
 SD=${SESSIONS:-sessions}
 MD=${MODELS:-models}
 log() { echo "[$(date -u +%H:%M:%S)] $*" >&2; }
@@ -20,27 +24,27 @@ if [ ! -d "$SD/sample" ]; then
   teachtool --sessions-dir "$SD" keypoints sample --k 7 --json > "$OUT/keypoints.json"
 fi
 
-log "650 training trials (seed 100)"
+log "$N_TRAIN training trials (seed 100)"
 rm -rf "$SD/train650"
 teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session train650 --seed 1 --json > /dev/null
 cp "$SD/sample/template.toml" "$SD/train650/template.toml"
-/usr/bin/time -v teachtool --sessions-dir "$SD" trials train650 --n 650 --seed 100 --workers "$W" --json > "$OUT/trials650.json" 2> "$OUT/trials650.time"
+/usr/bin/time -v teachtool --sessions-dir "$SD" trials train650 --n "$N_TRAIN" --seed 100 --workers "$W" --json > "$OUT/trials650.json" 2> "$OUT/trials650.time"
 
 log "training (seed 0)"
-/usr/bin/time -v teachtool --sessions-dir "$SD" --models-dir "$MD" train train650 --out "$MD/sample.pt" --seed 0 --json > "$OUT/train.json" 2> "$OUT/train.time"
+/usr/bin/time -v teachtool --sessions-dir "$SD" --models-dir "$MD" train train650 --out "$MD/sample.pt" --seed 0 --force $EPOCHS_ARG --json > "$OUT/train.json" 2> "$OUT/train.time"
 
-log "200 fresh evaluation trials (seed 200)"
+log "$N_EVAL fresh evaluation trials (seed 200)"
 rm -rf "$SD/eval200"
 teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session eval200 --seed 1 --json > /dev/null
 cp "$SD/sample/template.toml" "$SD/eval200/template.toml"
-teachtool --sessions-dir "$SD" trials eval200 --n 200 --seed 200 --workers "$W" --json > "$OUT/trials200.json"
+teachtool --sessions-dir "$SD" trials eval200 --n "$N_EVAL" --seed 200 --workers "$W" --json > "$OUT/trials200.json"
 teachtool --sessions-dir "$SD" --models-dir "$MD" eval "$MD/sample.pt" eval200 --json > "$OUT/eval200.json"
 
-log "250-trial alternating experiment (seed 300)"
+log "$N_ALT-trial alternating experiment (seed 300)"
 rm -rf "$SD/alt250"
 teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session alt250 --seed 1 --json > /dev/null
 cp "$SD/sample/template.toml" "$SD/alt250/template.toml"
-teachtool --sessions-dir "$SD" --models-dir "$MD" trials alt250 --n 250 --seed 300 --workers "$W" --predict "$MD/sample.pt" --alternate --json > "$OUT/alt250.json"
+teachtool --sessions-dir "$SD" --models-dir "$MD" trials alt250 --n "$N_ALT" --seed 300 --workers "$W" --predict "$MD/sample.pt" --alternate --json > "$OUT/alt250.json"
 teachtool --sessions-dir "$SD" report alt250 --json > "$OUT/report_alt250.json"
 teachtool --sessions-dir "$SD" report alt250 | tee "$OUT/report_alt250.txt"
 log "done; outputs in $OUT"
