@@ -143,6 +143,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--n", type=int, default=60)
     ap.add_argument("--start", type=int, default=0, help="first trial seed")
+    ap.add_argument("--seeds", default=None, help="explicit comma-separated trial seeds")
     ap.add_argument("--radius-mm", type=float, default=5.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--oracle", action="store_true",
@@ -150,9 +151,31 @@ def main(argv=None) -> int:
     ap.add_argument("--shift-mm", default="-5,1", help="recovery shift x,y in mm")
     ap.add_argument("--decision-s", type=float, default=7.5,
                     help="recovery start, seconds into the trajectory")
+    ap.add_argument("--f1-seeds", default=None,
+                    help="oracle only: comma-separated seeds known to end F1 (skips the baseline)")
+    ap.add_argument("--s1-seeds", default=None,
+                    help="oracle only: comma-separated seeds known to end S1")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args(argv)
-    seeds = list(range(a.start, a.start + a.n))
+    seeds = (list(range(a.start, a.start + a.n)) if not a.seeds
+             else [int(v) for v in a.seeds.split(",")])
+    if a.f1_seeds is not None:
+        sx, sy = (float(v) / 1000 for v in a.shift_mm.split(","))
+        rec = (sx, sy, a.decision_s)
+        print(f"## Oracle: shift ({sx * 1000:+.1f}, {sy * 1000:+.1f}) mm from "
+              f"{a.decision_s:.1f} s, r <= {a.radius_mm:g} mm")
+        for name, txt in (("F1", a.f1_seeds), ("S1", a.s1_seeds or "")):
+            group = [int(v) for v in txt.split(",") if v]
+            if not group:
+                continue
+            res = run_many(group, a.radius_mm / 1000, rec, a.workers)
+            c = Counter(r["code"] for r in res)
+            print(f"{name} trials ({len(group)}) with recovery -> "
+                  + ", ".join(f"{k} {v} ({100 * v / len(group):.0f}%)"
+                              for k, v in sorted(c.items())))
+            if a.verbose:
+                print("  " + " ".join(f"{r['seed']}:{r['code']}" for r in res))
+        return 0
     t = time.perf_counter()
     base = run_many(seeds, a.radius_mm / 1000, None, a.workers)
     wall = time.perf_counter() - t

@@ -10,8 +10,15 @@ moves every keypoint by a fraction of a millimetre / degree and shifts its time,
 seeded tremor rides on top, so two demonstrations are never identical.
 
 ``phase_boundaries`` are the sample indices of the 8 keypoints (first and last sample included):
-the ground truth for keypoint-proposal scoring. Paper timing: contacts from ~5 s, closing until
-~8.5 s, lift after ~9-10 s, release ~16-17 s.
+the ground truth for keypoint-proposal scoring. Timing follows the paper's: hover over the object
+at 5 s, first contacts ~5.5-6 s, light pressing until 8.5 s (the outcome is decided here and can
+still be changed by a wrist shift), hard pressing/closing 8.5-10 s, lift 10-12.5 s, carry to the
+dowel by 15 s, pushed into the dowel (release) by 17.5 s, retreat by 20 s.
+
+The nominal wrist x offset (-117 mm from the object centre) was tuned so that the index lands
+close to the top of the sphere: a few millimetres further back (or a posture that reaches a bit
+further) and the index traps the sphere against the plate (the paper's dominant failure F1); see
+BENCHMARKS.md, "Twin outcomes".
 
 Imports numpy, scipy and the twin's scene parameters (no MuJoCo).
 """
@@ -41,10 +48,10 @@ class DemoPlan:
     1-sigma of the smoothed hand tremor.
     """
 
-    times_s: tuple[float, ...] = (0.0, 5.5, 8.5, 10.0, 12.5, 15.0, 17.5, 20.0)
-    dx_m: tuple[float, ...] = (-0.120, -0.112, -0.112, -0.112, -0.112, -0.112, -0.112, -0.120)
+    times_s: tuple[float, ...] = (0.0, 5.0, 8.5, 10.0, 12.5, 15.0, 17.5, 20.0)
+    dx_m: tuple[float, ...] = (-0.120, -0.117, -0.117, -0.117, -0.117, -0.117, -0.117, -0.120)
     y_m: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.022, 0.085, 0.085)
-    dz_m: tuple[float, ...] = (0.158, 0.090, 0.068, 0.050, 0.108, 0.108, 0.108, 0.158)
+    dz_m: tuple[float, ...] = (0.158, 0.100, 0.072, 0.050, 0.108, 0.108, 0.108, 0.158)
     pitch_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
     roll_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
     yaw_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))

@@ -48,6 +48,8 @@ class FingerParams:
     ``stiffness_nm_per_rad``: joint spring stiffness (N·m/rad), proximal to distal.
     ``flex_sign``: +1 if flexion is rotation about the finger's +y axis (fingers), -1 for the
         thumb, which is mounted pointing down and flexes towards the fingers.
+    ``friction``: this finger's skin friction (sliding, torsional, rolling), None = the hand's.
+        MuJoCo combines two geoms' friction by taking the larger of each coefficient.
     """
 
     name: str
@@ -58,6 +60,7 @@ class FingerParams:
     rest_rad: tuple[float, ...]
     stiffness_nm_per_rad: tuple[float, ...]
     flex_sign: int = 1
+    friction: tuple[float, float, float] | None = None
 
     @property
     def n_joints(self) -> int:
@@ -73,11 +76,11 @@ def _default_fingers() -> tuple[FingerParams, ...]:
         FingerParams(
             name="index", base_m=(0.090, 0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
             segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
-            stiffness_nm_per_rad=(0.25, 0.12, 0.06)),
+            stiffness_nm_per_rad=(0.25, 0.12, 0.06), friction=(0.35, 0.005, 0.0002)),
         FingerParams(
             name="middle", base_m=(0.090, -0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
             segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
-            stiffness_nm_per_rad=(0.25, 0.12, 0.06)),
+            stiffness_nm_per_rad=(0.25, 0.12, 0.06), friction=(0.35, 0.005, 0.0002)),
     )
 
 
@@ -109,7 +112,7 @@ class HandParams:
     rest_jitter_rad: float = 2.0 * DEG
     segment_density_kg_m3: float = 1100.0
     palm_mass_kg: float = 0.15
-    friction: tuple[float, float, float] = (1.0, 0.005, 0.0002)
+    friction: tuple[float, float, float] = (0.5, 0.005, 0.0002)
     solref: tuple[float, float] = (0.008, 1.0)
     solimp: tuple[float, float, float] = (0.9, 0.97, 0.002)
 
@@ -161,16 +164,16 @@ class SceneParams:
     timestep_s: float = 0.002
     integrator: str = "implicitfast"
     impratio: float = 3.0
-    noslip_iterations: int = 0
+    noslip_iterations: int = 2
     plate_half_m: tuple[float, float, float] = (0.15, 0.15, 0.004)
-    recess_ring_radius_m: float = 0.012
+    recess_ring_radius_m: float = 0.010
     recess_tube_radius_m: float = 0.0025
     recess_segments: int = 6
-    dowel_pos_m: tuple[float, float] = (0.0, 0.078)
+    dowel_pos_m: tuple[float, float] = (0.0, 0.055)
     dowel_radius_m: float = 0.006
     dowel_top_m: float = 0.085
-    object_friction: tuple[float, float, float] = (0.8, 0.005, 0.0002)
-    static_friction: tuple[float, float, float] = (0.6, 0.005, 0.0002)
+    object_friction: tuple[float, float, float] = (0.2, 0.005, 0.0002)
+    static_friction: tuple[float, float, float] = (0.8, 0.005, 0.0002)
     wrist_kp: tuple[float, float] = (3e4, 300.0)
     wrist_kv: tuple[float, float] = (600.0, 6.0)
     wrist_home_m: tuple[float, float, float] = (-0.10, 0.0, 0.20)
@@ -189,7 +192,7 @@ WRIST_JOINTS = ("wrist_x", "wrist_y", "wrist_z", "wrist_yaw", "wrist_pitch", "wr
 
 
 def _f(*v: float) -> str:
-    return " ".join(f"{x:.6g}" for x in v)
+    return " ".join(f"{x:.10g}" for x in v)
 
 
 def object_rest_z(obj: ObjectSpec, scene: SceneParams = DEFAULT_SCENE) -> float:
@@ -209,7 +212,7 @@ def _object_xml(obj: ObjectSpec, scene: SceneParams) -> str:
     z = object_rest_z(obj, scene)
     fr = _f(*scene.object_friction)
     if obj.shape == "sphere":
-        g = f'<geom name="obj" type="sphere" size="{obj.radius_m:.6g}"'
+        g = f'<geom name="obj" type="sphere" size="{obj.radius_m:.10g}"'
     elif obj.shape == "box":
         w, d, h = obj.size_m
         g = f'<geom name="obj" type="box" size="{_f(w / 2, d / 2, h / 2)}"'
@@ -219,9 +222,9 @@ def _object_xml(obj: ObjectSpec, scene: SceneParams) -> str:
     else:  # ObjectSpec.parse only produces the three shapes
         raise ValueError(f"unknown object shape {obj.shape!r}")
     return (
-        f'<body name="object" pos="0 0 {z:.6g}"><freejoint name="object"/>'
-        f'{g} mass="{obj.mass_kg:.6g}" friction="{fr}" condim="6" contype="4" conaffinity="3"'
-        f' priority="1"/></body>'
+        f'<body name="object" pos="0 0 {z:.10g}"><freejoint name="object"/>'
+        f'{g} mass="{obj.mass_kg:.10g}" friction="{fr}" condim="6" contype="4" conaffinity="3"'
+        f'/></body>'
     )
 
 
@@ -293,6 +296,7 @@ def _finger_xml(f: FingerParams, hand: HandParams, sites: dict[str, list[dict]])
     # q = qz(yaw) * qy(pitch)
     q = (cy * cp, -sy * sp, cy * sp, sy * cp)
     axis = f"0 {f.flex_sign} 0"
+    fr = f' friction="{_f(*f.friction)}"' if f.friction is not None else ""
     parts = []
     closes = []
     for j, L in enumerate(f.segments_m):
@@ -302,18 +306,18 @@ def _finger_xml(f: FingerParams, hand: HandParams, sites: dict[str, list[dict]])
         # Positive flexion about "axis" must curl the finger; for the fingers (flex_sign +1)
         # rotation about +y takes +x towards -z (the palm side).
         site_xml = "".join(
-            f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.6g}"'
+            f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.10g}"'
             f' rgba="1 .3 .3 .3"/>'
             for s in sites.get(name, [])
         )
         parts.append(
             f'<body name="{name}" pos="{pos}"{quat} gravcomp="1">'
             f'<joint name="{f.name}_j{j}" type="hinge" axis="{axis}"'
-            f' stiffness="{f.stiffness_nm_per_rad[j]:.6g}" springref="{f.rest_rad[j]:.6g}"'
-            f' damping="{hand.damping_nms_per_rad:.6g}" armature="{hand.armature_kgm2:.6g}"'
-            f' range="{lo:.6g} {hi:.6g}" limited="true"/>'
-            f'<geom name="{name}" type="capsule" fromto="0 0 0 {L:.6g} 0 0" size="{r:.6g}"'
-            f' density="{hand.segment_density_kg_m3:.6g}" class="skin"/>'
+            f' stiffness="{f.stiffness_nm_per_rad[j]:.10g}" springref="{f.rest_rad[j]:.10g}"'
+            f' damping="{hand.damping_nms_per_rad:.10g}" armature="{hand.armature_kgm2:.10g}"'
+            f' range="{lo:.10g} {hi:.10g}" limited="true"/>'
+            f'<geom name="{name}" type="capsule" fromto="0 0 0 {L:.10g} 0 0" size="{r:.10g}"'
+            f' density="{hand.segment_density_kg_m3:.10g}" class="skin"{fr}/>'
             f'{site_xml}'
         )
         closes.append("</body>")
@@ -337,7 +341,7 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
         a0 = 2 * math.pi * k / nseg
         a1 = 2 * math.pi * (k + 1) / nseg
         ring.append(
-            f'<geom name="recess{k}" type="capsule" size="{rt:.6g}" fromto="'
+            f'<geom name="recess{k}" type="capsule" size="{rt:.10g}" fromto="'
             f'{_f(rho * math.cos(a0), rho * math.sin(a0), top + rt, rho * math.cos(a1), rho * math.sin(a1), top + rt)}"'
             f' class="static"/>'
         )
@@ -357,13 +361,13 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
         # velocity (ctrl): force = kp (act - q). A linear wrist segment is then computed inside
         # MuJoCo and the physics can run many steps per Python call.
         acts.append(f'<general name="p_{name}" joint="{name}" dyntype="integrator" actearly="true"'
-                    f' gainprm="{kp:.6g}" biastype="affine" biasprm="0 {-kp:.6g} 0"'
+                    f' gainprm="{kp:.10g}" biastype="affine" biasprm="0 {-kp:.10g} 0"'
                     f' ctrllimited="false" actlimited="false"/>')
     for i, name in enumerate(WRIST_JOINTS):
         kv = kv_s if i < 3 else kv_r
         # Velocity servo, fed the same commanded velocity: force = kv (ctrl - qdot).
-        acts.append(f'<general name="v_{name}" joint="{name}" gainprm="{kv:.6g}"'
-                    f' biastype="affine" biasprm="0 0 {-kv:.6g}" ctrllimited="false"/>')
+        acts.append(f'<general name="v_{name}" joint="{name}" gainprm="{kv:.10g}"'
+                    f' biastype="affine" biasprm="0 0 {-kv:.10g}" ctrllimited="false"/>')
     sensors = [f'<touch name="rx_{s["name"]}" site="rx_{s["name"]}"/>'
                for s in receptor_layout(hand)]
     # Object contact sensors (C-side, cheap): net force and whether touching, per partner.
@@ -377,8 +381,8 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
     sfr = _f(*scene.static_friction)
     return f"""<mujoco model="teachtool_twin">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{scene.timestep_s:.6g}" integrator="{scene.integrator}" cone="elliptic"
-          impratio="{scene.impratio:.6g}" noslip_iterations="{scene.noslip_iterations}"/>
+  <option timestep="{scene.timestep_s:.10g}" integrator="{scene.integrator}" cone="elliptic"
+          impratio="{scene.impratio:.10g}" noslip_iterations="{scene.noslip_iterations}"/>
   <size memory="8M"/>
   <default>
     <default class="skin">
@@ -393,21 +397,21 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
     <light pos="0 0 1" dir="0 0 -1"/>
     <geom name="table" type="plane" size="0.6 0.6 0.01" class="static" rgba=".5 .45 .4 1"/>
     <body name="plate" pos="0 0 0">
-      <geom name="plate" type="box" size="{_f(px, py, pz)}" pos="0 0 {pz:.6g}" class="static"/>
+      <geom name="plate" type="box" size="{_f(px, py, pz)}" pos="0 0 {pz:.10g}" class="static"/>
       {''.join(ring)}
     </body>
     <body name="dowel" pos="{_f(dx, dy, 0)}">
-      <geom name="dowel" type="cylinder" size="{scene.dowel_radius_m:.6g} {dh:.6g}"
-            pos="0 0 {top + dh:.6g}" class="static" rgba=".6 .4 .2 1"/>
+      <geom name="dowel" type="cylinder" size="{scene.dowel_radius_m:.10g} {dh:.10g}"
+            pos="0 0 {top + dh:.10g}" class="static" rgba=".6 .4 .2 1"/>
     </body>
     {_object_xml(obj, scene)}
     <body name="hand" pos="0 0 0" gravcomp="1">
       {''.join(wj)}
-      <inertial pos="{hx:.6g} 0 {-hz:.6g}" mass="{hand.palm_mass_kg:.6g}"
+      <inertial pos="{hx:.10g} 0 {-hz:.10g}" mass="{hand.palm_mass_kg:.10g}"
                 diaginertia="2e-4 2e-4 3e-4"/>
       <geom name="palm" type="box" size="{_f(hx, hy, hz)}" pos="{_f(hx, 0, -hz)}" class="skin"
             mass="0"/>
-      {''.join(f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.6g}" rgba="1 .3 .3 .3"/>' for s in sites.get("hand", []))}
+      {''.join(f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.10g}" rgba="1 .3 .3 .3"/>' for s in sites.get("hand", []))}
       {''.join(_finger_xml(f, hand, sites) for f in hand.fingers)}
     </body>
   </worldbody>

@@ -1,0 +1,272 @@
+"""The twin as a Rig: interfaces, clocks, skin frames, safety, free drive, scripted demo,
+determinism, and one full replay of the scripted demonstration judged by the physics."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from teachtool.rig.base import Arm, Clock, NotConnectedError, RigError, SafetyLimitError, Skin  # noqa: E402
+from teachtool.rig.factory import RigOptions, make_rig  # noqa: E402
+from teachtool.rig.twin.demo import PHASES, keypoint_replay, scripted_demo  # noqa: E402
+from teachtool.rig.twin.rig import SimClock, TwinRig, make_twin_rig  # noqa: E402
+
+
+class RecordingSkin:
+    """Test stand-in for the skin model: counts = 6500 + 100 * force, and it keeps its inputs."""
+
+    def __init__(self):
+        self.calls = []
+
+    def reset(self, seed):
+        self.seed = seed
+
+    def step(self, force_n, bend_rad, t_s):
+        self.calls.append((np.array(force_n), np.array(bend_rad), t_s))
+        return (6500 + np.round(100 * np.asarray(force_n))).astype(np.int64)
+
+
+@pytest.fixture()
+def rig():
+    r = make_twin_rig(RigOptions(seed=3), skin_model=RecordingSkin())
+    r.connect()
+    yield r
+    r.disconnect()
+
+
+def test_interfaces_and_info(rig):
+    assert isinstance(rig, TwinRig) and rig.kind == "twin"
+    assert isinstance(rig.arm, Arm) and isinstance(rig.skin, Skin)
+    assert isinstance(rig.clock, SimClock) and isinstance(rig.clock, Clock)
+    assert rig.clock.realtime is False
+    for key in ("object", "timestep_s", "hand", "temperature_c"):
+        assert key in rig.info
+    assert rig.info["object"] == "sphere:60:34"
+
+
+def test_not_connected_raises():
+    r = make_twin_rig(RigOptions(), skin_model=RecordingSkin())
+    with pytest.raises(NotConnectedError):
+        r.arm.latest_pose()
+    with pytest.raises(NotConnectedError):
+        r.skin.read_frames()
+
+
+def test_servo_and_clock(rig):
+    rig.prepare_trial(1)
+    home = rig.home_pose()
+    r0 = rig.arm.latest_pose()
+    assert np.allclose(r0.pose[:3], home[:3], atol=1e-3)
+    target = home + np.array([0.02, 0.01, -0.03, 0, 0, 0])
+    t0 = rig.clock.now()
+    sent = rig.arm.servo(target, 0.5)
+    assert np.array_equal(sent, target)
+    rig.clock.sleep_until(t0 + 0.7)
+    r1 = rig.arm.latest_pose()
+    assert r1.t_s == pytest.approx(t0 + 0.7, abs=1e-9)
+    assert np.allclose(r1.pose[:3], target[:3], atol=3e-4)
+
+
+def test_safety_limits(rig):
+    bad = rig.home_pose()
+    bad[2] = -0.05
+    with pytest.raises(SafetyLimitError):
+        rig.arm.servo(bad, 0.1)
+    with pytest.raises(SafetyLimitError):
+        rig.arm.servo(np.array([0, 0, np.nan, 0, 0, 0]), 0.1)
+
+
+def test_skin_frames_at_10hz(rig):
+    rig.prepare_trial(2)
+    model = rig._core.skin_model
+    model.calls.clear()
+    rig.skin.start_stream()
+    t0 = rig.clock.now()
+    rig.clock.sleep_until(t0 + 1.0)
+    frames = rig.skin.read_frames()
+    assert len(frames) == 10
+    seqs = [f.seq for f in frames]
+    assert seqs == list(range(seqs[0], seqs[0] + 10))
+    assert np.allclose(np.diff([f.t_s for f in frames]), 0.1)
+    assert all(f.counts.shape == (32,) and f.counts.dtype == np.int64 for f in frames)
+    assert rig.skin.latest_frame() is frames[-1]
+    assert rig.skin.read_frames() == []
+    assert len(model.calls) == 10 and model.calls[0][0].shape == (32,)
+    assert rig.skin.counters.received >= 10 and rig.skin.counters.dropped == 0
+    rig.skin.stop_stream()
+    rig.clock.sleep_until(rig.clock.now() + 0.5)
+    assert rig.skin.read_frames() == []
+
+
+def test_clock_is_monotonic_across_trials(rig):
+    rig.prepare_trial(1)
+    rig.clock.sleep_until(rig.clock.now() + 0.3)
+    t = rig.clock.now()
+    rig.prepare_trial(2)
+    assert rig.clock.now() >= t
+    assert rig.sim.t_s == 0.0
+
+
+def test_free_drive_jog_and_stop(rig):
+    rig.prepare_trial(1)
+    with pytest.raises(RigError):
+        rig.arm.jog(np.array([0.01, 0, 0, 0, 0, 0]))
+    rig.arm.start_free_drive()
+    assert rig.arm.free_drive_active
+    p0 = rig.arm.latest_pose().pose
+    rig.arm.jog(np.array([0.01, 0, 0, 0, 0, 0]))
+    rig.clock.sleep_until(rig.clock.now() + 0.4)
+    p1 = rig.arm.latest_pose().pose
+    assert p1[0] - p0[0] == pytest.approx(0.01, abs=3e-4)
+    rig.arm.stop()
+    rig.arm.stop_free_drive()
+    assert not rig.arm.free_drive_active
+
+
+def test_scripted_demo_shape():
+    d = scripted_demo(0)
+    assert d.rate_hz == 10.0 and d.duration_s >= 15.0
+    assert d.poses.shape == (len(d.times_s), 6)
+    assert np.allclose(np.diff(d.times_s), 0.1)
+    b = d.boundary_indices
+    assert list(d.phase_boundaries) == list(PHASES) and len(b) == 8
+    assert b[0] == 0 and b[-1] == len(d.times_s) - 1 and all(np.diff(b) > 0)
+    # paper timing: the lift starts after ~9 s
+    assert d.times_s[d.phase_boundaries["close"]] >= 9.0
+    assert np.array_equal(scripted_demo(0).poses, d.poses)
+    assert not np.array_equal(scripted_demo(1).poses, d.poses)
+    # smooth: no jump larger than ~3 cm per sample
+    assert np.abs(np.diff(d.poses[:, :3], axis=0)).max() < 0.03
+
+
+def test_scripted_operator_drives_the_wrist(rig):
+    rig.prepare_trial(0)
+    rig.arm.start_free_drive()
+    demo = rig.start_scripted_demo(0)
+    t0 = rig.clock.now()
+    i = demo.phase_boundaries["approach"]
+    rig.clock.sleep_until(t0 + demo.times_s[i] + 0.1)
+    got = rig.arm.latest_pose().pose
+    assert np.allclose(got[:3], demo.poses[i, :3], atol=2e-3)
+    rig.arm.stop_free_drive()
+
+
+def _short_trial(seed):
+    r = make_twin_rig(RigOptions(seed=seed), skin_model=RecordingSkin())
+    r.connect()
+    r.prepare_trial(seed)
+    r.skin.start_stream()
+    demo = scripted_demo(0)
+    t0 = r.clock.now()
+    poses = []
+    for i in range(1, 70):
+        r.arm.servo(demo.poses[i], 0.1)
+        r.clock.sleep_until(t0 + demo.times_s[i])
+        poses.append(r.arm.latest_pose().pose)
+    frames = np.array([f.counts for f in r.skin.read_frames()])
+    log = r.sim.trial_log()
+    r.disconnect()
+    return np.array(poses), frames, log.obj_pos_m, r.sim.rest_angles()
+
+
+def test_short_trial_is_bit_identical_for_the_same_seed():
+    a = _short_trial(5)
+    b = _short_trial(5)
+    for x, y in zip(a, b):
+        assert np.array_equal(x, y)
+    c = _short_trial(6)
+    assert not np.array_equal(a[3], c[3])  # posture variation differs
+
+
+def _replay(rig, trial_seed, shift_xy=(0.0, 0.0), recovery=None):
+    """The tuning replay (benchmarks/tune_twin.py): demo 0's keypoints, linear interpolation,
+    1 s hold at the start; ``recovery`` = (dx, dy, t_s) ramped in over 4 samples from t_s and out
+    over the 4 samples before the 'carry' keypoint."""
+    demo = scripted_demo(0)
+    times, poses = keypoint_replay(demo, shift_xy)
+    if recovery is not None:
+        sx, sy, t_dec = recovery
+        i0 = int(round(t_dec * demo.rate_hz))
+        i_out = demo.phase_boundaries["carry"]
+        ramp = np.array([min(np.clip((i - i0 + 1) / 4, 0, 1), np.clip((i_out - i) / 4, 0, 1))
+                         for i in range(len(times))])
+        poses = poses.copy()
+        poses[:, 0] += ramp * sx
+        poses[:, 1] += ramp * sy
+    rig.prepare_trial(trial_seed, start_pose=poses[0])
+    t0 = rig.clock.now()
+    rig.arm.servo(poses[0], 1.0)
+    rig.clock.sleep_until(t0 + 1.0)
+    t0 = rig.clock.now()
+    for i in range(1, len(times)):
+        rig.arm.servo(poses[i], times[i] - times[i - 1])
+        rig.clock.sleep_until(t0 + times[i])
+    return rig.judge()
+
+
+def test_scripted_demo_replay_succeeds_unperturbed(rig):
+    """The demonstration, replayed without perturbation with trial seed 1 (posture variation
+    drawn from 1), is one of the successes (BENCHMARKS.md, 'Twin outcomes': seed 0 unperturbed
+    is one of the F1 trials)."""
+    code, reason, details = _replay(rig, 1)
+    assert code == "S1", reason
+    assert 9.0 < details["t_lift_s"] < details["t_dowel_s"]
+
+
+def test_recovery_shift_relieves_the_trapped_sphere(rig):
+    """Trial seed 0 unperturbed is an F1 (the index traps the sphere against the plate); the
+    recommended recovery shift (+6 mm x from 7.0 s, BENCHMARKS.md) turns that same trial into a
+    success: the outcome changes because of what the shift does to the contact."""
+    code, reason, _ = _replay(rig, 0)
+    assert code == "F1", reason
+    code, reason, _ = _replay(rig, 0, recovery=(0.006, 0.0, 7.0))
+    assert code == "S1", reason
+
+
+def test_keypoint_replay_perturbation_tapers():
+    demo = scripted_demo(0)
+    times, poses = keypoint_replay(demo, (0.004, -0.002))
+    _, base = keypoint_replay(demo)
+    n = len(demo.times_s)
+    assert np.allclose(poses[:n, 0] - base[:n, 0], 0.004)
+    assert np.allclose(poses[-1, :2], base[-1, :2])
+    assert len(times) == n + 10
+
+
+def test_realtime_mode_paces_the_wall_clock():
+    r = make_twin_rig(RigOptions(realtime=True), skin_model=RecordingSkin())
+    assert r.clock.realtime
+    r.connect()
+    try:
+        r.skin.start_stream()
+        target = r.clock.now() + 0.5
+        r.clock.sleep_until(target)
+        assert r.clock.now() >= target
+        deadline = time.perf_counter() + 5.0
+        while r.sim.t_s < 0.3 and time.perf_counter() < deadline:
+            time.sleep(0.01)  # the device thread, not this one, steps the physics
+        assert r.sim.t_s >= 0.3
+        frames = r.skin.read_frames()
+        assert len(frames) >= 1
+    finally:
+        r.disconnect()
+    assert r.clock._thread is None
+
+
+def test_factory_builds_the_twin_with_the_real_skin_model():
+    r = make_rig("twin", options=RigOptions(seed=1))
+    assert isinstance(r, TwinRig)
+    r.connect()
+    try:
+        r.prepare_trial(1)
+        r.skin.start_stream()
+        r.clock.sleep_until(r.clock.now() + 0.3)
+        frames = r.skin.read_frames()
+        assert len(frames) == 3
+        assert 5000 < np.median(frames[-1].counts) < 8000
+    finally:
+        r.disconnect()

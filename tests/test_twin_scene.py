@@ -1,0 +1,131 @@
+"""The twin's scene and physics parameters: the hand's documented parameters are what MuJoCo
+compiles (a silently wrong rest angle changes every outcome), the receptor layout follows the
+channel map, the object rests in its recess, posture variation is seeded."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from teachtool.rig.twin.scene import (  # noqa: E402
+    DEFAULT_HAND, DEFAULT_SCENE, DEG, build_mjcf, object_rest_z, receptor_layout,
+)
+from teachtool.rig.twin.sim import TwinSim, joints_to_pose, pose_to_joints  # noqa: E402
+from teachtool.types import CHANNEL_MAP, ObjectSpec  # noqa: E402
+
+HIGH = np.array([-0.12, 0.0, 0.25, 0.0, 0.0, 0.0])  # wrist well clear of everything
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return TwinSim()
+
+
+def test_tuned_hand_parameters_are_pinned():
+    # These numbers were tuned against the paper's outcome statistics (BENCHMARKS.md); a change
+    # here must be deliberate and re-tuned.
+    h = DEFAULT_HAND
+    assert [f.name for f in h.fingers] == ["thumb", "index", "middle"]
+    th, ix, mi = h.fingers
+    assert np.allclose(np.array(th.rest_rad) / DEG, [0, 55])
+    assert np.allclose(np.array(ix.rest_rad) / DEG, [0, 65, 60])
+    assert ix.rest_rad == mi.rest_rad
+    assert ix.stiffness_nm_per_rad == (0.25, 0.12, 0.06)
+    assert th.stiffness_nm_per_rad == (0.30, 0.15)
+    assert h.rest_jitter_rad == pytest.approx(2 * DEG)
+    assert ix.friction[0] == pytest.approx(0.35) and h.friction[0] == pytest.approx(0.5)
+    assert DEFAULT_SCENE.timestep_s == pytest.approx(0.002)
+
+
+def test_compiled_springs_match_the_parameters(sim):
+    # springref and range follow the compiler's angle unit: the scene must compile in radians.
+    m = sim.model
+    for f in DEFAULT_HAND.fingers:
+        for j, rest in enumerate(f.rest_rad):
+            jid = m.joint(f"{f.name}_j{j}").id
+            assert m.qpos_spring[m.jnt_qposadr[jid]] == pytest.approx(rest, abs=1e-9)
+            assert m.jnt_stiffness[jid] == pytest.approx(f.stiffness_nm_per_rad[j])
+            lo, hi = m.jnt_range[jid]
+            assert lo == pytest.approx(DEFAULT_HAND.joint_range_rad[0])
+            assert hi == pytest.approx(DEFAULT_HAND.joint_range_rad[1])
+    assert m.opt.timestep == pytest.approx(DEFAULT_SCENE.timestep_s)
+
+
+def test_rest_posture_holds_when_nothing_touches(sim):
+    sim.reset(None, HIGH)
+    assert np.allclose(sim.finger_angles(), sim.rest_angles(), atol=1e-9)
+    sim.advance_to(0.5)
+    assert np.abs(sim.finger_angles() - sim.rest_angles()).max() < 0.5 * DEG
+    assert np.allclose(sim.receptor_force(), 0.0)
+    assert np.abs(sim.receptor_bend()).max() < 0.5 * DEG
+
+
+def test_posture_variation_is_seeded_and_bounded(sim):
+    sim.reset(7, HIGH)
+    a = sim.rest_angles()
+    sim.reset(7, HIGH)
+    assert np.array_equal(a, sim.rest_angles())
+    sim.reset(8, HIGH)
+    b = sim.rest_angles()
+    assert not np.array_equal(a, b)
+    sim.reset(None, HIGH)
+    nominal = sim.rest_angles()
+    assert np.abs(a - nominal).max() <= DEFAULT_HAND.rest_jitter_rad + 1e-12
+    assert np.abs(a - nominal).max() > 0
+
+
+def test_receptor_layout_follows_channel_map(sim):
+    lay = receptor_layout()
+    assert [s["name"] for s in lay] == list(CHANNEL_MAP)
+    for s in lay:
+        assert sim.model.site(f"rx_{s['name']}") is not None
+        if ".joint" in s["name"]:
+            assert s["joint"] is not None and s["bend_sign"] in (1, -1)
+        else:
+            assert s["joint"] is None
+    assert sim.receptor_force().shape == (32,)
+    assert sim.receptor_bend().shape == (32,)
+
+
+def test_object_rests_centred_in_recess(sim):
+    sim.reset(None, HIGH)
+    p = sim.object_pos()
+    assert np.hypot(p[0], p[1]) < 1e-4
+    assert p[2] == pytest.approx(object_rest_z(sim.obj), abs=1e-3)
+
+
+@pytest.mark.parametrize("spec", ["box:40x40x50:40", "cylinder:40x60:30", "sphere:70"])
+def test_other_objects_compile_and_settle(spec):
+    obj = ObjectSpec.parse(spec)
+    s = TwinSim(obj)
+    s.reset(None, HIGH)
+    s.advance_to(0.3)
+    p = s.object_pos()
+    assert np.hypot(p[0], p[1]) < 2e-3
+    assert abs(p[2] - object_rest_z(obj)) < 3e-3
+    assert f'name="obj" type="{obj.shape}"' in build_mjcf(obj)
+
+
+def test_pose_joint_conversion_round_trips():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        pose = np.concatenate([rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.8, 0.8, 3)])
+        back = joints_to_pose(pose_to_joints(pose))
+        assert np.allclose(back, pose, atol=1e-9)
+
+
+def test_wrist_tracks_a_segment(sim):
+    sim.reset(None, HIGH)
+    target = HIGH + np.array([0.03, -0.02, -0.04, 0.0, 0.1, 0.05])
+    sim.set_wrist_segment(pose_to_joints(target), 1.0)
+    sim.advance_to(0.5)
+    mid = sim.wrist_pose()
+    assert np.allclose(mid[:3], (HIGH[:3] + target[:3]) / 2, atol=5e-4)
+    sim.advance_to(1.3)
+    got = sim.wrist_pose()
+    assert np.allclose(got[:3], target[:3], atol=2e-4)
+    assert np.allclose(got[3:], target[3:], atol=math.radians(0.1))
