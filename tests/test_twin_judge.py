@@ -76,8 +76,36 @@ def test_pressed_while_thumb_holds_is_not_trapping():
     touch[600:900, ix] = touch[600:900, th] = True
     force[600:900, ix] = 1.5
     pos[900:, 0] = 0.05
-    code, _, _ = judge.judge_log(_mk(t, pos, touch, force))
-    assert code == "F3"
+    code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
+    assert code == "F4" and "index" in reason
+
+
+def test_pushed_out_by_the_thumb_is_f4():
+    t, pos, touch, force = _log()
+    th = PARTNERS.index("thumb")
+    touch[600:700, th] = True
+    force[600:700, th] = 1.5
+    pos[700:, 0] = 0.2
+    code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
+    assert code == "F4" and "thumb" in reason
+
+
+def test_brushed_away_lightly_is_missed():
+    t, pos, touch, force = _log()
+    th = PARTNERS.index("thumb")
+    touch[600:700, th] = True
+    force[600:700, th] = 0.2
+    pos[700:, 0] = 0.05
+    assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F3"
+
+
+def test_trapped_but_not_ejected_is_missed():
+    t, pos, touch, force = _log()
+    ix = PARTNERS.index("index")
+    touch[600:900, ix] = True
+    force[600:900, ix] = 1.5
+    code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
+    assert code == "F3" and "trapped" in reason
 
 
 def test_untouched_object_is_missed():

@@ -26,10 +26,12 @@ Rules, first match wins:
 ``S1`` a lift happened, the object then touched the dowel, and it was not dropped in between.
 ``F2`` a lift happened and the object was dropped before it touched the dowel.
 ``F1`` no lift; the object was trapped under the index and then ejected.
-``F3`` no lift and not F1: missed (the object stayed in or near the recess, or was brushed away
-       without being trapped).
-``F4`` anything else (e.g. lifted but never released by the dowel, or never lifted after an
-       ejection that was not preceded by trapping by the index).
+``F3`` no lift and not F1: missed. The object stayed in the recess (never displaced more than
+       ``EJECT_M``), or was only brushed out of it (no hand part ever pressed it with
+       ``TRAP_N``).
+``F4`` anything else: lifted but never released by the dowel (still held at the end), or pushed
+       out of the recess by a hand part pressing it with at least ``TRAP_N`` without the index
+       trap (e.g. the thumb landing on the object and shoving it away).
 
 The judge is deliberately simple and is not tuned to make the twin look good: the twin is tuned,
 not the judge. Imports numpy only.
@@ -135,11 +137,17 @@ def judge_log(log) -> tuple[str, str, dict]:
             return ("F1", f"trapped under the index from {t[first_trap]:.2f} s ({trap_s:.2f} s "
                           f"pressed) and ejected at {t_ej:.2f} s", details)
     ej_any = np.nonzero((horiz > EJECT_M) & support)[0]
-    if len(ej_any) and trap_s < TRAP_S and not hand.any():
-        return "F3", "never touched by the hand", details
+    hand_cols = [_col("thumb"), _col("index"), _col("middle"), _col("palm")]
+    pressed = bool((force[:, hand_cols] >= TRAP_N).any())
+    details["max_hand_force_n"] = float(force[:, hand_cols].max())
     if not len(ej_any):
+        if trap_s >= TRAP_S:
+            return ("F3", f"never lifted: trapped under the index for {trap_s:.2f} s but never "
+                          "ejected; the object stayed in the recess", details)
         return "F3", "never lifted: the object stayed in the recess (missed)", details
-    if trap_s < TRAP_S:
+    if not pressed:
         return ("F3", f"never lifted: brushed {horiz.max() * 1000:.0f} mm out of the recess "
-                      "without being trapped", details)
-    return "F4", "never lifted (trapped but not ejected)", details
+                      "(missed)", details)
+    who = max(("thumb", "index", "middle", "palm"), key=lambda p: force[:, _col(p)].max())
+    return ("F4", f"never lifted: pushed {horiz.max() * 1000:.0f} mm out of the recess by the "
+                  f"{who} without being trapped under the index", details)
