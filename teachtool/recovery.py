@@ -21,20 +21,23 @@ class RecoveryConfig:
     """How the recovery shift is shaped.
 
     step_m: shift added per ramp-in step, base frame (x, y, z) in metres. The original lab code
-        used (−0.005, +0.001, 0); the twin's default is set from its tuning (see BENCHMARKS.md).
+        used (−0.005, +0.001, 0) in its robot's base frame; the default, +1.5 mm x per step
+        (+6 mm in all, towards the fingertips, away from the thumb), is the shift the twin's
+        recovery oracle found to relieve the index trap best (BENCHMARKS.md, "Twin outcomes").
     steps: number of ramp-in samples (the full shift is ``steps * step_m``).
     ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
     max_shift_m: bound on the norm of the full shift; a config beyond it is refused.
     latest_decision_s: a failure decided after this time (s since trial start) does not trigger
-        recovery (it is too late to help; paper: no recovery succeeded after ~8.1 s). None: no
+        recovery: it is too late to help (paper: no recovery succeeded after ~8.1 s; the twin's
+        oracle rescues ~60 % of index traps at 6-7.5 s, 48 % at 8.5 s, 19 % at 9.5 s). None: no
         limit.
     """
 
-    step_m: tuple[float, float, float] = (-0.005, 0.001, 0.0)
+    step_m: tuple[float, float, float] = (0.0015, 0.0, 0.0)
     steps: int = 4
-    ramp_out_s: float = 1.0
+    ramp_out_s: float = 0.4
     max_shift_m: float = 0.025
-    latest_decision_s: float | None = None
+    latest_decision_s: float | None = 9.0
 
     def validate(self) -> None:
         from teachtool.errors import UserError

@@ -32,7 +32,8 @@ class ReplayPlan:
     times_s: (M,) sample times from trial start, s (the demonstration's timing, then the tail).
     poses: (M, 6) commanded poses including the perturbation (m, rad).
     keypoint_samples: sample index of each keypoint within the plan.
-    release_sample: first sample of the release (recovery must be gone by then).
+    release_sample: the sample where the push into the dowel begins (a recovery shift must be
+        gone by then).
     rate_hz: nominal sample rate.
     """
 
@@ -229,10 +230,13 @@ def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
     kps = [int(k["index"]) for k in plan_inputs["template"]["keypoints"]]
     kp_samples = np.asarray(kps) - kps[0]
     classes = [k.get("class") for k in plan_inputs["template"]["keypoints"]]
-    if "release" in classes:
-        release = int(kp_samples[classes.index("release")])
+    # The keypoint tagged "release" is the pose pushed into the dowel; the segment leading to it
+    # is the push, so a recovery shift must be gone at the keypoint before it. Without a release
+    # tag, assume the usual ending (..., carry, release, retreat).
+    if "release" in classes[1:]:
+        release = int(kp_samples[classes.index("release", 1) - 1])
     else:
-        release = int(kp_samples[-2]) if len(kp_samples) > 1 else int(kp_samples[-1])
+        release = int(kp_samples[max(len(kp_samples) - 3, 0)])
     return ReplayPlan(times_s=np.asarray(times, dtype=float) - float(times[0]),
                       poses=np.asarray(poses, dtype=float), keypoint_samples=kp_samples,
                       release_sample=release, rate_hz=plan_inputs.get("rate_hz", 10.0))

@@ -359,6 +359,9 @@ def make_twin_rig(opts=None, *, hand: HandParams = DEFAULT_HAND,
         "hand": hand.summary(),
         "dowel_pos_m": list(scene.dowel_pos_m),
         "tool_frame": "wrist at the back of the hand; x to fingertips, z dorsal",
+        # "Toward the thumb" in the tool frame, for template adaptation: the object sits between
+        # the thumb (behind it, −x) and the index/middle tips (+x).
+        "thumb_axis": [-1.0, 0.0, 0.0],
     }
     rig = TwinRig(core, clock, info)
     sim.reset(int(opts.seed), rig.home_pose())
