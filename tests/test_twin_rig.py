@@ -270,3 +270,13 @@ def test_factory_builds_the_twin_with_the_real_skin_model():
         assert 5000 < np.median(frames[-1].counts) < 8000
     finally:
         r.disconnect()
+
+
+def test_judge_log_is_bounded_for_long_free_drive(rig):
+    # A long free-drive recording must not grow the judge's state log without bound.
+    sim = rig.sim if hasattr(rig, "sim") else rig._core.sim
+    sim._log_max, sim._log_trim = 50, 10
+    rig.clock.sleep_until(rig.clock.now() + 2.0)  # 200 log entries at 10 ms
+    assert len(sim._log) <= 60
+    log = sim.trial_log()
+    assert log.t_s[-1] - log.t_s[0] < 0.7  # the newest part is what is kept

@@ -30,6 +30,9 @@ from teachtool.types import DEFAULT_OBJECT, N_CHANNELS, ObjectSpec
 PARTNERS = ("table", "plate", "dowel", "thumb", "index", "middle", "palm")
 #: Log period in physics steps' worth of seconds (the judge's time resolution).
 LOG_PERIOD_S = 0.01
+#: The judge needs one trial (about 22 s) of log; a long free-drive recording must not grow memory
+#: without bound, so only the newest LOG_MAX_S of the log is kept (trimmed in chunks).
+LOG_MAX_S = 300.0
 
 
 def pose_to_joints(pose: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
@@ -108,6 +111,8 @@ class TwinSim:
         self._seg_end: int | None = None
         self._seg_q1 = np.zeros(6)
         self._log: list[np.ndarray] = []
+        self._log_max = int(LOG_MAX_S / LOG_PERIOD_S)
+        self._log_trim = max(1, self._log_max // 10)
         self.frame_period_s = 0.1
         self._frame_every = max(1, int(round(self.frame_period_s / self.dt)))
         self.on_frame: Callable[[float], None] | None = None
@@ -254,6 +259,8 @@ class TwinSim:
             oc[11 + i] = math.sqrt(sd[a + 1] ** 2 + sd[a + 2] ** 2 + sd[a + 3] ** 2)
         oc[18:24] = d.qpos[self._wq]
         self._log.append(oc)
+        if len(self._log) > self._log_max + self._log_trim:
+            del self._log[: self._log_trim]
 
     def trial_log(self) -> TrialLog:
         a = np.array(self._log) if self._log else np.zeros((0, 24))
