@@ -2,7 +2,8 @@
 
 Input: a ``TrialLog`` (``sim.py``): every 10 ms the object's centre, and for each partner (table,
 plate, dowel, thumb, index, middle, palm) whether it touches the object and the net contact force.
-No knowledge of the trajectory, the perturbation or the skin is used.
+No knowledge of the trajectory, the perturbation or the skin is used. Times in the reasons and
+details are simulated seconds since ``prepare_trial`` (a replay's 1 s approach included).
 
 Definitions (heights relative to the object's rest height ``z0`` in the recess):
 

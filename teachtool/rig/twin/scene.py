@@ -21,7 +21,15 @@ position actuator and a velocity actuator fed the commanded velocity; gravity is
 the whole hand. The fingers have no actuators: passive hinges with stiffness, damping and a
 rest angle (``springref``) standing in for the tendon springs and their pretension.
 
-Imports numpy and the shared types only (no MuJoCo: the text is compiled by ``sim.py``).
+Contact friction: MuJoCo combines two geoms' friction by taking the larger coefficient, so the
+object's own friction is set low (0.2) and each pair is decided by the other side: plate, recess
+and dowel 0.8, thumb and palm skin 0.5, index and middle skin 0.35 (a fingertip pressing on the
+sphere's top slides over it when the wrist shifts, instead of dragging it along). Two no-slip
+solver iterations stop a held sphere from creeping out of the grasp (MuJoCo's soft contacts
+otherwise let it slide slowly under its weight); they cost ~40 % of the speed.
+
+Imports the standard library and the shared types only (no MuJoCo: the text is compiled by
+``sim.py``).
 """
 
 from __future__ import annotations
