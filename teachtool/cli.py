@@ -54,6 +54,9 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
                    help="ambient temperature seen by the twin's skin, in °C (default 22)")
     g.add_argument("--realtime", action="store_true",
                    help="pace the twin like a real rig (default: as fast as the physics allows)")
+    g.add_argument("--rig-config", default=None, metavar="FILE",
+                   help="TOML with [ur5] arm options and [ur5.safety] limits for a real arm "
+                        "(see README, 'Real rig')")
 
 
 def build_parser() -> argparse.ArgumentParser:

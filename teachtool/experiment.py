@@ -85,6 +85,7 @@ class BatchConfig:
     model_path: str | None = None
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     warmup_samples: int | None = None
+    rig_config: str | None = None
 
 
 # --------------------------------------------------------------------------- worker side
@@ -102,10 +103,11 @@ def _worker_init(cfg: BatchConfig) -> None:
 
 def _get_rig(cfg: BatchConfig):
     if _W.get("rig") is None:
-        from teachtool.rig.factory import RigOptions, make_rig
+        from teachtool.rig.factory import RigOptions, load_rig_config, make_rig
 
         opts = RigOptions(seed=0, object=ObjectSpec.parse(cfg.object_spec),
-                          temperature_c=cfg.temperature_c, realtime=cfg.realtime)
+                          temperature_c=cfg.temperature_c, realtime=cfg.realtime,
+                          extra=load_rig_config(cfg.rig_config))
         rig = make_rig(cfg.rig, cfg.arm, cfg.skin, options=opts)
         rig.connect()
         _W["rig"] = rig

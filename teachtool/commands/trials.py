@@ -134,7 +134,11 @@ def cmd_trials(args) -> int:
                       object_spec=plan_inputs["target_object"],
                       temperature_c=args.temperature_c, realtime=args.realtime,
                       model_path=model_path, recovery=recovery_from_args(args),
-                      warmup_samples=args.warmup)
+                      warmup_samples=args.warmup, rig_config=args.rig_config)
+    if args.rig_config:
+        from teachtool.rig.factory import load_rig_config
+
+        load_rig_config(args.rig_config)  # a bad file fails here, before any trial starts
     specs = trial_specs(args.n, args.seed, args.perturb_mm / 1000.0, mode)
     stop = threading.Event()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \

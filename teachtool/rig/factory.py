@@ -36,6 +36,16 @@ class RigOptions:
     extra: dict = field(default_factory=dict)
 
 
+def load_rig_config(path) -> dict:
+    """``RigOptions.extra`` from a rig config TOML: the ``[ur5]`` table (UR5Arm options) with its
+    ``[ur5.safety]`` limits. Errors name the file."""
+    if not path:
+        return {}
+    from teachtool.rig.ur5 import load_ur5_options  # no SDK import at module level
+
+    return {"ur5": load_ur5_options(path)}
+
+
 def _split(spec: str) -> tuple[str, str]:
     kind, _, arg = spec.partition(":")
     return kind.strip().lower(), arg.strip()
