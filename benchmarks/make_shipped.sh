@@ -3,7 +3,8 @@
 # run the paper's experiments on the twin, printing the figures BENCHMARKS.md quotes.
 #
 # Seeds: demonstration 1; training trials seed 100 (650 trials); fresh evaluation trials seed
-# 200 (200 trials, never used in training); alternating experiment seed 300 (250 trials).
+# 400 (200 trials, never used in training or in choosing anything; seed 200 was used once to
+# compare training lengths, see BENCHMARKS.md); alternating experiment seed 300 (250 trials).
 # Takes roughly 30-40 minutes on a 2-core machine. Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,20 +25,22 @@ if [ ! -d "$SD/sample" ]; then
   teachtool --sessions-dir "$SD" keypoints sample --k 7 --json > "$OUT/keypoints.json"
 fi
 
-log "$N_TRAIN training trials (seed 100)"
-rm -rf "$SD/train650"
-teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session train650 --seed 1 --json > /dev/null
-cp "$SD/sample/template.toml" "$SD/train650/template.toml"
-/usr/bin/time -v teachtool --sessions-dir "$SD" trials train650 --n "$N_TRAIN" --seed 100 --workers "$W" --json > "$OUT/trials650.json" 2> "$OUT/trials650.time"
+if [ -z "${REUSE_TRAIN:-}" ] || [ ! -d "$SD/train650/trials" ]; then
+  log "$N_TRAIN training trials (seed 100)"
+  rm -rf "$SD/train650"
+  teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session train650 --seed 1 --json > /dev/null
+  cp "$SD/sample/template.toml" "$SD/train650/template.toml"
+  /usr/bin/time -v teachtool --sessions-dir "$SD" trials train650 --n "$N_TRAIN" --seed 100 --workers "$W" --json > "$OUT/trials650.json" 2> "$OUT/trials650.time"
+fi
 
 log "training (seed 0)"
 /usr/bin/time -v teachtool --sessions-dir "$SD" --models-dir "$MD" train train650 --out "$MD/sample.pt" --seed 0 --force $EPOCHS_ARG --json > "$OUT/train.json" 2> "$OUT/train.time"
 
-log "$N_EVAL fresh evaluation trials (seed 200)"
+log "$N_EVAL fresh evaluation trials (seed 400)"
 rm -rf "$SD/eval200"
 teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session eval200 --seed 1 --json > /dev/null
 cp "$SD/sample/template.toml" "$SD/eval200/template.toml"
-teachtool --sessions-dir "$SD" trials eval200 --n "$N_EVAL" --seed 200 --workers "$W" --json > "$OUT/trials200.json"
+teachtool --sessions-dir "$SD" trials eval200 --n "$N_EVAL" --seed 400 --workers "$W" --json > "$OUT/trials200.json"
 teachtool --sessions-dir "$SD" --models-dir "$MD" eval "$MD/sample.pt" eval200 --json > "$OUT/eval200.json"
 
 log "$N_ALT-trial alternating experiment (seed 300)"

@@ -37,7 +37,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the split, initial weights, dropout and augmentation")
     p.add_argument("--epochs", type=int, default=None,
-                   help="passes over the augmented set (default: TrainConfig.epochs, 24)")
+                   help="passes over the augmented set (default: TrainConfig.epochs, 4)")
     p.add_argument("--held-out", type=float, default=None, metavar="N",
                    help="held-out trials: a count (>= 1) or a fraction (< 1); default about 6%% "
                         "(the paper kept 40 of 650)")

@@ -115,8 +115,11 @@ class TrainConfig:
     """Time constant of the noise's exponential decay, seconds: std(t) = noise_std *
     exp(-t / noise_tau_s)."""
 
-    epochs: int = 24
-    """Passes over the augmented training set."""
+    epochs: int = 4
+    """Passes over the augmented training set (each pass = 80 clipped copies of every trial).
+    4, measured on 650 twin trials: longer training memorises the trials (loss → 0) and the
+    held-out accuracy at 15 s falls (40 held-out trials: 1.00 at 4 epochs, 0.93 at 8, 0.88 at 12,
+    0.83 at 24; BENCHMARKS.md, "Shipped model")."""
 
     batch_size: int = 128
     """Noisy copies (sequences) per optimiser step."""
