@@ -213,13 +213,16 @@ def test_stop_key_halts_at_once_and_keeps_finished_trials(tmp_path):
             await wait_for(pilot, lambda: scr.runner.summary is not None)
             s = scr.runner.summary
             assert s["stopped"] and s["stop_reason"] == "operator" and not s["error"]
-            assert 1 <= s["done"] < 20 and s["aborted"] == 1
+            # The key can land between two trials (then nothing is running to abort) on a
+            # loaded machine; either way every finished trial is kept.
+            assert 1 <= s["done"] < 20 and s["aborted"] in (0, 1)
             rig = slow.made[0]
             assert rig.arm.stops >= 1 and rig.disconnected_count == 1
             sess = Session.open(app.session.path)
             metas = [sess.load_trial_meta(i) for i in sess.trial_indices()]
-            assert [m["status"] for m in metas] == ["done"] * s["done"] + ["aborted"]
-            assert "stopped" in metas[-1]["abort_reason"]
+            assert [m["status"] for m in metas] == ["done"] * s["done"] + ["aborted"] * s["aborted"]
+            if s["aborted"]:
+                assert "stopped" in metas[-1]["abort_reason"]
 
     asyncio.run(run())
 
