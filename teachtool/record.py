@@ -46,7 +46,7 @@ from typing import Callable
 import numpy as np
 
 from teachtool.rig.base import Rig
-from teachtool.session import Session, SampleWriter
+from teachtool.session import SampleWriter, Session, toml_safe
 from teachtool.types import DEFAULT_RATE_HZ, N_CHANNELS, Sample
 
 
@@ -284,7 +284,7 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
     meta = session.meta
     meta.update({"rate_hz": float(rate_hz), "status": "recording", "rig": rig.kind})
     if rig.info:
-        meta["rig_info"] = _plain(rig.info)
+        meta["rig_info"] = toml_safe(rig.info)
         # The hand's "toward the thumb" direction in the tool frame, when the rig knows it (the
         # twin does): template adaptation (thumb/finger contact classes) needs it.
         if "thumb_axis" in rig.info and "thumb_axis" not in meta:
@@ -347,18 +347,3 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
                 meta["demo"] = "scripted"
             session.save_meta()
     return st
-
-
-def _plain(obj):
-    """Rig info as TOML-safe plain values."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items() if v is not None}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj if v is not None]
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, (str, int, float, bool)):
-        return obj
-    return str(obj)

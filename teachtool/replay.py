@@ -16,6 +16,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
+from teachtool.session import toml_safe
 from teachtool.types import N_CHANNELS, Sample
 
 #: Extra per-sample columns every trial file has: the commanded wrist pose actually sent
@@ -166,21 +167,8 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
     if verdict is not None:
         code, reason, details = verdict
         data.meta.update(label=code, label_source="auto", judge_reason=reason,
-                         judge=_plain(details))
+                         judge=toml_safe(details))
     return data
-
-
-def _plain(obj):
-    """Make judge details TOML-safe (numpy scalars/arrays to Python, None dropped)."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items() if v is not None}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj if v is not None]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
 
 
 # --------------------------------------------------------------------------- planning

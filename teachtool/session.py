@@ -441,6 +441,22 @@ def _ranges(nums: Sequence[int]) -> str:
 # --------------------------------------------------------------------------------------------
 
 
+def toml_safe(obj):
+    """Plain, TOML-writable values from rig info, judge details and the like: numpy scalars and
+    arrays to Python, None dropped, anything else unknown as its string."""
+    if isinstance(obj, dict):
+        return {str(k): toml_safe(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, (list, tuple)):
+        return [toml_safe(v) for v in obj if v is not None]
+    if isinstance(obj, np.ndarray):
+        return toml_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, (str, int, float, bool)):
+        return obj
+    return str(obj)
+
+
 def _drop_none(obj):
     if isinstance(obj, dict):
         return {str(k): _drop_none(v) for k, v in obj.items() if v is not None}
