@@ -31,8 +31,8 @@ PARTNERS = ("table", "plate", "dowel", "thumb", "index", "middle", "palm")
 #: Log period in physics steps' worth of seconds (the judge's time resolution).
 LOG_PERIOD_S = 0.01
 #: The judge needs one trial (about 22 s) of log; a long free-drive recording must not grow memory
-#: without bound, so only the newest LOG_MAX_S of the log is kept (trimmed in chunks).
-LOG_MAX_S = 300.0
+#: without bound, so only the newest LOG_MAX_S of the log is kept (trimmed in chunks; ~1 MiB).
+LOG_MAX_S = 60.0
 
 
 def pose_to_joints(pose: np.ndarray, near: np.ndarray | None = None) -> np.ndarray:
