@@ -248,6 +248,22 @@ class SampleWriter:
 # --------------------------------------------------------------------------------------------
 
 
+def _read_text(path: Path) -> str:
+    """A file's text, or a FileFormatError naming it (missing, unreadable, not UTF-8 with the
+    line of the first bad byte)."""
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise FileFormatError(path, "file not found") from None
+    except OSError as e:
+        raise FileFormatError(path, f"cannot read: {e.strerror}") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise FileFormatError(path, "not a text file (invalid UTF-8)",
+                              line=raw[: e.start].count(b"\n") + 1) from None
+
+
 def read_samples_csv(path, extra_columns: Sequence[str] | None = None) -> Recording:
     """Read and validate a sample CSV (demo.csv or a trial's samples.csv).
 
@@ -257,17 +273,7 @@ def read_samples_csv(path, extra_columns: Sequence[str] | None = None) -> Record
     reading, n or t not strictly increasing. A final line with no line end is a torn write: it is
     dropped with a warning. Rows without skin read as NaN and are counted in ``warnings``."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found")
-    except OSError as e:
-        raise FileFormatError(path, f"cannot read: {e.strerror}")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        line = raw[: e.start].count(b"\n") + 1
-        raise FileFormatError(path, "not a text file (invalid UTF-8)", line=line)
+    text = _read_text(path)
     warnings: list[str] = []
     lines = text.split("\n")
     torn = lines[-1] != ""
@@ -498,17 +504,7 @@ _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")
 def read_toml(path) -> dict:
     """Read a TOML file; FileFormatError with the line (and column) on a syntax error."""
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found")
-    except OSError as e:
-        raise FileFormatError(path, f"cannot read: {e.strerror}")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise FileFormatError(path, "not a text file (invalid UTF-8)",
-                              line=raw[: e.start].count(b"\n") + 1)
+    text = _read_text(path)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
