@@ -19,24 +19,14 @@ import argparse
 import datetime as dt
 import json
 import os
-import platform
 import re
 import sys
 import time
 from pathlib import Path
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import machine  # noqa: E402
 
 
 def bench_train(n_trials: int, epochs: int | None, seed: int, threads: int) -> dict:

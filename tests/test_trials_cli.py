@@ -80,6 +80,14 @@ def test_trials_refuses_bad_arguments(base_session, tmp_path, capsys):
     assert main(["--sessions-dir", str(root), "trials", "s", "--n", "2", "--object",
                  "pyramid:3"]) == 2
     assert "object spec" in capsys.readouterr().err
+    # a recovery shift beyond its bound, or not numbers, is refused before any trial runs
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "1", "--recover-step-mm",
+                 "10,0"]) == 2
+    assert "exceeds the bound" in capsys.readouterr().err
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "1", "--recover-step-mm",
+                 "a,b"]) == 2
+    assert "DX,DY" in capsys.readouterr().err
+    assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())
     assert main(["--sessions-dir", str(root), "label", "s", "9", "S1"]) == 2
     assert main(["--sessions-dir", str(root), "report", "s"]) == 2  # no trials yet
     # a session without a template

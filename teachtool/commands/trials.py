@@ -41,10 +41,12 @@ def register(sub) -> None:
                    help="apply the recovery shift when failure is decided (needs --predict)")
     p.add_argument("--alternate", action="store_true",
                    help="alternate baseline and intervention trials (needs --predict)")
-    p.add_argument("--recover-step-mm", default=None, metavar="DX,DY[,DZ]",
-                   help="recovery shift per ramp step in mm, base frame (default: the twin's "
-                        "tuned direction, see README)")
-    p.add_argument("--recover-steps", type=int, default=None, help="ramp-in steps (samples)")
+    p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
+                   help="recovery shift per ramp step in mm, base frame (default 1.5,0: +6 mm "
+                        "in x over 4 steps, the shift the twin's recovery oracle found best; "
+                        "BENCHMARKS.md, 'Twin outcomes')")
+    p.add_argument("--recover-steps", type=int, default=argparse.SUPPRESS,
+                   help="ramp-in steps, samples (default 4)")
     p.add_argument("--warmup", type=int, default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
@@ -88,7 +90,7 @@ def recovery_from_args(args):
     from teachtool.recovery import RecoveryConfig
 
     cfg = RecoveryConfig()
-    if args.recover_step_mm:
+    if getattr(args, "recover_step_mm", None):
         try:
             vals = [float(v) / 1000.0 for v in args.recover_step_mm.split(",")]
         except ValueError:
@@ -97,7 +99,7 @@ def recovery_from_args(args):
         if len(vals) not in (2, 3):
             raise UserError("--recover-step-mm takes 2 or 3 numbers (mm)")
         cfg.step_m = tuple(vals + [0.0] * (3 - len(vals)))
-    if args.recover_steps is not None:
+    if getattr(args, "recover_steps", None) is not None:
         cfg.steps = args.recover_steps
     cfg.validate()
     return cfg
