@@ -111,6 +111,7 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
     """
     arm, skin, clock = rig.arm, rig.skin, rig.clock
     rig.prepare_trial(seed, start_pose=plan.poses[0])
+    t_start = None
     data = TrialData()
     if hook is not None:
         hook.start(plan)
@@ -121,6 +122,7 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
         # No drain here: sample 0 takes the newest frame that arrived during the approach.
         shift = np.zeros(6)
         t0 = clock.now()
+        t_start = t0
         prev_t = 0.0
         for i in range(len(plan)):
             if stop_event is not None and stop_event.is_set():
@@ -163,7 +165,7 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
             if hook is not None:
                 data.meta.update(hook.finish())
     data.meta["missing_frames"] = data.missing_frames
-    verdict = rig.judge()
+    verdict = rig.judge(trajectory_start_s=t_start)
     if verdict is not None:
         code, reason, details = verdict
         data.meta.update(label=code, label_source="auto", judge_reason=reason,

@@ -40,10 +40,12 @@ import numpy as np
 import tomli_w
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.types import CHANNEL_MAP, N_CHANNELS, POSE_FIELDS, Sample
+from teachtool.types import CHANNEL_MAP, N_CHANNELS, POSE_FIELDS, Sample, label_for_schema
 
-#: Version of the session layout written here; readers refuse newer ones.
-SCHEMA_VERSION = 1
+#: Version of the session layout written here; readers refuse newer ones. 2: outcome labels F3
+#: and F4 follow the lab's order (F3 shift, F4 miss); sessions of schema 1 keep their own files
+#: and are read and written with the old meaning (``types.label_for_schema``).
+SCHEMA_VERSION = 2
 #: Columns of demo.csv (and the first columns of a trial's samples.csv).
 DEMO_COLUMNS: list[str] = ["n", "t", *POSE_FIELDS, *[f"s{i}" for i in range(N_CHANNELS)]]
 SESSION_FILE = "session.toml"
@@ -62,7 +64,7 @@ POSE_ABS_MAX = 10.0
 FSYNC_INTERVAL_S = 1.0
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
-_LABEL_RE = re.compile(r"^[SF][0-9]{1,3}$")
+_LABEL_RE = re.compile(r"^([SF][0-9]{1,3}|X)$")
 _TRIAL_STATUSES = ("running", "done", "aborted")
 
 
@@ -592,12 +594,28 @@ def validate_name(name: str, what: str = "session") -> str:
     return name
 
 
+def convert_labels(meta: dict, from_schema: int, to_schema: int) -> dict:
+    """A copy of trial metadata with its label and label history read as ``to_schema`` labels
+    (``types.label_for_schema``); ``meta`` itself is unchanged."""
+    if from_schema == to_schema:
+        return meta
+    out = dict(meta)
+    if isinstance(out.get("label"), str):
+        out["label"] = label_for_schema(out["label"], from_schema, to_schema)
+    if isinstance(out.get("label_history"), list):
+        out["label_history"] = [
+            {**h, "label": label_for_schema(h["label"], from_schema, to_schema)}
+            if isinstance(h, dict) and isinstance(h.get("label"), str) else h
+            for h in out["label_history"]]
+    return out
+
+
 def validate_label(code: str) -> str:
     """An outcome code: S<digits> for success, F<digits> for a failure (case-insensitive)."""
     c = str(code).strip().upper()
     if not _LABEL_RE.match(c):
-        raise UserError(f"bad outcome label {code!r}: expected S1 (success) or F1..F4 (failure "
-                        "modes), i.e. S or F followed by a number")
+        raise UserError(f"bad outcome label {code!r}: expected S1 (success), F1..F4 (failure "
+                        "modes), i.e. S or F followed by a number, or X (none of these)")
     return c
 
 
@@ -655,7 +673,10 @@ class TrialWriter:
     atomically on ``finish`` (status "done") or ``abort`` (status "aborted"). Leaving the
     context manager with an exception aborts the trial with the exception as the reason."""
 
-    def __init__(self, path: Path, index: int, meta: dict, extra_columns: Sequence[str]) -> None:
+    def __init__(self, path: Path, index: int, meta: dict, extra_columns: Sequence[str],
+                 label_schema: int = SCHEMA_VERSION) -> None:
+        # Labels are given in this teachtool's meaning and stored in the session's own schema.
+        self._label_schema = int(label_schema)
         self.path = path
         self.index = index
         self.meta = dict(meta)
@@ -685,7 +706,8 @@ class TrialWriter:
         self.meta["finished"] = _now_iso()
         if "label" in self.meta and self.meta["label"] is not None:
             self.meta["label"] = validate_label(self.meta["label"])
-        write_toml_atomic(self.path / TRIAL_FILE, self.meta)
+        write_toml_atomic(self.path / TRIAL_FILE,
+                          convert_labels(self.meta, SCHEMA_VERSION, self._label_schema))
         self._done = True
 
     def finish(self, meta_updates: dict | None = None) -> None:
@@ -720,6 +742,12 @@ class Session:
         # session); meta["name"] keeps the name it was recorded under.
         self.name = self.path.name or str(meta.get("name", ""))
         self.warnings: list[str] = []
+
+    @property
+    def schema_version(self) -> int:
+        """The schema this session's files were written with (1 if unsaid)."""
+        v = self.meta.get("schema_version", 1)
+        return v if isinstance(v, int) and not isinstance(v, bool) else 1
 
     # -- creating and opening --
 
@@ -841,7 +869,7 @@ class Session:
                 break
             except FileExistsError:
                 idx += 1
-        return TrialWriter(p, idx, meta, extra_columns)
+        return TrialWriter(p, idx, meta, extra_columns, label_schema=self.schema_version)
 
     def trial_path(self, index: int) -> Path:
         return self.trials_path / str(int(index))
@@ -853,7 +881,7 @@ class Session:
         f = p / TRIAL_FILE
         meta = read_toml(f)
         _validate_trial_meta(f, meta, index)
-        return meta
+        return convert_labels(meta, self.schema_version, SCHEMA_VERSION)
 
     def load_trial(self, index: int) -> Trial:
         meta = self.load_trial_meta(index)
@@ -891,7 +919,8 @@ class Session:
         meta["label_history"] = hist
         meta["label"] = code
         meta["label_source"] = source
-        write_toml_atomic(self.trial_path(index) / TRIAL_FILE, meta)
+        write_toml_atomic(self.trial_path(index) / TRIAL_FILE,
+                          convert_labels(meta, SCHEMA_VERSION, self.schema_version))
 
     # -- summary --
 

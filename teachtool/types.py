@@ -159,8 +159,9 @@ DEFAULT_OBJECT = ObjectSpec()
 
 @dataclass(frozen=True)
 class Outcome:
-    """An outcome code and what it means. Codes: S1 success; F1..F4 failure modes (twin judge's
-    meanings in ``rig/twin/judge.py``); labs may define more."""
+    """An outcome code and what it means. Codes: S1 success; F1..F4 the paper's failure modes, in
+    the order of the original lab's codes 1-4 (the twin judge's definitions are in
+    ``rig/twin/judge.py``); X for a trial no mode covers; labs may define more."""
 
     code: str
     meaning: str
@@ -171,15 +172,30 @@ BUILTIN_OUTCOMES: dict[str, Outcome] = {
     o.code: o
     for o in (
         Outcome("S1", "success: object held from lift until the dowel knocks it out", True),
-        Outcome("F1", "object trapped under the index finger and ejected", False),
-        Outcome("F2", "object dropped after lift", False),
-        Outcome("F3", "object never lifted (missed)", False),
-        Outcome("F4", "other failure", False),
+        Outcome("F1", "rolling: trapped under the index and ejected before the thumb held it",
+                False),
+        Outcome("F2", "grip: lifted, then dropped before the dowel", False),
+        Outcome("F3", "shift: never lifted, pushed out of the recess by the hand", False),
+        Outcome("F4", "miss: never lifted, the object stayed in the recess", False),
+        Outcome("X", "none of the above (e.g. still held at the end)", False),
     )
 }
 
-#: The original lab's class codes for the failure mode (0 success, 1 rolling, 2 grip failure).
-LEGACY_MODE_CODES = {"S1": 0, "F1": 1, "F2": 2}
+#: The original lab's outcome codes (its log CSV's ``code`` column): 0 success, 1 rolling,
+#: 2 grip (lift and drop), 3 shift, 4 miss. X has no lab code.
+LEGACY_MODE_CODES = {"S1": 0, "F1": 1, "F2": 2, "F3": 3, "F4": 4}
+
+#: Session schema from which F3 means "shift" and F4 "miss" (the lab's order). Before it the
+#: twin's F3 meant "missed" and F4 "pushed out / other": the two are swapped when read.
+LABEL_SWAP_SCHEMA = 2
+
+
+def label_for_schema(code: str | None, from_schema: int, to_schema: int) -> str | None:
+    """An outcome label stored under session schema ``from_schema`` as it reads under
+    ``to_schema`` (F3 and F4 swap across schema 2; every other code is unchanged)."""
+    if code is None or (from_schema >= LABEL_SWAP_SCHEMA) == (to_schema >= LABEL_SWAP_SCHEMA):
+        return code
+    return {"F3": "F4", "F4": "F3"}.get(code, code)
 
 
 def is_success(code: str) -> bool:

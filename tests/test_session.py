@@ -226,8 +226,8 @@ def test_session_create_refuses_existing(tmp_path):
 
 
 @pytest.mark.parametrize("edit,match,column", [
-    (lambda t: t.replace("schema_version = 1", "schema_version = 2"), "newer", "schema_version"),
-    (lambda t: t.replace("schema_version = 1\n", ""), "missing required field 'schema_version'",
+    (lambda t: t.replace("schema_version = 2", "schema_version = 3"), "newer", "schema_version"),
+    (lambda t: t.replace("schema_version = 2\n", ""), "missing required field 'schema_version'",
      "schema_version"),
     (lambda t: t.replace("rate_hz = 10.0", 'rate_hz = "fast"'), "'rate_hz' must be",
      "rate_hz"),
@@ -433,3 +433,27 @@ def test_fast_and_line_by_line_readers_agree(tmp_path, monkeypatch):
     for c in ("a", "b"):
         np.testing.assert_array_equal(fast.extra[c], slow.extra[c])
     assert fast.warnings == slow.warnings and fast.n.dtype == slow.n.dtype
+
+
+def test_schema_1_labels_are_read_and_written_with_their_old_meaning(tmp_path):
+    """Before schema 2 the twin's F3 meant "missed" and F4 "pushed out": such a session reads as
+    F4 / F3 today, and a label written into it is stored in its own (old) meaning."""
+    s = _make(tmp_path)
+    with s.new_trial({"seed": 1}) as w:
+        w.finish({"label": "F4", "label_source": "auto"})  # today's F4: a miss
+    s.meta["schema_version"] = 1
+    s.save_meta()
+    old = Session.open(s.path)
+    assert old.schema_version == 1
+    raw = (s.trial_path(0) / "trial.toml").read_text()
+    assert 'label = "F4"' in raw
+    assert old.load_trial_meta(0)["label"] == "F3"  # the old file's F4 is today's F3
+    old.set_trial_label(0, "F4", source="operator")  # today's F4 (a miss) ...
+    raw = (s.trial_path(0) / "trial.toml").read_text()
+    assert 'label = "F3"' in raw  # ... is the old schema's F3 (missed)
+    assert old.load_trial_meta(0)["label"] == "F4"
+    assert old.load_trial_meta(0)["label_history"][0]["label"] == "F3"
+    with old.new_trial({"seed": 2}) as w:
+        w.finish({"label": "F3", "label_source": "auto"})
+    assert 'label = "F4"' in (s.trial_path(1) / "trial.toml").read_text()
+    assert old.load_trial_meta(1)["label"] == "F3"

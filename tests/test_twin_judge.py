@@ -64,62 +64,123 @@ def test_trapped_under_index_and_ejected_is_f1():
     ix = PARTNERS.index("index")
     touch[600:900, ix] = True
     force[600:900, ix] = 1.5
-    pos[900:, 0] = np.linspace(0, -0.3, len(pos) - 900)  # shot out along the plate
+    pos[900:, 0] = 0.05  # rolled out along the plate
     code, reason, det = judge.judge_log(_mk(t, pos, touch, force))
     assert code == "F1", reason
-    assert det["trap_s"] >= 2.9
+    assert det["t_trap_s"] == 6.0 and det["t_out_s"] == 9.0
 
 
-def test_pressed_while_thumb_holds_is_not_trapping():
+def test_middle_finger_trap_counts_too():
+    t, pos, touch, force = _log()
+    mi = PARTNERS.index("middle")
+    touch[600:900, mi] = True
+    force[600:900, mi] = 1.0
+    pos[900:, 1] = -0.05
+    assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F1"
+
+
+def test_trapped_while_the_thumb_holds_is_a_shift_not_f1():
     t, pos, touch, force = _log()
     ix, th = PARTNERS.index("index"), PARTNERS.index("thumb")
-    touch[600:900, ix] = touch[600:900, th] = True
+    touch[600:900, ix] = touch[700:900, th] = True
     force[600:900, ix] = 1.5
+    force[700:900, th] = 0.5  # stable: 2 s at 0.5 N before the ejection
     pos[900:, 0] = 0.05
-    code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
-    assert code == "F4" and "index" in reason
+    code, reason, det = judge.judge_log(_mk(t, pos, touch, force))
+    assert code == "F3" and "thumb held it from 7.00 s" in reason, reason
 
 
-def test_pushed_out_by_the_thumb_is_f4():
+def test_a_brief_thumb_touch_is_not_stable_contact():
+    t, pos, touch, force = _log()
+    ix, th = PARTNERS.index("index"), PARTNERS.index("thumb")
+    touch[600:900, ix] = True
+    force[600:900, ix] = 1.5
+    touch[800:820, th] = True  # 0.2 s < THUMB_S
+    force[800:820, th] = 1.0
+    pos[900:, 0] = 0.05
+    assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F1"
+
+
+def test_pushed_out_by_the_thumb_is_f3_shift():
     t, pos, touch, force = _log()
     th = PARTNERS.index("thumb")
     touch[600:700, th] = True
-    force[600:700, th] = 1.5
-    pos[700:, 0] = 0.2
+    force[600:700, th] = 2.0
+    pos[700:, 0] = -0.04
     code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
-    assert code == "F4" and "thumb" in reason
+    assert code == "F3" and "thumb" in reason, reason
 
 
-def test_brushed_away_lightly_is_missed():
+def test_brushed_out_lightly_is_a_shift_too():
     t, pos, touch, force = _log()
-    th = PARTNERS.index("thumb")
-    touch[600:700, th] = True
-    force[600:700, th] = 0.2
-    pos[700:, 0] = 0.05
+    ix = PARTNERS.index("index")
+    touch[600:620, ix] = True
+    force[600:620, ix] = 0.1
+    pos[650:, 0] = 0.03
     assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F3"
 
 
-def test_trapped_but_not_ejected_is_missed():
+def test_trapped_but_never_left_the_recess_is_a_miss():
     t, pos, touch, force = _log()
     ix = PARTNERS.index("index")
     touch[600:900, ix] = True
     force[600:900, ix] = 1.5
+    pos[600:900, 0] = 0.004  # pressed, rocked a little, never out
     code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
-    assert code == "F3" and "trapped" in reason
+    assert code == "F4" and "missed" in reason
 
 
-def test_untouched_object_is_missed():
+def test_untouched_object_is_a_miss():
     t, pos, touch, force = _log()
-    code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
-    assert code == "F3" and "recess" in reason
+    assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F4"
 
 
-def test_lifted_but_never_released_is_f4():
+def test_lifted_but_never_released_is_x():
     t, pos, touch, force = _log()
     _lift(pos, touch, 1000, 2000)
-    assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F4"
+    code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
+    assert code == "X" and "never reached the dowel" in reason
 
 
-def test_empty_log_is_f4():
-    t, pos, touch, force = _log(1)
-    assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F4"
+def test_empty_log_is_x():
+    t = np.zeros(0)
+    log = TrialLog(t_s=t, obj_pos_m=np.zeros((0, 3)), touch=np.zeros((0, 7), bool),
+                   force_n=np.zeros((0, 7)), wrist_q=np.zeros((0, 6)), obj_rest_m=np.zeros(3))
+    assert judge.judge_log(log)[0] == "X"
+
+
+def test_times_are_reported_from_the_trajectory_origin():
+    t, pos, touch, force = _log()
+    _lift(pos, touch, 1000, 1600)
+    touch[1500:1600, PARTNERS.index("dowel")] = True
+    code, reason, det = judge.judge_log(_mk(t, pos, touch, force), t_origin_s=1.0)
+    assert det["t_lift_s"] == 9.0 and "lifted at 9.00 s" in reason
+
+
+def test_the_rules_partition_random_logs():
+    """Every log gets exactly one code, and the code agrees with the definitions, whatever the
+    order the judge checks things in."""
+    rng = np.random.default_rng(0)
+    ix, th = PARTNERS.index("index"), PARTNERS.index("thumb")
+    for _ in range(200):
+        t, pos, touch, force = _log(600)
+        a, b = sorted(rng.integers(0, 600, 2))
+        if rng.random() < 0.5:
+            touch[a:b, ix] = True
+            force[a:b, ix] = rng.uniform(0, 2)
+        if rng.random() < 0.5:
+            c, d = sorted(rng.integers(0, 600, 2))
+            touch[c:d, th] = True
+            force[c:d, th] = rng.uniform(0, 1)
+        if rng.random() < 0.5:
+            pos[rng.integers(0, 600):, 0] = rng.uniform(0, 0.03)
+        if rng.random() < 0.3:
+            _lift(pos, touch, *sorted(rng.integers(0, 600, 2)))
+        code, _, det = judge.judge_log(_mk(t, pos, touch, force))
+        lifted = "t_lift_s" in det
+        assert code in judge.LAB_CODES
+        assert lifted == (code in ("S1", "F2", "X"))
+        if not lifted:
+            assert (code == "F4") == (det["max_shift_m"] <= judge.EJECT_M)
+        if code == "F1":
+            assert det["trap_s"] >= judge.TRAP_S and "t_thumb_s" not in det

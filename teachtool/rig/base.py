@@ -226,10 +226,11 @@ class Rig:
         puts the wrist at ``start_pose`` (default: its home pose) and draws the hand's posture
         variation and skin noise from ``seed``."""
 
-    def judge(self):
+    def judge(self, trajectory_start_s: float | None = None):
         """The outcome of the trial just run, judged from the physics, as a
         ``(code, reason, details)`` tuple — or None on a real rig, where outcomes are labelled by
-        the operator."""
+        the operator. ``trajectory_start_s``: rig-clock time of the first trajectory sample, so
+        that the judge reports trajectory time."""
         return None
 
     def __enter__(self) -> "Rig":

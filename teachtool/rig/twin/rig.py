@@ -329,9 +329,13 @@ class TwinRig(Rig):
             c.sim.set_wrist_segment(q, 0.1)
         return demo
 
-    def judge(self):
+    def judge(self, trajectory_start_s: float | None = None):
+        """The judge's verdict on the trial since ``prepare_trial``; times in trajectory time
+        when ``trajectory_start_s`` (rig clock) is given, else simulated time since the reset."""
         with self._core.lock:
-            return judge_log(self._core.sim.trial_log())
+            c = self._core
+            origin = 0.0 if trajectory_start_s is None else float(trajectory_start_s) - c.offset_s
+            return judge_log(c.sim.trial_log(), t_origin_s=origin)
 
 
 def make_twin_rig(opts=None, *, hand: HandParams = DEFAULT_HAND,

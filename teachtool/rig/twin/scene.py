@@ -240,14 +240,20 @@ def receptor_layout(hand: HandParams = DEFAULT_HAND) -> list[dict]:
     """The 32 receptor sites in ``teachtool.types.CHANNEL_MAP`` order.
 
     Each entry: ``name`` (channel name), ``body`` (MJCF body holding the site), ``pos`` (site
-    position in that body, m), ``size`` (site sphere radius, m), ``joint`` (name of the joint whose
-    bending the receptor feels, or None), ``bend_sign`` (+1: the receptor reports flexion from rest
-    as positive bending; -1 for the dorsal receptors, stretched rather than squeezed).
+    position in that body, m, on the skin surface), ``size`` (drawing radius, m), ``sigma_m``
+    (width of the receptive field: a contact at distance d from the site reaches it with weight
+    exp(-d²/2σ²), see ``TwinSim.receptor_force``), ``joint`` (name of the joint whose bending the
+    receptor feels, or None), ``bend_sign`` (+1: the receptor reports flexion from rest as
+    positive bending; -1 for the dorsal receptors, stretched rather than squeezed).
 
-    Per finger: tip0 palmar pad near the tip, tip1 palmar pad mid-phalanx, tip2 the tip's end,
-    tip3 the nail side; then the joint receptors, palmar and dorsal at each joint of the index
-    and middle (MCP, PIP, DIP), and palmar, dorsal and lateral at each of the thumb's two joints.
-    Palm: between thumb and index, and beneath the thumb.
+    The real receptors are air chambers in a continuous silicone skin (paper, Figure 3): a press
+    anywhere near a chamber squeezes it, more the closer it is. So the four fingertip receptors
+    are spread around the fingertip cap like the paper's four short tip chambers: tip0 the palmar
+    pad, tip1 the end of the tip, tip2 and tip3 the two sides; with σ ≈ 5 mm they overlap, and
+    where on the cap a contact lands shows in their ratios. Then the joint receptors (longer,
+    deeper chambers, σ 7 mm), palmar and dorsal at each joint of the index and middle (MCP, PIP,
+    DIP), and palmar, dorsal and lateral at each of the thumb's two joints; they also feel their
+    joint's bending. Palm: between thumb and index, and beneath the thumb (σ 10 mm).
     """
     r = hand.finger_radius_m
     out: list[dict] = []
@@ -255,18 +261,19 @@ def receptor_layout(hand: HandParams = DEFAULT_HAND) -> list[dict]:
         n = f.n_joints
         last = f"{f.name}{n - 1}"
         L = f.segments_m[-1]
-        # Palmar side of a segment is its local -z (fingers) / +z... both curl about local y with
-        # flexion moving the tip towards local -z·flex_sign, so "palmar" is -z·flex_sign.
+        # Flexion curls a finger about its local y, moving the tip towards local -z·flex_sign:
+        # that is the palmar side.
         pz = -r * f.flex_sign
+        c45 = math.cos(math.pi / 4)
         tips = [
-            (0.75 * L, 0.0, pz),
-            (0.35 * L, 0.0, pz),
-            (L + 0.7 * r, 0.0, 0.45 * pz),
-            (0.6 * L, 0.0, -pz),
+            (0.80 * L, 0.0, pz),                       # palmar pad
+            (L + r * c45, 0.0, pz * c45),              # end of the tip, towards the pad
+            (0.85 * L + 0.3 * r, r * c45, pz * c45 * 0.6),    # side towards +y
+            (0.85 * L + 0.3 * r, -r * c45, pz * c45 * 0.6),   # side towards -y
         ]
         for i, p in enumerate(tips):
-            out.append({"name": f"{f.name}.tip{i}", "body": last, "pos": p, "size": 0.75 * r,
-                        "joint": None, "bend_sign": 1})
+            out.append({"name": f"{f.name}.tip{i}", "body": last, "pos": p, "size": 0.25 * r,
+                        "sigma_m": 0.005, "joint": None, "bend_sign": 1})
         joint_sites: list[tuple[int, tuple[float, float, float], int]] = []
         if n == 3:
             for j in range(3):
@@ -281,17 +288,18 @@ def receptor_layout(hand: HandParams = DEFAULT_HAND) -> list[dict]:
                 joint_sites.append((j, (0.2 * Lj, r, 0.0), 1))
         for k, (j, p, sign) in enumerate(joint_sites[:6]):
             out.append({"name": f"{f.name}.joint{k}", "body": f"{f.name}{j}", "pos": p,
-                        "size": 0.9 * r, "joint": f"{f.name}_j{j}", "bend_sign": sign})
+                        "size": 0.3 * r, "sigma_m": 0.007, "joint": f"{f.name}_j{j}",
+                        "bend_sign": sign})
     hx, hy, hz = hand.palm_half_m
     under = -2 * hz
     th = hand.finger("thumb").base_m
     ix = hand.finger("index").base_m
     out.append({"name": "palm.thumb_index", "body": "hand",
-                "pos": ((th[0] + ix[0]) / 2, (th[1] + ix[1]) / 2, under), "size": 0.012,
-                "joint": None, "bend_sign": 1})
+                "pos": ((th[0] + ix[0]) / 2, (th[1] + ix[1]) / 2, under), "size": 0.004,
+                "sigma_m": 0.010, "joint": None, "bend_sign": 1})
     out.append({"name": "palm.under_thumb", "body": "hand",
-                "pos": (max(th[0] - 0.012, 0.006), th[1], under), "size": 0.012,
-                "joint": None, "bend_sign": 1})
+                "pos": (max(th[0] - 0.012, 0.006), th[1], under), "size": 0.004,
+                "sigma_m": 0.010, "joint": None, "bend_sign": 1})
     return out
 
 
@@ -376,8 +384,9 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
         # Velocity servo, fed the same commanded velocity: force = kv (ctrl - qdot).
         acts.append(f'<general name="v_{name}" joint="{name}" gainprm="{kv:.10g}"'
                     f' biastype="affine" biasprm="0 0 {-kv:.10g}" ctrllimited="false"/>')
-    sensors = [f'<touch name="rx_{s["name"]}" site="rx_{s["name"]}"/>'
-               for s in receptor_layout(hand)]
+    # No touch sensors: receptor forces come from the individual contacts, spread over the
+    # receptive fields, computed only at the skin's 10 Hz frame rate (TwinSim.receptor_force).
+    sensors = []
     # Object contact sensors (C-side, cheap): net force and whether touching, per partner.
     partners = {"table": 'body2="world"', "plate": 'body2="plate"', "dowel": 'body2="dowel"',
                 "thumb": 'subtree2="thumb0"', "index": 'subtree2="index0"',

@@ -75,6 +75,19 @@ class TrialLog:
         return PARTNERS.index(partner)
 
 
+def posture_jitter(seed: int, hand: HandParams = DEFAULT_HAND) -> np.ndarray:
+    """The per-trial offsets (rad) added to the finger rest angles for trial ``seed``, in
+    ``TwinSim.finger_joints`` order (thumb, index, middle; proximal first). The real hand's
+    starting posture varies with joint and tendon friction (paper, Methods); the twin draws it
+    uniformly in ±``hand.rest_jitter_rad``. Exposed so that analyses (``benchmarks/info_probe.py``)
+    can use the true starting state; the predictor never sees it."""
+    n = sum(f.n_joints for f in hand.fingers)
+    if hand.rest_jitter_rad <= 0:
+        return np.zeros(n)
+    rng = np.random.default_rng([int(seed), 0x7417])
+    return rng.uniform(-hand.rest_jitter_rad, hand.rest_jitter_rad, n)
+
+
 class TwinSim:
     """The twin's physics. Not thread-safe: one owner steps it (the fast clock, or the realtime
     device thread)."""
@@ -95,8 +108,12 @@ class TwinSim:
         self._obj_v = m.jnt_dofadr[m.joint("object").id]
         self.layout = receptor_layout(hand)
         assert len(self.layout) == N_CHANNELS
-        self._touch_adr = np.array([m.sensor_adr[m.sensor(f"rx_{s['name']}").id]
-                                    for s in self.layout])
+        self._site_ids = np.array([m.site(f"rx_{s['name']}").id for s in self.layout])
+        self._sigma2 = np.array([2.0 * s["sigma_m"] ** 2 for s in self.layout])
+        # Skin geoms: every geom of the hand body and the finger bodies (contype 2).
+        self._skin_geom = np.zeros(m.ngeom, dtype=bool)
+        self._skin_geom[np.asarray(m.geom_contype) == 2] = True
+        self._f6 = np.zeros(6)
         self._oc_adr = np.array([m.sensor_adr[m.sensor(f"oc_{p}").id] for p in PARTNERS])
         # Receptor -> qpos address of its joint (or -1) and the sign of its bending.
         self._bend_q = np.array([m.jnt_qposadr[m.joint(s["joint"]).id] if s["joint"] else -1
@@ -134,9 +151,7 @@ class TwinSim:
         mujoco.mj_resetData(m, d)
         m.qpos_spring[:] = self._spring_nominal
         if seed is not None and self.hand.rest_jitter_rad > 0:
-            rng = np.random.default_rng([int(seed), 0x7417])
-            jit = rng.uniform(-self.hand.rest_jitter_rad, self.hand.rest_jitter_rad,
-                              len(self._fq))
+            jit = posture_jitter(int(seed), self.hand)
             m.qpos_spring[self._fq] = self._spring_nominal[self._fq] + jit
         d.qpos[self._fq] = m.qpos_spring[self._fq]
         q = pose_to_joints(wrist_pose)
@@ -222,9 +237,41 @@ class TwinSim:
                 self.on_frame(self.t_s)
 
     # ---- readings -----------------------------------------------------------------------
+    #: Share of a contact's tangential (shear) force that squeezes a chamber like normal force.
+    SHEAR_WEIGHT = 0.5
+
     def receptor_force(self) -> np.ndarray:
-        """(32,) normal force on each receptor site (N), CHANNEL_MAP order."""
-        return self.data.sensordata[self._touch_adr].copy()
+        """(32,) contact load felt by each receptor (N), CHANNEL_MAP order.
+
+        Every contact of a skin geom (finger segments, palm) with anything contributes its normal
+        force plus ``SHEAR_WEIGHT`` times its shear force, weighted by
+        exp(-d²/2σ²) with d the distance from the contact point to the receptor site and σ the
+        receptor's field width (``receptor_layout``): the silicone skin spreads a press over
+        neighbouring chambers. Computed from MuJoCo's contact list when called (the skin frame
+        rate, 10 Hz), not every physics step."""
+        m, d = self.model, self.data
+        n = d.ncon
+        out = np.zeros(len(self.layout))
+        if n == 0:
+            return out
+        pos, load = [], []
+        f6 = self._f6
+        for i in range(n):
+            c = d.contact[i]
+            if not (self._skin_geom[c.geom1] or self._skin_geom[c.geom2]):
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            fn = abs(f6[0])
+            if fn <= 0.0:
+                continue
+            pos.append(c.pos.copy())
+            load.append(fn + self.SHEAR_WEIGHT * math.hypot(f6[1], f6[2]))
+        if not pos:
+            return out
+        P = np.asarray(pos)
+        S = d.site_xpos[self._site_ids]
+        d2 = ((P[:, None, :] - S[None, :, :]) ** 2).sum(axis=2)
+        return np.asarray(load) @ np.exp(-d2 / self._sigma2[None, :])
 
     def receptor_bend(self) -> np.ndarray:
         """(32,) signed bending (rad) of the joint near each receptor from its rest angle (0 for
