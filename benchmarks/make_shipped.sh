@@ -4,7 +4,8 @@
 #
 # Seeds: demonstration 1; training trials seed 100 (650 trials); fresh evaluation trials seed
 # 400 (200 trials, never used in training or in choosing anything; seed 200 was used once to
-# compare training lengths, see BENCHMARKS.md); alternating experiment seed 300 (250 trials).
+# compare training lengths, see BENCHMARKS.md); alternating experiment seed 300: 375 trials in
+# turn baseline / intervention / blind control (125 each: the paper's 250 plus the control).
 # Takes roughly 30-40 minutes on a 2-core machine. Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,7 +14,7 @@ mkdir -p "$OUT"
 W=${WORKERS:-2}
 N_TRAIN=${N_TRAIN:-650}
 N_EVAL=${N_EVAL:-200}
-N_ALT=${N_ALT:-250}
+N_ALT=${N_ALT:-375}
 EPOCHS_ARG=${EPOCHS:+--epochs $EPOCHS}
 SD=${SESSIONS:-sessions}
 MD=${MODELS:-models}
@@ -43,11 +44,12 @@ cp "$SD/sample/template.toml" "$SD/eval200/template.toml"
 teachtool --sessions-dir "$SD" trials eval200 --n "$N_EVAL" --seed 400 --workers "$W" --json > "$OUT/trials200.json"
 teachtool --sessions-dir "$SD" --models-dir "$MD" eval "$MD/sample.pt" eval200 --json > "$OUT/eval200.json"
 
-log "$N_ALT-trial alternating experiment (seed 300)"
+log "$N_ALT-trial alternating experiment with a blind control group (seed 300)"
 rm -rf "$SD/alt250"
 teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session alt250 --seed 1 --json > /dev/null
 cp "$SD/sample/template.toml" "$SD/alt250/template.toml"
-teachtool --sessions-dir "$SD" --models-dir "$MD" trials alt250 --n "$N_ALT" --seed 300 --workers "$W" --predict "$MD/sample.pt" --alternate --json > "$OUT/alt250.json"
+teachtool --sessions-dir "$SD" --models-dir "$MD" trials alt250 --n "$N_ALT" --seed 300 --workers "$W" --predict "$MD/sample.pt" --alternate-blind --json > "$OUT/alt250.json"
 teachtool --sessions-dir "$SD" report alt250 --json > "$OUT/report_alt250.json"
 teachtool --sessions-dir "$SD" report alt250 | tee "$OUT/report_alt250.txt"
+python benchmarks/info_probe.py "$SD/train650" | tee "$OUT/info_probe.txt"
 log "done; outputs in $OUT"

@@ -28,7 +28,10 @@ from teachtool.types import ObjectSpec, Perturbation, is_success
 
 #: Trial modes. open-loop: no predictor. predict: predictor runs, never intervenes.
 #: recover: predictor runs and intervenes. alternate: baseline (even) / intervention (odd).
-MODES = ("open-loop", "predict", "recover", "alternate")
+#: alternate-blind: baseline / intervention / blind in turn (trial k % 3); the blind control group
+#: gets the same recovery at a fixed time whatever the prediction, so the report can tell what
+#: the prediction adds to the shift.
+MODES = ("open-loop", "predict", "recover", "alternate", "alternate-blind")
 
 
 @dataclass
@@ -60,8 +63,10 @@ def trial_specs(n: int, seed: int, perturb_radius_m: float, mode: str,
             arm = "baseline"
         elif mode == "recover":
             arm = "intervention"
-        else:
+        elif mode == "alternate":
             arm = "baseline" if k % 2 == 0 else "intervention"
+        else:
+            arm = ("baseline", "intervention", "blind")[k % 3]
         out.append(TrialSpec(k, trial_seed, pert, arm))
     return out
 
@@ -86,6 +91,9 @@ class BatchConfig:
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     warmup_samples: int | None = None
     rig_config: str | None = None
+    #: Blind control group: trajectory time (s) at which the recovery is applied regardless of
+    #: the prediction (the decision filter's first possible decision, 7.0 s, by default).
+    blind_at_s: float = 7.0
 
 
 # --------------------------------------------------------------------------- worker side
@@ -127,7 +135,8 @@ def make_hook(cfg: BatchConfig, arm: str):
 
     filt = DecisionFilter() if cfg.warmup_samples is None else \
         DecisionFilter(warmup_samples=cfg.warmup_samples)
-    return LiveHook(_W["predictor"], filt, cfg.recovery, intervene=(arm == "intervention"))
+    return LiveHook(_W["predictor"], filt, cfg.recovery, intervene=(arm == "intervention"),
+                    blind_at_s=cfg.blind_at_s if arm == "blind" else None)
 
 
 def run_spec(cfg: BatchConfig, spec: TrialSpec, writer=None,
@@ -138,7 +147,7 @@ def run_spec(cfg: BatchConfig, spec: TrialSpec, writer=None,
     if limits is not None:
         # A real arm only sees absolute poses, so the replay checks the shifts it adds.
         limits.check_perturbation(spec.perturbation.r_m)
-        if cfg.model_path and spec.arm == "intervention":
+        if cfg.model_path and spec.arm in ("intervention", "blind"):
             limits.check_recovery_shift(cfg.recovery.full_shift_m)
     plan: ReplayPlan = make_plan(cfg.plan_inputs, spec.perturbation)
     hook = make_hook(cfg, spec.arm)

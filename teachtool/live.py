@@ -19,6 +19,8 @@ class LiveHook:
     """Predict every sample; decide with the paper's filter; recover if allowed.
 
     intervene: False for baseline trials (predict, never act), True for intervention trials.
+    blind_at_s: the blind control group: apply the recovery at this trajectory time (s) whatever
+        the prediction (the predictor still runs and its decision is stored, but never acts).
     """
 
     #: Stored per sample: the network output Z, the filtered Zf and its per-sample derivative,
@@ -27,8 +29,11 @@ class LiveHook:
     extra_columns = ("pred_z", "pred_zf", "pred_dzf", "decision")
 
     def __init__(self, predictor, decision_filter, recovery: RecoveryConfig | None = None,
-                 intervene: bool = False) -> None:
+                 intervene: bool = False, blind_at_s: float | None = None) -> None:
+        if intervene and blind_at_s is not None:
+            raise ValueError("a trial is either gated (intervene) or blind, not both")
         self.predictor = predictor
+        self.blind_at_s = blind_at_s
         self.filter = decision_filter
         self.recovery = recovery or RecoveryConfig()
         self.intervene = intervene
@@ -52,6 +57,10 @@ class LiveHook:
             self._decision = {"value": int(decision), "sample": int(i), "t_s": float(sample.t_s)}
             if decision == 1 and self.intervene:
                 self._maybe_recover(i, sample.t_s)
+        if (self.blind_at_s is not None and self._profile is None
+                and not self._recovery_meta.get("why_not")
+                and sample.t_s >= self.blind_at_s - 1e-9):
+            self._maybe_recover(i, sample.t_s, blind=True)
         shift = None
         if self._profile is not None and i + 1 < len(self._profile):
             shift = self._profile[i + 1]
@@ -59,10 +68,10 @@ class LiveHook:
                  "decision": float(-1 if decision is None else decision)}
         return shift, extra
 
-    def _maybe_recover(self, i: int, t_s: float) -> None:
+    def _maybe_recover(self, i: int, t_s: float, blind: bool = False) -> None:
         plan = self._plan
         late = self.recovery.latest_decision_s
-        if late is not None and t_s > late:
+        if not blind and late is not None and t_s > late:
             self._recovery_meta = {"fired": False, "why_not": f"decided at {t_s:.1f} s > {late} s"}
             return
         if i + 1 >= plan.release_sample:
@@ -72,11 +81,12 @@ class LiveHook:
                                          plan.rate_hz)
         peak = self._profile[:, :3][np.argmax(np.linalg.norm(self._profile[:, :3], axis=1))]
         self._recovery_meta = {"fired": True, "at_sample": int(i), "t_s": float(t_s),
-                               "peak_shift_m": [float(v) for v in peak]}
+                               "peak_shift_m": [float(v) for v in peak], "blind": blind}
 
     def finish(self) -> dict:
         return {
             "intervene": self.intervene,
+            **({} if self.blind_at_s is None else {"blind_at_s": float(self.blind_at_s)}),
             "decision": self._decision or {"value": -1},
             "recovery": self._recovery_meta,
         }

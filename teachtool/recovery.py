@@ -21,9 +21,10 @@ class RecoveryConfig:
     """How the recovery shift is shaped.
 
     step_m: shift added per ramp-in step, base frame (x, y, z) in metres. The original lab code
-        used (−0.005, +0.001, 0) in its robot's base frame; the default, +1.5 mm x per step
-        (+6 mm in all, towards the fingertips, away from the thumb), is the shift the twin's
-        recovery oracle found to relieve the index trap best (BENCHMARKS.md, "Twin outcomes").
+        used (−0.005, +0.001, 0) in its robot's base frame; the default, +2 mm x per step
+        (+8 mm in all, towards the fingertips: it brings the thumb to the sphere and moves the
+        index off its top), is the shift the twin's recovery oracle found to rescue most index
+        traps (BENCHMARKS.md, "Twin outcomes").
     steps: number of ramp-in samples (the full shift is ``steps * step_m``).
     ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
     max_shift_m: bound on the norm of the full shift; a config beyond it is refused.
@@ -33,7 +34,7 @@ class RecoveryConfig:
         limit.
     """
 
-    step_m: tuple[float, float, float] = (0.0015, 0.0, 0.0)
+    step_m: tuple[float, float, float] = (0.002, 0.0, 0.0)
     steps: int = 4
     ramp_out_s: float = 0.4
     max_shift_m: float = 0.025

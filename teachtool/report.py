@@ -72,9 +72,30 @@ def outcome_by_prediction(rows: list[TrialRow]) -> dict:
     return table
 
 
+def _two_by_two(a: dict, b: dict) -> dict:
+    """χ² (2×2, no continuity correction) of arm ``b`` against arm ``a`` and the one-sided p for
+    "b better than a" (the paper's single-ended test)."""
+    from scipy.stats import chi2_contingency
+
+    table = np.array([[a["successes"], a["failures"]], [b["successes"], b["failures"]]])
+    out: dict = {}
+    if (table.sum(axis=0) > 0).all() and a["n"] and b["n"]:
+        chi2, p, _, _ = chi2_contingency(table, correction=False)
+        better = b["success_rate"] > a["success_rate"]
+        out = {"chi2": float(chi2), "p_two_sided": float(p),
+               "p_one_sided": float(p / 2 if better else 1 - p / 2)}
+    else:
+        out = {"chi2": None, "p_two_sided": None, "p_one_sided": None}
+    out["relative_improvement"] = ((b["success_rate"] - a["success_rate"]) / a["success_rate"]
+                                   if a["success_rate"] else None)
+    return out
+
+
 def success_rates(rows: list[TrialRow]) -> dict:
-    """Success rate per arm with counts; baseline vs intervention χ² (2×2, no continuity
-    correction) and the one-sided p for "intervention better" (the paper's single-ended test)."""
+    """Success rate per arm with counts; intervention against baseline (χ², one-sided p, relative
+    improvement, and a per-mode χ²), and where a blind control group ran (the recovery at a
+    fixed time, no prediction), the blind group against baseline and the gated intervention
+    against the blind group (``blind_vs_baseline``, ``gated_vs_blind``)."""
     from scipy.stats import chi2_contingency
 
     out: dict = {"arms": {}}
@@ -84,29 +105,24 @@ def success_rates(rows: list[TrialRow]) -> dict:
         out["arms"][arm] = {"n": len(rs), "successes": s, "failures": len(rs) - s,
                             "success_rate": s / len(rs) if rs else None}
     b, i = out["arms"].get("baseline"), out["arms"].get("intervention")
+    blind = out["arms"].get("blind")
     if b and i and b["n"] and i["n"]:
-        table = np.array([[b["successes"], b["failures"]], [i["successes"], i["failures"]]])
-        if (table.sum(axis=0) > 0).all():
-            chi2, p, _, _ = chi2_contingency(table, correction=False)
-            better = i["success_rate"] > b["success_rate"]
-            out["chi2"] = float(chi2)
-            out["p_two_sided"] = float(p)
-            out["p_one_sided"] = float(p / 2 if better else 1 - p / 2)
-        else:
-            out["chi2"] = out["p_two_sided"] = out["p_one_sided"] = None
-        if b["success_rate"]:
-            out["relative_improvement"] = (i["success_rate"] - b["success_rate"]) / b["success_rate"]
-        else:
-            out["relative_improvement"] = None
+        out.update(_two_by_two(b, i))
         # Per-mode χ² over all labels (is the change confined to the targeted mode?)
         labs = _labels([r for r in rows if r.arm in ("baseline", "intervention") and r.label])
         mt = np.array([[sum(1 for r in rows if r.arm == arm and r.label == lab) for lab in labs]
                        for arm in ("baseline", "intervention")])
-        mt = mt[:, mt.sum(axis=0) > 0]
+        keep = mt.sum(axis=0) > 0
+        mt = mt[:, keep]
         if mt.shape[1] >= 2:
             chi2m, pm, dof, _ = chi2_contingency(mt, correction=False)
-            out["modes_chi2"] = {"labels": labs, "chi2": float(chi2m), "dof": int(dof),
-                                 "p": float(pm)}
+            out["modes_chi2"] = {"labels": [lab for lab, k in zip(labs, keep) if k],
+                                 "chi2": float(chi2m), "dof": int(dof), "p": float(pm)}
+    if blind and blind["n"]:
+        if b and b["n"]:
+            out["blind_vs_baseline"] = _two_by_two(b, blind)
+        if i and i["n"]:
+            out["gated_vs_blind"] = _two_by_two(blind, i)
     return out
 
 
@@ -246,6 +262,15 @@ def render_text(rep: dict) -> str:
             m = sr["modes_chi2"]
             lines.append(f"  outcome modes {'/'.join(m['labels'])}: χ² = {m['chi2']:.2f} "
                          f"(dof {m['dof']}), p = {m['p']:.2g}")
+    for key, name in (("blind_vs_baseline", "blind control against baseline"),
+                      ("gated_vs_blind", "gated intervention against blind control")):
+        c = sr.get(key)
+        if c is None:
+            continue
+        imp = c.get("relative_improvement")
+        txt = (f"χ² = {c['chi2']:.2f}, p (one-sided) = {c['p_one_sided']:.2g}"
+               if c["chi2"] is not None else "χ² undefined")
+        lines.append(f"  {name}: {'—' if imp is None else f'{100 * imp:+.0f} %'}, {txt}")
     lines.append("")
     pa = rep["prediction_accuracy"]
     if any(v["decided"] for v in pa.values()):

@@ -23,7 +23,10 @@ def register(sub) -> None:
             "judged from the physics). With --predict MODEL the LSTM runs live on every sample "
             "and its decision is stored; --recover lets a failure decision trigger the recovery "
             "shift; --alternate alternates baseline (predict only) and intervention trials, as "
-            "the paper's 250-trial experiment did. Ctrl-C keeps every finished trial."),
+            "the paper's 250-trial experiment did; --alternate-blind adds a third, blind "
+            "control group (trial k %% 3 == 2) that gets the same recovery at --blind-at "
+            "seconds whatever the prediction, to measure what the prediction adds. "
+            "Ctrl-C keeps every finished trial."),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("session", metavar="SESSION", help="session name or path (needs a template)")
@@ -41,10 +44,15 @@ def register(sub) -> None:
                    help="apply the recovery shift when failure is decided (needs --predict)")
     p.add_argument("--alternate", action="store_true",
                    help="alternate baseline and intervention trials (needs --predict)")
+    p.add_argument("--alternate-blind", action="store_true",
+                   help="baseline, intervention and blind control trials in turn (needs "
+                        "--predict)")
+    p.add_argument("--blind-at", type=float, default=7.0, metavar="S",
+                   help="trajectory time (s) at which the blind control group's recovery starts")
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
-                   help="recovery shift per ramp step in mm, base frame (default 1.5,0: +6 mm "
-                        "in x over 4 steps, the shift the twin's recovery oracle found best; "
-                        "BENCHMARKS.md, 'Twin outcomes')")
+                   help="recovery shift per ramp step in mm, base frame (default 2,0: +8 mm "
+                        "in x over 4 steps, the shift the twin's recovery oracle found to "
+                        "rescue most index traps; BENCHMARKS.md, 'Twin outcomes')")
     p.add_argument("--recover-steps", type=int, default=argparse.SUPPRESS,
                    help="ramp-in steps, samples (default 4)")
     p.add_argument("--warmup", type=int, default=None, metavar="SAMPLES",
@@ -115,8 +123,12 @@ def cmd_trials(args) -> int:
         raise UserError("--n must be at least 1")
     if args.perturb_mm < 0 or args.perturb_mm > 20:
         raise UserError("--perturb-mm must be between 0 and 20 mm")
-    if (args.recover or args.alternate) and not args.predict:
-        raise UserError("--recover and --alternate need --predict MODEL")
+    if (args.recover or args.alternate or args.alternate_blind) and not args.predict:
+        raise UserError("--recover, --alternate and --alternate-blind need --predict MODEL")
+    if args.alternate and args.alternate_blind:
+        raise UserError("choose one of --alternate and --alternate-blind")
+    if not (0.0 <= args.blind_at <= 60.0):
+        raise UserError(f"--blind-at must be between 0 and 60 s, got {args.blind_at}")
     session = _open(args)
     target = ObjectSpec.parse(args.object) if args.object else None
     plan_inputs = plan_inputs_from_session(session, target)
@@ -131,12 +143,14 @@ def cmd_trials(args) -> int:
         model_path = str(mp)
     mode = "open-loop"
     if args.predict:
-        mode = "alternate" if args.alternate else ("recover" if args.recover else "predict")
+        mode = ("alternate-blind" if args.alternate_blind else "alternate" if args.alternate
+                else "recover" if args.recover else "predict")
     cfg = BatchConfig(plan_inputs=plan_inputs, rig=args.rig, arm=args.arm, skin=args.skin,
                       object_spec=plan_inputs["target_object"],
                       temperature_c=args.temperature_c, realtime=args.realtime,
                       model_path=model_path, recovery=recovery_from_args(args),
-                      warmup_samples=args.warmup, rig_config=args.rig_config)
+                      warmup_samples=args.warmup, rig_config=args.rig_config,
+                      blind_at_s=args.blind_at)
     if args.rig_config:
         from teachtool.rig.factory import load_rig_config
 

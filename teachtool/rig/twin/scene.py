@@ -78,9 +78,11 @@ class FingerParams:
 def _default_fingers() -> tuple[FingerParams, ...]:
     return (
         FingerParams(
-            name="thumb", base_m=(0.030, 0.0, -0.020), base_pitch_rad=70 * DEG, base_yaw_rad=0.0,
+            name="thumb", base_m=(0.038, 0.0, -0.020), base_pitch_rad=70 * DEG, base_yaw_rad=0.0,
             segments_m=(0.032, 0.030), rest_rad=(0.0, 55 * DEG),
-            stiffness_nm_per_rad=(0.30, 0.15), flex_sign=-1),
+            # A stiff thumb holds a sphere that rolls into it; with half this stiffness a sphere
+            # caught early is squeezed out when the hand lifts (BENCHMARKS.md, "Twin outcomes").
+            stiffness_nm_per_rad=(0.60, 0.30), flex_sign=-1),
         FingerParams(
             name="index", base_m=(0.090, 0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
             segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
@@ -123,6 +125,11 @@ class HandParams:
     friction: tuple[float, float, float] = (0.5, 0.005, 0.0002)
     solref: tuple[float, float] = (0.008, 1.0)
     solimp: tuple[float, float, float] = (0.9, 0.97, 0.002)
+    nail: tuple[float, float, float, float] | None = None
+    """Fingernails on the index and middle (paper: modelled nails on the distal phalanges):
+    (friction, radius as a share of the finger radius, dorsal offset and end offset as shares of
+    the finger radius) of a hard capsule along the end of the distal segment's dorsal side, or
+    None for none. A nail is smooth: it slides where the silicone pad grips."""
 
     def finger(self, name: str) -> FingerParams:
         for f in self.fingers:
@@ -174,7 +181,7 @@ class SceneParams:
     impratio: float = 3.0
     noslip_iterations: int = 2
     plate_half_m: tuple[float, float, float] = (0.15, 0.15, 0.004)
-    recess_ring_radius_m: float = 0.010
+    recess_ring_radius_m: float = 0.006
     recess_tube_radius_m: float = 0.0025
     recess_segments: int = 6
     dowel_pos_m: tuple[float, float] = (0.0, 0.055)
@@ -303,6 +310,18 @@ def receptor_layout(hand: HandParams = DEFAULT_HAND) -> list[dict]:
     return out
 
 
+def _nail_xml(f: FingerParams, hand: HandParams, j: int) -> str:
+    if hand.nail is None or f.name == "thumb" or j != f.n_joints - 1:
+        return ""
+    fr, rad, dors, end = hand.nail
+    r = hand.finger_radius_m
+    L = f.segments_m[-1]
+    z = -f.flex_sign * -1 * dors * r  # dorsal = away from the palmar side
+    return (f'<geom name="{f.name}_nail" type="capsule" fromto="{_f(0.5 * L, 0, z, L + end * r, 0, z)}"'
+            f' size="{rad * r:.10g}" mass="0" class="skin" friction="{_f(fr, 0.005, 0.0002)}"'
+            f' rgba=".9 .85 .8 1"/>')
+
+
 def _finger_xml(f: FingerParams, hand: HandParams, sites: dict[str, list[dict]]) -> str:
     r = hand.finger_radius_m
     lo, hi = hand.joint_range_rad
@@ -334,6 +353,7 @@ def _finger_xml(f: FingerParams, hand: HandParams, sites: dict[str, list[dict]])
             f' range="{lo:.10g} {hi:.10g}" limited="true"/>'
             f'<geom name="{name}" type="capsule" fromto="0 0 0 {L:.10g} 0 0" size="{r:.10g}"'
             f' density="{hand.segment_density_kg_m3:.10g}" class="skin"{fr}/>'
+            f'{_nail_xml(f, hand, j)}'
             f'{site_xml}'
         )
         closes.append("</body>")
