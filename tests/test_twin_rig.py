@@ -14,6 +14,7 @@ from teachtool.rig.base import Arm, Clock, NotConnectedError, RigError, SafetyLi
 from teachtool.rig.factory import RigOptions, make_rig  # noqa: E402
 from teachtool.rig.twin.demo import PHASES, keypoint_replay, scripted_demo  # noqa: E402
 from teachtool.rig.twin.rig import SimClock, TwinRig, make_twin_rig  # noqa: E402
+from teachtool.rig.twin.sim import PARTNERS  # noqa: E402
 
 
 class RecordingSkin:
@@ -209,22 +210,73 @@ def _replay(rig, trial_seed, shift_xy=(0.0, 0.0), recovery=None):
 
 
 def test_scripted_demo_replay_succeeds_unperturbed(rig):
-    """The demonstration, replayed without perturbation with trial seed 1 (posture variation
-    drawn from 1), is one of the successes (BENCHMARKS.md, 'Twin outcomes': seed 0 unperturbed
-    is one of the F1 trials)."""
-    code, reason, details = _replay(rig, 1)
+    """The demonstration, replayed without perturbation with trial seed 0 (posture variation
+    drawn from 0), is one of the successes (seed 1 unperturbed is one of the F1 trials)."""
+    code, reason, details = _replay(rig, 0)
     assert code == "S1", reason
     assert 9.0 < details["t_lift_s"] < details["t_dowel_s"]
 
 
 def test_recovery_shift_relieves_the_trapped_sphere(rig):
-    """Trial seed 0 unperturbed is an F1 (the index traps the sphere against the plate); the
-    recommended recovery shift (+6 mm x from 7.0 s, BENCHMARKS.md) turns that same trial into a
-    success: the outcome changes because of what the shift does to the contact."""
-    code, reason, _ = _replay(rig, 0)
+    """Trial seed 1 unperturbed is an F1 (the index traps the sphere against the plate and it is
+    ejected with no thumb contact); the recommended recovery shift (+8 mm x from 7.0 s,
+    BENCHMARKS.md) turns that same trial into a success: the outcome changes because of what the
+    shift does to the contact."""
+    code, reason, _ = _replay(rig, 1)
     assert code == "F1", reason
-    code, reason, _ = _replay(rig, 0, recovery=(0.006, 0.0, 7.0))
+    code, reason, _ = _replay(rig, 1, recovery=(0.008, 0.0, 7.0))
     assert code == "S1", reason
+
+
+def _first_run(mask, n):
+    run = 0
+    for i, v in enumerate(mask):
+        run = run + 1 if v else 0
+        if run >= n:
+            return i - n + 1
+    return None
+
+
+@pytest.mark.parametrize("seed,shift_mm,code", [
+    (0, (0, 0), "S1"), (7, (0, 0), "S1"),
+    (1, (0, 0), "F1"), (2, (-3, 0), "F1"),
+    (1, (5, 0), "F3"),
+    (3, (0, 0), "F4"), (0, (-5, 0), "F4"),
+])
+def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code):
+    """Real twin trials, one or two fixed seeds per mode: the judge's label, and the definition
+    of that label checked directly on the physical log (judge.py's module docstring)."""
+    from teachtool.rig.twin import judge as J
+
+    got, reason, det = _replay(rig, seed, (shift_mm[0] / 1000, shift_mm[1] / 1000))
+    assert got == code, reason
+    log = rig.sim.trial_log()
+    col = {p: i for i, p in enumerate(PARTNERS)}
+    dt = float(np.median(np.diff(log.t_s)))
+    support = log.touch[:, col["table"]] | log.touch[:, col["plate"]]
+    z = log.obj_pos_m[:, 2] - log.obj_rest_m[2]
+    horiz = np.hypot(*(log.obj_pos_m[:, :2] - log.obj_rest_m[:2]).T)
+    airborne = ~support & (z > J.LIFT_M)
+    if code == "S1":
+        # lifted, then delivered: the dowel touched it while it was still held
+        assert airborne.sum() * dt > J.HOLD_S
+        i_dowel = np.nonzero(log.touch[:, col["dowel"]] & airborne)[0]
+        assert len(i_dowel)
+        return
+    assert airborne.sum() * dt < J.HOLD_S  # never lifted
+    out = np.nonzero(horiz > J.EJECT_M)[0]
+    if code == "F4":
+        assert not len(out)  # never left the recess
+        return
+    i_out = int(out[0])
+    finger = np.maximum(log.force_n[:, col["index"]], log.force_n[:, col["middle"]])
+    trapped_s = (support & (finger >= J.TRAP_N))[:i_out].sum() * dt
+    thumb_stable = _first_run(log.force_n[:i_out + 1, col["thumb"]] >= J.THUMB_N,
+                              int(round(J.THUMB_S / dt)))
+    if code == "F1":
+        assert trapped_s >= J.TRAP_S and thumb_stable is None
+    else:  # F3: out of the recess, but not trapped-then-ejected without the thumb
+        assert trapped_s < J.TRAP_S or thumb_stable is not None
 
 
 def test_keypoint_replay_perturbation_tapers():

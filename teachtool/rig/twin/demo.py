@@ -10,15 +10,22 @@ moves every keypoint by a fraction of a millimetre / degree and shifts its time,
 seeded tremor rides on top, so two demonstrations are never identical.
 
 ``phase_boundaries`` are the sample indices of the 8 keypoints (first and last sample included):
-the ground truth for keypoint-proposal scoring. Timing follows the paper's: hover over the object
-at 5 s, first contacts ~5.5-6 s, light pressing until 8.5 s (the outcome is decided here and can
-still be changed by a wrist shift), hard pressing/closing 8.5-10 s, lift 10-12.5 s, carry to the
-dowel by 15 s, pushed into the dowel (release) by 17.5 s, retreat by 20 s.
+the ground truth for keypoint-proposal scoring. Timing: hover over the object at 4.8 s, first
+index/middle contact on the top of the sphere ~5.2 s, pressing until 7.8 s while the wrist comes
+down, harder pressing/closing 7.8-9.3 s, lift 9.3-11.8 s, carry to the dowel by 15 s, pushed into
+the dowel (release) by 17.5 s, retreat by 20 s.
 
-The nominal wrist x offset (-117 mm from the object centre) was tuned so that the index lands
-close to the top of the sphere: a few millimetres further back (or a posture that reaches a bit
-further) and the index traps the sphere against the plate (the paper's dominant failure F1); see
-BENCHMARKS.md, "Twin outcomes".
+How the grasp is decided (BENCHMARKS.md, "Twin outcomes"): the index and middle land on the top
+of the sphere at ~5.2 s; where they land decides what the pressing does. Landing a little beyond
+the top (towards +x, away from the thumb) presses the sphere back along the plate into the thumb,
+which holds it for the pinch (S1). Landing nearer the top (the wrist a few mm back, or a posture
+that reaches further) traps it under the index against the table; the pressure builds until it
+is ejected, at ~8-9 s, with no thumb contact (F1). A recovery shift of the wrist towards +x
+before ~8 s moves the thumb up to the sphere and the index off its top, and rescues most traps.
+The nominal wrist x offset (-120.5 mm from the object centre) puts the unperturbed replay on the
+trap side of that boundary, so the paper's perturbation gives ~30 % successes and ~50 % index
+traps; further back the sphere is pressed into the recess and never leaves it (F4), further
+forward it rolls into the thumb too early and too high and slips out when the hand lifts (F3).
 
 Imports numpy, scipy and the twin's scene parameters (no MuJoCo).
 """
@@ -48,7 +55,7 @@ class DemoPlan:
     1-sigma of the smoothed hand tremor.
     """
 
-    times_s: tuple[float, ...] = (0.0, 5.0, 8.5, 10.0, 12.5, 15.0, 17.5, 20.0)
+    times_s: tuple[float, ...] = (0.0, 4.8, 7.8, 9.3, 11.8, 15.0, 17.5, 20.0)
     dx_m: tuple[float, ...] = (-0.1235, -0.1205, -0.1205, -0.1205, -0.1205, -0.1205, -0.1205,
                                -0.1235)
     y_m: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.022, 0.085, 0.085)
