@@ -55,8 +55,8 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--realtime", action="store_true",
                    help="pace the twin like a real rig (default: as fast as the physics allows)")
     g.add_argument("--rig-config", default=None, metavar="FILE",
-                   help="TOML with [ur5] arm options and [ur5.safety] limits for a real arm "
-                        "(see README, 'Real rig')")
+                   help="TOML with [ur5] arm options and [ur5.safety] limits for a real arm, "
+                        "[twin.safety] limits of the twin (see README, 'Real rig')")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,13 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_common(parser)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(f"teachtool.commands.{name}")
-        except ModuleNotFoundError as e:
-            if e.name == f"teachtool.commands.{name}":
-                continue  # command not built yet
-            raise
-        mod.register(sub)
+        importlib.import_module(f"teachtool.commands.{name}").register(sub)
     return parser
 
 
@@ -110,11 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         if args.command is None:
-            try:
-                from teachtool.commands.ui import run_ui
-            except ModuleNotFoundError:
-                parser.print_help()
-                return 0
+            from teachtool.commands.ui import run_ui
+
             return run_ui(args)
         parser.print_help()
         return 2

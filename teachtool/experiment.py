@@ -88,76 +88,251 @@ class BatchConfig:
     rig_config: str | None = None
 
 
-# --------------------------------------------------------------------------- worker side
-
-_W: dict = {}
+# --------------------------------------------------------------------------- the trial loop
 
 
-def _worker_init(cfg: BatchConfig) -> None:
-    # Workers ignore SIGINT: the parent decides what to keep when the operator presses Ctrl-C.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _W.clear()
-    _W["cfg"] = cfg
-    _W["rig"] = None
+def rig_options(cfg: BatchConfig, seed: int = 0):
+    """The factory options of a batch's rig (the rig config file included)."""
+    from teachtool.rig.base import RigOptions
+
+    return RigOptions(seed=seed, object=ObjectSpec.parse(cfg.object_spec),
+                      temperature_c=cfg.temperature_c, realtime=cfg.realtime,
+                      rig_config=cfg.rig_config)
 
 
-def _get_rig(cfg: BatchConfig):
-    if _W.get("rig") is None:
-        from teachtool.rig.factory import RigOptions, load_rig_config, make_rig
+def default_rig_factory(cfg: BatchConfig) -> Callable[[], object]:
+    """Builds (not connects) the rig a batch config names."""
 
-        opts = RigOptions(seed=0, object=ObjectSpec.parse(cfg.object_spec),
-                          temperature_c=cfg.temperature_c, realtime=cfg.realtime,
-                          extra=load_rig_config(cfg.rig_config))
-        rig = make_rig(cfg.rig, cfg.arm, cfg.skin, options=opts)
-        rig.connect()
-        _W["rig"] = rig
-    return _W["rig"]
+    def build():
+        from teachtool.rig.factory import make_rig
+
+        return make_rig(cfg.rig, cfg.arm, cfg.skin, options=rig_options(cfg))
+
+    return build
 
 
-def make_hook(cfg: BatchConfig, arm: str):
-    """The live hook for a trial arm, or None for open loop."""
-    if cfg.model_path is None or arm == "open-loop":
-        return None
-    if "predictor" not in _W:
-        from teachtool.predict.stream import StreamingPredictor  # lazy: torch
+@dataclass
+class TrialEvents:
+    """What a front end may watch of a batch (every callback is optional and runs on the
+    batch's thread: it must not wait on a UI).
 
-        _W["predictor"] = StreamingPredictor(cfg.model_path)
-    from teachtool.live import LiveHook
-    from teachtool.predict.decision import DecisionFilter
+    trial_started(k, spec, plan, hook, writer): before the trial's first motion (k: 1-based
+        position in the batch). tick(i, sample, extra): after every sample.
+    trial_ended(k, spec, writer, data, status): ``status`` is "done" or "aborted" (``data`` is
+        None when aborted). stop_note(): the note kept in a trial stopped by the operator.
+    """
 
-    filt = DecisionFilter() if cfg.warmup_samples is None else \
-        DecisionFilter(warmup_samples=cfg.warmup_samples)
-    return LiveHook(_W["predictor"], filt, cfg.recovery, intervene=(arm == "intervention"))
+    trial_started: Callable | None = None
+    tick: Callable | None = None
+    trial_ended: Callable | None = None
+    stop_note: Callable[[], str] | None = None
 
 
-def run_spec(cfg: BatchConfig, spec: TrialSpec, writer=None,
-             stop_event: threading.Event | None = None, on_tick=None) -> TrialData:
-    """Run one trial spec on this process's rig."""
-    rig = _get_rig(cfg)
-    limits = getattr(rig.arm, "limits", None)
-    if limits is not None:
-        # A real arm only sees absolute poses, so the replay checks the shifts it adds.
+class TrialRunner:
+    """The only trial loop: runs the trials of one ``BatchConfig`` on one rig in this process,
+    for the CLI (``run_batch``, and each worker process of a parallel twin batch) and the UI
+    alike.
+
+    Before the first motion of every trial it applies every check of the rig's limits
+    (``check``): the perturbation, the recovery shift an intervention may add, and the planned
+    trajectory against the workspace, speed and acceleration limits. A refusal raises
+    ``SafetyLimitError`` naming the limit, and nothing moves.
+
+    ``rig``: a rig someone else owns, already connected (e.g. the UI's real arm): stopped at
+    the end, never disconnected here. Otherwise ``rig_factory()`` (default: the factory, from
+    ``cfg``) builds one, connected on first use and disconnected by ``close``.
+    ``hook_factory(cfg, group)``: the live hook of a trial group (default ``self.make_hook``:
+    the model file through ``StreamingPredictor``, loaded once).
+    """
+
+    def __init__(self, cfg: BatchConfig, *, rig=None, rig_factory: Callable[[], object] | None
+                 = None, hook_factory: Callable | None = None) -> None:
+        self.cfg = cfg
+        self._rig = rig
+        self._owned = rig is None
+        self._connected = rig is not None
+        self._factory = rig_factory or default_rig_factory(cfg)
+        self._hook_factory = hook_factory
+        self._predictor = None
+
+    # --- rig and limits ------------------------------------------------------------------------
+
+    @property
+    def built_rig(self):
+        """The rig, built (not connected) if it was not yet."""
+        if self._rig is None:
+            self._rig = self._factory()
+        return self._rig
+
+    def connected_rig(self):
+        rig = self.built_rig
+        if not self._connected:
+            rig.connect()
+            self._connected = True
+        return rig
+
+    def limits(self):
+        """The limits the rig's arm applies (a twin and a UR5 have the same defaults)."""
+        from teachtool.rig.safety import SafetyLimits
+
+        return getattr(self.built_rig.arm, "limits", None) or SafetyLimits()
+
+    def plan(self, spec: TrialSpec) -> ReplayPlan:
+        return make_plan(self.cfg.plan_inputs, spec.perturbation)
+
+    def check(self, spec: TrialSpec, plan: ReplayPlan | None = None, limits=None) -> ReplayPlan:
+        """Every check of the rig's limits for one trial, before it moves; returns its plan."""
+        lim = limits or self.limits()
+        plan = plan if plan is not None else self.plan(spec)
+        check_trial(lim, self.cfg, spec, plan)
+        return plan
+
+    # --- hooks ---------------------------------------------------------------------------------
+
+    def make_hook(self, cfg: BatchConfig, group: str):
+        """The live hook for a trial group, or None for open loop."""
+        if cfg.model_path is None or group == "open-loop":
+            return None
+        if self._predictor is None:
+            from teachtool.predict.stream import StreamingPredictor  # lazy: torch
+
+            self._predictor = StreamingPredictor(cfg.model_path)
+        from teachtool.live import LiveHook
+        from teachtool.predict.decision import DecisionFilter
+
+        filt = DecisionFilter() if cfg.warmup_samples is None else \
+            DecisionFilter(warmup_samples=cfg.warmup_samples)
+        return LiveHook(self._predictor, filt, cfg.recovery, intervene=(group == "intervention"))
+
+    def hook(self, group: str):
+        return (self._hook_factory or self.make_hook)(self.cfg, group)
+
+    def preload(self) -> None:
+        """Load the model now (torch), before anything moves, not at the first trial."""
+        if self.cfg.model_path:
+            self.hook("baseline")
+
+    # --- trials --------------------------------------------------------------------------------
+
+    def run_spec(self, spec: TrialSpec, writer=None, stop_event: threading.Event | None = None,
+                 on_tick=None, plan: ReplayPlan | None = None, hook=None) -> TrialData:
+        """Run one trial: the limit checks, then the trial on this runner's rig."""
+        lim = self.limits()
+        plan = self.check(spec, plan, lim)
+        hook = hook if hook is not None else self.hook(spec.arm)
+        rig = self.connected_rig()
+        return run_trial(rig, plan, seed=spec.seed, hook=hook, writer=writer,
+                         stop_event=stop_event, on_tick=on_tick,
+                         max_shift_m=lim.max_recovery_shift_m)
+
+    def run(self, session, specs: list[TrialSpec], *, stop_event: threading.Event | None = None,
+            events: TrialEvents | None = None,
+            progress: Callable[[int, int, dict], None] | None = None) -> BatchSummary:
+        """Run ``specs`` one after the other, writing every sample into ``session`` as it is
+        taken. Every trial is checked against the limits before the batch starts, so a refused
+        batch moves nothing. A stop (``stop_event``) halts the arm at the next sample and keeps
+        the trial in progress as "aborted"; every finished trial stays."""
+        ev = events or TrialEvents()
+        stop_event = stop_event or threading.Event()
+        summary = BatchSummary(session=session.name, n_requested=len(specs))
+        t0 = time.perf_counter()
+        lim = self.limits()
+        plans = [self.check(spec, limits=lim) for spec in specs]
+        cols = extra_columns(self.cfg)
+        self.preload()
+        if not stop_event.is_set():
+            self.connected_rig()
+        for k, (spec, plan) in enumerate(zip(specs, plans), 1):
+            if stop_event.is_set():
+                summary.interrupted = True
+                break
+            hook = self.hook(spec.arm)
+            w = session.new_trial(trial_meta(spec, self.cfg), extra_columns=cols)
+            if ev.trial_started:
+                ev.trial_started(k, spec, plan, hook, w)
+            try:
+                data = self.run_spec(spec, writer=w, stop_event=stop_event, on_tick=ev.tick,
+                                     plan=plan, hook=hook)
+            except StopRequested:
+                w.abort(ev.stop_note() if ev.stop_note else "stopped by operator")
+                if ev.trial_ended:
+                    ev.trial_ended(k, spec, w, None, "aborted")
+                summary.interrupted = True
+                break
+            except KeyboardInterrupt:  # Ctrl-C in the CLI: keep what was sampled, stop
+                w.abort("KeyboardInterrupt: interrupted by the operator")
+                if ev.trial_ended:
+                    ev.trial_ended(k, spec, w, None, "aborted")
+                summary.interrupted = True
+                break
+            except BaseException as e:
+                w.abort(f"{type(e).__name__}: {e}")
+                if ev.trial_ended:
+                    ev.trial_ended(k, spec, w, None, "aborted")
+                raise
+            w.finish(trial_meta(spec, self.cfg, data))
+            if ev.trial_ended:
+                ev.trial_ended(k, spec, w, data, "done")
+            summary.add(spec.arm, data.meta.get("label"))
+            summary.trial_indices.append(w.index)
+            if progress:
+                progress(summary.n_done, len(specs), {"label": data.meta.get("label"),
+                                                      "trial": w.index})
+        summary.seconds = time.perf_counter() - t0
+        return summary
+
+    def close(self) -> None:
+        """Stop the arm; disconnect the rig if this runner built it. Idempotent."""
+        rig, self._rig = self._rig, None
+        if rig is None:
+            return
+        if not self._owned:
+            if self._connected:
+                rig.arm.stop()
+            return
+        if self._connected:
+            self._connected = False
+            rig.disconnect()
+
+
+def check_trial(limits, cfg: BatchConfig, spec: TrialSpec, plan: ReplayPlan) -> None:
+    """Every check of ``limits`` for one trial, before it moves: the perturbation, the recovery
+    shift an intervention may add, and the planned poses against the workspace, speed and
+    acceleration limits (a real arm only sees absolute poses, so the replay checks what it
+    adds). Raises ``SafetyLimitError`` naming the limit and the trial."""
+    from teachtool.rig.base import SafetyLimitError
+    from teachtool.rig.safety import MotionGuard
+
+    try:
         limits.check_perturbation(spec.perturbation.r_m)
         if cfg.model_path and spec.arm == "intervention":
             limits.check_recovery_shift(cfg.recovery.full_shift_m)
-    plan: ReplayPlan = make_plan(cfg.plan_inputs, spec.perturbation)
-    hook = make_hook(cfg, spec.arm)
-    data = run_trial(rig, plan, seed=spec.seed, hook=hook, writer=writer, stop_event=stop_event,
-                     on_tick=on_tick)
-    return data
+        guard = MotionGuard(limits)
+        guard.reset(limits.check_pose(plan.poses[0]))
+        for i in range(1, len(plan)):
+            guard.check(plan.poses[i], max(float(plan.times_s[i] - plan.times_s[i - 1]), 1e-3))
+    except SafetyLimitError as e:
+        raise SafetyLimitError(f"trial {spec.number} refused before any motion: {e}") from None
+
+
+# --------------------------------------------------------------------------- worker processes
+
+#: This worker process's runner (a parallel twin batch: one per process, made by the pool's
+#: initializer; None in the parent).
+_worker: TrialRunner | None = None
+
+
+def _worker_init(cfg: BatchConfig) -> None:
+    global _worker
+    # Workers ignore SIGINT: the parent decides what to keep when the operator presses Ctrl-C.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _worker = TrialRunner(cfg)
 
 
 def _worker_run(spec: TrialSpec):
-    cfg = _W["cfg"]
     t0 = time.perf_counter()
-    data = run_spec(cfg, spec)
+    data = _worker.run_spec(spec)
     return spec, data, time.perf_counter() - t0
-
-
-def close_worker_rig() -> None:
-    rig = _W.pop("rig", None)
-    if rig is not None:
-        rig.disconnect()
 
 
 # --------------------------------------------------------------------------- parent side
@@ -256,63 +431,51 @@ def run_batch(session, cfg: BatchConfig, specs: list[TrialSpec], workers: int = 
               stop_event: threading.Event | None = None) -> BatchSummary:
     """Run ``specs`` and write each finished trial into ``session``.
 
-    Twin trials can run in ``workers`` processes, as fast as the physics allows; trials are
+    A real rig (or ``workers`` <= 1) runs in this process through one ``TrialRunner``, one
+    trial at a time, each trial's rows written as they are sampled. Twin trials can run in
+    ``workers`` processes, each with its own ``TrialRunner``, as fast as the physics allows;
+    every trial is checked against the limits here before the pool starts, and trials are
     written by this process as they finish, so an interruption (Ctrl-C or ``stop_event``) keeps
-    every finished trial. A real rig runs in this process, one trial at a time, each trial's rows
-    written as they are sampled."""
+    every finished trial."""
+    stop_event = stop_event or threading.Event()
+    if workers <= 1 or cfg.realtime or (cfg.rig != "twin" or cfg.arm or cfg.skin):
+        runner = TrialRunner(cfg)
+        try:
+            return runner.run(session, specs, stop_event=stop_event, progress=progress)
+        finally:
+            runner.close()
+    return _run_pool(session, cfg, specs, workers, progress, stop_event)
+
+
+def _run_pool(session, cfg: BatchConfig, specs: list[TrialSpec], workers: int, progress,
+              stop_event: threading.Event) -> BatchSummary:
+    from teachtool.rig.factory import limits_for
+
     summary = BatchSummary(session=session.name, n_requested=len(specs))
     t0 = time.perf_counter()
-    stop_event = stop_event or threading.Event()
-
-    def done(spec: TrialSpec, index: int, label: str | None) -> None:
-        summary.add(spec.arm, label)
-        summary.trial_indices.append(index)
-        if progress:
-            progress(summary.n_done, len(specs), {"label": label, "trial": index})
-
+    check = TrialRunner(cfg)
+    lim = limits_for(cfg.rig, rig_options(cfg))
+    for spec in specs:  # before any worker moves anything
+        check.check(spec, limits=lim)
+    ctx = mp.get_context("fork" if hasattr(os, "fork") else "spawn")
     try:
-        if workers <= 1 or cfg.realtime or (cfg.rig != "twin" or cfg.arm or cfg.skin):
-            _worker_init_local(cfg)
+        with ctx.Pool(workers, initializer=_worker_init, initargs=(cfg,)) as pool:
             try:
-                for spec in specs:
+                for spec, data, _dt in pool.imap(_worker_run, specs):
+                    idx = write_trial(session, spec, cfg, data)
+                    summary.add(spec.arm, data.meta.get("label"))
+                    summary.trial_indices.append(idx)
+                    if progress:
+                        progress(summary.n_done, len(specs),
+                                 {"label": data.meta.get("label"), "trial": idx})
                     if stop_event.is_set():
                         summary.interrupted = True
                         break
-                    w = session.new_trial(trial_meta(spec, cfg), extra_columns=extra_columns(cfg))
-                    try:
-                        data = run_spec(cfg, spec, writer=w, stop_event=stop_event)
-                    except StopRequested:
-                        w.abort("stopped by operator")
-                        summary.interrupted = True
-                        break
-                    except BaseException as e:
-                        w.abort(f"{type(e).__name__}: {e}")
-                        raise
-                    w.finish(trial_meta(spec, cfg, data))
-                    done(spec, w.index, data.meta.get("label"))
+            except KeyboardInterrupt:
+                summary.interrupted = True
             finally:
-                close_worker_rig()
-        else:
-            ctx = mp.get_context("fork" if hasattr(os, "fork") else "spawn")
-            with ctx.Pool(workers, initializer=_worker_init, initargs=(cfg,)) as pool:
-                try:
-                    for spec, data, _dt in pool.imap(_worker_run, specs):
-                        idx = write_trial(session, spec, cfg, data)
-                        done(spec, idx, data.meta.get("label"))
-                        if stop_event.is_set():
-                            summary.interrupted = True
-                            break
-                except KeyboardInterrupt:
-                    summary.interrupted = True
-                finally:
-                    pool.terminate()
+                pool.terminate()
     except KeyboardInterrupt:
         summary.interrupted = True
     summary.seconds = time.perf_counter() - t0
     return summary
-
-
-def _worker_init_local(cfg: BatchConfig) -> None:
-    _W.clear()
-    _W["cfg"] = cfg
-    _W["rig"] = None

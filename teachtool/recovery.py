@@ -6,7 +6,7 @@ into the thumb; ramp it in over a few samples (−5 mm x and +1 mm y per step, u
 original) and ramp it out before the release so the hand still meets the dowel where it was
 taught. Direction, size and ramps are configurable and bounded.
 
-Core module: numpy only.
+Core module: numpy and the safety limits only.
 """
 
 from __future__ import annotations
@@ -14,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from teachtool.rig.safety import DEFAULT_LIMITS
 
 
 @dataclass
@@ -26,7 +28,9 @@ class RecoveryConfig:
         recovery oracle found to relieve the index trap best (BENCHMARKS.md, "Twin outcomes").
     steps: number of ramp-in samples (the full shift is ``steps * step_m``).
     ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
-    max_shift_m: bound on the norm of the full shift; a config beyond it is refused.
+    max_shift_m: bound on the norm of the full shift; a config beyond it is refused (default:
+        the safety limits' ``max_recovery_shift_m``; a replay also checks it against the rig's
+        own limits before the trial moves).
     latest_decision_s: a failure decided after this time (s since trial start) does not trigger
         recovery: it is too late to help (paper: no recovery succeeded after ~8.1 s; the twin's
         oracle rescues ~60 % of index traps at 6-7.5 s, 48 % at 8.5 s, 19 % at 9.5 s). None: no
@@ -36,7 +40,7 @@ class RecoveryConfig:
     step_m: tuple[float, float, float] = (0.0015, 0.0, 0.0)
     steps: int = 4
     ramp_out_s: float = 0.4
-    max_shift_m: float = 0.025
+    max_shift_m: float = DEFAULT_LIMITS.max_recovery_shift_m
     latest_decision_s: float | None = 9.0
 
     def validate(self) -> None:

@@ -16,6 +16,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
+from teachtool.rig.safety import DEFAULT_LIMITS
 from teachtool.session import toml_safe
 from teachtool.types import N_CHANNELS, Sample
 
@@ -83,7 +84,7 @@ class StopRequested(Exception):
     """The operator asked to stop (stop key, Ctrl-C, lost terminal)."""
 
 
-def _pair_skin(frames, last_counts):
+def _pair_skin(frames):
     """The skin reading for one tick: the newest frame that arrived since the last tick.
 
     Returns (counts (32,) float, missing: bool). A tick without a new frame gets NaN counts and is
@@ -96,7 +97,7 @@ def _pair_skin(frames, last_counts):
 def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = None,
               writer=None, stop_event: threading.Event | None = None,
               approach_s: float = 1.0, on_tick: Callable[[int, Sample, dict], None] | None = None,
-              max_shift_m: float = 0.03) -> TrialData:
+              max_shift_m: float | None = None) -> TrialData:
     """Run one trial of ``plan`` on a connected ``rig``.
 
     - ``rig.prepare_trial(seed, start_pose)`` resets the twin (no-op on a real rig); the arm then
@@ -107,8 +108,11 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
       stop keeps what was sampled.
     - ``stop_event`` set: the arm stops at once and StopRequested is raised after the data so far
       has been written.
-    A shift from the hook larger than ``max_shift_m`` is refused (the hook is buggy).
+    A shift from the hook larger than ``max_shift_m`` (default: the safety limits'
+    ``max_recovery_shift_m``; ``TrialRunner`` passes the rig's) is refused (the hook is buggy).
     """
+    if max_shift_m is None:
+        max_shift_m = DEFAULT_LIMITS.max_recovery_shift_m
     arm, skin, clock = rig.arm, rig.skin, rig.clock
     rig.prepare_trial(seed, start_pose=plan.poses[0])
     data = TrialData()
@@ -132,7 +136,7 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
             prev_t = float(plan.times_s[i])
             clock.sleep_until(t0 + prev_t)
             reading = arm.latest_pose()
-            counts, missing = _pair_skin(skin.read_frames(), None)
+            counts, missing = _pair_skin(skin.read_frames())
             data.missing_frames += int(missing)
             sample = Sample(n=i, t_s=prev_t, pose=np.asarray(reading.pose, dtype=float),
                             skin=counts)
@@ -146,7 +150,7 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
                     if np.linalg.norm(new_shift[:3]) > max_shift_m + 1e-9:
                         raise ValueError(
                             f"recovery shift {np.linalg.norm(new_shift[:3]) * 1000:.1f} mm "
-                            f"exceeds the {max_shift_m * 1000:.0f} mm bound")
+                            f"exceeds the {max_shift_m * 1000:.1f} mm max_recovery_shift_m limit")
                     shift = new_shift
             data.samples.append(sample)
             data.extras.append(extra)

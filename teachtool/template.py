@@ -666,7 +666,9 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
         if not now:  # inside a bridged episode, no receptor above threshold right here
             now = [g for g in CHANNEL_GROUPS if gc[g][max(0, i - m):i + m + 1].any()] or ["palm"]
             groups = "+".join(now)
-        z0 = p[gs[cur[0]]:i + 1, 2].min() if len(cur) else p[i, 2]
+        # The grasp's lowest point so far; an episode that begins inside the look-ahead after
+        # this keypoint has no grasp before it yet (its slice would be empty).
+        z0 = p[min(int(gs[cur[0]]), i):i + 1, 2].min() if len(cur) else p[i, 2]
         if ang > 10.0 and lin < 20.0:
             out.append(("reorient", f"{groups} in contact; the wrist arrived turning "
                         f"({ang:.0f}°/s, {lin:.0f} mm/s)"))

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -209,16 +209,3 @@ class Perturbation:
         r = float(rng.uniform(0.0, radius_m))
         th = float(rng.uniform(-math.pi, math.pi))
         return cls(r, th)
-
-
-@dataclass
-class TrialMeta:
-    """What a trial records about itself besides its samples (see session.py for the file)."""
-
-    index: int
-    seed: int
-    perturbation: Perturbation = field(default_factory=Perturbation)
-    object: ObjectSpec = field(default_factory=ObjectSpec)
-    label: str | None = None
-    label_source: str | None = None  # "auto" (twin judge) or "operator"
-    extra: dict = field(default_factory=dict)

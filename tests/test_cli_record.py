@@ -185,18 +185,6 @@ def test_signals_stop_recording_cleanly(tmp_path, signame):
     assert len(s.load_demo()) == d["samples"]
 
 
-def _twin_available() -> bool:
-    try:
-        import teachtool.rig.twin.rig  # noqa: F401
-    except ModuleNotFoundError:
-        return False
-    return True
-
-
-needs_twin = pytest.mark.skipif(not _twin_available(), reason="the twin rig is not built yet")
-
-
-@needs_twin
 def test_twin_scripted_demo_is_deterministic(tmp_path, capsys):
     sd = str(tmp_path)
     assert main(["record", "--rig", "twin", "--demo", "scripted", "--session", "s1", "--seed",
@@ -217,7 +205,6 @@ def test_twin_scripted_demo_is_deterministic(tmp_path, capsys):
     assert pb and all(0 <= v < len(rec) for v in pb.values())
 
 
-@needs_twin
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL (POSIX)")
 def test_twin_realtime_kill_9_leaves_readable_session(tmp_path):
     cmd = [sys.executable, "-m", "teachtool", "record", "--rig", "twin", "--realtime",

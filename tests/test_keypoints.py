@@ -354,8 +354,7 @@ def test_real_recordings(stem):
 def test_k7_on_the_twins_scripted_demo_finds_its_phase_boundaries():
     # The scripted operator's trajectory (numpy only; the MuJoCo twin is not needed): 8 phase
     # boundaries, the ground truth for the paper's 7-segment template.
-    demo_mod = pytest.importorskip("teachtool.rig.twin.demo",
-                                   reason="the twin's scripted demo is not built")
+    import teachtool.rig.twin.demo as demo_mod
     scores = []
     for seed in range(4):
         d = demo_mod.scripted_demo(seed)

@@ -11,9 +11,8 @@ import pytest
 
 from teachtool.cli import main
 from teachtool.keypoints import max_error, synthetic_demo
+import teachtool.session as session_mod
 from teachtool.types import Sample
-
-session_mod = pytest.importorskip("teachtool.session", reason="session module not built yet")
 
 REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
 
@@ -174,8 +173,6 @@ def test_real_recordings_imported(tmp_path, capsys, stem):
     path = REAL / f"{stem}_data.csv"
     if not path.exists():
         pytest.skip(f"real recording {path} not present (it ships only with the project's data)")
-    legacy = pytest.importorskip("teachtool.commands.legacy", reason="legacy import not built")
-    del legacy
     sd = str(tmp_path)
     rc, _, err = _run(capsys, "import-legacy", str(path), "--session", "real", "--sessions-dir", sd)
     assert rc == 0, err

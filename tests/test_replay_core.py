@@ -181,7 +181,9 @@ def test_live_hook_shifts_only_in_intervention_and_ramps_out_before_release():
     for intervene in (False, True):
         rig = make_rig()
         hook = LiveHook(ConstPredictor(1.0), ImmediateFilter(), cfg, intervene=intervene)
-        data = run_trial(rig, plan(), seed=1, hook=hook)
+        # The original lab's shift (20.4 mm) is beyond the default 20 mm limit: allowed here
+        # explicitly, as a rig config raising max_recovery_shift_m would.
+        data = run_trial(rig, plan(), seed=1, hook=hook, max_shift_m=0.025)
         shifts = np.array([[e["shift_x"], e["shift_y"]] for e in data.extras])
         assert data.meta["decision"]["value"] == 1 and data.meta["decision"]["sample"] == 3
         if not intervene:

@@ -620,3 +620,68 @@ def test_stop_key_works_from_another_screen(tmp_path):
             assert scr.runner.summary["stopped"] and scr.runner.summary["done"] < 20
 
     asyncio.run(run())
+
+
+# --------------------------------------------------------------------------- the rig's limits
+
+
+def limited_factory(**limits):
+    """A replay factory whose rigs' arms carry small ``SafetyLimits``."""
+    from teachtool.rig.safety import SafetyLimits
+
+    base = replay_factory()
+
+    def build(object_spec: str):
+        rig = base(object_spec)
+        rig.arm.limits = SafetyLimits(**limits)
+        return rig
+
+    build.made = base.made
+    return build
+
+
+@pytest.mark.parametrize("limit, pick_model", [
+    ({"max_perturbation_m": 0.002}, False),  # the UI's 5 mm radius is beyond it
+    ({"max_recovery_shift_m": 0.004}, True),  # the default 6 mm recovery is beyond it
+])
+def test_replay_screen_refuses_a_batch_beyond_the_rigs_limits(tmp_path, tiny_model, limit,
+                                                              pick_model):
+    """The UI's replays go through experiment's trial loop, which checks the rig's limits before
+    the first motion: the batch is refused with the limit named and the arm never moves."""
+    async def run():
+        app = build_app(tmp_path, models=tiny_model.parent, hooks=scripted_hooks())
+        app.replay_rig_factory = limited_factory(**limit)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="2", radius="5")
+            if pick_model:
+                await pilot.press("m")
+                await pilot.pause()
+                await pilot.press("2")  # the tiny model: mode becomes recover
+                await pilot.pause()
+                assert scr.setup.mode == "recover"
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
+            await pilot.pause(0.1)
+            s = scr.runner.summary
+            name = next(iter(limit))
+            assert s["done"] == 0 and s["error"]
+            assert name in s["error"] and "exceeds" in s["error"]
+            notes = " ".join(str(n.message) for n in app._notifications)
+            assert "replay failed" in notes and name in notes
+            rig = app.replay_rig_factory.made[0]
+            assert rig.arm.servos == 0 and rig.trials == 0  # the arm never moved
+            assert Session.open(app.session.path).trial_indices() == []
+
+    asyncio.run(run())
+
+
+def test_train_screen_defaults_are_the_predictors():
+    """The Train screen starts from the predictor's own defaults (4 epochs: 24 over-fits)."""
+    from teachtool.predict.config import TrainConfig
+    from teachtool.tui.screen_train import TrainSetup
+
+    st, cfg = TrainSetup(), TrainConfig()
+    assert (st.epochs, st.augment_factor) == (cfg.epochs, cfg.augment_factor) == (4, 80)

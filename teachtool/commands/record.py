@@ -118,11 +118,8 @@ def run(args: argparse.Namespace) -> int:
     if (root / args.session).exists() and any((root / args.session).iterdir()):
         raise UserError(f"session {args.session!r} already exists at {root / args.session}; "
                         "choose another name")
-    from teachtool.rig.factory import load_rig_config
-
     opts = RigOptions(seed=args.seed, object=obj, temperature_c=args.temperature_c,
-                      realtime=args.realtime,
-                      extra=load_rig_config(getattr(args, "rig_config", None)))
+                      realtime=args.realtime, rig_config=getattr(args, "rig_config", None))
     rig = make_rig(args.rig, arm=args.arm, skin=args.skin, options=opts)
     if args.demo is None and args.duration is None and not rig.clock.realtime:
         # Nobody moves a fast-mode twin in free drive, and it would fill the disk as fast as the

@@ -32,7 +32,8 @@ def register(sub) -> None:
                    help="batch seed: trial k of a batch always gets the same perturbation and "
                         "twin variation")
     p.add_argument("--perturb-mm", type=float, default=5.0,
-                   help="perturbation radius R in mm (0 = no perturbation)")
+                   help="perturbation radius R in mm (0 = no perturbation; at most the rig's "
+                        "max_perturbation_m limit, 10 mm by default)")
     p.add_argument("--workers", type=int, default=2,
                    help="worker processes (twin, fast mode only)")
     p.add_argument("--predict", metavar="MODEL", default=None,
@@ -113,8 +114,8 @@ def cmd_trials(args) -> int:
 
     if args.n < 1:
         raise UserError("--n must be at least 1")
-    if args.perturb_mm < 0 or args.perturb_mm > 20:
-        raise UserError("--perturb-mm must be between 0 and 20 mm")
+    if not args.perturb_mm >= 0:
+        raise UserError("--perturb-mm must be 0 or more")
     if (args.recover or args.alternate) and not args.predict:
         raise UserError("--recover and --alternate need --predict MODEL")
     session = _open(args)
@@ -137,10 +138,23 @@ def cmd_trials(args) -> int:
                       temperature_c=args.temperature_c, realtime=args.realtime,
                       model_path=model_path, recovery=recovery_from_args(args),
                       warmup_samples=args.warmup, rig_config=args.rig_config)
-    if args.rig_config:
-        from teachtool.rig.factory import load_rig_config
+    # The rig's limits (a bad config file fails here), before any trial starts: the radius
+    # bounds every perturbation, the recovery shift every intervention.
+    from teachtool.experiment import rig_options
+    from teachtool.rig.factory import limits_for
 
-        load_rig_config(args.rig_config)  # a bad file fails here, before any trial starts
+    from teachtool.rig.base import SafetyLimitError
+
+    limits = limits_for(args.arm or args.rig, rig_options(cfg))
+    try:
+        limits.check_perturbation(args.perturb_mm / 1000.0)
+    except SafetyLimitError as e:
+        raise UserError(f"--perturb-mm {args.perturb_mm:g}: {e}") from None
+    if mode in ("recover", "alternate"):
+        try:
+            limits.check_recovery_shift(cfg.recovery.full_shift_m)
+        except SafetyLimitError as e:
+            raise UserError(f"recovery shift: {e}") from None
     specs = trial_specs(args.n, args.seed, args.perturb_mm / 1000.0, mode)
     stop = threading.Event()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \

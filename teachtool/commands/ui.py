@@ -51,10 +51,17 @@ def settings_from_args(args: argparse.Namespace):
         skin=getattr(args, "skin", None),
         seed=int(getattr(args, "seed", 0) or 0),
         object=obj,
-        temperature_c=float(getattr(args, "temperature_c", 22.0) or 22.0),
+        temperature_c=_temperature(args),
         realtime=not getattr(args, "fast", False),
+        rig_config=getattr(args, "rig_config", None),
         session=getattr(args, "session", None),
     )
+
+
+def _temperature(args: argparse.Namespace) -> float:
+    """--temperature-c as given (0 °C is a temperature, not "unset"), 22 °C when absent."""
+    t = getattr(args, "temperature_c", None)
+    return 22.0 if t is None else float(t)
 
 
 def run_ui(args: argparse.Namespace) -> int:
@@ -72,6 +79,10 @@ def run_ui(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     settings = settings_from_args(args)
+    if settings.rig_config:
+        from teachtool.rig.factory import load_rig_config
+
+        load_rig_config(settings.rig_config)  # a bad file fails here, before the UI opens
     log_file = getattr(args, "log", None)
     if log_file:
         logging.basicConfig(filename=log_file, level=logging.INFO,

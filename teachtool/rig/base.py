@@ -14,11 +14,13 @@ from __future__ import annotations
 import threading
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from teachtool.types import N_CHANNELS, PoseReading, SkinCounters, SkinFrame
+from teachtool.types import (
+    DEFAULT_OBJECT, N_CHANNELS, ObjectSpec, PoseReading, SkinCounters, SkinFrame,
+)
 
 
 class RigError(Exception):
@@ -80,6 +82,29 @@ class WallClock(Clock):
                 time.sleep(left - 0.0015)
             else:
                 time.sleep(0)
+
+
+@dataclass
+class RigOptions:
+    """Options that apply to whichever backends are built (``rig.factory.make_rig``).
+
+    seed: seeds every random process of the twin (posture variation, skin noise).
+    object: the object on the plate (twin only).
+    temperature_c: ambient temperature (°C) the twin's skin sees; offsets its readings.
+    realtime: pace the twin like a real rig (wall clock) instead of as fast as it can.
+    rig_config: path of the rig config TOML (``--rig-config``, for the CLI and the UI alike):
+        ``[ur5]`` arm options with ``[ur5.safety]`` limits, ``[twin.safety]`` limits of the
+        twin. The factory reads it into ``extra``.
+    extra: backend-specific options, by backend (``{"ur5": {...}, "twin": {...}}``); set
+        directly by tests, or read from ``rig_config``.
+    """
+
+    seed: int = 0
+    object: ObjectSpec = DEFAULT_OBJECT
+    temperature_c: float = 22.0
+    realtime: bool = False
+    rig_config: str | None = None
+    extra: dict = field(default_factory=dict)
 
 
 class _Connectable(ABC):

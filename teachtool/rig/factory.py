@@ -11,39 +11,42 @@ core changes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Callable
 
-from teachtool.rig.base import Rig, RigError
-from teachtool.types import DEFAULT_OBJECT, ObjectSpec
+from teachtool.rig.base import Rig, RigError, RigOptions, WallClock
 
-
-@dataclass
-class RigOptions:
-    """Options that apply to whichever backends are built.
-
-    seed: seeds every random process of the twin (posture variation, skin noise).
-    object: the object on the plate (twin only).
-    temperature_c: ambient temperature (°C) the twin's skin sees; offsets its readings.
-    realtime: pace the twin like a real rig (wall clock) instead of as fast as it can.
-    extra: backend-specific options (e.g. safety limits for a UR5).
-    """
-
-    seed: int = 0
-    object: ObjectSpec = DEFAULT_OBJECT
-    temperature_c: float = 22.0
-    realtime: bool = False
-    extra: dict = field(default_factory=dict)
+__all__ = ["RigOptions", "load_rig_config", "limits_for", "make_rig", "rig_extra"]
 
 
 def load_rig_config(path) -> dict:
     """``RigOptions.extra`` from a rig config TOML: the ``[ur5]`` table (UR5Arm options) with its
-    ``[ur5.safety]`` limits. Errors name the file."""
+    ``[ur5.safety]`` limits, and the ``[twin.safety]`` limits of the twin (default: the same
+    limits as a UR5). Errors name the file."""
     if not path:
         return {}
+    from teachtool.rig.safety import SafetyLimits
     from teachtool.rig.ur5 import load_ur5_options  # no SDK import at module level
 
-    return {"ur5": load_ur5_options(path)}
+    extra: dict = {"ur5": load_ur5_options(path)}
+    twin = SafetyLimits.from_toml(path, "twin.safety", missing=None)
+    if twin is not None:
+        extra["twin"] = {"limits": twin}
+    return extra
+
+
+def rig_extra(opts: RigOptions) -> dict:
+    """The backend options of ``opts``: its ``extra``, else what its ``rig_config`` file says."""
+    if not opts.extra and opts.rig_config:
+        opts.extra = load_rig_config(opts.rig_config)
+    return opts.extra
+
+
+def limits_for(arm_spec: str | None, opts: RigOptions | None = None):
+    """The ``SafetyLimits`` an arm built from ``arm_spec`` with ``opts`` will apply, without
+    building it (to refuse a batch before anything connects)."""
+    from teachtool.rig.safety import limits_for as _limits_for
+
+    return _limits_for(arm_spec, rig_extra(opts) if opts is not None else {})
 
 
 def _split(spec: str) -> tuple[str, str]:
@@ -88,6 +91,7 @@ def make_rig(rig: str | None = "twin", arm: str | None = None, skin: str | None 
     serial skin from the firmware emulator); a real rig runs on the wall clock.
     """
     opts = options or RigOptions()
+    rig_extra(opts)  # the rig config file, read once, before anything is built
     arm_spec = arm or rig or "twin"
     skin_spec = skin or rig or "twin"
     arm_kind, arm_arg = _split(arm_spec)
@@ -106,8 +110,6 @@ def make_rig(rig: str | None = "twin", arm: str | None = None, skin: str | None 
                 twin = _twin_rig(opts)
     if twin is not None and arm_kind == "twin" and skin_kind == "twin":
         return twin
-    from teachtool.rig.base import WallClock
-
     clock = twin.clock if twin is not None else WallClock()
     arm_obj = twin.arm if arm_kind == "twin" else ARM_BACKENDS[arm_kind](arm_arg, opts, clock)
     skin_obj = twin.skin if skin_kind == "twin" else SKIN_BACKENDS[skin_kind](skin_arg, opts, clock)

@@ -86,9 +86,10 @@ class SafetyLimits:
             raise FileFormatError(source, str(e)) from None
 
     @classmethod
-    def from_toml(cls, path: str | os.PathLike, section: str = "safety") -> "SafetyLimits":
+    def from_toml(cls, path: str | os.PathLike, section: str = "safety", *,
+                  missing: "SafetyLimits | None | str" = "defaults") -> "SafetyLimits | None":
         """Read the ``[section]`` table of a TOML file (dotted, e.g. ``rig.ur5.safety``); a file
-        without it gives the defaults."""
+        without it gives the defaults (or ``missing``, when given)."""
         try:
             with open(path, "rb") as fh:
                 doc = tomllib.load(fh)
@@ -98,7 +99,9 @@ class SafetyLimits:
             raise FileFormatError(path, f"cannot read: {e.strerror}") from None
         table = doc
         for key in section.split("."):
-            table = table.get(key, {}) if isinstance(table, dict) else {}
+            if not isinstance(table, dict) or key not in table:
+                return cls() if missing == "defaults" else missing  # type: ignore[return-value]
+            table = table[key]
         if not isinstance(table, dict):
             raise FileFormatError(path, f"[{section}] must be a table")
         return cls.from_dict(table, source=f"{path} [{section}]")
@@ -138,6 +141,22 @@ class SafetyLimits:
             raise SafetyLimitError(f"max_recovery_shift_m limit: recovery shift {n * 1000:.2f} mm "
                                    f"exceeds {self.max_recovery_shift_m * 1000:.2f} mm")
         return n
+
+
+#: The default limits (a UR5's, and the twin's): the one definition of every bound, e.g. of the
+#: perturbation radius and the recovery shift, that the CLI, the UI, recovery and replay use.
+DEFAULT_LIMITS = SafetyLimits()
+
+
+def limits_for(arm_spec: str | None, extra: dict | None) -> SafetyLimits:
+    """The limits of the arm kind ``arm_spec`` names (``twin``, ``ur5:HOST``) from the backend
+    options ``extra`` (``RigOptions.extra``: ``{"ur5": {"limits": ...}, "twin": {...}}``). The
+    twin and a UR5 share the same defaults, so what runs on the twin would run on the arm."""
+    kind = (arm_spec or "twin").partition(":")[0].strip().lower()
+    lim = (extra or {}).get(kind, {}).get("limits")
+    if isinstance(lim, dict):
+        lim = SafetyLimits.from_dict(lim, source=f"{kind} limits")
+    return lim or SafetyLimits()
 
 
 def rotation_angle_between(rv_a: np.ndarray, rv_b: np.ndarray) -> float:

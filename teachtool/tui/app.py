@@ -36,11 +36,7 @@ def default_rig_factory(settings: UiSettings) -> Callable[[], object]:
     """A factory building the rig named by the settings (imports MuJoCo only when called)."""
 
     def build():
-        from teachtool.rig.factory import RigOptions, make_rig
-
-        opts = RigOptions(seed=settings.seed, object=settings.object,
-                          temperature_c=settings.temperature_c, realtime=settings.realtime)
-        return make_rig(settings.rig, settings.arm, settings.skin, options=opts)
+        return settings.build_rig()
 
     return build
 

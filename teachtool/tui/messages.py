@@ -41,11 +41,3 @@ class RecordingStopped(Message):
     def __init__(self, summary: dict) -> None:
         self.summary = summary
         super().__init__()
-
-
-class TemplateSaved(Message):
-    """The Author screen saved the template to the session."""
-
-    def __init__(self, path: str) -> None:
-        self.path = path
-        super().__init__()

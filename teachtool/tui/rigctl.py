@@ -351,10 +351,6 @@ class RigController:
                     counters.bad
         return out
 
-    def clear_error(self) -> None:
-        with self._lock:
-            self._state.error = None
-
     # --- shutdown ---------------------------------------------------------------------------------
 
     def shutdown(self, reason: str = "quit") -> dict:

@@ -82,9 +82,12 @@ class ReplaySetup:
     warmup_samples: int | None = None
     recovery: object | None = None  # teachtool.recovery.RecoveryConfig; None: its defaults
 
-    def validate(self) -> None:
+    def validate(self, limits=None) -> None:
+        """Refuse a setup that cannot run: the perturbation radius is checked against
+        ``limits`` (the rig's ``SafetyLimits``; default: the defaults every rig starts from)."""
         from teachtool.errors import UserError
         from teachtool.experiment import MODES
+        from teachtool.rig.safety import DEFAULT_LIMITS
         from teachtool.types import ObjectSpec
 
         ObjectSpec.parse(self.object_spec)
@@ -94,8 +97,12 @@ class ReplaySetup:
             raise UserError(f"mode {self.mode!r} needs a model: press m to pick one")
         if not 1 <= int(self.n_trials) <= 10000:
             raise UserError("number of trials must be 1..10000")
-        if not 0 <= float(self.perturb_mm) <= 20:
-            raise UserError("perturbation radius must be 0..20 mm")
+        r = float(self.perturb_mm)
+        if not r >= 0:
+            raise UserError("perturbation radius must be 0 mm or more")
+        (limits or DEFAULT_LIMITS).check_perturbation(r / 1000.0)
+        if self.mode in ("recover", "alternate") and self.recovery is not None:
+            self.recovery.validate()
 
 
 @dataclass
@@ -239,10 +246,11 @@ class ReplayRunner:
     # --- the loop (worker thread) ------------------------------------------------------------
 
     def run(self) -> dict:
-        """Run the batch; returns the summary dict. Never raises: an error ends the batch and is
-        kept in ``live().error`` and the summary."""
-        from teachtool.experiment import (BatchConfig, _worker_init_local, extra_columns,
-                                          make_hook, trial_specs)
+        """Run the batch through ``experiment.TrialRunner`` (the one trial loop, which checks
+        the rig's limits before every trial moves); returns the summary dict. Never raises: an
+        error (a refused limit included) ends the batch and is kept in ``live().error`` and the
+        summary."""
+        from teachtool.experiment import BatchConfig, TrialEvents, TrialRunner, trial_specs
         from teachtool.recovery import RecoveryConfig
         from teachtool.replay import plan_inputs_from_session
         from teachtool.types import ObjectSpec
@@ -250,12 +258,10 @@ class ReplayRunner:
         st = self.setup
         with self._changing():
             self._state.status = "starting"
-        rig = None
-        owned = False
+        runner = None
         err = None
         frozen = False
         try:
-            st.validate()
             pi = self._plan_inputs
             if pi is None:
                 pi = plan_inputs_from_session(self.session, ObjectSpec.parse(st.object_spec))
@@ -267,11 +273,15 @@ class ReplayRunner:
             first = len(self.session.trial_indices())
             specs = trial_specs(int(st.n_trials), int(st.seed), float(st.perturb_mm) / 1000.0,
                                 st.mode, first_number=first)
-            cols = extra_columns(cfg)
-            _worker_init_local(cfg)  # a fresh predictor cache: the model may have changed
-            if cfg.model_path:
-                # Load the model (torch) now, before anything moves, not at the first trial.
-                (self._hook_factory or make_hook)(cfg, "baseline")
+            borrowed = self._borrowed
+            if borrowed is not None and borrowed.arm.free_drive_active:
+                borrowed.arm.stop_free_drive()
+            runner = TrialRunner(
+                cfg, rig=borrowed, hook_factory=self._hook_factory,
+                rig_factory=None if self._factory is None else
+                (lambda: self._factory(st.object_spec)))
+            st.validate(runner.limits())
+            runner.preload()  # the model (torch) loads now, before anything moves
             if self.stop_event.is_set():
                 raise _Stopped()
             if self.freeze_gc:
@@ -281,43 +291,33 @@ class ReplayRunner:
                 gc.collect()
                 gc.freeze()
                 frozen = True
-            if self._borrowed is not None:
-                rig = self._borrowed
-                if rig.arm.free_drive_active:
-                    rig.arm.stop_free_drive()
-            else:
-                rig = self._factory(st.object_spec)
-                owned = True
-                rig.connect()
             with self._changing():
-                self._state.rig_kind = str(getattr(rig, "kind", self._rig_spec))
+                self._state.rig_kind = str(getattr(runner.built_rig, "kind", self._rig_spec))
                 if self._state.status == "starting":
                     self._state.status = "running"
-            for k, spec in enumerate(specs, 1):
-                if self.stop_event.is_set():
-                    break
-                self._run_one(rig, cfg, spec, k, cols)
+            runner.run(self.session, specs, stop_event=self.stop_event, events=TrialEvents(
+                trial_started=self._trial_started, tick=self._on_tick,
+                trial_ended=self._trial_ended,
+                stop_note=lambda: f"stopped: {self._state.stop_reason or 'operator'}"))
         except _Stopped:
             pass
         except Exception as e:  # shown on the screen; the thread must end cleanly either way
-            log.exception("replay failed")
+            if _is_operator_error(e):
+                log.warning("replay refused: %s", e)
+            else:
+                log.exception("replay failed")
             err = str(e) or type(e).__name__
         finally:
-            err = self._release(rig, owned, err)
+            err = self._release(runner, err)
             if frozen:
                 gc.unfreeze()
         return self._finish(err)
 
-    def _run_one(self, rig, cfg, spec, k: int, cols) -> None:
-        from teachtool.experiment import make_hook, trial_meta
-        from teachtool.replay import StopRequested, make_plan, run_trial
-
-        plan = make_plan(cfg.plan_inputs, spec.perturbation)
-        hook = (self._hook_factory or make_hook)(cfg, spec.arm)
+    def _trial_started(self, k: int, spec, plan, hook, writer) -> None:
         warm = None
         if hook is not None:
             warm = getattr(getattr(hook.filter, "config", None), "warmup_samples", None)
-            warm = cfg.warmup_samples if cfg.warmup_samples is not None else warm
+            warm = self.setup.warmup_samples if self.setup.warmup_samples is not None else warm
         with self._changing():
             s = self._state
             s.trial_k, s.number, s.arm = k, spec.number, spec.arm
@@ -330,32 +330,19 @@ class ReplayRunner:
             s.decision_sample = s.decision_value = s.decision_t_s = s.recovery_sample = None
             s.warmup = warm
         self._plan = plan
-        self._t_wall0 = None
-        w = self.session.new_trial(trial_meta(spec, cfg), extra_columns=cols)
-        line = TrialLine(spec.number, w.index, spec.arm, spec.perturbation.r_m * 1000.0,
-                         math.degrees(spec.perturbation.theta_rad))
-        try:
-            data = run_trial(rig, plan, seed=spec.seed, hook=hook, writer=w,
-                             stop_event=self.stop_event, on_tick=self._on_tick)
-        except StopRequested:
-            w.abort(f"stopped: {self._state.stop_reason or 'operator'}")
-            line.status, line.samples = "aborted", w.rows
-            with self._changing():
-                self._state.finished.append(line)
-            raise _Stopped() from None
-        except BaseException as e:
-            w.abort(f"{type(e).__name__}: {e}")
-            line.status, line.samples = "aborted", w.rows
-            with self._changing():
-                self._state.finished.append(line)
-            raise
-        w.finish(trial_meta(spec, cfg, data))
-        d = data.meta.get("decision") or {}
-        line.decision = int(d.get("value", -1))
-        line.decision_t_s = d.get("t_s")
-        line.recovered = bool((data.meta.get("recovery") or {}).get("fired", False))
-        line.label = data.meta.get("label")
-        line.samples = len(data.samples)
+
+    def _trial_ended(self, k: int, spec, writer, data, status: str) -> None:
+        line = TrialLine(spec.number, writer.index, spec.arm, spec.perturbation.r_m * 1000.0,
+                         math.degrees(spec.perturbation.theta_rad), status=status)
+        if data is None:
+            line.samples = writer.rows
+        else:
+            d = data.meta.get("decision") or {}
+            line.decision = int(d.get("value", -1))
+            line.decision_t_s = d.get("t_s")
+            line.recovered = bool((data.meta.get("recovery") or {}).get("fired", False))
+            line.label = data.meta.get("label")
+            line.samples = len(data.samples)
         with self._changing():
             self._state.finished.append(line)
 
@@ -381,19 +368,15 @@ class ReplayRunner:
                                               or abs(extra.get("shift_y", 0.0)) > 1e-9):
                 s.recovery_sample = i
 
-    def _release(self, rig, owned: bool, err: str | None) -> str | None:
-        if rig is None:
+    def _release(self, runner, err: str | None) -> str | None:
+        """Stop the arm; disconnect the rig if this batch built it."""
+        if runner is None:
             return err
         try:
-            rig.arm.stop()
-        except Exception as e:  # noqa: BLE001 - keep going: disconnect must still run
-            log.warning("replay: stopping the arm: %s", e)
-        if owned:
-            try:
-                rig.disconnect()
-            except Exception as e:  # noqa: BLE001
-                log.warning("replay: disconnect: %s", e)
-                err = err or f"disconnect: {e}"
+            runner.close()
+        except Exception as e:  # noqa: BLE001 - reported with the batch's result
+            log.warning("replay: releasing the rig: %s", e)
+            err = err or f"disconnect: {e}"
         return err
 
     def _finish(self, err: str | None) -> dict:
@@ -438,6 +421,14 @@ class _Stopped(Exception):
     """Internal: the batch ended because a stop was asked for."""
 
 
+def _is_operator_error(e: BaseException) -> bool:
+    """A refused limit or a bad setting: the operator's to fix, no traceback needed."""
+    from teachtool.errors import UserError
+    from teachtool.rig.base import RigError
+
+    return isinstance(e, (UserError, RigError))
+
+
 def stop_all_replays(reason: str = "quit", timeout: float = STOP_JOIN_S) -> int:
     """Stop every running replay and wait (up to ``timeout`` s in all; 0: do not wait) for their
     trial files to be closed. Returns how many were running. Safe from the event loop or a
@@ -471,12 +462,7 @@ def default_replay_rig_factory(settings) -> Callable[[str], object]:
     rig ignores it)."""
 
     def build(object_spec: str):
-        from teachtool.rig.factory import RigOptions, make_rig
-        from teachtool.types import ObjectSpec
-
-        opts = RigOptions(seed=settings.seed, object=ObjectSpec.parse(object_spec),
-                          temperature_c=settings.temperature_c, realtime=settings.realtime)
-        return make_rig(settings.rig, settings.arm, settings.skin, options=opts)
+        return settings.build_rig(object_spec)
 
     return build
 
@@ -815,7 +801,7 @@ class ReplayScreen(TeachtoolScreen):
             return
         st = self._ensure_setup()
         with self.guard("replay settings"):
-            st.validate()
+            st.validate(self.settings.safety_limits())
             tpl = sess.load_template()
             if not tpl or not tpl.get("keypoints"):
                 self.notify(f"{sess.name} has no template: author it first (3)",
@@ -871,11 +857,6 @@ class ReplayScreen(TeachtoolScreen):
                         + (f", {s['aborted']} aborted kept" if s.get("aborted") else "")
                         + "; label them on Label (5)", timeout=8)
         self.poll(force=True)
-        if self.session is not None:
-            # Sessions list counts and other screens read trials from disk; tell the app.
-            handler = getattr(self.app, "on_part2_trials_changed", None)
-            if handler:
-                handler(self.session)
 
     def _busy(self) -> bool:
         if self.runner is not None and self.runner.running:
@@ -900,11 +881,7 @@ class ReplayScreen(TeachtoolScreen):
                 seed = int(ans["seed"])
                 warm = int(ans["warmup"]) if ans.get("warmup") else None
                 new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, st.recovery)
-                new.model_path = st.model_path
-                if not 0 <= r <= 20:
-                    raise ValueError("perturbation radius must be 0..20 mm")
-                if not 1 <= n <= 10000:
-                    raise ValueError("number of trials must be 1..10000")
+                new.validate(self.settings.safety_limits())
                 self.setup = new
             self._refresh_setup()
 

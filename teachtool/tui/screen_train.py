@@ -30,6 +30,13 @@ from teachtool.tui.widgets_live import LinePlot
 log = logging.getLogger("teachtool.tui")
 
 
+def _train_default(name: str):
+    """The predictor's own default of a training setting (one definition: ``TrainConfig``)."""
+    from teachtool.predict.config import TrainConfig
+
+    return getattr(TrainConfig(), name)
+
+
 @dataclass
 class TrainSetup:
     """Training settings the screen exposes (the rest are ``TrainConfig`` defaults).
@@ -40,9 +47,9 @@ class TrainSetup:
     so the UI keeps one).
     """
 
-    epochs: int = 24
+    epochs: int = field(default_factory=lambda: _train_default("epochs"))
     held_out: float = 40 / 650
-    augment_factor: int = 80
+    augment_factor: int = field(default_factory=lambda: _train_default("augment_factor"))
     seed: int = 0
     threads: int = field(default_factory=lambda: max(1, (os.cpu_count() or 2) - 1))
 

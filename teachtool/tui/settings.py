@@ -31,6 +31,8 @@ class UiSettings:
     temperature_c: ambient temperature the twin's skin sees, °C.
     realtime: pace the twin like a real rig (wall clock). The UI defaults to True; tests use
         False (fast mode: simulated time advances only as fast as the recorder samples).
+    rig_config: the rig config TOML (``--rig-config``): a UR5's options and safety limits, the
+        twin's limits; it reaches every rig the UI builds (Teach and Replay alike).
     session: name or path of the session to open at start (None: the sample session, else the
         newest one).
     poll_hz: how often the live displays ask the rig for its newest reading (Hz, 10-30).
@@ -49,6 +51,7 @@ class UiSettings:
     object: ObjectSpec = DEFAULT_OBJECT
     temperature_c: float = 22.0
     realtime: bool = True
+    rig_config: str | None = None
     session: str | None = None
     poll_hz: float = 15.0
     now: Callable[[], _dt.datetime] = field(default=_utc_now)
@@ -61,3 +64,25 @@ class UiSettings:
         arm = self.arm or self.rig
         skin = self.skin or self.rig
         return arm if arm == skin else f"{arm}+{skin}"
+
+    def rig_options(self, object_spec: str | ObjectSpec | None = None):
+        """The factory options of the UI's rig, with ``object_spec`` on the plate (default:
+        the settings' object)."""
+        from teachtool.rig.base import RigOptions
+
+        obj = self.object if object_spec is None else ObjectSpec.parse(str(object_spec)) \
+            if not isinstance(object_spec, ObjectSpec) else object_spec
+        return RigOptions(seed=self.seed, object=obj, temperature_c=self.temperature_c,
+                          realtime=self.realtime, rig_config=self.rig_config)
+
+    def build_rig(self, object_spec: str | ObjectSpec | None = None):
+        """The one rig factory of the UI: builds (not connects) the settings' rig."""
+        from teachtool.rig.factory import make_rig
+
+        return make_rig(self.rig, self.arm, self.skin, options=self.rig_options(object_spec))
+
+    def safety_limits(self):
+        """The limits the settings' arm will apply (from ``rig_config``, else the defaults)."""
+        from teachtool.rig.factory import limits_for
+
+        return limits_for(self.arm or self.rig, self.rig_options())

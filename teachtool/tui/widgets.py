@@ -67,9 +67,6 @@ class ScreenTabs(Widget):
         self._session = name or ""
         self.refresh()
 
-    def refresh_tabs(self) -> None:
-        self.refresh()
-
     def render(self):
         return tabs_text(self._current, self._session, max(self.size.width, 1))
 

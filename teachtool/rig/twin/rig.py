@@ -24,8 +24,10 @@ import time
 import numpy as np
 
 from teachtool.rig.base import (
-    Arm, Clock, FrameQueue, NotConnectedError, Rig, RigError, SafetyLimitError, Skin,
+    Arm, Clock, FrameQueue, NotConnectedError, Rig, RigError, RigOptions, SafetyLimitError, Skin,
+    WallClock,
 )
+from teachtool.rig.safety import SafetyLimits, limits_for
 from teachtool.rig.twin.demo import ScriptedDemo, scripted_demo
 from teachtool.rig.twin.judge import judge_log
 from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE, HandParams, SceneParams
@@ -95,27 +97,16 @@ class SimClock(Clock):
             c.sim.advance_to(t_s - c.offset_s)
 
 
-class RealtimeTwinClock(Clock):
-    """Wall-clock time; a device thread steps the simulation to keep up with it."""
-
-    realtime = True
+class RealtimeTwinClock(WallClock):
+    """Wall-clock time (``WallClock``); a device thread steps the simulation to keep up with
+    it."""
 
     def __init__(self, core: _TwinCore) -> None:
+        super().__init__()
         self._core = core
-        self._t0 = time.perf_counter()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.lag_s = 0.0  # how far the physics fell behind the wall clock at worst
-
-    def now(self) -> float:
-        return time.perf_counter() - self._t0
-
-    def sleep_until(self, t_s: float) -> None:
-        while True:
-            left = t_s - self.now()
-            if left <= 0:
-                return
-            time.sleep(min(left, 0.002))
 
     def start(self) -> None:
         if self._thread is not None and self._thread.is_alive():
@@ -151,8 +142,12 @@ class TwinArm(Arm):
 
     spec = "twin"
 
-    def __init__(self, core: _TwinCore) -> None:
+    def __init__(self, core: _TwinCore, limits: SafetyLimits | None = None) -> None:
         self._core = core
+        #: The limits a replay is checked against before it moves (the same defaults as a
+        #: UR5's, so what runs on the twin would run on the arm; ``[twin.safety]`` of the rig
+        #: config changes them).
+        self.limits = limits or SafetyLimits()
         self._connected = False
         self._free_drive = False
 
@@ -236,8 +231,12 @@ class TwinSkin(Skin):
 
     spec = "twin"
 
-    def __init__(self, core: _TwinCore) -> None:
+    def __init__(self, core: _TwinCore, limits: SafetyLimits | None = None) -> None:
         self._core = core
+        #: The limits a replay is checked against before it moves (the same defaults as a
+        #: UR5's, so what runs on the twin would run on the arm; ``[twin.safety]`` of the rig
+        #: config changes them).
+        self.limits = limits or SafetyLimits()
         self._connected = False
 
     def connect(self) -> None:
@@ -274,9 +273,10 @@ class TwinRig(Rig):
     """The twin: arm, skin and clock over one simulation, plus trial reset, the scripted
     operator and the outcome judge."""
 
-    def __init__(self, core: _TwinCore, clock: Clock, info: dict) -> None:
-        super().__init__(arm=TwinArm(core), skin=TwinSkin(core), clock=clock, kind="twin",
-                         info=info)
+    def __init__(self, core: _TwinCore, clock: Clock, info: dict,
+                 limits: SafetyLimits | None = None) -> None:
+        super().__init__(arm=TwinArm(core, limits), skin=TwinSkin(core), clock=clock,
+                         kind="twin", info=info)
         self._core = core
 
     @property
@@ -338,8 +338,6 @@ def make_twin_rig(opts=None, *, hand: HandParams = DEFAULT_HAND,
                   scene: SceneParams = DEFAULT_SCENE, skin_model=None) -> TwinRig:
     """Build (not connect) the twin from ``RigOptions``. ``skin_model``: an object with the
     ``SkinModel`` interface (default: ``skin_model.SkinModel(seed, temperature_c)``)."""
-    from teachtool.rig.factory import RigOptions
-
     opts = opts or RigOptions()
     obj: ObjectSpec = opts.object or DEFAULT_OBJECT
     sim = TwinSim(obj, hand, scene)
@@ -363,7 +361,7 @@ def make_twin_rig(opts=None, *, hand: HandParams = DEFAULT_HAND,
         # the thumb (behind it, −x) and the index/middle tips (+x).
         "thumb_axis": [-1.0, 0.0, 0.0],
     }
-    rig = TwinRig(core, clock, info)
+    rig = TwinRig(core, clock, info, limits=limits_for("twin", opts.extra))
     sim.reset(int(opts.seed), rig.home_pose())
     return rig
 
