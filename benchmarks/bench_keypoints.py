@@ -1,7 +1,7 @@
 """How long keypoint proposal takes on a 10-minute demonstration (6,000 samples at 10 Hz).
 
 Target: under 100 ms per proposal (the UI re-proposes when the operator changes the tolerance).
-The demo is ``teachtool.keypoints.synthetic_demo`` (drift, per-channel offsets, noise, four
+The demo is ``teachtool.synthetic_demo`` (drift, per-channel offsets, noise, four
 contacts per grasp, a tool orientation near 180 degrees), one 25 s grasp repeated to N samples; the figure is the median
 of several repeats after one warm-up, for --k 7, automatic mode (2 mm / 2°), and the class
 suggestions that ``teachtool keypoints`` adds.
@@ -17,7 +17,8 @@ import platform
 import statistics
 import time
 
-from teachtool.keypoints import propose_keypoints, score_keypoints, synthetic_demo
+from teachtool.keypoints import propose_keypoints, score_keypoints
+from teachtool.synthetic_demo import synthetic_demo
 from teachtool.template import suggest_classes
 
 

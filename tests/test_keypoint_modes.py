@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from teachtool.keypoints import Keypoint, propose_keypoints, synthetic_demo, validate_indices
+from teachtool.keypoints import Keypoint, propose_keypoints, validate_indices
+from teachtool.synthetic_demo import synthetic_demo
 from teachtool.template import (
     make_template, suggest_classes, template_from_dict, template_to_dict,
 )

@@ -18,8 +18,9 @@ from teachtool.keypoints import (
     FIRST_REASON, LAST_REASON, Keypoint, ProposalSettings, add_keypoint, interpolate,
     interpolation_error, max_error, motion_events, nudge_keypoint, propose_keypoints,
     remove_keypoint, score_keypoints, sensor_events, set_keypoints, skin_activity,
-    synthetic_demo, validate_indices,
+    validate_indices,
 )
+from teachtool.synthetic_demo import synthetic_demo
 from teachtool.types import CHANNEL_GROUPS, N_CHANNELS
 
 REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"

@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 from teachtool.cli import main
-from teachtool.keypoints import max_error, synthetic_demo
 import teachtool.session as session_mod
+from teachtool.keypoints import max_error
+from teachtool.synthetic_demo import synthetic_demo
 from teachtool.types import Sample
 
 REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"

@@ -10,12 +10,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.keypoints import Keypoint, propose_keypoints, synthetic_demo
+from teachtool.keypoints import Keypoint, propose_keypoints
 from teachtool.template import (
     DEFAULT_THUMB_AXIS, SCHEMA_VERSION, Template, TemplateKeypoint, adapt, builtin_classes,
     load_classes, make_template, replay_trajectory, resolve_class, suggest_classes,
     template_from_dict, template_to_dict,
 )
+from teachtool.synthetic_demo import synthetic_demo
 from teachtool.types import ObjectSpec, Perturbation
 
 S60 = ObjectSpec.parse("sphere:60")
