@@ -19,7 +19,7 @@ import time
 
 from teachtool.keypoints import propose_keypoints, score_keypoints
 from teachtool.synthetic_demo import synthetic_demo
-from teachtool.template import suggest_classes
+from teachtool.class_suggestions import suggest_classes
 
 
 def _time(fn, repeats: int) -> tuple[float, float, object]:

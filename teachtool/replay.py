@@ -16,9 +16,12 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
+from teachtool.errors import UserError
+from teachtool.keypoints import interpolate_between
 from teachtool.rig.safety import DEFAULT_LIMITS
 from teachtool.session import toml_safe
-from teachtool.types import N_CHANNELS, Sample
+from teachtool.template import Template
+from teachtool.types import N_CHANNELS, Perturbation, Sample
 
 #: Extra per-sample columns every trial file has: the commanded wrist pose actually sent
 #: (after perturbation and recovery; m, rad) and the recovery shift in x, y (m).
@@ -180,10 +183,10 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
 
 def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.0),
                              lift_height_m: float | None = None) -> dict:
-    """Everything ``make_plan`` needs, from a session with a template, as plain data (so worker
-    processes can receive it). ``target`` (ObjectSpec) adapts the template to another object
+    """Everything ``make_plan`` needs, from a session with a template, as picklable data (so
+    worker processes can receive it): the parsed ``Template`` (parsed once, not per trial), the
+    demo's sample times, the adapted keypoint poses. ``target`` (ObjectSpec) adapts the template to another object
     (T = R + Δ); None replays it for the taught object."""
-    from teachtool.errors import UserError
     from teachtool.template import adapt, template_from_dict
     from teachtool.types import ObjectSpec
 
@@ -198,7 +201,7 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
     kp_poses = adapt(tpl, demo.pose, taught, target, object_offset_m=object_offset_m,
                      lift_height_m=lift_height_m)
     return {
-        "template": tdict,
+        "template": tpl,
         "t_s": [float(v) for v in demo.t_s],
         "keypoint_poses": np.asarray(kp_poses, dtype=float).tolist(),
         "rate_hz": float(session.meta.get("rate_hz", 10.0)),
@@ -212,16 +215,14 @@ def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
     """The trial's commanded trajectory: linear interpolation between the (adapted) keypoint
     poses at the demonstration's sample times, plus the planar perturbation up to the last
     keypoint, tapered to zero over the following ``taper_s`` (as the original code did)."""
-    from teachtool.template import replay_trajectory, template_from_dict
-
-    tpl = template_from_dict(plan_inputs["template"], n_samples=len(plan_inputs["t_s"]))
+    tpl: Template = plan_inputs["template"]
     times, poses = replay_trajectory(
         tpl, np.asarray(plan_inputs["t_s"]), np.asarray(plan_inputs["keypoint_poses"]),
         perturbation, taper_s=plan_inputs.get("taper_s", 1.0),
         rate_hz=plan_inputs.get("rate_hz", 10.0))
-    kps = [int(k["index"]) for k in plan_inputs["template"]["keypoints"]]
+    kps = tpl.indices
     kp_samples = np.asarray(kps) - kps[0]
-    classes = [k.get("class") for k in plan_inputs["template"]["keypoints"]]
+    classes = [kp.class_name for kp in tpl.keypoints]
     # The keypoint tagged "release" is the pose pushed into the dowel; the segment leading to it
     # is the push, so a recovery shift must be gone at the keypoint before it. Without a release
     # tag, assume the usual ending (..., carry, release, retreat).
@@ -232,3 +233,34 @@ def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
     return ReplayPlan(times_s=np.asarray(times, dtype=float) - float(times[0]),
                       poses=np.asarray(poses, dtype=float), keypoint_samples=kp_samples,
                       release_sample=release, rate_hz=plan_inputs.get("rate_hz", 10.0))
+
+
+def replay_trajectory(template: Template, demo_t_s, keypoint_poses, perturbation: Perturbation,
+                      taper_s: float = 1.0, rate_hz: float = 10.0
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The commanded trajectory of one trial: (times_s (M,), poses (M, 6)).
+
+    From the first to the last keypoint the poses are interpolated between ``keypoint_poses``
+    (K, 6; e.g. from ``adapt``) at the demonstration's own sample times (so sample i of every
+    trial is the same phase of the motion; times start at 0 at the first keypoint). Then a tail
+    of ``taper_s`` at ``rate_hz`` holds the final pose. The perturbation's planar shift (dx, dy)
+    is added to x, y up to the last keypoint and tapered linearly to zero over the tail (the
+    original lab's replay)."""
+    t = np.asarray(demo_t_s, dtype=float).reshape(-1)
+    if len(t) != template.n_samples:
+        raise UserError(f"the demonstration has {len(t)} samples but the template was made for "
+                        f"{template.n_samples}")
+    if rate_hz <= 0 or taper_s < 0:
+        raise UserError("rate_hz must be positive and taper_s not negative")
+    idx = template.indices
+    body = interpolate_between(t, idx, keypoint_poses)
+    times = t[idx[0]:idx[-1] + 1] - t[idx[0]]
+    n_tail = int(round(taper_s * rate_hz))
+    tail_t = times[-1] + np.arange(1, n_tail + 1) / rate_hz
+    tail = np.repeat(body[-1:], n_tail, axis=0)
+    poses = np.vstack([body, tail])
+    times_out = np.concatenate([times, tail_t])
+    gain = np.concatenate([np.ones(len(body)), 1.0 - np.arange(1, n_tail + 1) / max(n_tail, 1)])
+    poses[:, 0] += gain * perturbation.dx_m
+    poses[:, 1] += gain * perturbation.dy_m
+    return times_out, poses

@@ -22,9 +22,9 @@ Built-in classes are in ``teachtool/data/classes.toml``; user classes come from 
 same format (``--classes FILE``), may start from a built-in (``like = "thumb_contact"``) and are
 validated with file, line and field in the message.
 
-Also here: class suggestions for proposed keypoints, the template's storage dict (written as TOML
-by the session module) and the replay trajectory (keypoint poses interpolated at the demo's
-sample times, plus the paper's planar perturbation tapered out after the last keypoint).
+Also here: the template's storage dict (written as TOML by the session module). Class
+suggestions for proposed keypoints are in ``class_suggestions``; the replay trajectory built
+from a template is in ``replay``.
 
 Core module: numpy/scipy only; must not import torch, MuJoCo or Textual.
 """
@@ -40,15 +40,11 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.keypoints import (
-    FIRST_REASON, LAST_REASON, Keypoint, Motion, SkinActivity, interpolate_between,
-    validate_indices,
-)
-from teachtool.types import CHANNEL_GROUPS, ObjectSpec, Perturbation
+from teachtool.keypoints import Keypoint, validate_indices
+from teachtool.types import ObjectSpec
 
 #: Version of the template storage dict.
 SCHEMA_VERSION = 1
@@ -528,201 +524,3 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
                     new = alt
             out[j, 3:] = new
     return out
-
-
-# --------------------------------------------------------------------------- suggestions
-
-
-def _runs(mask: np.ndarray, bridge: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """(starts, ends) (inclusive) of the True runs of ``mask``, gaps of at most ``bridge`` samples
-    bridged."""
-    m = np.asarray(mask, dtype=bool)
-    if bridge > 0 and m.any():
-        lab, nl = ndimage.label(~m)
-        if nl:
-            sizes = np.bincount(lab.ravel(), minlength=nl + 1)
-            gap = (sizes <= bridge)
-            gap[0] = False
-            for edge in (lab[0], lab[-1]):  # gaps at the ends are not between contacts
-                if edge:
-                    gap[edge] = False
-            m = m | gap[lab]
-    d = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
-    return np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
-
-
-def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, motion: Motion,
-                    window_s: float = 1.0, merge_samples: int = 3,
-                    arrive_s: float = 5.0) -> list[tuple[str, str]]:
-    """A (class, reason) suggestion for each keypoint, from the contact state at the keypoint
-    (finger groups of ``types.CHANNEL_GROUPS`` in contact) and the wrist motion that *arrives* at
-    it (the whole segment from the previous keypoint, at most ``arrive_s``): a keypoint's class
-    says how its pose adapts, and the pose is where that motion ended. (The whole segment, not
-    its last second: a hand-guided move slows down before each keypoint.)
-
-    Contact is read in *episodes*: runs of any contact, gaps up to ``window_s`` bridged (a
-    flickering receptor does not end a grasp); the episodes from a grasp to its let-go form one
-    grasp. Rules, first match wins:
-
-    - first or last sample -> free;
-    - an episode ends after the previous keypoint and by ``window_s`` after this one (each
-      episode released once), and it is the last episode or the wrist ended it over 10 mm above
-      its grasp's lowest point -> release;
-    - no contact here: before the first episode -> approach; after the last -> free; after a
-      release and before the next episode -> approach; otherwise (a light hold under the
-      threshold) by motion: rising -> lift, moving over 10 mm above the grasp's lowest point ->
-      carry, else approach;
-    - in contact: arrived turning -> reorient; rising -> lift; moving over 10 mm above the
-      grasp's lowest point -> carry; otherwise the newest group in contact decides: thumb ->
-      thumb_contact, index/middle/palm -> finger_contact."""
-    t = np.asarray(t_s, dtype=float)
-    p = np.asarray(pose, dtype=float)
-    n = len(t)
-    idx = list(indices)
-    gc = activity.group_contact()
-    anyc = activity.contact.any(axis=1)
-    rate = 1.0 / max(float(np.median(np.diff(t))), 1e-3) if n > 1 else 10.0
-    ep_s, ep_e = _runs(anyc, bridge=int(round(window_s * rate)))
-    # Per group, the start of the contact run each sample is in (for "which group is newest").
-    run_start = {}
-    for g, m_ in gc.items():
-        rs = np.full(n, -1)
-        for a_, b_ in zip(*_runs(m_)):
-            rs[a_:b_ + 1] = a_
-        run_start[g] = rs
-    # Episodes from one grasp to its let-go belong together (a light hold can drop under the
-    # threshold and come back): gs[k] is where episode k's grasp began. An episode ends in a
-    # let-go when it is the last one or the wrist ends it over 10 mm above the lowest point of
-    # its grasp (the object was lifted).
-    released = np.zeros(len(ep_e), dtype=bool)
-    gs = np.zeros(len(ep_e), dtype=int)
-    start = int(ep_s[0]) if len(ep_s) else 0
-    for k_ in range(len(ep_e)):
-        gs[k_] = start
-        released[k_] = (k_ == len(ep_e) - 1
-                        or p[ep_e[k_], 2] - p[start:ep_e[k_] + 1, 2].min() > 0.01)
-        if released[k_] and k_ + 1 < len(ep_s):
-            start = int(ep_s[k_ + 1])
-    claimed = np.zeros(len(ep_e), dtype=bool)
-    m = merge_samples
-    ang_cs = np.concatenate([[0.0], np.cumsum(motion.ang_speed_rad_s)])
-    out = []
-    for j, i in enumerate(idx):
-        if i == 0:
-            out.append(("free", f"{FIRST_REASON}: the start pose is kept as taught"))
-            continue
-        if i == n - 1:
-            out.append(("free", f"{LAST_REASON}: the end pose is kept as taught"))
-            continue
-        now = [g for g in CHANNEL_GROUPS if gc[g][i:min(n, i + m + 1)].any()]
-        prev = idx[j - 1] if j > 0 else 0
-        a = max(prev, int(np.searchsorted(t, t[i] - arrive_s)))
-        a = min(a, i - 1)
-        dt = max(t[i] - t[a], 1e-6)
-        v = (p[i, :3] - p[a, :3]) / dt
-        ang = float(np.degrees((ang_cs[i + 1] - ang_cs[a]) / (i + 1 - a)))
-        lin = float(np.linalg.norm(v) * 1000.0)
-        vz = float(v[2] * 1000.0)
-        groups = "+".join(now)
-        j_end = int(np.searchsorted(t, t[i] + window_s, side="right")) - 1
-        # An episode that ends after the previous keypoint and by window_s after this one, and
-        # whose release no earlier keypoint took.
-        ending = np.flatnonzero((ep_e > prev) & (ep_e <= j_end) & (ep_s < i) & ~claimed)
-        if len(ending):
-            # A let-go, not a light hold dropping under the threshold: the last contact of the
-            # demonstration, or one that ends with the wrist higher than where it began.
-            if not released[ending[-1]]:
-                ending = ending[:0]
-        if len(ending):
-            claimed[ending[-1]] = True
-            e_end = int(ep_e[ending[-1]])
-            when = ("on the way here" if e_end <= i else
-                    f"{t[e_end] - t[i]:.1f} s after this keypoint")
-            out.append(("release", f"contact ends {when} (sample {e_end}): the object is let go"))
-            continue
-        cur = np.flatnonzero((ep_s <= i + m) & (ep_e >= i))
-        before = np.flatnonzero(ep_e < i)
-        after = np.flatnonzero(ep_s > i + m)
-        if not now and not len(cur):
-            if not len(before):
-                out.append(("approach", "no contact yet; the wrist moves toward the object"
-                            if lin > 1 else "no contact yet; before the object"))
-            elif not len(after):
-                out.append(("free", "after the last contact: moving away, kept as taught"))
-            elif released[before[-1]]:
-                out.append(("approach", "after a release, before the next contact"))
-            else:
-                z0 = p[gs[before[-1]]:i + 1, 2].min()
-                if vz > 5.0 and vz > 0.7 * lin:
-                    out.append(("lift", f"between contacts (none sensed here); the wrist arrived "
-                                f"rising ({vz:.0f} mm/s)"))
-                elif p[i, 2] - z0 > 0.01 and lin > 5.0:
-                    out.append(("carry", f"between contacts (none sensed here), "
-                                f"{1000 * (p[i, 2] - z0):.0f} mm above the grasp's lowest point; "
-                                f"the wrist arrived moving ({lin:.0f} mm/s)"))
-                else:
-                    out.append(("approach", "between contacts: no contact at this keypoint"))
-            continue
-        if not now:  # inside a bridged episode, no receptor above threshold right here
-            now = [g for g in CHANNEL_GROUPS if gc[g][max(0, i - m):i + m + 1].any()] or ["palm"]
-            groups = "+".join(now)
-        # The grasp's lowest point so far; an episode that begins inside the look-ahead after
-        # this keypoint has no grasp before it yet (its slice would be empty).
-        z0 = p[min(int(gs[cur[0]]), i):i + 1, 2].min() if len(cur) else p[i, 2]
-        if ang > 10.0 and lin < 20.0:
-            out.append(("reorient", f"{groups} in contact; the wrist arrived turning "
-                        f"({ang:.0f}°/s, {lin:.0f} mm/s)"))
-        elif vz > 5.0 and vz > 0.7 * lin:
-            out.append(("lift", f"{groups} in contact; the wrist arrived rising ({vz:.0f} mm/s)"))
-        elif p[i, 2] - z0 > 0.01 and lin > 5.0:
-            out.append(("carry", f"{groups} in contact, {1000 * (p[i, 2] - z0):.0f} mm above "
-                        f"the grasp's lowest point; the wrist arrived moving ({lin:.0f} mm/s)"))
-        else:
-            # The newest group in contact names the interaction.
-            def onset(g):
-                w = run_start[g][i:min(n, i + m + 1)]
-                w = w[w >= 0]
-                return int(w[0]) if len(w) else -1
-
-            newest = max(now, key=lambda g: (onset(g), g == "thumb"))
-            pressing = vz < -2.0
-            how = f"pressing (descending {-vz:.0f} mm/s)" if pressing else "contact"
-            if newest == "thumb":
-                out.append(("thumb_contact", f"thumb {how}; in contact: {groups}"))
-            else:
-                out.append(("finger_contact", f"{newest} {how}; in contact: {groups}"))
-    return out
-
-
-# --------------------------------------------------------------------------- replay
-
-
-def replay_trajectory(template: Template, demo_t_s, keypoint_poses, perturbation: Perturbation,
-                      taper_s: float = 1.0, rate_hz: float = 10.0
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """The commanded trajectory of one trial: (times_s (M,), poses (M, 6)).
-
-    From the first to the last keypoint the poses are interpolated between ``keypoint_poses``
-    (K, 6; e.g. from ``adapt``) at the demonstration's own sample times (so sample i of every
-    trial is the same phase of the motion; times start at 0 at the first keypoint). Then a tail
-    of ``taper_s`` at ``rate_hz`` holds the final pose. The perturbation's planar shift (dx, dy)
-    is added to x, y up to the last keypoint and tapered linearly to zero over the tail (the
-    original lab's replay)."""
-    t = np.asarray(demo_t_s, dtype=float).reshape(-1)
-    if len(t) != template.n_samples:
-        raise UserError(f"the demonstration has {len(t)} samples but the template was made for "
-                        f"{template.n_samples}")
-    if rate_hz <= 0 or taper_s < 0:
-        raise UserError("rate_hz must be positive and taper_s not negative")
-    idx = template.indices
-    body = interpolate_between(t, idx, keypoint_poses)
-    times = t[idx[0]:idx[-1] + 1] - t[idx[0]]
-    n_tail = int(round(taper_s * rate_hz))
-    tail_t = times[-1] + np.arange(1, n_tail + 1) / rate_hz
-    tail = np.repeat(body[-1:], n_tail, axis=0)
-    poses = np.vstack([body, tail])
-    times_out = np.concatenate([times, tail_t])
-    gain = np.concatenate([np.ones(len(body)), 1.0 - np.arange(1, n_tail + 1) / max(n_tail, 1)])
-    poses[:, 0] += gain * perturbation.dx_m
-    poses[:, 1] += gain * perturbation.dy_m
-    return times_out, poses

@@ -8,7 +8,8 @@ import pytest
 
 CORE = [
     "teachtool.types", "teachtool.config", "teachtool.errors", "teachtool.session",
-    "teachtool.record", "teachtool.keypoints", "teachtool.template", "teachtool.replay",
+    "teachtool.record", "teachtool.keypoints", "teachtool.template", "teachtool.class_suggestions",
+    "teachtool.synthetic_demo", "teachtool.replay",
     "teachtool.experiment", "teachtool.recovery", "teachtool.live", "teachtool.report",
     "teachtool.legacy", "teachtool.cli", "teachtool.rig.base", "teachtool.rig.factory",
     "teachtool.predict.decision",

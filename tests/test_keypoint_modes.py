@@ -17,9 +17,8 @@ import pytest
 
 from teachtool.keypoints import Keypoint, propose_keypoints, validate_indices
 from teachtool.synthetic_demo import synthetic_demo
-from teachtool.template import (
-    make_template, suggest_classes, template_from_dict, template_to_dict,
-)
+from teachtool.class_suggestions import suggest_classes
+from teachtool.template import make_template, template_from_dict, template_to_dict
 from teachtool.types import N_CHANNELS
 
 REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"

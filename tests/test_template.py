@@ -9,14 +9,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from teachtool.class_suggestions import suggest_classes
 from teachtool.errors import FileFormatError, UserError
 from teachtool.keypoints import Keypoint, propose_keypoints
+from teachtool.replay import replay_trajectory
+from teachtool.synthetic_demo import synthetic_demo
 from teachtool.template import (
     DEFAULT_THUMB_AXIS, SCHEMA_VERSION, Template, TemplateKeypoint, adapt, builtin_classes,
-    load_classes, make_template, replay_trajectory, resolve_class, suggest_classes,
-    template_from_dict, template_to_dict,
+    load_classes, make_template, resolve_class, template_from_dict, template_to_dict,
 )
-from teachtool.synthetic_demo import synthetic_demo
 from teachtool.types import ObjectSpec, Perturbation
 
 S60 = ObjectSpec.parse("sphere:60")

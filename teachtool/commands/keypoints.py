@@ -139,7 +139,8 @@ def run_keypoints(args: argparse.Namespace) -> int:
         Keypoint, ProposalSettings, max_error, propose_keypoints, score_keypoints,
         validate_indices,
     )
-    from teachtool.template import make_template, suggest_classes, template_to_dict
+    from teachtool.class_suggestions import suggest_classes
+    from teachtool.template import make_template, template_to_dict
 
     session = _open(args)
     demo = session.load_demo()

@@ -121,7 +121,7 @@ class AuthorModel:
     # --- proposal and edits ------------------------------------------------------------------
 
     def _suggest(self) -> list[tuple[str, str]]:
-        from teachtool.template import suggest_classes
+        from teachtool.class_suggestions import suggest_classes
 
         return list(suggest_classes(self.t_s, self.pose, [kp.index for kp in self.keypoints],
                                     self._act, self._motion))

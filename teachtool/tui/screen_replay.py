@@ -265,7 +265,7 @@ class ReplayRunner:
             pi = self._plan_inputs
             if pi is None:
                 pi = plan_inputs_from_session(self.session, ObjectSpec.parse(st.object_spec))
-            self._kp_classes = [str(k.get("class") or "") for k in pi["template"]["keypoints"]]
+            self._kp_classes = [kp.class_name for kp in pi["template"].keypoints]
             cfg = BatchConfig(plan_inputs=pi, rig=self._rig_spec, object_spec=st.object_spec,
                               model_path=st.model_path,
                               recovery=st.recovery or RecoveryConfig(),
