@@ -24,8 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.session import (COUNT_MAX, COUNT_MIN, POSE_ABS_MAX, Recording, Session,
-                               _fsync_dir, _ranges)
+from teachtool.files import fsync_dir
+from teachtool.session import COUNT_MAX, COUNT_MIN, POSE_ABS_MAX, Recording, Session
+from teachtool.session.reader import line_ranges
 from teachtool.types import DEFAULT_OBJECT, N_CHANNELS
 
 LEGACY_HEADER = ["n", "t", "x", "y", "z", "rx", "ry", "rz", "fx", "fy", "fz", "tx", "ty", "tz",
@@ -136,7 +137,7 @@ def read_legacy_csv(path) -> LegacyData:
             short.append(lineno)
     if short:
         warnings.append(f"{path}: {len(short)} row(s) without skin values (lines "
-                        f"{_ranges(short)}); imported with empty skin")
+                        f"{line_ranges(short)}); imported with empty skin")
     if ft_nonzero:
         warnings.append(f"{path}: {ft_nonzero} row(s) carry non-zero force/torque values; "
                         "they are not imported")
@@ -234,7 +235,7 @@ def _write_atomic(path: Path, text: str, newline: str = "\n") -> None:
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 def _lfmt(v: float) -> str:

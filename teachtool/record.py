@@ -45,8 +45,9 @@ from typing import Callable
 
 import numpy as np
 
+from teachtool.files import toml_safe
 from teachtool.rig.base import Rig
-from teachtool.session import SampleWriter, Session, toml_safe
+from teachtool.session import SampleWriter, Session
 from teachtool.types import DEFAULT_RATE_HZ, N_CHANNELS, Sample
 
 

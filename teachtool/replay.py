@@ -18,8 +18,8 @@ import numpy as np
 
 from teachtool.errors import UserError
 from teachtool.keypoints import interpolate_between
+from teachtool.files import toml_safe
 from teachtool.rig.safety import DEFAULT_LIMITS
-from teachtool.session import toml_safe
 from teachtool.template import Template
 from teachtool.types import N_CHANNELS, Perturbation, Sample
 
@@ -185,8 +185,8 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
                              lift_height_m: float | None = None) -> dict:
     """Everything ``make_plan`` needs, from a session with a template, as picklable data (so
     worker processes can receive it): the parsed ``Template`` (parsed once, not per trial), the
-    demo's sample times, the adapted keypoint poses. ``target`` (ObjectSpec) adapts the template to another object
-    (T = R + Δ); None replays it for the taught object."""
+    demo's sample times, the adapted keypoint poses. ``target`` (ObjectSpec) adapts the
+    template to another object (T = R + Δ); None replays it for the taught object."""
     from teachtool.template import adapt, template_from_dict
     from teachtool.types import ObjectSpec
 

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from teachtool.errors import FileFormatError, UserError
+from teachtool.files import read_toml, write_toml_atomic
 from teachtool.session import (DEMO_COLUMNS, SCHEMA_VERSION, Recording, SampleWriter, Session,
-                               list_sessions, read_samples_csv, read_toml, write_toml_atomic)
+                               list_sessions, read_samples_csv)
 from teachtool.types import CHANNEL_MAP, Sample
 
 HEADER = ",".join(DEMO_COLUMNS)
@@ -382,7 +383,7 @@ def test_recording_from_samples():
 
 
 def test_fsync_at_most_once_per_second(tmp_path, monkeypatch):
-    import teachtool.session as sm
+    import teachtool.session.writer as sm
 
     clock = {"t": 0.0}
 
@@ -403,7 +404,7 @@ def test_fsync_at_most_once_per_second(tmp_path, monkeypatch):
 
 
 def test_atomic_write_failure_keeps_old_version(tmp_path, monkeypatch):
-    import teachtool.session as sm
+    import teachtool.files as sm
 
     p = tmp_path / "a.toml"
     write_toml_atomic(p, {"v": 1})
@@ -419,7 +420,7 @@ def test_atomic_write_failure_keeps_old_version(tmp_path, monkeypatch):
 
 
 def test_fast_and_line_by_line_readers_agree(tmp_path, monkeypatch):
-    import teachtool.session as sm
+    import teachtool.session.reader as sm
 
     p = tmp_path / "t.csv"
     with SampleWriter(p, extra_columns=["a", "b"]) as w:

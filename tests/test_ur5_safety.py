@@ -39,7 +39,7 @@ def test_toml_unknown_key_and_bad_values_name_the_file(tmp_path):
     f.write_text("[other]\n")
     assert SafetyLimits.from_toml(f) == SafetyLimits()
     f.write_text("not toml = = 1")
-    with pytest.raises(FileFormatError, match="not valid TOML"):
+    with pytest.raises(FileFormatError, match="TOML syntax error"):
         SafetyLimits.from_toml(f)
 
 

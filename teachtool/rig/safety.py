@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
@@ -90,13 +89,9 @@ class SafetyLimits:
                   missing: "SafetyLimits | None | str" = "defaults") -> "SafetyLimits | None":
         """Read the ``[section]`` table of a TOML file (dotted, e.g. ``rig.ur5.safety``); a file
         without it gives the defaults (or ``missing``, when given)."""
-        try:
-            with open(path, "rb") as fh:
-                doc = tomllib.load(fh)
-        except tomllib.TOMLDecodeError as e:
-            raise FileFormatError(path, f"not valid TOML: {e}") from None
-        except OSError as e:
-            raise FileFormatError(path, f"cannot read: {e.strerror}") from None
+        from teachtool.files import read_toml
+
+        doc = read_toml(path)
         table = doc
         for key in section.split("."):
             if not isinstance(table, dict) or key not in table:

@@ -361,27 +361,15 @@ def write_exit_state(session_path: Path, state: dict) -> None:
     """Record in session.toml how the UI left the rig (``ui_exit``: reason, whether free drive
     was ended, whether a recording was stopped), re-reading the file first so the recorder's own
     fields are kept."""
+    from teachtool.files import toml_safe
     from teachtool.session import Session
 
     try:
         sess = Session.open(session_path)
-        sess.meta["ui_exit"] = _toml_safe(state)
+        sess.meta["ui_exit"] = toml_safe(state)
         sess.save_meta()
     except Exception as e:  # noqa: BLE001 - leaving anyway; the log has it
         log.warning("could not note the exit in %s: %s", session_path, e)
-
-
-def _toml_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _toml_safe(v) for k, v in obj.items() if v is not None}
-    if isinstance(obj, (list, tuple)):
-        return [_toml_safe(v) for v in obj if v is not None]
-    if isinstance(obj, (bool, int, float, str)):
-        return obj
-    try:
-        return obj.item()
-    except AttributeError:
-        return str(obj)
 
 
 register_part2(TeachtoolApp)  # Replay 4/F6, Label 5/F7, Train 6/F8, Results 7/F9

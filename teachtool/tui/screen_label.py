@@ -376,7 +376,8 @@ class LabelScreen(TeachtoolScreen):
                 return
 
     def action_undo(self) -> None:
-        from teachtool.session import TRIAL_FILE, write_toml_atomic
+        from teachtool.files import write_toml_atomic
+        from teachtool.session import TRIAL_FILE
 
         sess = self.session
         if sess is None or not self._undo:

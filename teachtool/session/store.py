@@ -1,0 +1,267 @@
+"""``Session``: a session folder (its metadata, demonstration, template and trials) and
+``list_sessions``."""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+from typing import Sequence
+
+from teachtool.errors import FileFormatError, UserError
+from teachtool.files import read_toml, toml_safe, write_toml_atomic
+from teachtool.session.reader import read_samples_csv
+from teachtool.session.recording import (
+    DEMO_FILE, Recording, SCHEMA_VERSION, SESSION_FILE, TEMPLATE_FILE, TRIALS_DIR, TRIAL_FILE,
+    TRIAL_SAMPLES,
+)
+from teachtool.session.trials import Trial, TrialWriter
+from teachtool.session.validation import (
+    now_iso, validate_trial_meta, validate_label, validate_name, validate_session_meta,
+)
+from teachtool.session.writer import SampleWriter
+from teachtool.types import CHANNEL_MAP
+
+
+class Session:
+    """A session folder. ``meta`` is the contents of session.toml; call ``save_meta`` after
+    changing it. ``warnings`` collects what readers tolerated (broken trials, torn lines)."""
+
+    def __init__(self, path, meta: dict) -> None:
+        self.path = Path(path)
+        self.meta = meta
+        # The folder name is the session's name (a copied or renamed folder is its own
+        # session); meta["name"] keeps the name it was recorded under.
+        self.name = self.path.name or str(meta.get("name", ""))
+        self.warnings: list[str] = []
+
+    # -- creating and opening --
+
+    @classmethod
+    def create(cls, root, name: str, meta: dict | None = None) -> "Session":
+        """Make ``root/name`` with a session.toml. Refuses a folder that exists and is not
+        empty (UserError), so nothing recorded is ever overwritten."""
+        validate_name(name)
+        root = Path(root)
+        path = root / name
+        if path.exists():
+            if not path.is_dir():
+                raise UserError(f"{path}: exists and is not a session folder")
+            if any(path.iterdir()):
+                raise UserError(f"session {name!r} already exists at {path}; choose another "
+                                "name or remove it")
+        root.mkdir(parents=True, exist_ok=True)
+        path.mkdir(exist_ok=True)
+        full = {
+            "schema_version": SCHEMA_VERSION,
+            "name": name,
+            "created": now_iso(),
+            "rig": "",
+            "object": "",
+            "rate_hz": 10.0,
+            "channels": list(CHANNEL_MAP),
+            "seed": 0,
+            "notes": "",
+            "source": "",
+            "samples": 0,
+            "duration_s": 0.0,
+            "dropped_frames": 0,
+        }
+        full.update({k: v for k, v in (meta or {}).items() if v is not None})
+        full["schema_version"] = SCHEMA_VERSION
+        full["name"] = name
+        s = cls(path, full)
+        validate_session_meta(path / SESSION_FILE, toml_safe(full))
+        s.save_meta()
+        return s
+
+    @classmethod
+    def open(cls, path) -> "Session":
+        """Open a session folder, validating session.toml (FileFormatError naming the field)."""
+        path = Path(path)
+        if not path.is_dir():
+            raise UserError(f"{path}: no such session folder")
+        f = path / SESSION_FILE
+        if not f.exists():
+            raise FileFormatError(f, "missing: not a session folder (no session.toml)")
+        meta = read_toml(f)
+        validate_session_meta(f, meta)
+        if isinstance(meta.get("created"), _dt.datetime):
+            meta["created"] = meta["created"].isoformat()
+        return cls(path, meta)
+
+    def save_meta(self) -> None:
+        write_toml_atomic(self.path / SESSION_FILE, self.meta)
+
+    # -- the demonstration --
+
+    @property
+    def demo_path(self) -> Path:
+        return self.path / DEMO_FILE
+
+    def has_demo(self) -> bool:
+        return self.demo_path.exists()
+
+    def demo_writer(self) -> SampleWriter:
+        return SampleWriter(self.demo_path)
+
+    def load_demo(self) -> Recording:
+        if not self.demo_path.exists():
+            raise UserError(f"session {self.name!r} has no demonstration ({self.demo_path} "
+                            "missing): record one first")
+        rec = read_samples_csv(self.demo_path, extra_columns=[])
+        self.warnings.extend(rec.warnings)
+        return rec
+
+    @property
+    def phase_boundaries(self) -> dict[str, int]:
+        return dict(self.meta.get("phase_boundaries", {}))
+
+    # -- the template --
+
+    @property
+    def template_path(self) -> Path:
+        return self.path / TEMPLATE_FILE
+
+    def load_template(self) -> dict | None:
+        if not self.template_path.exists():
+            return None
+        return read_toml(self.template_path)
+
+    def save_template(self, data: dict) -> None:
+        write_toml_atomic(self.template_path, data)
+
+    # -- trials --
+
+    @property
+    def trials_path(self) -> Path:
+        return self.path / TRIALS_DIR
+
+    def trial_indices(self) -> list[int]:
+        if not self.trials_path.is_dir():
+            return []
+        return sorted(int(p.name) for p in self.trials_path.iterdir()
+                      if p.is_dir() and p.name.isdigit())
+
+    def new_trial(self, meta: dict, extra_columns: Sequence[str] = ()) -> TrialWriter:
+        """Start trial ``trials/<n>/`` at the next free n (0-based); trial.toml says
+        status="running" until the writer finishes or aborts."""
+        self.trials_path.mkdir(exist_ok=True)
+        idx = (max(self.trial_indices()) + 1) if self.trial_indices() else 0
+        while True:
+            p = self.trials_path / str(idx)
+            try:
+                p.mkdir()  # atomic claim: two writers never share a folder
+                break
+            except FileExistsError:
+                idx += 1
+        return TrialWriter(p, idx, meta, extra_columns)
+
+    def trial_path(self, index: int) -> Path:
+        return self.trials_path / str(int(index))
+
+    def load_trial_meta(self, index: int) -> dict:
+        p = self.trial_path(index)
+        if not p.is_dir():
+            raise UserError(f"session {self.name!r} has no trial {index}")
+        f = p / TRIAL_FILE
+        meta = read_toml(f)
+        validate_trial_meta(f, meta, index)
+        return meta
+
+    def load_trial(self, index: int) -> Trial:
+        meta = self.load_trial_meta(index)
+        p = self.trial_path(index)
+        extras = meta.get("extra_columns")
+        rec = read_samples_csv(p / TRIAL_SAMPLES,
+                               extra_columns=list(extras) if isinstance(extras, list) else None)
+        return Trial(index, meta, rec, p)
+
+    def trials(self) -> list[Trial]:
+        """Every readable trial in order; a broken one is skipped and reported in
+        ``self.warnings``."""
+        out = []
+        for i in self.trial_indices():
+            try:
+                tr = self.load_trial(i)
+            except UserError as e:
+                self.warnings.append(f"trial {i} skipped: {e}")
+                continue
+            self.warnings.extend(tr.recording.warnings)
+            out.append(tr)
+        return out
+
+    def set_trial_label(self, index: int, code: str, source: str = "operator") -> None:
+        """Label trial ``index`` with an outcome code (S.. / F..). The previous label, if any,
+        is kept in ``label_history``."""
+        code = validate_label(code)
+        if source not in ("auto", "operator"):
+            raise UserError(f"bad label source {source!r}: 'auto' or 'operator'")
+        meta = self.load_trial_meta(index)
+        hist = list(meta.get("label_history", []))
+        if meta.get("label") is not None:
+            hist.append({"label": meta["label"], "label_source": meta.get("label_source", ""),
+                         "replaced": now_iso()})
+        meta["label_history"] = hist
+        meta["label"] = code
+        meta["label_source"] = source
+        write_toml_atomic(self.trial_path(index) / TRIAL_FILE, meta)
+
+    # -- summary --
+
+    def summary(self) -> dict:
+        trials = labelled = 0
+        for i in self.trial_indices():
+            trials += 1
+            try:
+                if self.load_trial_meta(i).get("label"):
+                    labelled += 1
+            except UserError as e:
+                self.warnings.append(f"trial {i}: {e}")
+        m = self.meta
+        samples = m.get("samples", 0)
+        incomplete = m.get("status") == "recording"
+        if incomplete and self.demo_path.exists():
+            # the recorder never wrote its final metadata (killed): count the rows on disk
+            with open(self.demo_path, "rb") as f:
+                data = f.read()
+            samples = max(0, data.count(b"\n") - 1)
+        return {
+            "name": self.name,
+            "created": m.get("created"),
+            "rig": m.get("rig", ""),
+            "object": m.get("object", ""),
+            "duration_s": m.get("duration_s", 0.0),
+            "samples": samples,
+            "incomplete": incomplete,
+            "trials": trials,
+            "labelled": labelled,
+            "status": m.get("status", ""),
+            "has_template": self.template_path.exists(),
+            "path": str(self.path),
+        }
+
+
+def list_sessions(root) -> list[dict]:
+    """One summary per session folder under ``root`` (sorted by name). A broken session is
+    listed with an ``error`` field instead of stopping the listing."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    out = []
+    for p in sorted(root.iterdir()):
+        if not p.is_dir() or p.name.startswith("."):
+            continue
+        if not (p / SESSION_FILE).exists():
+            if (p / DEMO_FILE).exists() or (p / TRIALS_DIR).exists():
+                out.append({"name": p.name, "path": str(p),
+                            "error": f"{p / SESSION_FILE}: missing"})
+            continue
+        try:
+            s = Session.open(p)
+            summ = s.summary()
+            if s.warnings:
+                summ["warnings"] = list(s.warnings)
+            out.append(summ)
+        except UserError as e:
+            out.append({"name": p.name, "path": str(p), "error": str(e)})
+    return out
