@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from teachtool import config
-from teachtool.cli import add_common, emit_json
+from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 
 

@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from teachtool import config
-from teachtool.cli import add_common, emit_json
+from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 
 

@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from teachtool.cli import add_common, emit_json
+from teachtool.commands.common import add_common, emit_json
 from teachtool.config import models_dir, resolve_model, resolve_session, sessions_dir
 from teachtool.errors import UserError
 

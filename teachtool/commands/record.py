@@ -16,7 +16,7 @@ import threading
 import time
 
 from teachtool import config
-from teachtool.cli import add_common, add_rig_options, emit_json
+from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
 
 

@@ -11,7 +11,7 @@ import signal
 import sys
 import threading
 
-from teachtool.cli import add_common, emit_json
+from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 
 

@@ -8,7 +8,7 @@ import argparse
 import numpy as np
 
 from teachtool import config
-from teachtool.cli import add_common, emit_json
+from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 
 

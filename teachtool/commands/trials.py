@@ -8,7 +8,7 @@ import argparse
 import sys
 import threading
 
-from teachtool.cli import add_common, add_rig_options, emit_json
+from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
 
 

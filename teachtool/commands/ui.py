@@ -12,7 +12,7 @@ import sys
 
 
 def register(subparsers) -> None:
-    from teachtool.cli import add_common, add_rig_options
+    from teachtool.commands.common import add_common, add_rig_options
 
     p = subparsers.add_parser(
         "ui", help="open the terminal UI (the default when no command is given)",

@@ -11,7 +11,6 @@ per pass this way, and evaluation reads every data length from one pass.
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -85,8 +84,3 @@ class Predictor:
         """Z for the whole sequence (the sequence-to-one output)."""
         z = self.predict_sequence(skin)
         return float(z[-1]) if z.size else float("nan")
-
-    def save(self, path: str | Path) -> None:
-        from teachtool.predict.io import save_model
-
-        save_model(self, path)

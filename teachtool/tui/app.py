@@ -20,8 +20,9 @@ from teachtool.tui.dialogs import AskDialog, FormDialog
 from teachtool.tui.help import HelpScreen, binding_rows
 from teachtool.tui.messages import RecordingStopped, RigConnected, RigFailed, SessionOpened
 from teachtool.tui.rigctl import RigController
+from teachtool.tui.replay_runner import stop_all_replays, stop_background_work
 from teachtool.tui.screen_author import AuthorScreen
-from teachtool.tui.screen_replay import register_part2, stop_background_work
+from teachtool.tui.screen_replay import ReplayScreen
 from teachtool.tui.screen_sessions import SessionsScreen
 from teachtool.tui.screen_teach import TeachScreen
 from teachtool.tui.settings import UiSettings
@@ -59,29 +60,65 @@ def pick_start_session(settings: UiSettings) -> Path | None:
     return Path(max(twin, key=lambda s: str(s.get("created") or ""))["path"])
 
 
+def _lazy_screen(module: str, name: str) -> Callable[[], object]:
+    """A screen factory that imports its module when the screen is first shown (keeps the
+    app's start fast)."""
+
+    def make():
+        import importlib
+
+        return getattr(importlib.import_module(module), name)()
+
+    make.__name__ = name
+    return make
+
+
 class TeachtoolApp(App):
-    """Sessions, Teach and Author screens as modes with their own screen stacks; part 2 adds
-    Replay, Label, Train and Results to ``MODES`` and ``widgets.SCREEN_TABS``."""
+    """The screens as modes with their own screen stacks: Sessions, Teach, Author, Replay,
+    Label, Train and Results (keys 1-7 / F2-F9; the tab strip is ``widgets.SCREEN_TABS``)."""
 
     CSS_PATH = "app.tcss"
     TITLE = "teachtool"
     ENABLE_COMMAND_PALETTE = False
     #: Short: at 80x24 a notification covers part of the screen.
     NOTIFICATION_TIMEOUT = 4
-    MODES = {"sessions": SessionsScreen, "teach": TeachScreen, "author": AuthorScreen}
+    MODES = {
+        "sessions": SessionsScreen, "teach": TeachScreen, "author": AuthorScreen,
+        "replay": ReplayScreen,
+        "label": _lazy_screen("teachtool.tui.screen_label", "LabelScreen"),
+        "train": _lazy_screen("teachtool.tui.screen_train", "TrainScreen"),
+        "results": _lazy_screen("teachtool.tui.screen_results", "ResultsScreen"),
+    }
 
     BINDINGS = [
         Binding("1,f2", "goto('sessions')", "Sessions", show=False),
         Binding("2,f3", "goto('teach')", "Teach", show=False),
         Binding("3,f4", "goto('author')", "Author", show=False),
+        Binding("4,f6", "goto('replay')", "Replay", show=False),
+        Binding("5,f7", "goto('label')", "Label", show=False),
+        Binding("6,f8", "goto('train')", "Train", show=False),
+        Binding("7,f9", "goto('results')", "Results", show=False),
         Binding("question_mark,f1", "help", "Help"),
         Binding("q", "quit", "Quit"),
         Binding("ctrl+q", "quit", "Quit (asks first if unsaved)", show=False, priority=True),
+        # The stop key works on every screen while a replay runs (and over the help overlay):
+        # an app binding, so a screen that uses s or space for itself still gets it first and
+        # a text field still types it.
+        Binding("s,space", "stop_replay", "Stop a running replay (arm halts)", show=False),
     ]
 
-    def __init__(self, settings: UiSettings, rig_factory: Callable[[], object] | None = None):
+    def __init__(self, settings: UiSettings, rig_factory: Callable[[], object] | None = None, *,
+                 replay_rig_factory: Callable[[str], object] | None = None,
+                 replay_hook_factory: Callable | None = None,
+                 models_dir: Path | None = None):
         super().__init__()
         self.settings = settings
+        #: The Replay screen's rig (``factory(object_spec)``; default: from the settings), the
+        #: live hook of a trial group (``factory(cfg, group)``; default: the model file), and
+        #: the models folder (default: the settings'). Tests inject fakes here.
+        self.replay_rig_factory = replay_rig_factory
+        self.replay_hook_factory = replay_hook_factory
+        self.models_dir = models_dir
         self.rigctl = RigController(rig_factory or default_rig_factory(settings), seed=settings.seed)
         self.rigctl.on_recording_end = lambda summary: self.post_message(
             RecordingStopped(summary))
@@ -205,6 +242,11 @@ class TeachtoolApp(App):
 
     def action_goto(self, mode: str) -> None:
         self.goto(mode)
+
+    def action_stop_replay(self) -> None:
+        if stop_all_replays("operator", timeout=0):
+            self.notify("stopping the replay: the arm halts now; finished trials are kept",
+                        severity="warning")
 
     def action_help(self) -> None:
         scr = self.screen
@@ -372,11 +414,11 @@ def write_exit_state(session_path: Path, state: dict) -> None:
         log.warning("could not note the exit in %s: %s", session_path, e)
 
 
-register_part2(TeachtoolApp)  # Replay 4/F6, Label 5/F7, Train 6/F8, Results 7/F9
-
-
-def make_app(settings: UiSettings, rig_factory: Callable[[], object] | None = None
-             ) -> TeachtoolApp:
+def make_app(settings: UiSettings, rig_factory: Callable[[], object] | None = None, *,
+             replay_rig_factory: Callable[[str], object] | None = None,
+             replay_hook_factory: Callable | None = None,
+             models_dir: Path | None = None) -> TeachtoolApp:
     """Build the app. ``rig_factory()`` builds an unconnected Rig (default: from the settings'
-    rig specs, twin in real time)."""
-    return TeachtoolApp(settings, rig_factory)
+    rig specs, twin in real time); the other factories are ``TeachtoolApp``'s."""
+    return TeachtoolApp(settings, rig_factory, replay_rig_factory=replay_rig_factory,
+                        replay_hook_factory=replay_hook_factory, models_dir=models_dir)

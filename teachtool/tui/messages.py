@@ -41,3 +41,11 @@ class RecordingStopped(Message):
     def __init__(self, summary: dict) -> None:
         self.summary = summary
         super().__init__()
+
+
+class ReplayFinished(Message):
+    """A batch ended (done, stopped or failed); ``summary`` is ``ReplayRunner.summary``."""
+
+    def __init__(self, summary: dict) -> None:
+        self.summary = summary
+        super().__init__()

@@ -243,7 +243,7 @@ class LabelScreen(TeachtoolScreen):
             z = zf = []
             try:
                 tr = self.session.load_trial(index)
-                from teachtool.tui.screen_replay import trace_columns
+                from teachtool.tui.replay_render import trace_columns
 
                 z, zf = trace_columns(tr.recording.extra or {})
             except Exception:  # noqa: BLE001 - no trace is shown as none

@@ -517,7 +517,7 @@ class TrainScreen(TeachtoolScreen):
         if job is None or job.running or job.live().status != "done":
             self.notify("nothing trained to save: g trains", severity="warning")
             return
-        from teachtool.tui.screen_replay import models_folder
+        from teachtool.predict.catalog import models_folder
 
         folder = Path(self._models_dir or getattr(self.app, "models_dir", None)
                       or models_folder(self.settings))

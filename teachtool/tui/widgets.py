@@ -15,12 +15,16 @@ from textual.widgets import Static
 
 from teachtool.types import CHANNEL_GROUPS
 
-#: Screens in the switcher, in order: (key, mode name, title). Part 2 adds Replay, Label, Train,
-#: Results here and in ``app.TeachtoolApp.MODES``.
+#: Screens in the switcher, in order: (key, mode name, title); the same as
+#: ``app.TeachtoolApp.MODES`` and its bindings.
 SCREEN_TABS: list[tuple[str, str, str]] = [
     ("1", "sessions", "Sessions"),
     ("2", "teach", "Teach"),
     ("3", "author", "Author"),
+    ("4", "replay", "Replay"),
+    ("5", "label", "Label"),
+    ("6", "train", "Train"),
+    ("7", "results", "Results"),
 ]
 
 _BLOCKS = " ▁▂▃▄▅▆▇█"

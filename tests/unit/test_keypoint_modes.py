@@ -10,7 +10,6 @@ before every contact onset to hit exactly that."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +20,9 @@ from teachtool.class_suggestions import suggest_classes
 from teachtool.template import make_template, template_from_dict, template_to_dict
 from teachtool.types import N_CHANNELS
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+from fakes import REAL_DATA
+
+REAL = REAL_DATA
 REAL_STEMS = ["test_1650898122", "test_1629809747"]
 MODES = [("k", k) for k in range(3, 16)] + [("auto", None), ("set", None)]
 

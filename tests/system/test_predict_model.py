@@ -16,6 +16,8 @@ from teachtool.predict.model import FailureNet, Predictor
 from teachtool.predict.stream import StreamingPredictor
 from teachtool.predict.synthetic import synthetic_dataset
 
+from fakes import REAL_DATA
+
 
 def _predictor(seed=0, cfg=None, codes=()):
     cfg = cfg or ModelConfig()
@@ -178,7 +180,7 @@ def test_streaming_from_file_and_bad_row(tmp_path):
     assert np.isnan(sp.step(None)) and sp.n == 0
 
 
-_REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+_REAL = REAL_DATA
 
 
 @pytest.mark.skipif(not (_REAL / "test_1629809747_data.csv").exists(),

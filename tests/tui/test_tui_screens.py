@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +15,8 @@ from teachtool.session import Session
 from teachtool.tui.app import make_app
 from teachtool.tui.help import key_label
 from teachtool.tui.settings import UiSettings
+
+from fakes import REAL_DATA
 
 FIXED_NOW = dt.datetime(2026, 12, 13, 9, 30, 0, tzinfo=dt.timezone.utc)
 
@@ -262,7 +263,7 @@ def _recorded_session(tmp_path, name="taught"):
     return sess.path
 
 
-LEGACY = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+LEGACY = REAL_DATA
 
 
 @pytest.mark.skipif(not (LEGACY / "test_1629809747_data.csv").exists(),

@@ -8,9 +8,6 @@ themselves skip when they are absent.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,7 +21,9 @@ from teachtool.rig.twin.skin_model import (
 )
 from teachtool.types import CHANNEL_MAP, N_CHANNELS
 
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sensing_hand"
+from fakes import REAL_DATA
+
+DATA = REAL_DATA
 #: Real figures (April 2022 recording, first 3.3 s at rest): median sample-to-sample noise.
 REAL_REST_NOISE_COUNTS = 3.7
 KINDS = np.array(kinds_from_channel_map())
@@ -314,11 +313,3 @@ def test_offsets_partly_per_hand_partly_per_trial():
     # Another hand has another pattern.
     other = SkinModel(0, params=SkinParams(hand_seed=1)).expected_rest_counts()
     assert np.corrcoef(pattern[0], other - other.mean())[0, 1] < 0.7
-
-
-def test_imports_numpy_only():
-    code = ("import sys, teachtool.rig.twin.skin_model; "
-            "bad = [m for m in ('mujoco', 'torch', 'textual', 'serial', 'rtde_control') if m in sys.modules]; "
-            "print(bad); sys.exit(1 if bad else 0)")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert res.returncode == 0, res.stdout + res.stderr

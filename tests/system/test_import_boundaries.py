@@ -1,5 +1,6 @@
-"""The core never imports Textual, torch or MuJoCo (or a rig SDK): checked in a fresh
-interpreter per module, as Harlequin does."""
+"""The import boundaries, checked once for the whole package, in a fresh interpreter per module:
+the core never imports Textual, torch or MuJoCo (or a rig SDK); nor do the torch-free parts of
+the predictor, the twin's skin model, or building the CLI's parser (``teachtool --help``)."""
 
 import subprocess
 import sys
@@ -12,7 +13,9 @@ CORE = [
     "teachtool.synthetic_demo", "teachtool.replay",
     "teachtool.experiment", "teachtool.recovery", "teachtool.live", "teachtool.report",
     "teachtool.legacy", "teachtool.cli", "teachtool.rig.base", "teachtool.rig.factory",
-    "teachtool.predict.decision",
+    "teachtool.predict.decision", "teachtool.predict.dataset", "teachtool.predict.config",
+    "teachtool.predict.card", "teachtool.predict.catalog", "teachtool.files",
+    "teachtool.rig.safety", "teachtool.rig.twin.skin_model",
 ]
 FORBIDDEN = ["textual", "torch", "mujoco", "rtde_control", "rtde_receive", "serial"]
 
@@ -30,3 +33,11 @@ def test_core_module_imports_no_heavy_dependency(module):
         pytest.fail(f"{module} does not exist: {r.stderr.strip().splitlines()[-1]}")
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "", f"{module} imports {r.stdout.strip()}"
+
+
+def test_building_the_cli_parser_imports_no_heavy_dependency():
+    code = ("import sys; from teachtool.cli import build_parser; build_parser(); "
+            f"print(','.join(m for m in {FORBIDDEN!r} if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "", f"the CLI's parser imports {r.stdout.strip()}"

@@ -15,7 +15,9 @@ from teachtool.keypoints import max_error
 from teachtool.synthetic_demo import synthetic_demo
 from teachtool.types import Sample
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+from fakes import REAL_DATA
+
+REAL = REAL_DATA
 
 
 def _make_session(root: Path, name="syn", n=250, seed=1, boundaries=True):

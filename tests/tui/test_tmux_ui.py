@@ -26,7 +26,7 @@ pytestmark = [
                        "(apt-get install tmux)"),
 ]
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 class Tmux:

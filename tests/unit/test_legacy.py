@@ -4,28 +4,19 @@ recordings in ../shared/data/sensing_hand when present."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.legacy import (LEGACY_HEADER, export_legacy, import_legacy, read_legacy_csv,
+from teachtool.legacy import (export_legacy, import_legacy, read_legacy_csv,
                               read_legacy_traj)
 from teachtool.session import Session
 
-REAL = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "sensing_hand"
-HDR = ",".join(LEGACY_HEADER)
+from fakes import HDR, REAL_DATA
+from fakes import legacy_row as _lrow
 
-
-def _lrow(k, skin=True):
-    f = [str(k), repr(0.1 * (k + 1) + 1e-6 * k), "-0.467298", "-0.358411", repr(0.285962 + k * 1e-4),
-         "1.2822", "1.02656", "-2.6574"] + ["0"] * 6
-    if skin:
-        f += [f"{6500 + j + k:.1f}" for j in range(32)]
-    return ",".join(f)
-
-
+REAL = REAL_DATA
 def _legacy(tmp_path, rows, name="x_data.csv", end="\r\n"):
     p = tmp_path / name
     p.write_bytes((end.join(rows) + end).encode())

@@ -17,8 +17,7 @@ import pytest
 from teachtool.record import JitterStats, Recorder, phase_boundaries_to_samples, record_demo
 from teachtool.session import SampleWriter, Session, read_samples_csv
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_record_fakes import make_fake_rig  # noqa: E402
+from fakes import make_fake_rig
 
 
 def _record(tmp_path, duration_s=3.0, rate_hz=10.0, **skin_kw):
@@ -238,7 +237,7 @@ def test_record_demo_without_script_on_rig_without_one(tmp_path):
 _CHILD = textwrap.dedent("""
     import sys
     sys.path.insert(0, {tests!r})
-    from test_record_fakes import make_fake_rig
+    from fakes import make_fake_rig
     from teachtool.record import record_demo
     from teachtool.session import Session
     rig = make_fake_rig(realtime=True)
@@ -252,7 +251,7 @@ _CHILD = textwrap.dedent("""
 
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL (POSIX)")
 def test_kill_9_leaves_readable_session(tmp_path):
-    code = _CHILD.format(tests=str(Path(__file__).parent), root=str(tmp_path))
+    code = _CHILD.format(tests=str(Path(__file__).parents[1]), root=str(tmp_path))
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     last = 0
     try:

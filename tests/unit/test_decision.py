@@ -1,7 +1,5 @@
 """Decision filter (paper equations 5-6) against hand-computed values."""
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -96,9 +94,3 @@ def test_filter_series_matches_stepping():
     direct = np.array([sum(PAPER_TAPS[j] * pad[5 + i - j] for j in range(6))
                        for i in range(len(z))])
     assert np.allclose(zf, direct, atol=1e-12)
-
-
-def test_decision_module_does_not_import_torch():
-    code = ("import sys, teachtool.predict.decision; "
-            "sys.exit(1 if 'torch' in sys.modules else 0)")
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,9 @@ from teachtool.rig.emulator import (CORRUPTIONS, ArraySource, SkinEmulator, load
 from teachtool.rig.skin_serial import SerialSkin
 from teachtool.rig.ur5 import UR5Arm
 
-LEGACY = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+from fakes import REAL_DATA
+
+LEGACY = REAL_DATA
 RATE_HZ = 100.0
 
 

@@ -1,10 +1,10 @@
-"""Snapshots of the part-2 screens (Replay, Label, Train, Results) at 80x24 and 120x40
+"""Snapshots of the experiment screens (Replay, Label, Train, Results) at 80x24 and 120x40
 (pytest-textual-snapshot ``snap_compare``).
 
 Deterministic content: a session written with fixed dates, trials run on the seeded fake rig
 with a scripted predictor (so decisions land on known samples), a training result injected as
 fixed numbers (torch numerics differ between machines), no wall clock on screen, notifications
-cleared before the picture. Regenerate with ``pytest tests/test_tui_part2_snap.py
+cleared before the picture. Regenerate with ``pytest tests/tui/test_tui_snapshots_experiment.py
 --snapshot-update`` after a deliberate layout change."""
 
 from __future__ import annotations
@@ -16,12 +16,12 @@ import pytest
 
 from teachtool.session import Session
 from teachtool.tui.app import make_app
-from teachtool.tui.screen_replay import ReplayRunner, ReplaySetup
+from teachtool.tui.replay_runner import ReplayRunner, ReplaySetup
 from teachtool.tui.screen_train import TrainLive
 from teachtool.tui.settings import UiSettings
 
-from test_tui_part2 import scripted_hooks
-from test_tui_part2_fakes import make_session, replay_factory
+from fakes import make_session, replay_factory, scripted_hooks
+from test_tui_experiment import set_replay
 
 FIXED_NOW = dt.datetime(2026, 12, 13, 9, 30, 0, tzinfo=dt.timezone.utc)
 SIZES = [(80, 24), (120, 40)]
@@ -39,10 +39,11 @@ def _app(tmp_path, n_trials=8):
     sess.set_trial_label(n_trials - 1, "F3", source="operator")  # one operator override
     st = UiSettings(sessions_dir=root, realtime=False, session="s1", now=lambda: FIXED_NOW,
                     hangup_exit=False)
-    app = make_app(st)
-    app.replay_rig_factory = replay_factory()
-    app.replay_hook_factory = scripted_hooks()
-    return app
+    models = tmp_path / "models"
+    models.mkdir()
+    (models / "scripted.pt").write_bytes(b"")  # picked by name; the hooks are scripted
+    return make_app(st, replay_rig_factory=replay_factory(), replay_hook_factory=scripted_hooks(),
+                    models_dir=models)
 
 
 async def _settle(pilot, cond=None):
@@ -63,11 +64,11 @@ def test_replay_screen_after_a_batch(snap_compare, tmp_path, size):
         await pilot.press("4")
         await pilot.pause()
         scr = pilot.app.screen
-        scr.setup.n_trials = 3
-        scr.setup.model_path = "scripted"
-        scr.setup.mode = "alternate"
-        scr.setup.warmup_samples = 30
-        scr._refresh_setup()
+        await set_replay(pilot, pilot.app, trials="3", warmup="30")
+        await pilot.press("m", "2")  # the (scripted) model: mode becomes recover
+        await pilot.pause()
+        await pilot.press("o", "4")  # mode: alternate baseline / intervention
+        await pilot.pause()
         await pilot.press("g")
         await _settle(pilot, lambda: scr.runner is not None and scr.runner.summary is not None)
         scr.poll()

@@ -17,10 +17,10 @@ import pytest
 from teachtool.cli import main
 from teachtool.session import Session
 
-TESTS = Path(__file__).parent
-sys.path.insert(0, str(TESTS))
-from test_legacy import HDR, _lrow  # noqa: E402
-from test_record_fakes import make_fake_rig  # noqa: E402
+from fakes import HDR, REAL_DATA, make_fake_rig
+from fakes import legacy_row as _lrow
+
+TESTS = Path(__file__).resolve().parents[1]  # where fakes.py is
 
 
 @pytest.fixture
@@ -153,7 +153,7 @@ _CHILD = textwrap.dedent("""
     import sys
     sys.path.insert(0, {tests!r})
     import teachtool.rig.factory as factory
-    from test_record_fakes import make_fake_rig
+    from fakes import make_fake_rig
     factory.make_rig = lambda *a, **k: make_fake_rig(realtime=True)
     from teachtool.cli import main
     sys.exit(main(["record", "--session", "sig", "--rate-hz", "50", "--json",
@@ -230,7 +230,7 @@ def test_twin_realtime_kill_9_leaves_readable_session(tmp_path):
     assert list(rec.n) == list(range(len(rec)))
 
 
-REAL = TESTS.resolve().parents[1] / "shared" / "data" / "sensing_hand"
+REAL = REAL_DATA
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason=f"real recordings not present at {REAL}")

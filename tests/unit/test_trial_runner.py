@@ -15,7 +15,7 @@ from teachtool.replay import plan_inputs_from_session
 from teachtool.rig.base import SafetyLimitError
 from teachtool.rig.safety import DEFAULT_LIMITS, SafetyLimits
 
-from test_tui_part2_fakes import ReplayFakeRig, make_session
+from fakes import OUTCOMES, ReplayFakeRig, make_session
 
 
 @pytest.fixture
@@ -84,3 +84,14 @@ def test_the_stop_event_keeps_the_trial_in_progress_as_aborted(session):
     t = session.load_trial(0)
     assert t.meta["status"] == "aborted" and "stopped: test" in str(t.meta)
     assert np.isfinite(t.recording.pose).all() and len(t.recording) == 6
+
+
+def test_fake_rig_plays_back_a_seeded_trial():
+    a, b = ReplayFakeRig(), ReplayFakeRig()
+    for r in (a, b):
+        r.connect()
+        r.prepare_trial(7)
+        r.clock.sleep_until(3.0)
+    fa, fb = a.skin.read_frames(), b.skin.read_frames()
+    assert len(fa) == 1 and np.array_equal(fa[0].counts, fb[0].counts)
+    assert a.judge()[0] == OUTCOMES[7 % len(OUTCOMES)]

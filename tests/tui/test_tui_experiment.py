@@ -2,7 +2,7 @@
 run trials with the model and recovery on, stop a batch, label by hand with undo, train a small
 model for one epoch and save it, open the report.
 
-The replay rig is the fast kinematic stand-in of ``test_tui_part2_fakes`` (seeded synthetic skin,
+The replay rig is the fast kinematic stand-in of ``fakes`` (seeded synthetic skin,
 a judge that returns the scripted outcome), so these tests do not depend on the MuJoCo twin's
 physics and stay fast."""
 
@@ -16,49 +16,16 @@ import numpy as np
 import pytest
 
 from teachtool.session import Session
-from teachtool.tui.app import TeachtoolApp, make_app
-from teachtool.tui.screen_replay import (ReplayRunner, ReplaySetup, arm_rates, is_real_rig,
-                                         register_part2, stop_background_work)
+from teachtool.tui.app import make_app
+from teachtool.tui.replay_runner import (ReplayRunner, ReplaySetup, arm_rates,
+                                         stop_background_work)
+from teachtool.tui.screen_replay import is_real_rig
 from teachtool.tui.settings import UiSettings
 
-from test_tui_part2_fakes import OUTCOMES, make_session, replay_factory, train_tiny_model
+from fakes import (OUTCOMES, make_session, replay_factory, scripted_hooks,
+                   train_tiny_model)
 
 FIXED_NOW = dt.datetime(2026, 12, 13, 9, 30, 0, tzinfo=dt.timezone.utc)
-
-register_part2(TeachtoolApp)  # idempotent; app.py does it too once wired
-
-
-class ScriptedPredictor:
-    """Z = 0.05 throughout, or (``failing``) 1.0 from sample 20 on, so the decision comes at the
-    end of the warm-up and the recovery fires at a known sample."""
-
-    def __init__(self, failing: bool) -> None:
-        self.failing = failing
-        self.i = 0
-
-    def reset(self) -> None:
-        self.i = 0
-
-    def step(self, skin) -> float:
-        self.i += 1
-        return 1.0 if (self.failing and self.i > 20) else 0.05
-
-
-def scripted_hooks(warmup: int = 30):
-    """``hook_factory(cfg, arm)`` with the real LiveHook and DecisionFilter around a scripted
-    predictor: intervention trials fail (Z → 1), baseline ones succeed (Z → 0)."""
-    from teachtool.live import LiveHook
-    from teachtool.predict.decision import DecisionFilter
-
-    def make(cfg, arm):
-        if arm == "open-loop":
-            return None
-        return LiveHook(ScriptedPredictor(failing=(arm == "intervention")),
-                        DecisionFilter(warmup_samples=warmup), cfg.recovery,
-                        intervene=(arm == "intervention"))
-
-    return make
-
 
 def settings(tmp_path, **kw) -> UiSettings:
     kw.setdefault("realtime", False)
@@ -82,15 +49,11 @@ def tiny_model(tmp_path_factory):
     return train_tiny_model(tmp_path_factory.mktemp("models") / "tiny.pt")
 
 
-def build_app(tmp_path, models=None, hooks=None, **kw):
+def build_app(tmp_path, models=None, hooks=None, replay_rig=None, **kw):
+    """The app on a fresh session, with the fakes injected through ``make_app``."""
     make_session(tmp_path / "sessions")
-    app = make_app(settings(tmp_path, **kw))
-    app.replay_rig_factory = replay_factory()
-    if models is not None:
-        app.models_dir = models
-    if hooks is not None:
-        app.replay_hook_factory = hooks
-    return app
+    return make_app(settings(tmp_path, **kw), replay_rig_factory=replay_rig or replay_factory(),
+                    replay_hook_factory=hooks, models_dir=models)
 
 
 async def set_replay(pilot, app, trials="5", radius="5", seed="0", warmup="30"):
@@ -182,24 +145,8 @@ def test_replay_decision_and_recovery_are_shown(tmp_path):
 
 def test_stop_key_halts_at_once_and_keeps_finished_trials(tmp_path):
     async def run():
-        app = build_app(tmp_path)
-        factory = replay_factory()
-        slow = factory
-
-        def build(obj):
-            rig = slow(obj)
-            inner = rig.clock.sleep_until
-
-            def sleep_until(t):  # let the UI run between samples
-                import time
-
-                time.sleep(0.004)
-                inner(t)
-
-            rig.clock.sleep_until = sleep_until
-            return rig
-
-        app.replay_rig_factory = build
+        factory = replay_factory(pace_s=0.004)  # lets the UI run between samples
+        app = build_app(tmp_path, replay_rig=factory)
         async with app.run_test(size=(80, 24)) as pilot:
             await pilot.press("4")
             await pilot.pause()
@@ -216,7 +163,7 @@ def test_stop_key_halts_at_once_and_keeps_finished_trials(tmp_path):
             # The key can land between two trials (then nothing is running to abort) on a
             # loaded machine; either way every finished trial is kept.
             assert 1 <= s["done"] < 20 and s["aborted"] in (0, 1)
-            rig = slow.made[0]
+            rig = factory.made[0]
             assert rig.arm.stops >= 1 and rig.disconnected_count == 1
             sess = Session.open(app.session.path)
             metas = [sess.load_trial_meta(i) for i in sess.trial_indices()]
@@ -230,23 +177,8 @@ def test_stop_key_halts_at_once_and_keeps_finished_trials(tmp_path):
 def test_hangup_stops_the_replay_and_keeps_trials(tmp_path):
     """SIGHUP → the app's shutdown path → stop event → StopRequested → rig disconnected."""
     async def run():
-        app = build_app(tmp_path)
-        factory = replay_factory()
-
-        def build(obj):
-            rig = factory(obj)
-            inner = rig.clock.sleep_until
-
-            def sleep_until(t):
-                import time
-
-                time.sleep(0.004)
-                inner(t)
-
-            rig.clock.sleep_until = sleep_until
-            return rig
-
-        app.replay_rig_factory = build
+        factory = replay_factory(pace_s=0.004)  # lets the UI run between samples
+        app = build_app(tmp_path, replay_rig=factory)
         async with app.run_test(size=(80, 24)) as pilot:
             await pilot.press("4")
             await pilot.pause()
@@ -266,8 +198,8 @@ def test_hangup_stops_the_replay_and_keeps_trials(tmp_path):
 
 def test_real_rig_asks_before_the_first_motion(tmp_path):
     async def run():
-        app = build_app(tmp_path, rig="ur5:10.0.0.2", skin="serial:/dev/null")
-        app.replay_rig_factory = replay_factory(kind="ur5:10.0.0.2+serial:/dev/null")
+        app = build_app(tmp_path, rig="ur5:10.0.0.2", skin="serial:/dev/null",
+                        replay_rig=replay_factory(kind="ur5:10.0.0.2+serial:/dev/null"))
         async with app.run_test(size=(80, 24)) as pilot:
             await pilot.press("4")
             await pilot.pause()
@@ -376,9 +308,8 @@ def test_label_lab_defined_code(tmp_path):
 
 def test_train_one_epoch_in_background_and_save(tmp_path):
     async def run():
-        app = build_app(tmp_path)
+        app = build_app(tmp_path, models=tmp_path / "models")
         run_batch_headless(Session.open(tmp_path / "sessions" / "s1"), n=12)
-        app.models_dir = tmp_path / "models"
         async with app.run_test(size=(100, 30)) as pilot:
             await pilot.press("6")
             await pilot.pause()
@@ -512,8 +443,7 @@ def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_mode
         shutil.copytree(twin_sessions, root)
         st = UiSettings(sessions_dir=root, realtime=False, session="tw", now=lambda: FIXED_NOW,
                         hangup_exit=False)
-        app = make_app(st)  # the default rig factory: the twin
-        app.models_dir = tiny_model.parent
+        app = make_app(st, models_dir=tiny_model.parent)  # the default rig factory: the twin
         async with app.run_test(size=(100, 30)) as pilot:
             await pilot.press("4")
             await pilot.pause()
@@ -588,23 +518,8 @@ def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_mode
 
 def test_stop_key_works_from_another_screen(tmp_path):
     async def run():
-        app = build_app(tmp_path)
-        factory = replay_factory()
-
-        def build(obj):
-            rig = factory(obj)
-            inner = rig.clock.sleep_until
-
-            def sleep_until(t):
-                import time
-
-                time.sleep(0.004)
-                inner(t)
-
-            rig.clock.sleep_until = sleep_until
-            return rig
-
-        app.replay_rig_factory = build
+        factory = replay_factory(pace_s=0.004)  # lets the UI run between samples
+        app = build_app(tmp_path, replay_rig=factory)
         async with app.run_test(size=(80, 24)) as pilot:
             await pilot.press("4")
             await pilot.pause()
@@ -649,8 +564,8 @@ def test_replay_screen_refuses_a_batch_beyond_the_rigs_limits(tmp_path, tiny_mod
     """The UI's replays go through experiment's trial loop, which checks the rig's limits before
     the first motion: the batch is refused with the limit named and the arm never moves."""
     async def run():
-        app = build_app(tmp_path, models=tiny_model.parent, hooks=scripted_hooks())
-        app.replay_rig_factory = limited_factory(**limit)
+        app = build_app(tmp_path, models=tiny_model.parent, hooks=scripted_hooks(),
+                        replay_rig=limited_factory(**limit))
         async with app.run_test(size=(100, 30)) as pilot:
             await pilot.press("4")
             await pilot.pause()

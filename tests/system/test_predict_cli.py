@@ -2,7 +2,6 @@
 folders; the CLI stays torch-free until a predictor command runs."""
 
 import json
-import subprocess
 import sys
 
 import numpy as np
@@ -82,11 +81,3 @@ def test_user_errors(sessions, tmp_path, capsys):
     assert "bad.pt" in capsys.readouterr().err
     assert main(["eval", str(tmp_path / "none.pt"), str(b)]) == 2
     assert main(["train", str(a), "--out", str(tmp_path / "x.onnx")]) == 2
-
-
-def test_cli_help_does_not_import_torch():
-    code = ("import sys; from teachtool.cli import build_parser; build_parser(); "
-            "import teachtool.predict.decision, teachtool.predict.dataset, "
-            "teachtool.predict.config, teachtool.predict.card; "
-            "sys.exit(1 if 'torch' in sys.modules else 0)")
-    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -5,8 +5,6 @@ recordings when present."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +21,9 @@ from teachtool.keypoints import (
 from teachtool.synthetic_demo import synthetic_demo
 from teachtool.types import CHANNEL_GROUPS, N_CHANNELS
 
-REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sensing_hand"
+from fakes import REAL_DATA
+
+REAL = REAL_DATA
 
 
 @pytest.fixture(scope="module")
@@ -299,17 +299,6 @@ def test_editing_operations():
 def test_score_keypoints():
     assert score_keypoints([0, 10, 20, 33], [0, 13, 24, 30]) == 3
     assert score_keypoints([0, 10], []) == 0
-
-
-# --------------------------------------------------------------------------- purity
-
-
-def test_core_modules_import_no_heavy_packages():
-    code = ("import sys, teachtool.keypoints, teachtool.template; "
-            "bad = [m for m in ('torch', 'mujoco', 'textual') if m in sys.modules]; "
-            "print(','.join(bad))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == ""
 
 
 # --------------------------------------------------------------------------- real recordings

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import threading
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,121 +16,8 @@ from teachtool.recovery import RecoveryConfig, recovery_profile
 from teachtool.replay import ReplayPlan, StopRequested, run_trial
 from teachtool.report import (TrialRow, outcome_by_perturbation, outcome_by_prediction,
                               recovery_by_decision_time, render_text, success_rates)
-from teachtool.rig.base import Arm, Clock, FrameQueue, Rig, Skin
-from teachtool.types import PoseReading, SkinFrame
 
-
-class FakeClock(Clock):
-    realtime = False
-
-    def __init__(self, on_advance):
-        self.t = 0.0
-        self.on_advance = on_advance
-
-    def now(self):
-        return self.t
-
-    def sleep_until(self, t_s):
-        if t_s > self.t:
-            self.on_advance(self.t, t_s)
-            self.t = t_s
-
-
-class FakeArm(Arm):
-    spec = "fake-arm"
-
-    def __init__(self):
-        self.connected = False
-        self.pose = np.zeros(6)
-        self.target = np.zeros(6)
-        self.sent = []
-        self.fd = False
-
-    def connect(self):
-        self.connected = True
-
-    def disconnect(self):
-        self.connected = False
-
-    @property
-    def is_connected(self):
-        return self.connected
-
-    def start_free_drive(self):
-        self.fd = True
-
-    def stop_free_drive(self):
-        self.fd = False
-
-    @property
-    def free_drive_active(self):
-        return self.fd
-
-    def latest_pose(self):
-        return PoseReading(0.0, self.pose.copy())
-
-    def servo(self, pose, duration_s):
-        self.target = np.asarray(pose, float).copy()
-        self.sent.append(self.target.copy())
-        return self.target
-
-    def stop(self):
-        self.target = self.pose.copy()
-
-
-class FakeSkin(Skin):
-    spec = "fake-skin"
-
-    def __init__(self, skip_ticks=()):
-        self.q = FrameQueue()
-        self.connected = False
-        self.seq = 0
-        self.skip = set(skip_ticks)
-        self.tick = 0
-
-    def connect(self):
-        self.connected = True
-
-    def disconnect(self):
-        self.connected = False
-
-    @property
-    def is_connected(self):
-        return self.connected
-
-    def start_stream(self):
-        pass
-
-    def stop_stream(self):
-        pass
-
-    def produce(self, t):
-        if self.tick not in self.skip:
-            self.q.push(SkinFrame(self.seq, t, np.full(32, 6500 + self.tick)))
-            self.seq += 1
-        self.tick += 1
-
-    def read_frames(self):
-        return self.q.drain()
-
-    def latest_frame(self):
-        return self.q.latest()
-
-    @property
-    def counters(self):
-        return self.q.snapshot_counters()
-
-
-def make_rig(skip_ticks=()):
-    arm, skin = FakeArm(), FakeSkin(skip_ticks)
-
-    def advance(t_from, t_to):
-        arm.pose = arm.target.copy()  # ideal tracking
-        skin.produce(t_to)
-
-    rig = Rig(arm=arm, skin=skin, clock=FakeClock(advance), kind="fake")
-    rig.connect()
-    return rig
+from fakes import make_tick_rig
 
 
 def plan(n=30):
@@ -143,7 +29,7 @@ def plan(n=30):
 
 
 def test_run_trial_records_every_sample_and_counts_missing_frames():
-    rig = make_rig(skip_ticks={5})  # tick 0 is the approach (sample 0); sample 5 gets no frame
+    rig = make_tick_rig(skip_ticks={5})  # tick 0 is the approach (sample 0); sample 5 gets no frame
     data = run_trial(rig, plan(), seed=1)
     assert data.completed and len(data.samples) == 30
     assert data.missing_frames == 1
@@ -179,7 +65,7 @@ class ImmediateFilter:
 def test_live_hook_shifts_only_in_intervention_and_ramps_out_before_release():
     cfg = RecoveryConfig(step_m=(-0.005, 0.001, 0.0), steps=4, ramp_out_s=0.5)
     for intervene in (False, True):
-        rig = make_rig()
+        rig = make_tick_rig()
         hook = LiveHook(ConstPredictor(1.0), ImmediateFilter(), cfg, intervene=intervene)
         # The original lab's shift (20.4 mm) is beyond the default 20 mm limit: allowed here
         # explicitly, as a rig config raising max_recovery_shift_m would.
@@ -199,7 +85,7 @@ def test_live_hook_shifts_only_in_intervention_and_ramps_out_before_release():
 
 
 def test_stop_event_halts_the_trial():
-    rig = make_rig()
+    rig = make_tick_rig()
     ev = threading.Event()
     calls = []
 

@@ -1,0 +1,61 @@
+"""What every command shares: the common options, the rig options, and the one JSON object a
+``--json`` command prints. (Re-exported by ``teachtool.cli`` for command modules that import them
+from there.)"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def add_common(p: argparse.ArgumentParser) -> None:
+    """Options every command accepts (also valid after the command name)."""
+    p.add_argument("--sessions-dir", metavar="DIR", default=argparse.SUPPRESS,
+                   help="folder of sessions (default: $TEACHTOOL_SESSIONS or ./sessions)")
+    p.add_argument("--models-dir", metavar="DIR", default=argparse.SUPPRESS,
+                   help="folder of models (default: $TEACHTOOL_MODELS or ./models)")
+
+
+def add_rig_options(p: argparse.ArgumentParser) -> None:
+    """--rig/--arm/--skin/--object/--temperature-c/--realtime/--seed, shared by commands that
+    touch a rig."""
+    g = p.add_argument_group("rig")
+    g.add_argument("--rig", default="twin", metavar="SPEC",
+                   help="rig for both arm and skin: 'twin' (MuJoCo digital twin, default)")
+    g.add_argument("--arm", default=None, metavar="SPEC",
+                   help="arm only: 'twin' or 'ur5:HOST' (overrides --rig)")
+    g.add_argument("--skin", default=None, metavar="SPEC",
+                   help="skin only: 'twin' or 'serial:PORT[@BAUD]' (overrides --rig)")
+    g.add_argument("--object", default=None, metavar="SPEC",
+                   help="object on the plate (twin): sphere:DIAMETER_MM[:MASS_G], box:WxDxH_MM, "
+                        "cylinder:DIAMETERxH_MM; mass defaults to 34 g (default: sphere:60:34 "
+                        "for a recording; the session's taught object for trials)")
+    g.add_argument("--temperature-c", type=float, default=22.0, metavar="C",
+                   help="ambient temperature seen by the twin's skin, in °C (default 22)")
+    g.add_argument("--realtime", action="store_true",
+                   help="pace the twin like a real rig (default: as fast as the physics allows)")
+    g.add_argument("--rig-config", default=None, metavar="FILE",
+                   help="TOML with [ur5] arm options and [ur5.safety] limits for a real arm, "
+                        "[twin.safety] limits of the twin (see README, 'Real rig')")
+
+
+def emit_json(obj) -> None:
+    """Print one JSON object on stdout (the only thing a --json command prints there)."""
+    sys.stdout.write(json.dumps(obj, indent=2, default=_json_default) + "\n")
+    sys.stdout.flush()
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    if hasattr(o, "__fspath__"):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
