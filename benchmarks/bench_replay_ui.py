@@ -85,7 +85,7 @@ def jitter_stats(ticks) -> dict:
 
 
 def setup_for(sess, model: Path, n: int):
-    from teachtool.tui.screen_replay import ReplaySetup
+    from teachtool.tui.replay_runner import ReplaySetup
 
     return ReplaySetup(object_spec=str(sess.meta.get("object") or "sphere:60:34"),
                        perturb_mm=5.0, n_trials=n, seed=0, model_path=str(model), mode="recover")
@@ -93,7 +93,8 @@ def setup_for(sess, model: Path, n: int):
 
 def run_headless(sess_path: Path, model: Path, n: int, settings) -> dict:
     from teachtool.session import Session
-    from teachtool.tui.screen_replay import ReplayRunner, default_replay_rig_factory
+    from teachtool.tui.replay_runner import ReplayRunner
+    from teachtool.tui.screen_replay import default_replay_rig_factory
 
     sess = Session.open(sess_path)
     r = ReplayRunner(sess, setup_for(sess, model, n), default_replay_rig_factory(settings))
@@ -157,7 +158,7 @@ def main() -> int:
         st = UiSettings(sessions_dir=root, realtime=True, session="bench", hangup_exit=False)
         head = run_headless(sess_path, model, args.trials, st)
         ui_ticks, ui = run_with_ui(sess_path, model, args.trials, st)
-        from teachtool.tui.screen_replay import ReplayRunner
+        from teachtool.tui.replay_runner import ReplayRunner
 
         ReplayRunner.FREEZE_GC = False
         try:

@@ -49,3 +49,11 @@ class ReplayFinished(Message):
     def __init__(self, summary: dict) -> None:
         self.summary = summary
         super().__init__()
+
+
+class TrainingFinished(Message):
+    """The training worker ended (done, cancelled or failed)."""
+
+    def __init__(self, live) -> None:  # a ``train_job.TrainLive``
+        self.live = live
+        super().__init__()

@@ -407,6 +407,6 @@ def stop_background_work(reason: str = "quit") -> dict:
     kept) and training (cancelled). For the app's shutdown path (quit, SIGHUP, SIGTERM)."""
     import sys
 
-    train = sys.modules.get("teachtool.tui.screen_train")  # never trained: nothing to cancel
+    train = sys.modules.get("teachtool.tui.train_job")  # never trained: nothing to cancel
     return {"replays_stopped": stop_all_replays(reason),
             "trainings_cancelled": train.cancel_all_training() if train is not None else 0}

@@ -596,7 +596,7 @@ def test_replay_screen_refuses_a_batch_beyond_the_rigs_limits(tmp_path, tiny_mod
 def test_train_screen_defaults_are_the_predictors():
     """The Train screen starts from the predictor's own defaults (4 epochs: 24 over-fits)."""
     from teachtool.predict.config import TrainConfig
-    from teachtool.tui.screen_train import TrainSetup
+    from teachtool.tui.train_job import TrainSetup
 
     st, cfg = TrainSetup(), TrainConfig()
     assert (st.epochs, st.augment_factor) == (cfg.epochs, cfg.augment_factor) == (4, 80)

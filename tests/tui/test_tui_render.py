@@ -11,7 +11,7 @@ from teachtool.session import Session
 from teachtool.tui.replay_render import trace_columns
 from teachtool.tui.replay_runner import TrialLine, arm_rates
 from teachtool.tui.screen_label import BUILTIN_KEYS, judge_of, outcome_keys, trial_row
-from teachtool.tui.screen_train import accuracy_curve, dataset_summary
+from teachtool.tui.train_job import accuracy_curve, dataset_summary
 from teachtool.tui.widgets_live import (histogram_text, line_plot_text, polar_map_text,
                                         zplot_text)
 

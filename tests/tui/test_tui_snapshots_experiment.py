@@ -17,7 +17,7 @@ import pytest
 from teachtool.session import Session
 from teachtool.tui.app import make_app
 from teachtool.tui.replay_runner import ReplayRunner, ReplaySetup
-from teachtool.tui.screen_train import TrainLive
+from teachtool.tui.train_job import TrainLive
 from teachtool.tui.settings import UiSettings
 
 from fakes import make_session, replay_factory, scripted_hooks
