@@ -26,20 +26,22 @@ from teachtool.replay import (
 )
 from teachtool.types import ObjectSpec, Perturbation, is_success
 
-#: Trial modes. open-loop: no predictor. predict: predictor runs, never intervenes.
+#: Batch modes. open-loop: no predictor. predict: predictor runs, never intervenes.
 #: recover: predictor runs and intervenes. alternate: baseline (even) / intervention (odd).
+#: ("Arm" always means the robot arm; a trial's place in the study is its *group*: open-loop,
+#: baseline or intervention, stored as ``mode`` in trial.toml.)
 MODES = ("open-loop", "predict", "recover", "alternate")
 
 
 @dataclass
 class TrialSpec:
-    """One trial to run: its position in the batch, seed and perturbation draw, and whether the
-    recovery may intervene."""
+    """One trial to run: its position in the batch, seed and perturbation draw, and its group
+    (whether the recovery may intervene)."""
 
     number: int
     seed: int
     perturbation: Perturbation
-    arm: str  # "open-loop", "baseline" or "intervention"
+    group: str  # "open-loop", "baseline" or "intervention"
 
 
 def trial_specs(n: int, seed: int, perturb_radius_m: float, mode: str,
@@ -55,14 +57,14 @@ def trial_specs(n: int, seed: int, perturb_radius_m: float, mode: str,
         rng = np.random.default_rng(ss.spawn(1)[0])
         pert = Perturbation.draw(rng, perturb_radius_m) if perturb_radius_m > 0 else Perturbation()
         if mode == "open-loop":
-            arm = "open-loop"
+            group = "open-loop"
         elif mode == "predict":
-            arm = "baseline"
+            group = "baseline"
         elif mode == "recover":
-            arm = "intervention"
+            group = "intervention"
         else:
-            arm = "baseline" if k % 2 == 0 else "intervention"
-        out.append(TrialSpec(k, trial_seed, pert, arm))
+            group = "baseline" if k % 2 == 0 else "intervention"
+        out.append(TrialSpec(k, trial_seed, pert, group))
     return out
 
 
@@ -219,7 +221,7 @@ class TrialRunner:
         """Run one trial: the limit checks, then the trial on this runner's rig."""
         lim = self.limits()
         plan = self.check(spec, plan, lim)
-        hook = hook if hook is not None else self.hook(spec.arm)
+        hook = hook if hook is not None else self.hook(spec.group)
         rig = self.connected_rig()
         return run_trial(rig, plan, seed=spec.seed, hook=hook, writer=writer,
                          stop_event=stop_event, on_tick=on_tick,
@@ -246,7 +248,7 @@ class TrialRunner:
             if stop_event.is_set():
                 summary.interrupted = True
                 break
-            hook = self.hook(spec.arm)
+            hook = self.hook(spec.group)
             w = session.new_trial(trial_meta(spec, self.cfg), extra_columns=cols)
             if ev.trial_started:
                 ev.trial_started(k, spec, plan, hook, w)
@@ -273,7 +275,7 @@ class TrialRunner:
             w.finish(trial_meta(spec, self.cfg, data))
             if ev.trial_ended:
                 ev.trial_ended(k, spec, w, data, "done")
-            summary.add(spec.arm, data.meta.get("label"))
+            summary.add(spec.group, data.meta.get("label"))
             summary.trial_indices.append(w.index)
             if progress:
                 progress(summary.n_done, len(specs), {"label": data.meta.get("label"),
@@ -305,7 +307,7 @@ def check_trial(limits, cfg: BatchConfig, spec: TrialSpec, plan: ReplayPlan) -> 
 
     try:
         limits.check_perturbation(spec.perturbation.r_m)
-        if cfg.model_path and spec.arm == "intervention":
+        if cfg.model_path and spec.group == "intervention":
             limits.check_recovery_shift(cfg.recovery.full_shift_m)
         guard = MotionGuard(limits)
         guard.reset(limits.check_pose(plan.poses[0]))
@@ -346,7 +348,7 @@ def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None)
         "perturbation": {"r_m": spec.perturbation.r_m, "theta_rad": spec.perturbation.theta_rad,
                          "dx_m": spec.perturbation.dx_m, "dy_m": spec.perturbation.dy_m},
         "object": cfg.object_spec,
-        "mode": spec.arm,
+        "mode": spec.group,  # the stored name of the group (schema 1)
         "rig": cfg.rig if not (cfg.arm or cfg.skin) else f"{cfg.arm}+{cfg.skin}",
     }
     if cfg.model_path:
@@ -381,13 +383,13 @@ def write_trial(session, spec: TrialSpec, cfg: BatchConfig, data: TrialData) -> 
 
 @dataclass
 class BatchSummary:
-    """Counts per outcome label, success rate, timing."""
+    """Counts per outcome label (all, and per group), success rate, timing."""
 
     session: str
     n_requested: int
     n_done: int = 0
     counts: dict = field(default_factory=dict)
-    by_arm: dict = field(default_factory=dict)
+    by_group: dict = field(default_factory=dict)
     trial_indices: list = field(default_factory=list)
     seconds: float = 0.0
     interrupted: bool = False
@@ -399,26 +401,26 @@ class BatchSummary:
         s = sum(v for k, v in self.counts.items() if is_success(k))
         return s / self.n_done
 
-    def add(self, arm: str, label: str | None) -> None:
+    def add(self, group: str, label: str | None) -> None:
         label = label or "unlabelled"
         self.n_done += 1
         self.counts[label] = self.counts.get(label, 0) + 1
-        a = self.by_arm.setdefault(arm, {})
+        a = self.by_group.setdefault(group, {})
         a[label] = a.get(label, 0) + 1
 
     def to_json(self) -> dict:
-        arms = {}
-        for arm, c in self.by_arm.items():
+        groups = {}
+        for group, c in self.by_group.items():
             n = sum(c.values())
             s = sum(v for k, v in c.items() if is_success(k))
-            arms[arm] = {"n": n, "counts": c, "success_rate": s / n if n else None}
+            groups[group] = {"n": n, "counts": c, "success_rate": s / n if n else None}
         return {
             "session": self.session,
             "trials": self.n_done,
             "requested": self.n_requested,
             "counts": dict(sorted(self.counts.items())),
             "success_rate": self.success_rate,
-            "by_arm": arms,
+            "by_group": groups,
             "seconds_per_trial": self.seconds / self.n_done if self.n_done else None,
             "seconds": self.seconds,
             "trial_indices": self.trial_indices,
@@ -463,7 +465,7 @@ def _run_pool(session, cfg: BatchConfig, specs: list[TrialSpec], workers: int, p
             try:
                 for spec, data, _dt in pool.imap(_worker_run, specs):
                     idx = write_trial(session, spec, cfg, data)
-                    summary.add(spec.arm, data.meta.get("label"))
+                    summary.add(spec.group, data.meta.get("label"))
                     summary.trial_indices.append(idx)
                     if progress:
                         progress(summary.n_done, len(specs),

@@ -188,9 +188,9 @@ def cmd_trials(args) -> int:
             print(f"  {code:<11}{c:>5}  {100 * c / max(summary.n_done, 1):5.1f} %")
         if out["success_rate"] is not None:
             print(f"  success rate {100 * out['success_rate']:.1f} %")
-        for arm, a in out["by_arm"].items():
-            if len(out["by_arm"]) > 1:
-                print(f"  {arm}: {a['n']} trials, success {100 * (a['success_rate'] or 0):.1f} %")
+        for group, a in out["by_group"].items():
+            if len(out["by_group"]) > 1:
+                print(f"  {group}: {a['n']} trials, success {100 * (a['success_rate'] or 0):.1f} %")
     return 130 if summary.interrupted else 0
 
 

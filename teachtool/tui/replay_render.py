@@ -7,7 +7,7 @@ import math
 
 from rich.text import Text
 
-from teachtool.tui.replay_runner import ReplayLive, TrialLine, arm_rates
+from teachtool.tui.replay_runner import ReplayLive, TrialLine, group_rates
 
 MODE_TEXT = {
     "open-loop": "open loop (no predictor)",
@@ -32,7 +32,7 @@ def status_text(live: ReplayLive) -> Text:
     t.append(badge[0], style=badge[1])
     if live.trial_k:
         t.append(f"  trial {live.trial_k}/{live.n_trials}", style="bold")
-        t.append(f" {live.arm}")
+        t.append(f" {live.group}")
         if live.sample >= 0:
             t.append(f"  {live.sample + 1}/{live.n_samples} {live.t_s:.1f} s")
             kc = f" {live.keypoint_class}" if live.keypoint_class else ""
@@ -50,7 +50,7 @@ def prediction_text(live: ReplayLive) -> Text:
     z = live.z[-1] if live.z else math.nan
     zf = live.zf[-1] if live.zf else math.nan
     if math.isnan(z) and math.isnan(zf):
-        t.append("no predictor (open loop)" if live.arm == "open-loop" else "Z —", style="dim")
+        t.append("no predictor (open loop)" if live.group == "open-loop" else "Z —", style="dim")
     else:
         t.append(f"Z {z:+.2f}  Zf {zf:+.2f}", style="bold")
         if live.warmup is not None and 0 <= live.sample < live.warmup:
@@ -60,27 +60,27 @@ def prediction_text(live: ReplayLive) -> Text:
         t.append("  decided ")
         t.append("FAILURE" if fail else "SUCCESS", style="bold red" if fail else "bold green")
         t.append(f" at {live.decision_t_s:.1f} s")
-    elif live.arm != "open-loop":
+    elif live.group != "open-loop":
         t.append("  undecided", style="dim")
     if live.recovery_sample is not None:
         t.append("  recovery FIRED", style="bold black on yellow")
-    elif live.arm == "intervention":
+    elif live.group == "intervention":
         t.append("  recovery armed", style="dim")
     return t
 
 
 def rates_text(lines: list[TrialLine]) -> Text:
-    """Running success rate per arm (labelled trials)."""
+    """Running success rate per group (labelled trials); the screen calls the groups "arms"."""
     t = Text(no_wrap=True, overflow="ellipsis")
-    rates = arm_rates(lines)
+    rates = group_rates(lines)
     if not rates:
         t.append("success rate per arm: — (no finished trial yet)", style="dim")
         return t
-    for arm in ("open-loop", "baseline", "intervention"):
-        if arm not in rates:
+    for group in ("open-loop", "baseline", "intervention"):
+        if group not in rates:
             continue
-        a = rates[arm]
-        t.append(f"{arm} ", style="bold")
+        a = rates[group]
+        t.append(f"{group} ", style="bold")
         if a["n"]:
             t.append(f"{a['s']}/{a['n']} = {100 * a['s'] / a['n']:.0f} %")
         else:
@@ -94,7 +94,7 @@ def rates_text(lines: list[TrialLine]) -> Text:
 def trial_line_text(ln: TrialLine) -> Text:
     t = Text(no_wrap=True, overflow="ellipsis")
     t.append(f"#{ln.index:<4}", style="bold")
-    t.append(f"{ln.arm:<13}r {ln.r_mm:3.1f} mm θ {ln.theta_deg:+4.0f}°  ")
+    t.append(f"{ln.group:<13}r {ln.r_mm:3.1f} mm θ {ln.theta_deg:+4.0f}°  ")
     if ln.status != "done":
         t.append(f"aborted after {ln.samples} samples (kept)", style="yellow")
         return t
@@ -102,7 +102,7 @@ def trial_line_text(ln: TrialLine) -> Text:
         t.append("pred F" if ln.decision == 1 else "pred S",
                  style="red" if ln.decision == 1 else "green")
         t.append(f" {ln.decision_t_s:4.1f} s" if ln.decision_t_s is not None else "")
-    elif ln.arm != "open-loop":
+    elif ln.group != "open-loop":
         t.append("undecided", style="dim")
     if ln.recovered:
         t.append("  recovered", style="yellow")

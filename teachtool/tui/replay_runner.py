@@ -80,7 +80,7 @@ class TrialLine:
 
     number: int
     index: int
-    arm: str
+    group: str
     r_mm: float
     theta_deg: float
     status: str = "done"  # done | aborted
@@ -99,7 +99,7 @@ class ReplayLive:
     trial_k: int = 0  # 1-based trial in the batch
     n_trials: int = 0
     number: int = 0  # trial number (seed index) of the current trial
-    arm: str = ""
+    group: str = ""
     r_mm: float = 0.0
     theta_deg: float = 0.0
     sample: int = -1
@@ -121,15 +121,16 @@ class ReplayLive:
     stop_reason: str | None = None
 
 
-def arm_rates(lines: list[TrialLine]) -> dict[str, dict]:
-    """Running success rate per arm over finished, labelled trials: {arm: {n, s, unlabelled}}."""
+def group_rates(lines: list[TrialLine]) -> dict[str, dict]:
+    """Running success rate per group over finished, labelled trials:
+    {group: {n, s, unlabelled}}."""
     from teachtool.types import is_success
 
     out: dict[str, dict] = {}
     for ln in lines:
         if ln.status != "done":
             continue
-        a = out.setdefault(ln.arm, {"n": 0, "s": 0, "unlabelled": 0})
+        a = out.setdefault(ln.group, {"n": 0, "s": 0, "unlabelled": 0})
         if ln.label:
             a["n"] += 1
             a["s"] += int(is_success(ln.label))
@@ -161,7 +162,7 @@ class ReplayRunner:
         self._borrowed = borrowed_rig
         self._rig_spec = rig_spec
         self._plan_inputs = plan_inputs
-        #: ``hook_factory(cfg, arm)`` -> live hook or None; default ``experiment.make_hook``
+        #: ``hook_factory(cfg, group)`` -> live hook or None; default ``TrialRunner.make_hook``
         #: (the model file through ``StreamingPredictor``). Tests pass a scripted predictor.
         self._hook_factory = hook_factory
         #: Freeze the garbage collector's view of the heap for the batch (see ``run``).
@@ -289,7 +290,7 @@ class ReplayRunner:
             warm = self.setup.warmup_samples if self.setup.warmup_samples is not None else warm
         with self._changing():
             s = self._state
-            s.trial_k, s.number, s.arm = k, spec.number, spec.arm
+            s.trial_k, s.number, s.group = k, spec.number, spec.group
             s.r_mm = spec.perturbation.r_m * 1000.0
             s.theta_deg = math.degrees(spec.perturbation.theta_rad)
             s.sample, s.n_samples, s.t_s = -1, len(plan), 0.0
@@ -301,7 +302,7 @@ class ReplayRunner:
         self._plan = plan
 
     def _trial_ended(self, k: int, spec, writer, data, status: str) -> None:
-        line = TrialLine(spec.number, writer.index, spec.arm, spec.perturbation.r_m * 1000.0,
+        line = TrialLine(spec.number, writer.index, spec.group, spec.perturbation.r_m * 1000.0,
                          math.degrees(spec.perturbation.theta_rad), status=status)
         if data is None:
             line.samples = writer.rows
@@ -403,7 +404,7 @@ def stop_all_replays(reason: str = "quit", timeout: float = STOP_JOIN_S) -> int:
 
 
 def stop_background_work(reason: str = "quit") -> dict:
-    """Everything part 2 runs in the background, stopped: replays (arm stopped, finished trials
+    """Everything the experiment screens run in the background, stopped: replays (arm stopped, finished trials
     kept) and training (cancelled). For the app's shutdown path (quit, SIGHUP, SIGTERM)."""
     import sys
 

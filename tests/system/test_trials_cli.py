@@ -116,7 +116,7 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
                             "7", "--predict", str(model), "--alternate", "--warmup", "10",
                             "--json"])
     assert out["mode"] == "alternate"
-    assert set(out["by_arm"]) == {"baseline", "intervention"}
+    assert set(out["by_group"]) == {"baseline", "intervention"}
     s = Session.open(root / "s")
     new = [s.load_trial(i) for i in s.trial_indices()[-2:]]
     for t in new:

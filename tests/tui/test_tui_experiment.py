@@ -17,7 +17,7 @@ import pytest
 
 from teachtool.session import Session
 from teachtool.tui.app import make_app
-from teachtool.tui.replay_runner import (ReplayRunner, ReplaySetup, arm_rates,
+from teachtool.tui.replay_runner import (ReplayRunner, ReplaySetup, group_rates,
                                          stop_background_work)
 from teachtool.tui.screen_replay import is_real_rig
 from teachtool.tui.settings import UiSettings
@@ -104,7 +104,7 @@ def test_replay_five_trials_with_model_and_recovery(tmp_path, tiny_model):
             assert set(labels) <= set(OUTCOMES)
             # the screen shows the running success rate of the arm
             live = scr.runner.live()
-            rates = arm_rates(live.finished)
+            rates = group_rates(live.finished)
             assert rates["intervention"]["n"] == 5
             assert rates["intervention"]["s"] == sum(lab.startswith("S") for lab in labels)
             rig = app.replay_rig_factory.made[0]
@@ -127,8 +127,8 @@ def test_replay_decision_and_recovery_are_shown(tmp_path):
             await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
             live = scr.runner.live()
             base, inter = live.finished
-            assert base.arm == "baseline" and base.decision == 0 and not base.recovered
-            assert inter.arm == "intervention" and inter.decision == 1 and inter.recovered
+            assert base.group == "baseline" and base.decision == 0 and not base.recovered
+            assert inter.group == "intervention" and inter.decision == 1 and inter.recovered
             # the last trial's trace: Zf sits in the failure band when the warm-up (30 samples)
             # ends, so failure is decided at sample 30; recovery starts the sample after
             assert live.decision_value == 1 and live.decision_sample == 30

@@ -9,7 +9,7 @@ import numpy as np
 
 from teachtool.session import Session
 from teachtool.tui.replay_render import trace_columns
-from teachtool.tui.replay_runner import TrialLine, arm_rates
+from teachtool.tui.replay_runner import TrialLine, group_rates
 from teachtool.tui.screen_label import BUILTIN_KEYS, judge_of, outcome_keys, trial_row
 from teachtool.tui.train_job import accuracy_curve, dataset_summary
 from teachtool.tui.widgets_live import (histogram_text, line_plot_text, polar_map_text,
@@ -97,13 +97,13 @@ def test_outcome_keys_builtin_and_lab_defined(tmp_path):
     assert len({k.key for k in keys}) == len(keys)
 
 
-def test_arm_rates_counts_labelled_done_trials():
+def test_group_rates_counts_labelled_done_trials():
     lines = [TrialLine(0, 0, "baseline", 1, 0, label="S1"),
              TrialLine(1, 1, "intervention", 1, 0, label="F1"),
              TrialLine(2, 2, "baseline", 1, 0, label="F2"),
              TrialLine(3, 3, "baseline", 1, 0, label=None),
              TrialLine(4, 4, "baseline", 1, 0, status="aborted")]
-    r = arm_rates(lines)
+    r = group_rates(lines)
     assert r == {"baseline": {"n": 2, "s": 1, "unlabelled": 1},
                  "intervention": {"n": 1, "s": 0, "unlabelled": 0}}
 

@@ -122,7 +122,7 @@ def test_trial_specs_are_reproducible_and_independent_of_batch_split():
         [(s.seed, s.perturbation.r_m, s.perturbation.theta_rad) for s in b]
     tail = trial_specs(10, seed=3, perturb_radius_m=0.005, mode="alternate", first_number=10)
     assert [s.seed for s in tail] == [s.seed for s in a[10:]]
-    assert [s.arm for s in a[:4]] == ["baseline", "intervention", "baseline", "intervention"]
+    assert [s.group for s in a[:4]] == ["baseline", "intervention", "baseline", "intervention"]
     assert all(0 <= s.perturbation.r_m <= 0.005 for s in a)
     assert all(-math.pi <= s.perturbation.theta_rad <= math.pi for s in a)
     c = trial_specs(20, seed=4, perturb_radius_m=0.005, mode="alternate")
@@ -170,11 +170,11 @@ def test_report_statistics_match_hand_counts():
     assert "χ²" in text and "Table 5" in text
 
 
-def test_batch_summary_counts_by_arm():
+def test_batch_summary_counts_by_group():
     s = BatchSummary("x", 4)
     for arm, lab in (("baseline", "S1"), ("baseline", "F1"), ("intervention", "S1"),
                      ("intervention", "S1")):
         s.add(arm, lab)
     j = s.to_json()
     assert j["success_rate"] == 0.75
-    assert j["by_arm"]["intervention"]["success_rate"] == 1.0
+    assert j["by_group"]["intervention"]["success_rate"] == 1.0
