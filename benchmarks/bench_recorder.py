@@ -145,8 +145,8 @@ def markdown(r: dict) -> str:
         "scheduled tick time). The machine was shared with other work during the run "
         f"(1-minute load average {r['loadavg_1min_start_end'][0]} at the start, "
         f"{r['loadavg_1min_start_end'][1]} at the end, on {os.cpu_count()} CPUs). The recorder's "
-        "own allocations are checked flat by `tests/unit/test_record.py::test_recorder_memory_is_flat` "
-        "(tracemalloc over 1800 samples).",
+        "own allocations are checked flat by "
+        "`tests/unit/test_record.py::test_recorder_memory_is_flat` (tracemalloc over 1800 samples).",
         "",
     ])
 
