@@ -240,10 +240,19 @@ class TrialRunner:
         t0 = time.perf_counter()
         lim = self.limits()
         plans = [self.check(spec, limits=lim) for spec in specs]
-        cols = extra_columns(self.cfg)
         self.preload()
         if not stop_event.is_set():
             self.connected_rig()
+        try:
+            self._run_all(session, specs, plans, summary, stop_event, ev, progress)
+        except KeyboardInterrupt:  # Ctrl-C in the CLI: every finished trial stays
+            summary.interrupted = True
+        summary.seconds = time.perf_counter() - t0
+        return summary
+
+    def _run_all(self, session, specs, plans, summary: BatchSummary, stop_event, ev: TrialEvents,
+                 progress) -> None:
+        cols = extra_columns(self.cfg)
         for k, (spec, plan) in enumerate(zip(specs, plans), 1):
             if stop_event.is_set():
                 summary.interrupted = True
@@ -280,8 +289,6 @@ class TrialRunner:
             if progress:
                 progress(summary.n_done, len(specs), {"label": data.meta.get("label"),
                                                       "trial": w.index})
-        summary.seconds = time.perf_counter() - t0
-        return summary
 
     def close(self) -> None:
         """Stop the arm; disconnect the rig if this runner built it. Idempotent."""

@@ -355,3 +355,23 @@ def test_suggestions_in_a_two_grasp_demo():
     assert got[b["approach#2"] + 10] == "approach"  # after a release, before the next grasp
     assert got[b["press#2"]] == "finger_contact"
     assert got[b["carry#2"]] == "lift"
+
+
+def test_suggestion_settings_are_documented_and_used():
+    """Every threshold of suggest_classes is a documented field of SuggestionSettings, and the
+    settings change the suggestion (here: a lift needs a faster rise)."""
+    import dataclasses
+    import inspect
+
+    from teachtool.class_suggestions import SuggestionSettings
+
+    src = inspect.getsource(SuggestionSettings).splitlines()
+    for f in dataclasses.fields(SuggestionSettings):
+        at = next(i for i, line in enumerate(src) if line.strip().startswith(f"{f.name}:"))
+        assert src[at - 1].strip().startswith("#:"), f"{f.name} has no #: comment"
+    d = synthetic_demo(150, seed=4)
+    pr = propose_keypoints(d.t_s, d.pose, d.skin, k=7)
+    base = suggest_classes(d.t_s, d.pose, pr.indices, pr.activity, pr.motion)
+    strict = suggest_classes(d.t_s, d.pose, pr.indices, pr.activity, pr.motion,
+                             SuggestionSettings(rise_mm_s=1e9, turn_deg_s=1e9))
+    assert "lift" in [c for c, _ in base] and "lift" not in [c for c, _ in strict]
