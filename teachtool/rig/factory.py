@@ -24,10 +24,17 @@ def load_rig_config(path) -> dict:
     limits as a UR5). Errors name the file."""
     if not path:
         return {}
+    from teachtool.errors import FileFormatError
+    from teachtool.files import read_toml
     from teachtool.rig.safety import SafetyLimits
     from teachtool.rig.ur5 import load_ur5_options  # no SDK import at module level
 
     extra: dict = {"ur5": load_ur5_options(path)}
+    twin_table = read_toml(path).get("twin", {})
+    unknown = sorted(set(twin_table) - {"safety"}) if isinstance(twin_table, dict) else ["?"]
+    if unknown:
+        raise FileFormatError(path, f"[twin]: unknown option(s) {', '.join(unknown)}; known: "
+                                    "safety")
     twin = SafetyLimits.from_toml(path, "twin.safety", missing=None)
     if twin is not None:
         extra["twin"] = {"limits": twin}

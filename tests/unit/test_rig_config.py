@@ -48,3 +48,14 @@ def test_trials_refuse_a_radius_beyond_the_limit_before_any_trial(tmp_path, caps
                "--rig-config", str(p)])
     assert rc == 2 and "3.00 mm" in capsys.readouterr().err
     assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())
+
+
+def test_a_typo_in_the_twin_table_is_refused(tmp_path):
+    import pytest
+
+    from teachtool.errors import FileFormatError
+
+    p = tmp_path / "rig.toml"
+    p.write_text("[twin.safty]\nmax_perturbation_m = 0.003\n")
+    with pytest.raises(FileFormatError, match=r"\[twin\]: unknown option\(s\) safty"):
+        load_rig_config(p)
