@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from teachtool import config
-from teachtool.cli import add_common, emit_json
+from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 
 
@@ -139,7 +139,8 @@ def run_keypoints(args: argparse.Namespace) -> int:
         Keypoint, ProposalSettings, max_error, propose_keypoints, score_keypoints,
         validate_indices,
     )
-    from teachtool.template import make_template, suggest_classes, template_to_dict
+    from teachtool.class_suggestions import suggest_classes
+    from teachtool.template import make_template, template_to_dict
 
     session = _open(args)
     demo = session.load_demo()

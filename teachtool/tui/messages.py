@@ -43,9 +43,17 @@ class RecordingStopped(Message):
         super().__init__()
 
 
-class TemplateSaved(Message):
-    """The Author screen saved the template to the session."""
+class ReplayFinished(Message):
+    """A batch ended (done, stopped or failed); ``summary`` is ``ReplayRunner.summary``."""
 
-    def __init__(self, path: str) -> None:
-        self.path = path
+    def __init__(self, summary: dict) -> None:
+        self.summary = summary
+        super().__init__()
+
+
+class TrainingFinished(Message):
+    """The training worker ended (done, cancelled or failed)."""
+
+    def __init__(self, live) -> None:  # a ``train_job.TrainLive``
+        self.live = live
         super().__init__()

@@ -243,7 +243,7 @@ class LabelScreen(TeachtoolScreen):
             z = zf = []
             try:
                 tr = self.session.load_trial(index)
-                from teachtool.tui.screen_replay import trace_columns
+                from teachtool.tui.replay_render import trace_columns
 
                 z, zf = trace_columns(tr.recording.extra or {})
             except Exception:  # noqa: BLE001 - no trace is shown as none
@@ -376,7 +376,8 @@ class LabelScreen(TeachtoolScreen):
                 return
 
     def action_undo(self) -> None:
-        from teachtool.session import TRIAL_FILE, write_toml_atomic
+        from teachtool.files import write_toml_atomic
+        from teachtool.session import TRIAL_FILE
 
         sess = self.session
         if sess is None or not self._undo:
