@@ -499,7 +499,7 @@ class ReplayFakeRig(Rig):
         k = max(0, min(k, len(self._seq.skin) - 1))
         self.skin.push(t, self._seq.skin[k])
 
-    def judge(self):
+    def judge(self, trajectory_start_s=None):
         if self._label is None or self.kind != "twin":  # a real rig has no judge
             return None
         return self._label, "fake judge: the scripted outcome", {"outcome": self._label}
