@@ -118,6 +118,16 @@ def success_rates(rows: list[TrialRow]) -> dict:
             chi2m, pm, dof, _ = chi2_contingency(mt, correction=False)
             out["modes_chi2"] = {"labels": [lab for lab, k in zip(labs, keep) if k],
                                  "chi2": float(chi2m), "dof": int(dof), "p": float(pm)}
+        # Each mode on its own (that mode against all others, baseline against intervention):
+        # did the targeted mode change, and did the others not?
+        per = {}
+        for lab, col in zip([lab for lab, k in zip(labs, keep) if k], mt.T):
+            t2 = np.array([[col[0], b["n"] - col[0]], [col[1], i["n"] - col[1]]])
+            if (t2.sum(axis=0) > 0).all():
+                c2, p2, _, _ = chi2_contingency(t2, correction=False)
+                per[lab] = {"baseline": int(col[0]), "intervention": int(col[1]),
+                            "chi2": float(c2), "p_two_sided": float(p2)}
+        out["per_mode"] = per
     if blind and blind["n"]:
         if b and b["n"]:
             out["blind_vs_baseline"] = _two_by_two(b, blind)
@@ -262,6 +272,10 @@ def render_text(rep: dict) -> str:
             m = sr["modes_chi2"]
             lines.append(f"  outcome modes {'/'.join(m['labels'])}: χ² = {m['chi2']:.2f} "
                          f"(dof {m['dof']}), p = {m['p']:.2g}")
+    if sr.get("per_mode"):
+        lines.append("  each mode, baseline → intervention: " + ", ".join(
+            f"{lab} {m['baseline']}→{m['intervention']} (p {m['p_two_sided']:.2g})"
+            for lab, m in sr["per_mode"].items()))
     for key, name in (("blind_vs_baseline", "blind control against baseline"),
                       ("gated_vs_blind", "gated intervention against blind control")):
         c = sr.get(key)
