@@ -60,7 +60,7 @@ def _rig():
 
 
 def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
-              demo_seed: int = 0) -> dict:
+              demo_seed: int = 0, shift_m: tuple[float, float] | None = None) -> dict:
     """One replay trial. ``recovery``: (shift_x_m, shift_y_m, decision_s) ramped in over 4
     samples from decision_s and out over 4 samples ending at the 'carry' keypoint."""
     from teachtool.rig.twin.demo import DEFAULT_PLAN, keypoint_replay, scripted_demo
@@ -68,6 +68,8 @@ def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
     rig = _rig()
     demo = scripted_demo(demo_seed, rig.sim.obj, plan=PLAN or DEFAULT_PLAN)
     r, th = perturbation(seed, radius_m)
+    if shift_m is not None:  # a given planar shift instead of a drawn one
+        r, th = math.hypot(*shift_m), math.atan2(shift_m[1], shift_m[0])
     times, poses = keypoint_replay(demo, (r * math.cos(th), r * math.sin(th)))
     shift = np.zeros((len(times), 2))
     if recovery is not None:
@@ -155,8 +157,24 @@ def main(argv=None) -> int:
                     help="oracle only: comma-separated seeds known to end F1 (skips the baseline)")
     ap.add_argument("--s1-seeds", default=None,
                     help="oracle only: comma-separated seeds known to end S1")
+    ap.add_argument("--sweep-dx-mm", default=None, metavar="LIST",
+                    help="instead: one trial per x shift in LIST (mm, y = 0, trial seed 0) with "
+                         "the posture variation switched off, to see the outcome as a function "
+                         "of where the hand lands")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args(argv)
+    if a.sweep_dx_mm:
+        import dataclasses
+
+        from teachtool.rig.twin.scene import DEFAULT_HAND
+
+        global HAND
+        HAND = dataclasses.replace(DEFAULT_HAND, rest_jitter_rad=0.0)
+        dxs = [float(v) for v in a.sweep_dx_mm.split(",")]
+        res = [run_trial(0, 0.0, shift_m=(dx / 1000, 0.0)) for dx in dxs]
+        print("x shift (mm), posture variation off: "
+              + ", ".join(f"{dx:+g}: {r['code']}" for dx, r in zip(dxs, res)))
+        return 0
     seeds = (list(range(a.start, a.start + a.n)) if not a.seeds
              else [int(v) for v in a.seeds.split(",")])
     if a.f1_seeds is not None:
