@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "trials",
     "predict",
     "rigtools",
+    "ur_emulator",
     "ui",
 )
 

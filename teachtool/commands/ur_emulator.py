@@ -1,0 +1,90 @@
+"""``teachtool ur-emulator``: a UR controller emulator for the real ur_rtde client
+(``teachtool.rig.ur_emulator``)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+
+from teachtool.cli import add_common
+from teachtool.errors import UserError
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "ur-emulator", help="emulate a UR controller for ur_rtde (dashboard, RTDE, script port)",
+        description="Serve a UR controller's dashboard (29999), RTDE (30004) and script port "
+                    "(30003) on --host, so the real ur_rtde library (teachtool record/trials "
+                    "--arm ur5:HOST, check-rig) talks to it. ur_rtde's rtde_control program is "
+                    "recognised and emulated, never executed; other URScript is refused. Faults "
+                    "on demand through the control channel (--control-port, JSON lines; see "
+                    "README 'Without the hardware'). Prints its address on stdout; runs until "
+                    "Ctrl-C or SIGTERM; counts go to stderr (and --stats FILE) at exit.")
+    add_common(p)
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to serve on (default 127.0.0.1; others make ur_rtde ask "
+                        "'is in remote control')")
+    p.add_argument("--cb3", action="store_true",
+                   help="report a CB3 controller (3.15, 125 Hz) instead of an e-Series (5.11, "
+                        "500 Hz)")
+    p.add_argument("--control-port", type=int, default=29990, metavar="PORT",
+                   help="port of the local control channel (default 29990)")
+    p.add_argument("--pose", default=None, metavar="X,Y,Z,RX,RY,RZ",
+                   help="initial tool pose (m, rad; default the lab's home pose)")
+    p.add_argument("--stats", metavar="FILE", help="write the emulator's counts as JSON at exit")
+    p.add_argument("--log", metavar="FILE",
+                   help="append every event (connections, commands, faults) as JSON lines")
+    p.add_argument("--verbose", action="store_true", help="print every event on stdout")
+    p.set_defaults(func=ur_emulator)
+
+
+def ur_emulator(args) -> int:
+    from teachtool.rig.ur_emulator import ControlOps, Controller, Servers
+    from teachtool.rig.ur_emulator.controller import HOME_POSE
+
+    pose = HOME_POSE
+    if args.pose:
+        try:
+            pose = [float(v) for v in args.pose.split(",")]
+        except ValueError:
+            pose = []
+        if len(pose) != 6:
+            raise UserError(f"--pose {args.pose!r}: six numbers x,y,z,rx,ry,rz")
+    ctl = Controller(cb3=args.cb3, pose=pose, log_path=args.log, verbose=args.verbose)
+    servers = Servers(ctl, host=args.host, control_port=args.control_port,
+                      control_ops=ControlOps(ctl))
+    try:
+        servers.start()
+    except OSError as e:
+        ctl.close()
+        raise UserError(f"ur-emulator: cannot serve on {args.host}: {e} (is another emulator "
+                        "or controller running there?)") from None
+
+    def _on_term(signum, frame):
+        raise KeyboardInterrupt
+
+    prev = {s: signal.signal(s, _on_term) for s in (signal.SIGTERM, signal.SIGHUP)}
+    kind = "CB3" if args.cb3 else "e-Series"
+    print(f"ur-emulator: {args.host} dashboard {servers.ports['dashboard']}, RTDE "
+          f"{servers.ports['rtde']}, script {servers.ports['script']}, control "
+          f"{args.control_port}; URSoftware {'.'.join(map(str, ctl.version))} ({kind}, "
+          f"{ctl.freq:.0f} Hz), UR5 kinematic arm", flush=True)
+    print("ur-emulator: connect with --arm ur5:" + args.host + "; Ctrl-C to stop",
+          file=sys.stderr, flush=True)
+    try:
+        while not servers.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for s, h in prev.items():
+            signal.signal(s, h)
+        servers.close()
+        stats = dict(sorted(ctl.stats.items()))
+        ctl.close()
+        print(f"ur-emulator: {json.dumps(stats)}", file=sys.stderr, flush=True)
+        if args.stats:
+            with open(args.stats, "w") as fh:
+                json.dump(stats, fh, indent=1)
+    return 0
