@@ -10,7 +10,7 @@ or a servo time out of range raises ``StandinArgumentError`` and is listed in ``
 Faults to inject: ``disconnect()`` (lost link), ``protective_stop()``, ``emergency_stop()``,
 ``freeze_timestamp()`` (controller timestamp stops advancing while the link stays up). The
 watchdog is modelled: once ``setWatchdog(f)`` was called, a gap of more than 1/f s between kicks
-stops the control script (``watchdog_tripped``), ending servo and teach mode.
+(or other commands: each writes the watched register) stops the control script (``watchdog_tripped``), ending servo and teach mode.
 """
 
 from __future__ import annotations
@@ -189,6 +189,8 @@ class FakeControl:
             raise RuntimeError(f"{name}: RTDE control interface is not connected")
         if not self.c.script_running:
             raise RuntimeError("RTDE control script is not running!")
+        # Every command writes the register the watchdog watches, as a kick does.
+        self.c.last_kick = time.monotonic()
 
     def isConnected(self):
         return self._open and self.c.linked

@@ -3,9 +3,11 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import signal
 import sys
+import threading
 
 from teachtool.cli import add_common
 from teachtool.errors import UserError
@@ -36,6 +38,9 @@ def register(subparsers) -> None:
     p.add_argument("--log", metavar="FILE",
                    help="append every event (connections, commands, faults) as JSON lines")
     p.add_argument("--verbose", action="store_true", help="print every event on stdout")
+    # For a parent process (tests): stop when stdin closes, so a crashed parent leaves no
+    # emulator holding the ports.
+    p.add_argument("--exit-on-stdin-eof", action="store_true", help=argparse.SUPPRESS)
     p.set_defaults(func=ur_emulator)
 
 
@@ -72,8 +77,19 @@ def ur_emulator(args) -> int:
           f"{ctl.freq:.0f} Hz), UR5 kinematic arm", flush=True)
     print("ur-emulator: connect with --arm ur5:" + args.host + "; Ctrl-C to stop",
           file=sys.stderr, flush=True)
+    eof = threading.Event()
+    if args.exit_on_stdin_eof:
+        def _watch_stdin():
+            try:
+                while sys.stdin.buffer.read(4096):
+                    pass
+            except (OSError, ValueError):
+                pass
+            eof.set()
+
+        threading.Thread(target=_watch_stdin, daemon=True).start()
     try:
-        while not servers.wait(0.5):
+        while not servers.wait(0.5) and not eof.is_set():
             pass
     except KeyboardInterrupt:
         pass

@@ -211,6 +211,7 @@ class UR5Arm(Arm):
         self._free_drive = False
         self._servoing = False
         self._last_servo_t: float | None = None
+        self._last_servo_sent: float | None = None
         self._last_servo_dur = 0.0
         self._rate_hz: float | None = None
         self._first_ts: tuple[float, float] | None = None  # (controller ts, host t) for rate
@@ -295,6 +296,7 @@ class UR5Arm(Arm):
                     obj.disconnect()
                 except Exception as e:
                     log.warning("%s: closing %s: %s", self.spec, name[1:], e)
+                    _close_after_lost_link(obj, f"{self.spec}: {name[1:]}")
         self._free_drive = False
         self._servoing = False
         _ACTIVE.discard(self)
@@ -356,7 +358,8 @@ class UR5Arm(Arm):
                                     f"{now - self._last_servo_t:.2f} s (limit "
                                     f"{self.stall_timeout_s} s); the arm was stopped")
             # A few kicks per watchdog period are enough; each kick is an RTDE package.
-            if self._last_kick is None or now - self._last_kick >= 0.25 / self.watchdog_hz:
+            interval = 0.25 / self.watchdog_hz
+            if self._last_kick is None or now - self._last_kick >= interval:
                 if not ctl.isProgramRunning():
                     # The control script is gone (watchdog tripped, a stop, or stopped on the
                     # pendant): nothing sent from now on would be executed.
@@ -364,7 +367,14 @@ class UR5Arm(Arm):
                         "the control script on the controller stopped (watchdog tripped, or "
                         "stopped from the pendant); reconnect"))
                     return
-                ctl.kickWatchdog()
+                # The kick race: a kick writes NO_CMD into the register that carries servoL, so
+                # one sent within a controller cycle after a servoL replaces it before the
+                # control script reads it (seen against the emulator: ~1 in 10 kicks during a
+                # stream lost a sample). A servoL is itself a write the watchdog counts, so no
+                # kick goes out until one kick interval has passed since the last servoL.
+                sent = self._last_servo_sent
+                if sent is None or self._clock.now() - sent >= interval:
+                    ctl.kickWatchdog()
                 self._last_kick = now
 
     def _set_fault(self, msg: str) -> None:
@@ -466,6 +476,7 @@ class UR5Arm(Arm):
                 self._raise_motion_failure("the controller refused servoL")
             self._servoing = True
             self._last_servo_t = now
+            self._last_servo_sent = self._clock.now()  # after the send: see _watchdog
             self._last_servo_dur = float(duration_s)
         return target
 
@@ -595,6 +606,32 @@ def load_ur5_options(path) -> dict:
                                     f"{', '.join(sorted(allowed))}")
     opts.update(table)
     return opts
+
+
+#: ur_rtde interfaces that could not be closed (see ``_close_after_lost_link``): kept forever.
+_UNCLOSABLE: list = []
+
+
+def _close_after_lost_link(obj, what: str) -> None:
+    """After the controller dropped the link, ur_rtde 1.6.5's ``RTDEIOInterface.disconnect()``
+    raises, and its destructor then disconnects again and throws through the C++ destructor:
+    ``std::terminate`` aborts the whole process (found against the emulator). Reconnect and
+    close it properly if the controller answers; otherwise keep the object alive for the rest
+    of the process (one extra reference, so not even interpreter shutdown destroys it)."""
+    reconnect = getattr(obj, "reconnect", None)
+    if reconnect is not None:
+        try:
+            if reconnect() is not False:
+                obj.disconnect()
+                return
+        except Exception as e:
+            log.debug("%s: reconnect to close it: %s", what, e)
+    _UNCLOSABLE.append(obj)
+    try:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+    except Exception:  # pragma: no cover - not CPython
+        pass
+    log.warning("%s: left open (its link is gone; closing it would abort the process)", what)
 
 
 # ---------------------------------------------------------------------- exit paths

@@ -44,9 +44,10 @@ class EmulatorProcess:
                  start_timeout_s: float = 30.0, env: dict | None = None):
         self.host, self.control_port = host, control_port
         cmd = [sys.executable, "-m", "teachtool", "ur-emulator", "--host", host,
-               "--control-port", str(control_port), *args]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, env=env)
+               "--control-port", str(control_port), "--exit-on-stdin-eof", *args]
+        # stdin is a pipe only we hold: if this process dies, the emulator sees EOF and stops.
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True, env=env)
         self.banner = self._readline(start_timeout_s)
         if not self.banner:
             err = self._stop_and_collect()

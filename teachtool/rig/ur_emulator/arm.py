@@ -80,6 +80,28 @@ class KinematicArm:
         if self.mode in ("servo", "move"):
             self.mode = "idle"
 
+    def decelerate(self, now: float, accel: float) -> float:
+        """servoStop / stopL(a): brake at ``accel`` m/s^2 along the current path (never past its
+        target); returns the time to rest."""
+        v = math.sqrt(sum(x * x for x in self.speed[:3]))
+        if self._seg is None or v <= 1e-9:
+            self.stop()
+            return 0.0
+        a = max(float(accel), 1e-6)
+        _, _, _, end = self._seg
+        d_left = math.dist(self.pose[:3], end[:3])
+        d = min(v * v / (2 * a), d_left)
+        if d <= 1e-9:
+            self.stop()
+            return 0.0
+        s = d / d_left
+        stop_at = [p + (e - p) * s for p, e in zip(self.pose, end)]
+        dur = 2 * d / v
+        self._seg = (now, dur, list(self.pose), stop_at)
+        self.target = stop_at
+        self.mode = "move"  # ends in idle when at rest
+        return dur
+
     def moving(self) -> bool:
         return self._seg is not None
 

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import collections
 import json
-import math
 import threading
 import time
 
@@ -417,15 +416,14 @@ class ControlScript:
             else:
                 self.busy_until = now
             return
-        if cmd == 16:  # servoStop(a)
-            arm.stop()
-            self.busy_until = now + 0.01
+        if cmd == 16:  # servoStop(a): brake along the path, done when at rest
+            arm.decelerate(now, self.rd(0))
+            self.busy_until = now + c.dt
             return
         if cmd in (33, 34):  # stopL / stopJ(a, async)
-            v = math.sqrt(sum(x * x for x in arm.speed[:3]))
-            arm.stop()
+            arm.decelerate(now, self.rd(0))
             if self.ri(1) != 1:
-                self.busy_until = now + v / max(self.rd(0), 1e-6)
+                self.busy_until = now + c.dt
                 return
         elif cmd == 18:
             arm.stop()
