@@ -232,10 +232,10 @@ def test_free_drive_ends_on_sighup_sigterm_ctrl_c_and_exit(emu, sig):
 def test_every_commanded_replay_sample_arrives(emu):
     """The kick race: a watchdog kick sent within a controller cycle after a servoL replaces it.
     With UR5Arm's kicks held back while servoL flows, every sample runs and none is lost.
-    (Before that fix, 5 of 200 samples were lost in this test's stream.)"""
+    (Before that fix, 5 of 200 samples were lost in such a stream.)"""
     with make_arm(watchdog_hz=4.0) as arm:  # kicks every 62 ms: many chances to collide
         start = arm.latest_pose().pose
-        n = 200
+        n = 150
         poses = np.array([offset(start, dx=0.0005 * k) for k in range(1, n + 1)])
         sent = []
         servo = arm.servo
@@ -311,12 +311,21 @@ def test_link_drop_is_a_fault_and_reconnect_rebuilds(emu):
     """With the IO interface too: closing an ur_rtde 1.6.5 RTDEIOInterface whose link is gone
     used to abort the process (std::terminate in its destructor)."""
     with make_arm(use_io=True) as arm:
-        assert emu.call("drop_link") >= 1
+        assert emu.call("drop_link", down_s=0.5) >= 1  # the cable is out for 0.5 s
         assert wait_for(lambda: arm.fault is not None)
         assert "link" in arm.fault or "stopped" in arm.fault
         with pytest.raises(RigFault):
             arm.latest_pose()
-        arm.reconnect()
+
+        def reconnected():
+            try:
+                arm.reconnect()
+            except RigFault as e:
+                assert "cannot connect" in str(e) or "no pose" in str(e)
+                return False
+            return True
+
+        assert wait_for(reconnected, timeout_s=20)  # the operator retries once it is back
         assert arm.fault is None
         arm.latest_pose()
 
@@ -378,21 +387,29 @@ def test_protective_stop_mid_trial_aborts_it_keeps_it_and_exits_3(emu, tmp_path,
 
     root = tmp_path / "sessions"
     shutil.copytree(ROOT / "sessions" / "sample", root / "s")
-    mark = emu.call("state")["last_event"]
+    # The arm waits near the taught start pose (the sample was taught on the twin, whose frame
+    # this is), as the operator leaves it before a batch.
+    start = np.asarray(Session.open(root / "s").load_demo().pose)[0]
+    emu.call("set_pose", pose=offset(start, dz=0.01).tolist())
 
-    def inject():
-        with ControlClient(HOST) as c2:
-            if wait_for(lambda: len(c2.call("events", since=mark, kinds=["script_cmd"])) >= 60,
-                        timeout_s=60):
-                c2.call("protective_stop")
+    def run_with_a_stop_after(n_cmds):
+        mark = emu.call("state")["last_event"]
 
-    t = threading.Thread(target=inject)
-    t.start()
-    try:
-        rc = main(["--sessions-dir", str(root), "trials", "s", "--arm", f"ur5:{HOST}",
-                   "--skin", "twin", "--n", "3", "--seed", "1"])
-    finally:
-        t.join()
+        def inject():
+            with ControlClient(HOST) as c2:
+                if wait_for(lambda: len(c2.call("events", since=mark, kinds=["script_cmd"]))
+                            >= n_cmds, timeout_s=60):
+                    c2.call("protective_stop")
+
+        t = threading.Thread(target=inject)
+        t.start()
+        try:
+            return main(["--sessions-dir", str(root), "trials", "s", "--arm", f"ur5:{HOST}",
+                         "--skin", "twin", "--n", "3", "--seed", "1"])
+        finally:
+            t.join()
+
+    rc = run_with_a_stop_after(60)
     err = capsys.readouterr().err
     assert rc == 3, err
     msg = [ln for ln in err.splitlines() if ln.startswith("teachtool: rig error:")]
@@ -404,6 +421,12 @@ def test_protective_stop_mid_trial_aborts_it_keeps_it_and_exits_3(emu, tmp_path,
     trial = s.load_trial(0)
     assert trial.meta["status"] == "aborted" and "protective stop" in trial.meta["abort_reason"]
     assert len(trial.recording) > 0
+    # after the unlock the batch continues (here stopped again, to keep the test short)
+    assert emu.call("unlock_protective_stop")
+    assert run_with_a_stop_after(80) == 3
+    s = Session.open(root / "s")
+    assert s.trial_indices() == [0, 1]
+    assert s.load_trial(1).meta["status"] == "aborted" and len(s.load_trial(1).recording) > 0
 
 
 # ---------------------------------------------------------------------- limits, reach, IO

@@ -442,9 +442,22 @@ class UR5Arm(Arm):
         # Mark it off first: a second attempt (atexit after a signal) must not repeat it, and a
         # dead link ends teach mode anyway when the control script stops.
         self._free_drive = False
-        if ctl is not None:
+        if ctl is not None and not self._link_lost():
             with self._ctl_lock:
                 ctl.endTeachMode()
+
+    def _link_lost(self) -> bool:
+        """True once the RTDE link is known to be gone. Then no command is sent: ur_rtde 1.6.5's
+        blocking commands (``stopL``, ``servoStop``, ``endTeachMode``) wait for the controller's
+        answer without a timeout, so ``disconnect`` (and ``reconnect``) hung forever after a
+        pulled cable (found against the emulator). The controller's watchdog stops the program,
+        which stops the arm and ends teach mode."""
+        try:
+            rcv, ctl = self._rcv, self._ctl
+            return (rcv is None or not rcv.isConnected()
+                    or (ctl is not None and not ctl.isConnected()))
+        except Exception:
+            return True
 
     # ------------------------------------------------------------------ motion
     def servo(self, pose: np.ndarray, duration_s: float) -> np.ndarray:
@@ -548,7 +561,8 @@ class UR5Arm(Arm):
     def _leave_servo(self) -> None:
         if self._servoing and self._ctl is not None:
             self._servoing = False
-            self._ctl.servoStop(self.stop_accel_m_s2)
+            if not self._link_lost():
+                self._ctl.servoStop(self.stop_accel_m_s2)
         self._guard.reset(None)
 
     def stop(self) -> None:
@@ -558,7 +572,7 @@ class UR5Arm(Arm):
         with self._ctl_lock:
             if self._servoing:
                 self._leave_servo()
-            else:
+            elif not self._link_lost():
                 self._ctl.stopL(self.stop_accel_m_s2)
 
     def set_digital_out(self, pin: int, on: bool) -> None:

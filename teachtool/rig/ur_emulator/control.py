@@ -11,7 +11,8 @@ Operations (``ControlOps.OPS``):
 * ``protective_stop`` / ``unlock_protective_stop`` - as the arm hitting something / the pendant.
 * ``emergency_stop`` / ``release_emergency_stop`` ``{power_on: true}``.
 * ``pendant_stop`` - the program stopped from the pendant.
-* ``drop_link`` - close every RTDE and dashboard connection (a pulled cable).
+* ``drop_link`` ``{down_s: 1.0}`` - close every RTDE, dashboard and script connection and refuse
+  new ones for ``down_s`` seconds (a pulled cable, plugged back in).
 * ``freeze_timestamp`` ``{on: bool}`` - data packages keep coming with a stale timestamp.
 * ``drop_inputs`` ``{on: bool}`` - input packages are ignored (a frozen client: no kicks).
 * ``hand_guide`` ``{pose: [6]}`` - move the tool by hand; only while teach/freedrive is on.
@@ -75,8 +76,8 @@ class ControlOps:
         self.c.pendant_stop()
         return True
 
-    def op_drop_link(self):
-        return self.c.on_drop_link() if self.c.on_drop_link else 0
+    def op_drop_link(self, down_s: float = 1.0):
+        return self.c.on_drop_link(down_s=float(down_s)) if self.c.on_drop_link else 0
 
     def op_freeze_timestamp(self, on: bool = True):
         with self.c.lock:

@@ -32,6 +32,7 @@ class Servers:
             self.ports["control"] = control_port
         self.control_ops = control_ops  # ControlOps: the control channel's operations
         self._stop = threading.Event()
+        self._down_until = 0.0
         self._listeners: list[socket.socket] = []
         self._clients: dict[socket.socket, str] = {}
         self._clients_lock = threading.Lock()
@@ -77,14 +78,18 @@ class Servers:
         self._threads.append(t)
         self._threads = [x for x in self._threads if x.is_alive() or x is t]
 
-    def drop_link(self, log: bool = True, ports=("rtde", "dashboard")) -> int:
-        """Close every client connection (the control channel's own stays up)."""
+    def drop_link(self, log: bool = True, ports=("rtde", "dashboard", "script"),
+                  down_s: float = 0.0) -> int:
+        """Close every client connection (the control channel's own stays up); for ``down_s``
+        seconds after, connections are refused too (the cable stays out)."""
+        if down_s > 0:
+            self._down_until = time.monotonic() + float(down_s)
         with self._clients_lock:
             victims = [s for s, name in self._clients.items() if name in ports]
         for s in victims:
             _close(s)
         if log:
-            self.c.log("link_dropped", connections=len(victims))
+            self.c.log("link_dropped", connections=len(victims), down_s=down_s)
         return len(victims)
 
     def _accept_loop(self, ls: socket.socket, name: str, handler) -> None:
@@ -95,6 +100,9 @@ class Servers:
                 continue
             except OSError:
                 return
+            if name != "control" and time.monotonic() < self._down_until:
+                _close(s)  # the link is down: nothing gets through
+                continue
             try:
                 s.settimeout(None)
                 s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
