@@ -32,6 +32,15 @@ def register(subparsers) -> None:
                         "500 Hz)")
     p.add_argument("--control-port", type=int, default=29990, metavar="PORT",
                    help="port of the local control channel (default 29990)")
+    p.add_argument("--twin", action="store_true",
+                   help="drive the MuJoCo twin's wrist (real time) and serve the twin's skin on "
+                        "a pseudo-terminal in the firmware protocol, both from one simulation")
+    p.add_argument("--demo", choices=["scripted"], default=None,
+                   help="with --twin: the twin's scripted operator guides the arm whenever "
+                        "teach mode goes on")
+    p.add_argument("--seed", type=int, default=0, help="with --twin: the twin's seed (default 0)")
+    p.add_argument("--object", default=None, metavar="SPEC",
+                   help="with --twin: the object on the plate (default sphere:60:34)")
     p.add_argument("--pose", default=None, metavar="X,Y,Z,RX,RY,RZ",
                    help="initial tool pose (m, rad; default the lab's home pose)")
     p.add_argument("--stats", metavar="FILE", help="write the emulator's counts as JSON at exit")
@@ -56,15 +65,39 @@ def ur_emulator(args) -> int:
             pose = []
         if len(pose) != 6:
             raise UserError(f"--pose {args.pose!r}: six numbers x,y,z,rx,ry,rz")
-    ctl = Controller(cb3=args.cb3, pose=pose, log_path=args.log, verbose=args.verbose)
+    if (args.demo or args.object) and not args.twin:
+        raise UserError("--demo and --object need --twin")
+    rig = skin = None
+    extra_ops: dict = {}
+    arm_what = "UR5 kinematic arm"
+    if args.twin:
+        from teachtool.rig.emulator import SkinEmulator
+        from teachtool.rig.ur_emulator.twin import LiveSkinSource, TwinWristArm, make_twin, \
+            twin_ops
+
+        rig = make_twin(args.seed, args.object)
+        arm = TwinWristArm(rig, demo=args.demo, seed=args.seed)
+        if args.pose:
+            arm.place(pose)
+        ctl = Controller(cb3=args.cb3, pose=arm.pose, arm=arm, log_path=args.log,
+                         verbose=args.verbose)
+        extra_ops = twin_ops(rig, arm, ctl)
+        arm_what = "the twin's wrist" + (" (scripted operator in teach mode)" if args.demo else "")
+    else:
+        ctl = Controller(cb3=args.cb3, pose=pose, log_path=args.log, verbose=args.verbose)
     servers = Servers(ctl, host=args.host, control_port=args.control_port,
-                      control_ops=ControlOps(ctl))
+                      control_ops=ControlOps(ctl, extra_ops))
     try:
         servers.start()
     except OSError as e:
         ctl.close()
+        if rig is not None:
+            rig.disconnect()
         raise UserError(f"ur-emulator: cannot serve on {args.host}: {e} (is another emulator "
                         "or controller running there?)") from None
+    if rig is not None:
+        skin = SkinEmulator(LiveSkinSource(rig), rate_hz=10.0)
+        arm_what += f"; skin serial:{skin.start()}"
 
     def _on_term(signum, frame):
         raise KeyboardInterrupt
@@ -74,7 +107,7 @@ def ur_emulator(args) -> int:
     print(f"ur-emulator: {args.host} dashboard {servers.ports['dashboard']}, RTDE "
           f"{servers.ports['rtde']}, script {servers.ports['script']}, control "
           f"{args.control_port}; URSoftware {'.'.join(map(str, ctl.version))} ({kind}, "
-          f"{ctl.freq:.0f} Hz), UR5 kinematic arm", flush=True)
+          f"{ctl.freq:.0f} Hz), {arm_what}", flush=True)
     print("ur-emulator: connect with --arm ur5:" + args.host + "; Ctrl-C to stop",
           file=sys.stderr, flush=True)
     eof = threading.Event()
@@ -97,6 +130,15 @@ def ur_emulator(args) -> int:
         for s, h in prev.items():
             signal.signal(s, h)
         servers.close()
+        if skin is not None:
+            ctl.stats.update({f"skin.{k}": v for k, v in skin.stats.to_dict().items()
+                              if isinstance(v, int)})
+            skin.stop()
+        if rig is not None:
+            try:
+                rig.disconnect()
+            except Exception as e:  # the counts still go out
+                print(f"ur-emulator: closing the twin: {e}", file=sys.stderr)
         stats = dict(sorted(ctl.stats.items()))
         ctl.close()
         print(f"ur-emulator: {json.dumps(stats)}", file=sys.stderr, flush=True)

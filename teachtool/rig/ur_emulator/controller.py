@@ -159,7 +159,14 @@ class Controller:
                 if name.startswith("input_int_register_"):
                     i = int(name.rsplit("_", 1)[1])
                     if self.script is not None and i == self.script.off:
-                        self.script.on_command_write(self.in_int[i], v)
+                        if (self.in_int_seq[i] != self.script.seen_seq
+                                and now - self.in_int_written[i] > self.dt):
+                            # The last write is older than a cycle: a controller has read it
+                            # by now, even if this process was too busy to run that cycle.
+                            self.stats["late_cycles_caught_up"] += 1
+                            self.script.tick(self.now())
+                        if self.script is not None:
+                            self.script.on_command_write(self.in_int[i], v)
                     self.in_int[i] = int(v)
                     self.in_int_seq[i] += 1
                     self.in_int_written[i] = now
