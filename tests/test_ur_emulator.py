@@ -470,6 +470,38 @@ def test_digital_out_through_the_io_interface(emu):
 
 
 # ---------------------------------------------------------------------- the emulator itself
+def test_raw_client_moveL_stopL_freedrive_and_a_second_client_reuploads(emu):
+    """The command loop beyond what UR5Arm uses, with the real RTDEControlInterface."""
+    import rtde_control
+
+    ctl = rtde_control.RTDEControlInterface(HOST, -1.0)
+    try:
+        target = offset(HOME_POSE, dx=0.02, dz=0.01).tolist()
+        assert ctl.moveL(target, 0.25, 1.2)  # blocking: returns at the target
+        np.testing.assert_allclose(emu.call("state")["pose"], target, atol=1e-6)
+        assert ctl.moveL(list(HOME_POSE), 0.1, 1.0, True)  # asynchronous
+        assert wait_for(lambda: emu.call("state")["moving"])
+        ctl.stopL(2.0)
+        assert wait_for(lambda: not emu.call("state")["moving"])
+        assert not np.allclose(emu.call("state")["pose"], HOME_POSE, atol=1e-4)  # stopped short
+        assert ctl.freedriveMode()
+        assert emu.call("state")["mode"] == "freedrive"
+        assert ctl.endFreedriveMode()
+        assert emu.call("state")["mode"] == "idle"
+        # a second client finds the program running: stop script, dashboard stop, re-upload
+        mark = emu.call("state")["last_event"]
+        ctl2 = rtde_control.RTDEControlInterface(HOST, -1.0)
+        try:
+            assert ctl2.isProgramRunning()
+            kinds = [e["kind"] for e in emu.call("events", since=mark,
+                                                 kinds=["script_stopped", "script_upload"])]
+            assert kinds == ["script_stopped", "script_upload"], kinds
+        finally:
+            ctl2.disconnect()
+    finally:
+        ctl.disconnect()
+
+
 def test_other_urscript_is_refused_never_run(emu):
     with socket.create_connection((HOST, 30003), timeout=5) as s:
         s.sendall(b"def evil():\n  movej([0,0,0,0,0,0])\nend\n")
