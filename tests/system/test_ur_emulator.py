@@ -30,7 +30,7 @@ from teachtool.rig.ur5 import UR5Arm  # noqa: E402
 from teachtool.rig.ur_emulator import HOME_POSE, ControlClient, EmulatorProcess  # noqa: E402
 
 HOST = "127.0.0.1"
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="session")
