@@ -57,4 +57,28 @@ teachtool --sessions-dir "$SD" --models-dir "$MD" trials alt250 --n "$N_ALT" --s
 teachtool --sessions-dir "$SD" report alt250 --json > "$OUT/report_alt250.json"
 teachtool --sessions-dir "$SD" report alt250 | tee "$OUT/report_alt250.txt"
 python benchmarks/info_probe.py "$SD/train650" | tee "$OUT/info_probe.txt"
+
+# The same figures on a second pair of fresh seeds (evaluation 401, experiment 301), and the
+# unperturbed replays (seed 500): BENCHMARKS.md quotes both seeds of every target.
+for N in 401; do
+  log "$N_EVAL fresh evaluation trials (seed $N)"
+  rm -rf "$SD/eval$N"
+  teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session "eval$N" --seed 1 --json > /dev/null
+  cp "$SD/sample/template.toml" "$SD/eval$N/template.toml"
+  teachtool --sessions-dir "$SD" trials "eval$N" --n "$N_EVAL" --seed "$N" --workers "$W" --json > "$OUT/trials$N.json"
+  teachtool --sessions-dir "$SD" --models-dir "$MD" eval "$MD/sample.pt" "eval$N" --json > "$OUT/eval$N.json"
+done
+for N in 301; do
+  log "$N_ALT-trial alternating experiment with a blind control group (seed $N)"
+  rm -rf "$SD/alt$N"
+  teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session "alt$N" --seed 1 --json > /dev/null
+  cp "$SD/sample/template.toml" "$SD/alt$N/template.toml"
+  teachtool --sessions-dir "$SD" --models-dir "$MD" trials "alt$N" --n "$N_ALT" --seed "$N" --workers "$W" --predict "$MD/sample.pt" --alternate-blind --json > "$OUT/alt$N.json"
+  teachtool --sessions-dir "$SD" report "alt$N" > "$OUT/report_alt$N.txt"
+done
+log "100 unperturbed trials (seed 500)"
+rm -rf "$SD/unpert"
+teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session unpert --seed 1 --json > /dev/null
+cp "$SD/sample/template.toml" "$SD/unpert/template.toml"
+teachtool --sessions-dir "$SD" trials unpert --n 100 --seed 500 --perturb-mm 0 --workers "$W" --json > "$OUT/unpert.json"
 log "done; outputs in $OUT"
