@@ -555,40 +555,40 @@ def limited_factory(**limits):
     return build
 
 
-@pytest.mark.parametrize("limit, pick_model", [
-    ({"max_perturbation_m": 0.002}, False),  # the UI's 5 mm radius is beyond it
-    ({"max_recovery_shift_m": 0.004}, True),  # the default 6 mm recovery is beyond it
-])
-def test_replay_screen_refuses_a_batch_beyond_the_rigs_limits(tmp_path, tiny_model, limit,
-                                                              pick_model):
+def test_replay_screen_refuses_a_batch_beyond_the_rigs_limits(tmp_path, tiny_model):
     """The UI's replays go through experiment's trial loop, which checks the rig's limits before
-    the first motion: the batch is refused with the limit named and the arm never moves."""
+    the first motion: a batch beyond them is refused with the limit named and the arm never
+    moves. First a radius over the perturbation limit, then (radius within it) the default 6 mm
+    recovery over the recovery-shift limit."""
     async def run():
+        factory = limited_factory(max_perturbation_m=0.002, max_recovery_shift_m=0.004)
         app = build_app(tmp_path, models=tiny_model.parent, hooks=scripted_hooks(),
-                        replay_rig=limited_factory(**limit))
+                        replay_rig=factory)
         async with app.run_test(size=(100, 30)) as pilot:
             await pilot.press("4")
             await pilot.pause()
             scr = app.screen
-            await set_replay(pilot, app, trials="2", radius="5")
-            if pick_model:
-                await pilot.press("m")
-                await pilot.pause()
-                await pilot.press("2")  # the tiny model: mode becomes recover
-                await pilot.pause()
-                assert scr.setup.mode == "recover"
-            await pilot.press("g")
-            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
-            await pilot.pause(0.1)
-            s = scr.runner.summary
-            name = next(iter(limit))
-            assert s["done"] == 0 and s["error"]
-            assert name in s["error"] and "exceeds" in s["error"]
-            notes = " ".join(str(n.message) for n in app._notifications)
-            assert "replay failed" in notes and name in notes
-            rig = app.replay_rig_factory.made[0]
-            assert rig.arm.servos == 0 and rig.trials == 0  # the arm never moved
-            assert Session.open(app.session.path).trial_indices() == []
+            for radius, pick_model, limit in (("5", False, "max_perturbation_m"),
+                                              ("1", True, "max_recovery_shift_m")):
+                await set_replay(pilot, app, trials="2", radius=radius)
+                if pick_model:
+                    await pilot.press("m", "2")  # the tiny model: mode becomes recover
+                    await pilot.pause()
+                    assert scr.setup.mode == "recover"
+                app.clear_notifications()
+                before = scr.runner
+                await pilot.press("g")
+                await wait_for(pilot, lambda: scr.runner is not before
+                               and scr.runner.summary is not None)
+                await pilot.pause(0.1)
+                s = scr.runner.summary
+                assert s["done"] == 0 and s["error"]
+                assert limit in s["error"] and "exceeds" in s["error"]
+                notes = " ".join(str(n.message) for n in app._notifications)
+                assert "replay failed" in notes and limit in notes
+                rig = factory.made[-1]
+                assert rig.arm.servos == 0 and rig.trials == 0  # the arm never moved
+                assert Session.open(app.session.path).trial_indices() == []
 
     asyncio.run(run())
 
