@@ -1,30 +1,8 @@
-"""Templates: keypoints R with one interaction class each, adapted to a new object as T = R + Δ.
-
-An *interaction class* says how a keypoint's pose changes (Δ) when the object differs from the
-one taught. The original lab code hand-wrote each rule ("thumb contact: +dr toward the thumb");
-here a class is data, a handful of coefficients (all default 0):
-
-- ``offset_gain`` (3,): Δp += gain ⊙ object offset (base frame, m). 1 = follow the object.
-- ``dr_thumb``: Δp += dr_thumb · dr · (R · thumb_axis): metres along the thumb direction per metre
-  of radius change ``dr = target.radius_m - taught.radius_m`` (ObjectSpec.radius_m: sphere and
-  cylinder radius, box half-width). ``thumb_axis`` is a unit vector in the *tool* frame carried by
-  the template (default +y of the tool frame, ``DEFAULT_THUMB_AXIS``); R is the keypoint's tool
-  rotation, so "toward the thumb" turns with the hand.
-- ``dr_tool`` (3,): Δp += dr · (R · v), a direction in the tool frame.
-- ``dr_base`` (3,): Δp += dr · v, a direction in the base frame (e.g. (0, 0, 1): a bigger sphere
-  resting on the plate has its centre higher by dr).
-- ``rot_tool_per_m`` (3,): rotation vector in the tool frame per metre of dr (rad/m):
-  R' = R · exp(dr · w) (post-multiplied: about the hand's own axes).
-- ``rot_thumb_per_m``: rad per metre of dr about the thumb axis.
-- ``lift_gain``: Δz += lift_gain · lift height (m, the extra height asked for; none = as taught).
-
-Built-in classes are in ``teachtool/data/classes.toml``; user classes come from a TOML file of the
-same format (``--classes FILE``), may start from a built-in (``like = "thumb_contact"``) and are
-validated with file, line and field in the message.
-
-Also here: the template's storage dict (written as TOML by the session module). Class
-suggestions for proposed keypoints are in ``class_suggestions``; the replay trajectory built
-from a template is in ``replay``.
+"""Templates: keypoints R with one interaction class each (``teachtool.interaction_classes``:
+what a class is, the built-in ones and user class files), adapted to a new object as T = R + Δ,
+and the template's storage dict (written as TOML by the session module). Class suggestions for
+proposed keypoints are in ``class_suggestions``; the replay trajectory built from a template is
+in ``replay``.
 
 Core module: numpy/scipy only; must not import torch, MuJoCo or Textual.
 """
@@ -32,10 +10,7 @@ Core module: numpy/scipy only; must not import torch, MuJoCo or Textual.
 from __future__ import annotations
 
 import math
-import re
-import tomllib
-from dataclasses import dataclass, field, fields
-from importlib import resources
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -43,7 +18,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.keypoints import Keypoint, validate_indices
+from teachtool.interaction_classes import (  # noqa: F401 - re-exported for callers
+    ALIASES, InteractionClass, _is_num, builtin_classes, load_classes, resolve_class,
+)
+from teachtool.keypoints import Keypoint, unwrap_rotvec, validate_indices
 from teachtool.types import ObjectSpec
 
 #: Version of the template storage dict.
@@ -54,190 +32,6 @@ SCHEMA_VERSION = 1
 #: (In the twin the thumb opposes the fingers along tool x, so there (-1, 0, 0) is the
 #: direction from the fingertips toward the thumb.)
 DEFAULT_THUMB_AXIS = (0.0, 1.0, 0.0)
-#: Class names accepted as another name of a class.
-ALIASES = {"none": "free"}
-
-_VEC_FIELDS = ("offset_gain", "dr_tool", "dr_base", "rot_tool_per_m")
-_NUM_FIELDS = ("dr_thumb", "rot_thumb_per_m", "lift_gain")
-_NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
-
-
-@dataclass(frozen=True)
-class InteractionClass:
-    """How a keypoint adapts to a different object (see the module docstring for each field;
-    metres, radians, per metre of radius change)."""
-
-    name: str
-    description: str = ""
-    offset_gain: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    dr_thumb: float = 0.0
-    dr_tool: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    dr_base: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rot_tool_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rot_thumb_per_m: float = 0.0
-    lift_gain: float = 0.0
-    #: Where it was defined: "built-in" or "FILE:LINE".
-    source: str = "built-in"
-
-    def effect(self) -> str:
-        """What the class does, in words (for ``teachtool classes``)."""
-        parts = []
-        g = self.offset_gain
-        if any(g):
-            parts.append("follows the object's position" if g == (1.0, 1.0, 1.0)
-                         else f"follows the object's offset x{g[0]:g}, y{g[1]:g}, z{g[2]:g}")
-        if self.dr_thumb:
-            sign = "toward" if self.dr_thumb > 0 else "away from"
-            mag = abs(self.dr_thumb)
-            parts.append(f"moves {sign} the thumb by {'' if mag == 1 else f'{mag:g}·'}dr")
-        if any(self.dr_tool):
-            parts.append("moves by dr·({:g}, {:g}, {:g}) in the tool frame".format(*self.dr_tool))
-        if any(self.dr_base):
-            parts.append("moves by dr·({:g}, {:g}, {:g}) in the base frame".format(*self.dr_base))
-        if self.rot_thumb_per_m:
-            parts.append(f"turns about the thumb axis by {self.rot_thumb_per_m:g} rad per m of dr "
-                         f"({math.degrees(self.rot_thumb_per_m * 0.005):.2f}° for +5 mm)")
-        if any(self.rot_tool_per_m):
-            w = self.rot_tool_per_m
-            parts.append("turns by ({:g}, {:g}, {:g}) rad per m of dr about the tool axes "
-                         "({:.2f}° for +5 mm)".format(*w, math.degrees(np.linalg.norm(w) * 0.005)))
-        if self.lift_gain:
-            parts.append("rises by the lift height" if self.lift_gain == 1.0
-                         else f"rises by {self.lift_gain:g}× the lift height")
-        return "; ".join(parts) if parts else "kept as taught"
-
-
-# --------------------------------------------------------------------------- class files
-
-
-def _line_of(lines: list[str], name: str | None, key: str | None) -> int | None:
-    """Line number (1-based) of ``key`` inside the table ``[classes.NAME]`` (or of the table)."""
-    start = None
-    if name is not None:
-        hdr = re.compile(r"^\s*\[\s*classes\s*\.\s*\"?" + re.escape(name) + r"\"?\s*\]")
-        for i, ln in enumerate(lines):
-            if hdr.match(ln):
-                start = i
-                break
-        if start is None:
-            return None
-        if key is None:
-            return start + 1
-    begin = start + 1 if start is not None else 0
-    kre = re.compile(r"^\s*" + re.escape(key) + r"\s*=") if key else None
-    for i in range(begin, len(lines)):
-        if start is not None and lines[i].lstrip().startswith("["):
-            break
-        if kre and kre.match(lines[i]):
-            return i + 1
-    return start + 1 if start is not None else None
-
-
-def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | None
-                   ) -> dict[str, InteractionClass]:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        m = re.search(r"line (\d+)", str(e))
-        raise FileFormatError(path, f"not valid TOML: {e}", line=int(m.group(1)) if m else None
-                              ) from None
-    lines = text.splitlines()
-    unknown_top = set(data) - {"classes"}
-    if unknown_top:
-        k = sorted(unknown_top)[0]
-        kre = re.compile(r"^\s*(\[+\s*)?\"?" + re.escape(k) + r"\b")
-        line = next((i + 1 for i, ln in enumerate(lines) if kre.match(ln)), None)
-        raise FileFormatError(path, f"unknown top-level key {k!r}: put classes under "
-                              "[classes.NAME] tables", line=line)
-    tables = data.get("classes")
-    if not isinstance(tables, dict) or not tables:
-        raise FileFormatError(path, "no classes: expected one or more [classes.NAME] tables")
-    known = {f.name for f in fields(InteractionClass)} - {"name", "source"} | {"like"}
-    out: dict[str, InteractionClass] = {}
-    for name, tab in tables.items():
-        line = _line_of(lines, name, None)
-        if not _NAME_RE.match(name):
-            raise FileFormatError(path, f"class name {name!r} must be lower case letters, digits "
-                                  "and _ (starting with a letter)", line=line)
-        if not isinstance(tab, dict):
-            raise FileFormatError(path, f"classes.{name} must be a table", line=line)
-        for key in tab:
-            if key not in known:
-                raise FileFormatError(path, f"unknown field {key!r} in class {name!r}; fields "
-                                      f"are: {', '.join(sorted(known))}",
-                                      line=_line_of(lines, name, key), column=key)
-        kw: dict[str, Any] = {}
-        if "like" in tab:
-            like = tab["like"]
-            pool = dict(base or {})
-            pool.update(out)
-            like_name = ALIASES.get(like, like) if isinstance(like, str) else like
-            if not isinstance(like, str) or like_name not in pool:
-                raise FileFormatError(path, f"class {name!r}: like = {like!r} is not a known "
-                                      f"class ({', '.join(sorted(pool))})",
-                                      line=_line_of(lines, name, "like"), column="like")
-            src = pool[like_name]
-            kw = {f.name: getattr(src, f.name) for f in fields(InteractionClass)
-                  if f.name not in ("name", "source")}
-        for key, val in tab.items():
-            if key == "like":
-                continue
-            kline = _line_of(lines, name, key)
-            if key == "description":
-                if not isinstance(val, str):
-                    raise FileFormatError(path, f"class {name!r}: description must be text",
-                                          line=kline, column=key)
-                kw[key] = val
-            elif key in _VEC_FIELDS:
-                if (not isinstance(val, list) or len(val) != 3
-                        or not all(_is_num(v) for v in val)):
-                    raise FileFormatError(path, f"class {name!r}: {key} must be a list of 3 "
-                                          f"numbers, got {val!r}", line=kline, column=key)
-                kw[key] = tuple(float(v) for v in val)
-            elif key in _NUM_FIELDS:
-                if not _is_num(val):
-                    raise FileFormatError(path, f"class {name!r}: {key} must be a number, got "
-                                          f"{val!r}", line=kline, column=key)
-                kw[key] = float(val)
-        out[name] = InteractionClass(name=name, source=f"{path}:{line}" if line else path, **kw)
-    return out
-
-
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def builtin_classes() -> dict[str, InteractionClass]:
-    """The built-in classes (``teachtool/data/classes.toml``): approach, finger_contact,
-    thumb_contact, reorient, lift, carry, release, free (alias: none)."""
-    text = resources.files("teachtool").joinpath("data/classes.toml").read_text(encoding="utf-8")
-    cls = _parse_classes(text, "teachtool/data/classes.toml", None)
-    return {k: InteractionClass(**{**v.__dict__, "source": "built-in"}) for k, v in cls.items()}
-
-
-def load_classes(path: str | Path | None = None) -> dict[str, InteractionClass]:
-    """Built-in classes, plus (and overridden by) the classes of a user TOML file."""
-    classes = builtin_classes()
-    if path is None:
-        return classes
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{p}: classes file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise FileFormatError(p, f"cannot read classes file: {e}") from None
-    classes.update(_parse_classes(text, str(p), classes))
-    return classes
-
-
-def resolve_class(name: str, classes: Mapping[str, InteractionClass]) -> InteractionClass:
-    """The class called ``name`` (aliases allowed); UserError listing the known ones if none."""
-    key = ALIASES.get(str(name).strip().lower(), str(name).strip().lower())
-    if key not in classes:
-        raise UserError(f"unknown interaction class {name!r}; known classes: "
-                        f"{', '.join(sorted(classes))}")
-    return classes[key]
 
 
 # --------------------------------------------------------------------------- templates
@@ -517,10 +311,5 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
             new = (rot * Rotation.from_rotvec(w)).as_rotvec()
             # Keep the same branch of the rotation vector as the taught pose (near 180 degrees
             # scipy may return the equivalent vector of opposite sign).
-            a = np.linalg.norm(new)
-            if a > 1e-9:
-                alt = new * (1.0 - 2.0 * math.pi / a)
-                if np.linalg.norm(alt - R0[j, 3:]) < np.linalg.norm(new - R0[j, 3:]):
-                    new = alt
-            out[j, 3:] = new
+            out[j, 3:] = unwrap_rotvec(np.vstack([R0[j, 3:], new]))[1]
     return out

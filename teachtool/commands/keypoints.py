@@ -214,7 +214,7 @@ def run_keypoints(args: argparse.Namespace) -> int:
 
 
 def run_classes(args: argparse.Namespace) -> int:
-    from teachtool.template import load_classes
+    from teachtool.interaction_classes import load_classes
 
     classes = load_classes(args.classes)
     rows = []
@@ -241,7 +241,8 @@ def run_classes(args: argparse.Namespace) -> int:
 
 
 def run_tag(args: argparse.Namespace) -> int:
-    from teachtool.template import load_classes, template_from_dict, template_to_dict
+    from teachtool.interaction_classes import load_classes
+    from teachtool.template import template_from_dict, template_to_dict
 
     session = _open(args)
     d = session.load_template()

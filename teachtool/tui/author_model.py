@@ -50,7 +50,8 @@ class AuthorModel:
 
     @classmethod
     def from_session(cls, session) -> "AuthorModel":
-        from teachtool.template import load_classes, template_from_dict
+        from teachtool.interaction_classes import load_classes
+        from teachtool.template import template_from_dict
 
         rec = session.load_demo()
         if len(rec) < 2:
@@ -209,7 +210,7 @@ class AuthorModel:
 
     def tag(self, cls_name: str) -> int:
         """Give the selected keypoint an interaction class (validated). Returns its position."""
-        from teachtool.template import resolve_class
+        from teachtool.interaction_classes import resolve_class
 
         self._need_keypoints()
         pos = self.selected()

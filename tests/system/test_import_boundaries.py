@@ -13,8 +13,9 @@ import pytest
 
 CORE = [
     "teachtool.types", "teachtool.config", "teachtool.errors", "teachtool.session",
-    "teachtool.record", "teachtool.keypoints", "teachtool.template", "teachtool.class_suggestions",
-    "teachtool.synthetic_demo", "teachtool.replay",
+    "teachtool.record", "teachtool.keypoints", "teachtool.template",
+    "teachtool.interaction_classes", "teachtool.class_suggestions", "teachtool.synthetic_demo",
+    "teachtool.replay",
     "teachtool.experiment", "teachtool.recovery", "teachtool.live", "teachtool.report",
     "teachtool.legacy", "teachtool.cli", "teachtool.rig.base", "teachtool.rig.factory",
     "teachtool.predict.decision", "teachtool.predict.dataset", "teachtool.predict.config",
