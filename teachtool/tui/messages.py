@@ -57,3 +57,12 @@ class TrainingFinished(Message):
     def __init__(self, live) -> None:  # a ``train_job.TrainLive``
         self.live = live
         super().__init__()
+
+
+class ReportBuilt(Message):
+    """The Results screen's report worker ended: ``report`` (None on an error, then ``error``)."""
+
+    def __init__(self, report: dict | None, error: str | None = None) -> None:
+        self.report = report
+        self.error = error
+        super().__init__()

@@ -14,10 +14,10 @@ from rich.table import Table
 from rich.text import Text
 from textual.binding import Binding
 from textual.containers import VerticalScroll
-from textual.message import Message
 from textual.widgets import Static
 
 from teachtool.tui.base import TeachtoolScreen
+from teachtool.tui.messages import ReportBuilt
 from teachtool.tui.widgets_live import histogram_text, polar_map_text
 
 PAGES = [("o", "outcome", "outcome × prediction"), ("c", "rates", "success & χ²"),
@@ -170,13 +170,6 @@ def page_map(rep: dict, radius: int = 7):
     side = Table.grid(padding=(0, 3))
     side.add_row(disc, Group(t, Text(""), rings))
     return Group(head, side)
-
-
-class ReportBuilt(Message):
-    def __init__(self, report: dict | None, error: str | None = None) -> None:
-        self.report = report
-        self.error = error
-        super().__init__()
 
 
 class ResultsScreen(TeachtoolScreen):

@@ -208,14 +208,6 @@ def test_pty_is_raw():
             os.close(fd)
 
 
-def _twin_available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("teachtool.rig.twin.rig") is not None
-
-
-@pytest.mark.skipif(not _twin_available(), reason="the twin rig (teachtool.rig.twin.rig) is "
-                                                  "not built yet")
 def test_twin_source_streams_the_twins_skin():
     from teachtool.rig.emulator import TwinSource
 
@@ -235,8 +227,6 @@ def test_twin_source_streams_the_twins_skin():
             assert skin.counters.bad == 0
 
 
-@pytest.mark.skipif(not _twin_available(), reason="the twin rig (teachtool.rig.twin.rig) is "
-                                                  "not built yet")
 def test_cli_record_twin_arm_serial_skin_through_emulator(tmp_path):
     """``teachtool record --arm twin --skin serial:/dev/pts/N`` records through pyserial."""
     src = np.random.default_rng(8).integers(6400, 6700, size=(200, 32))
