@@ -231,12 +231,8 @@ class TwinSkin(Skin):
 
     spec = "twin"
 
-    def __init__(self, core: _TwinCore, limits: SafetyLimits | None = None) -> None:
+    def __init__(self, core: _TwinCore) -> None:
         self._core = core
-        #: The limits a replay is checked against before it moves (the same defaults as a
-        #: UR5's, so what runs on the twin would run on the arm; ``[twin.safety]`` of the rig
-        #: config changes them).
-        self.limits = limits or SafetyLimits()
         self._connected = False
 
     def connect(self) -> None:
