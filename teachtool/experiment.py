@@ -466,7 +466,11 @@ def _run_pool(session, cfg: BatchConfig, specs: list[TrialSpec], workers: int, p
     lim = limits_for(cfg.rig, rig_options(cfg))
     for spec in specs:  # before any worker moves anything
         check.check(spec, limits=lim)
-    ctx = mp.get_context("fork" if hasattr(os, "fork") else "spawn")
+    # Not "fork": the parent has threads by now (the CLI's progress display refreshes from one)
+    # and a worker forked while one of them held a lock (a stream's, the allocator's) waits for
+    # it forever. A fork server is forked from a clean, single-threaded process instead.
+    ctx = mp.get_context("forkserver" if "forkserver" in mp.get_all_start_methods()
+                         else "spawn")
     try:
         with ctx.Pool(workers, initializer=_worker_init, initargs=(cfg,)) as pool:
             try:
