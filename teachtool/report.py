@@ -152,7 +152,27 @@ def decision_times(rows: list[TrialRow], bin_s: float = 0.5) -> dict:
         h = counts.setdefault(key, [0] * (len(edges) - 1))
         k = min(int((r.decision_t_s - lo) // bin_s), len(edges) - 2)
         h[k] += 1
-    return {"bins_s": [float(e) for e in edges], "counts": dict(sorted(counts.items()))}
+    mean_fail: dict = {}
+    for arm in sorted({r.arm for r in rows}):
+        ft = [r.decision_t_s for r in rows if r.arm == arm and r.decision == 1
+              and r.decision_t_s is not None]
+        if ft:
+            mean_fail[arm] = {"n": len(ft), "mean_s": float(np.mean(ft)),
+                              "median_s": float(np.median(ft))}
+    return {"bins_s": [float(e) for e in edges], "counts": dict(sorted(counts.items())),
+            "failure_decision_time": mean_fail}
+
+
+def earliest_failure_decisions(rows: list[TrialRow], n: int = 35) -> dict | None:
+    """Of the ``n`` earliest failure decisions in the intervention group, how many ended in
+    success (paper: at 7.8 s, 35 failures identified, 34 of them successful outcomes)."""
+    fails = sorted((r for r in rows if r.arm == "intervention" and r.decision == 1
+                    and r.decision_t_s is not None and r.label), key=lambda r: r.decision_t_s)
+    if not fails:
+        return None
+    first = fails[:n]
+    return {"n": len(first), "by_t_s": float(first[-1].decision_t_s),
+            "succeeded": sum(is_success(r.label) for r in first)}
 
 
 def recovery_by_decision_time(rows: list[TrialRow]) -> list[dict]:
@@ -227,6 +247,7 @@ def build_report(session) -> dict:
         "prediction_accuracy": prediction_accuracy(rows),
         "decision_times": decision_times(rows),
         "recovery_by_decision_time": recovery_by_decision_time(rows),
+        "earliest_failure_decisions": earliest_failure_decisions(rows),
         "outcome_by_perturbation": outcome_by_perturbation(rows),
     }
 
@@ -301,6 +322,17 @@ def render_text(rep: dict) -> str:
         lines.append("  " + " " * 48 + "".join(f"{e:>5.1f}" for e in edges[:-1]))
         for key, h in dt["counts"].items():
             lines.append(f"  {key:<48}" + "".join(f"{v:>5}" if v else "    ." for v in h))
+        lines.append("")
+    mf = dt.get("failure_decision_time") or {}
+    if mf:
+        lines.append("Failure decisions, mean (median) time: " + ", ".join(
+            f"{arm} {m['mean_s']:.2f} s ({m['median_s']:.2f} s, n {m['n']})"
+            for arm, m in mf.items()))
+    ef = rep.get("earliest_failure_decisions")
+    if ef:
+        lines.append(f"The {ef['n']} earliest failure decisions of the intervention group (by "
+                     f"{ef['by_t_s']:.1f} s): {ef['succeeded']} ended in success (paper: 34 of 35)")
+    if mf or ef:
         lines.append("")
     rec = rep["recovery_by_decision_time"]
     if rec:

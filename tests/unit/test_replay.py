@@ -178,3 +178,56 @@ def test_batch_summary_counts_by_group():
     j = s.to_json()
     assert j["success_rate"] == 0.75
     assert j["by_group"]["intervention"]["success_rate"] == 1.0
+
+
+def test_report_blind_group_and_earliest_failure_decisions():
+    """A blind control group is compared with baseline and with the gated intervention; each
+    outcome mode gets its own test; the earliest failure decisions are counted (paper: 34 of
+    35)."""
+    from teachtool.report import decision_times, earliest_failure_decisions
+
+    rows = []
+    for k in range(20):  # baseline: 4 successes
+        rows.append(TrialRow(k, "S1" if k < 4 else "F1", "baseline", 1, 8.0, False, 0.0, 0.0))
+    for k in range(20):  # intervention: 10 successes, decided at 7.0 .. 8.9 s
+        rows.append(TrialRow(100 + k, "S1" if k % 2 == 0 else "F1", "intervention", 1,
+                             7.0 + 0.1 * k, True, 0.0, 0.0))
+    for k in range(20):  # blind: 16 successes
+        rows.append(TrialRow(200 + k, "S1" if k < 16 else "F4", "blind", 0, 9.0, True, 0.0, 0.0))
+    sr = success_rates(rows)
+    assert sr["arms"]["blind"]["successes"] == 16
+    assert sr["blind_vs_baseline"]["p_one_sided"] < 0.001
+    assert sr["gated_vs_blind"]["relative_improvement"] == pytest.approx(10 / 16 - 1)
+    assert sr["gated_vs_blind"]["p_one_sided"] > 0.5  # gated is worse than blind here
+    assert sr["per_mode"]["F1"] == pytest.approx(
+        {"baseline": 16, "intervention": 10, **{k: sr["per_mode"]["F1"][k]
+                                                for k in ("chi2", "p_two_sided")}})
+    ef = earliest_failure_decisions(rows, n=5)
+    assert ef == {"n": 5, "by_t_s": pytest.approx(7.4), "succeeded": 3}
+    mf = decision_times(rows)["failure_decision_time"]
+    assert mf["baseline"]["mean_s"] == pytest.approx(8.0) and "blind" not in mf
+    text = render_text({"session": "s", "trials": 60, "labelled": 60,
+                        "outcome_by_prediction": outcome_by_prediction(rows), "success_rates": sr,
+                        "prediction_accuracy": {}, "decision_times": decision_times(rows),
+                        "earliest_failure_decisions": ef, "recovery_by_decision_time": [],
+                        "outcome_by_perturbation": outcome_by_perturbation(rows)})
+    assert "gated intervention against blind control" in text
+    assert "The 5 earliest failure decisions of the intervention group (by 7.4 s): 3 ended" in text
+
+
+def test_blind_group_recovers_at_its_time_whatever_the_prediction():
+    """The blind control group: a success prediction (Z = 0) does not hold the shift back; it
+    starts at blind_at_s; a gated hook cannot also be blind."""
+    cfg = RecoveryConfig(step_m=(0.002, 0.0, 0.0), steps=4, ramp_out_s=0.5)
+    hook = LiveHook(ConstPredictor(0.0), ImmediateFilter(), cfg, blind_at_s=0.5)
+    data = run_trial(make_tick_rig(), plan(), seed=1, hook=hook)
+    shifts = np.array([e["shift_x"] for e in data.extras])
+    assert data.meta["decision"]["value"] == 0  # success predicted, and still:
+    rec = data.meta["recovery"]
+    assert rec["fired"] and rec["blind"] and rec["at_sample"] == 5 and data.meta["blind_at_s"] == 0.5
+    assert np.all(shifts[:6] == 0)
+    np.testing.assert_allclose(shifts[9], 0.008)
+    with pytest.raises(ValueError):
+        LiveHook(ConstPredictor(0.0), ImmediateFilter(), cfg, intervene=True, blind_at_s=0.5)
+    groups = [s.group for s in trial_specs(6, 0, 0.005, "alternate-blind")]
+    assert groups == ["baseline", "intervention", "blind"] * 2
