@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from teachtool.rig.twin import judge
 from teachtool.rig.twin.sim import PARTNERS, TrialLog
@@ -59,11 +60,16 @@ def test_drop_before_dowel_is_f2():
     assert det["t_drop_s"] == 13.0
 
 
+def _press(touch, force, partner, i0, i1, newtons):
+    """``partner`` touches the object from sample i0 to i1 with ``newtons``."""
+    c = PARTNERS.index(partner)
+    touch[i0:i1, c] = True
+    force[i0:i1, c] = newtons
+
+
 def test_trapped_under_index_and_ejected_is_f1():
     t, pos, touch, force = _log()
-    ix = PARTNERS.index("index")
-    touch[600:900, ix] = True
-    force[600:900, ix] = 1.5
+    _press(touch, force, "index", 600, 900, 1.5)
     pos[900:, 0] = 0.05  # rolled out along the plate
     code, reason, det = judge.judge_log(_mk(t, pos, touch, force))
     assert code == "F1", reason
@@ -72,40 +78,29 @@ def test_trapped_under_index_and_ejected_is_f1():
 
 def test_middle_finger_trap_counts_too():
     t, pos, touch, force = _log()
-    mi = PARTNERS.index("middle")
-    touch[600:900, mi] = True
-    force[600:900, mi] = 1.0
+    _press(touch, force, "middle", 600, 900, 1.0)
     pos[900:, 1] = -0.05
     assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F1"
 
 
-def test_trapped_while_the_thumb_holds_is_a_shift_not_f1():
+@pytest.mark.parametrize("thumb_from,thumb_to,code", [
+    (700, 900, "F3"),  # stable: 2 s at 0.5 N before the ejection -> the thumb held it
+    (800, 820, "F1"),  # 0.2 s < THUMB_S: a brief touch is not stable contact
+])
+def test_stable_thumb_contact_before_the_ejection_rules_out_f1(thumb_from, thumb_to, code):
     t, pos, touch, force = _log()
-    ix, th = PARTNERS.index("index"), PARTNERS.index("thumb")
-    touch[600:900, ix] = touch[700:900, th] = True
-    force[600:900, ix] = 1.5
-    force[700:900, th] = 0.5  # stable: 2 s at 0.5 N before the ejection
+    _press(touch, force, "index", 600, 900, 1.5)
+    _press(touch, force, "thumb", thumb_from, thumb_to, 0.5)
     pos[900:, 0] = 0.05
-    code, reason, det = judge.judge_log(_mk(t, pos, touch, force))
-    assert code == "F3" and "thumb held it from 7.00 s" in reason, reason
-
-
-def test_a_brief_thumb_touch_is_not_stable_contact():
-    t, pos, touch, force = _log()
-    ix, th = PARTNERS.index("index"), PARTNERS.index("thumb")
-    touch[600:900, ix] = True
-    force[600:900, ix] = 1.5
-    touch[800:820, th] = True  # 0.2 s < THUMB_S
-    force[800:820, th] = 1.0
-    pos[900:, 0] = 0.05
-    assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F1"
+    got, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
+    assert got == code, reason
+    if code == "F3":
+        assert "thumb held it from 7.00 s" in reason
 
 
 def test_pushed_out_by_the_thumb_is_f3_shift():
     t, pos, touch, force = _log()
-    th = PARTNERS.index("thumb")
-    touch[600:700, th] = True
-    force[600:700, th] = 2.0
+    _press(touch, force, "thumb", 600, 700, 2.0)
     pos[700:, 0] = -0.04
     code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
     assert code == "F3" and "thumb" in reason, reason
@@ -113,18 +108,14 @@ def test_pushed_out_by_the_thumb_is_f3_shift():
 
 def test_brushed_out_lightly_is_a_shift_too():
     t, pos, touch, force = _log()
-    ix = PARTNERS.index("index")
-    touch[600:620, ix] = True
-    force[600:620, ix] = 0.1
+    _press(touch, force, "index", 600, 620, 0.1)
     pos[650:, 0] = 0.03
     assert judge.judge_log(_mk(t, pos, touch, force))[0] == "F3"
 
 
 def test_trapped_but_never_left_the_recess_is_a_miss():
     t, pos, touch, force = _log()
-    ix = PARTNERS.index("index")
-    touch[600:900, ix] = True
-    force[600:900, ix] = 1.5
+    _press(touch, force, "index", 600, 900, 1.5)
     pos[600:900, 0] = 0.004  # pressed, rocked a little, never out
     code, reason, _ = judge.judge_log(_mk(t, pos, touch, force))
     assert code == "F4" and "missed" in reason
