@@ -14,6 +14,7 @@ MODE_TEXT = {
     "predict": "predict only (baseline: never intervenes)",
     "recover": "predict and recover (intervention)",
     "alternate": "alternate baseline / intervention",
+    "alternate-blind": "baseline / intervention / blind control (recovery at 7 s regardless)",
 }
 
 

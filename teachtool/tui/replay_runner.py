@@ -70,7 +70,7 @@ class ReplaySetup:
         if not r >= 0:
             raise UserError("perturbation radius must be 0 mm or more")
         (limits or DEFAULT_LIMITS).check_perturbation(r / 1000.0)
-        if self.mode in ("recover", "alternate") and self.recovery is not None:
+        if self.mode in ("recover", "alternate", "alternate-blind") and self.recovery is not None:
             self.recovery.validate()
 
 

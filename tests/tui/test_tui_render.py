@@ -124,3 +124,10 @@ def test_dataset_summary_and_accuracy_curve(tmp_path):
     assert accuracy_curve({"held_out": {"lengths_s": [5, 6], "accuracy": [0.5, None]}})[1][0] \
         == 0.5
     assert accuracy_curve(None) == ([], [])
+
+
+def test_the_replay_screen_offers_every_batch_mode():
+    from teachtool.experiment import MODES
+    from teachtool.tui.replay_render import MODE_TEXT
+
+    assert set(MODE_TEXT) == set(MODES)
