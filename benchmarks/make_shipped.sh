@@ -24,9 +24,11 @@ if [ ! -d "$SD/sample" ]; then
   log "recording the scripted demonstration (seed 1)"
   teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session sample --seed 1 --json > "$OUT/record.json"
   teachtool --sessions-dir "$SD" keypoints sample --k 7 --json > "$OUT/keypoints.json"
-  # The operator's authoring step: the class suggestions call the end of the lift "release"
-  # and the end of the carry "approach"; tag them as what they are. (Replay ramps a recovery
-  # shift out before the push into the dowel, the segment that ends at the "release" keypoint.)
+  # The operator's authoring step: in this demonstration the sphere slips out at the lift (the
+  # twin's unperturbed grasp fails 70 % of the time), so from its skin the suggestions call the
+  # end of the lift "release" and the end of the carry "approach"; tag them as what the motion
+  # is. (Replay ramps a recovery shift out before the push into the dowel, the segment that
+  # ends at the "release" keypoint.)
   teachtool --sessions-dir "$SD" tag sample 4 lift > /dev/null
   teachtool --sessions-dir "$SD" tag sample 5 carry > /dev/null
 fi
