@@ -126,3 +126,26 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
     rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json", "--plot",
                             str(tmp_path / "plots")])
     assert rep["plots"] and all((tmp_path / "plots").exists() for _ in rep["plots"])
+
+
+def test_a_closed_pipe_is_not_a_traceback(tmp_path):
+    """`teachtool report S | head -1`: the reader goes away; teachtool ends quietly."""
+    import subprocess
+    import sys
+
+    # A command with far more output than a pipe holds, so the write must hit the closed pipe.
+    code = ("import sys\n"
+            "import teachtool.commands.keypoints as k\n"
+            "def big(args):\n"
+            "    for _ in range(100000):\n"
+            "        print('x' * 60)\n"
+            "k.run_classes = big\n"
+            "from teachtool.cli import main\n"
+            "sys.exit(main(['classes']))\n")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.read(10)
+    p.stdout.close()  # like `head`: stop reading after the first bytes
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 0, err
+    assert "Traceback" not in err
