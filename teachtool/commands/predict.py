@@ -71,15 +71,35 @@ def register(sub) -> None:
 def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
     from teachtool.session import Session
 
+    import hashlib
+
     root = getattr(args, "sessions_dir", None)
     trials, sources, warnings = [], [], []
+    seen_paths: dict = {}
+    seen_samples: dict = {}
     for name in names:
         path = resolve_session(name, root)
         if not path.is_dir():
             raise UserError(f"session {name!r} not found (looked for {path}; sessions folder "
                             f"{sessions_dir(root)})")
+        key = path.resolve()
+        if key in seen_paths:
+            # The same session twice would put every trial in the data twice, and copies of
+            # training trials in the held-out set (an inflated accuracy on the model card).
+            warnings.append(f"{name}: the same session as {seen_paths[key]!r}; used once")
+            continue
+        seen_paths[key] = name
         s = Session.open(path)
-        trials.extend(s.trials())
+        for tr in s.trials():
+            skin = getattr(tr.recording, "skin", None)
+            digest = (hashlib.sha1(skin.tobytes()).hexdigest() if skin is not None and len(skin)
+                      else None)
+            if digest is not None and digest in seen_samples:
+                warnings.append(f"{s.name}: trial {tr.index} has the same samples as "
+                                f"{seen_samples[digest]} (a re-run batch with the same seed?)")
+            elif digest is not None:
+                seen_samples[digest] = f"{s.name} trial {tr.index}"
+            trials.append(tr)
         warnings.extend(f"{s.name}: {w}" for w in s.warnings)
         sources.append(s.name)
     return trials, sources, warnings

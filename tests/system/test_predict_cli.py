@@ -81,3 +81,25 @@ def test_user_errors(sessions, tmp_path, capsys):
     assert "bad.pt" in capsys.readouterr().err
     assert main(["eval", str(tmp_path / "none.pt"), str(b)]) == 2
     assert main(["train", str(a), "--out", str(tmp_path / "x.onnx")]) == 2
+
+
+def test_a_session_named_twice_is_trained_on_once(sessions, tmp_path, capsys):
+    """`train S S` used to train on every trial twice (and hold out copies of training trials);
+    a copy of a session with the same samples is used but warned about."""
+    import shutil
+
+    root, a, b = sessions
+    out = tmp_path / "twice.pt"
+    rc = main(["train", "synthB", str(b), "--sessions-dir", str(root), "--out", str(out),
+               "--epochs", "1", "--held-out", "4", "--seed", "3", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    summary = json.loads(cap.out)
+    assert summary["n_train"] + summary["n_held_out"] == 30
+    assert "the same session as 'synthB'; used once" in cap.err
+    shutil.copytree(b, root / "synthB_copy")
+    rc = main(["train", "synthB", "synthB_copy", "--sessions-dir", str(root), "--out",
+               str(tmp_path / "copy.pt"), "--epochs", "1", "--held-out", "4", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "synthB_copy: trial 0 has the same samples as synthB trial 0" in cap.err
