@@ -236,10 +236,20 @@ def prediction_accuracy(rows: list[TrialRow]) -> dict:
 
 
 def build_report(session) -> dict:
-    """The whole report for a session, as a JSON-able dict."""
-    rows = rows_from_trials(session.trials())
+    """The whole report for a session, as a JSON-able dict. ``skipped`` says which trials were
+    left out and why (unreadable, aborted, still running), so nothing is dropped silently."""
+    trials = session.trials()
+    rows = rows_from_trials(trials)
+    skipped = [str(w) for w in session.warnings if "skipped" in str(w)]
+    for t in trials:
+        st = t.meta.get("status", "done")
+        if st != "done":
+            why = t.meta.get("abort_reason")
+            skipped.append(f"trial {t.index} skipped: status {st!r}"
+                           + (f" ({why})" if why else ""))
     return {
         "session": session.name,
+        "skipped": skipped,
         "trials": len(rows),
         "labelled": sum(1 for r in rows if r.label),
         "outcome_by_prediction": outcome_by_prediction(rows),
@@ -261,7 +271,12 @@ def _pct(x) -> str:
 
 def render_text(rep: dict) -> str:
     """The report as plain-text tables for the terminal."""
-    lines = [f"Session {rep['session']}: {rep['trials']} trials, {rep['labelled']} labelled", ""]
+    lines = [f"Session {rep['session']}: {rep['trials']} trials, {rep['labelled']} labelled"]
+    sk = rep.get("skipped") or []
+    if sk:
+        lines.append(f"  {len(sk)} left out: " + "; ".join(sk[:5])
+                     + (f"; and {len(sk) - 5} more (see --json)" if len(sk) > 5 else ""))
+    lines.append("")
     obp = rep["outcome_by_prediction"]
     labs = sorted({lab for a in obp.values() for p in a.values() for lab in p},
                   key=lambda c: (not c.startswith("S"), c))

@@ -231,3 +231,27 @@ def test_blind_group_recovers_at_its_time_whatever_the_prediction():
         LiveHook(ConstPredictor(0.0), ImmediateFilter(), cfg, intervene=True, blind_at_s=0.5)
     groups = [s.group for s in trial_specs(6, 0, 0.005, "alternate-blind")]
     assert groups == ["baseline", "intervention", "blind"] * 2
+
+
+def test_report_says_which_trials_it_left_out(tmp_path):
+    from teachtool.report import build_report
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    s = Session.create(tmp_path, "s", {"rate_hz": 10.0, "rig": "twin"})
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    for k, how in enumerate(("done", "aborted", "broken")):
+        w = s.new_trial({"seed": k, "mode": "open-loop"})
+        w.append(Sample(0, 0.0, pose, np.full(32, 6500.0)))
+        if how == "aborted":
+            w.abort("stopped by operator")
+        else:
+            w.finish({"label": "S1", "label_source": "auto"})
+    (s.trial_path(2) / "trial.toml").write_text("status = [not toml")
+    rep = build_report(Session.open(s.path))
+    assert rep["trials"] == 1
+    assert len(rep["skipped"]) == 2
+    assert any("trial 1 skipped: status 'aborted' (stopped by operator)" in w
+               for w in rep["skipped"])
+    assert any(w.startswith("trial 2 skipped") for w in rep["skipped"])
+    assert "2 left out: " in render_text(rep)
