@@ -357,11 +357,11 @@ def test_digital_out_through_io():
 
 # ---------------------------------------------------------------------- check-rig
 def test_check_rig_json_reads_without_moving(monkeypatch, capsys):
-    import teachtool.rig.ur5 as ur5
+    import teachtool.rig.ur5.sdk as ur5_sdk
     from teachtool.cli import main
 
     ctrl = FakeController(rate_hz=500.0)
-    monkeypatch.setattr(ur5, "INTERFACES_FACTORY", ctrl.interfaces)
+    monkeypatch.setattr(ur5_sdk, "INTERFACES_FACTORY", ctrl.interfaces)
     rc = main(["check-rig", "--arm", "ur5:192.0.2.10", "--json", "--seconds", "0.2"])
     out = json.loads(capsys.readouterr().out)
     assert rc == 0
@@ -372,13 +372,23 @@ def test_check_rig_json_reads_without_moving(monkeypatch, capsys):
     assert "control" not in ctrl.names() and ctrl.names("control") == []  # no script uploaded
 
 
-def test_check_rig_reports_a_protective_stop(monkeypatch, capsys):
+def test_the_interfaces_factory_is_replaced_where_it_lives():
+    """The package re-exports names, not the hook: patching ``teachtool.rig.ur5`` itself would
+    not reach the arm, so it has no ``INTERFACES_FACTORY`` to patch (monkeypatch fails loudly)."""
     import teachtool.rig.ur5 as ur5
+    import teachtool.rig.ur5.sdk as ur5_sdk
+
+    assert not hasattr(ur5, "INTERFACES_FACTORY")
+    assert ur5_sdk.INTERFACES_FACTORY is ur5.sdk_interfaces
+
+
+def test_check_rig_reports_a_protective_stop(monkeypatch, capsys):
+    import teachtool.rig.ur5.sdk as ur5_sdk
     from teachtool.cli import main
 
     ctrl = FakeController()
     ctrl.protective_stop()
-    monkeypatch.setattr(ur5, "INTERFACES_FACTORY", ctrl.interfaces)
+    monkeypatch.setattr(ur5_sdk, "INTERFACES_FACTORY", ctrl.interfaces)
     rc = main(["check-rig", "--arm", "ur5:192.0.2.10", "--seconds", "0.1"])
     text = capsys.readouterr().out
     assert rc == 1
@@ -410,7 +420,7 @@ def test_against_real_controller():
 def test_signal_handler_chains_to_a_commands_own_handler_and_reinstalls():
     """A CLI command's graceful-stop handler still runs (after free drive ends), and a command
     that restored its old handlers in between does not leave free drive unguarded."""
-    import teachtool.rig.ur5 as ur5
+    import teachtool.rig.ur5.arm as ur5_arm
 
     seen = []
     old = signal.signal(signal.SIGHUP, lambda s, f: seen.append(s))
@@ -418,13 +428,13 @@ def test_signal_handler_chains_to_a_commands_own_handler_and_reinstalls():
         arm, ctrl = make_arm()
         with arm:
             arm.start_free_drive()
-            assert signal.getsignal(signal.SIGHUP) is ur5._on_signal
+            assert signal.getsignal(signal.SIGHUP) is ur5_arm._on_signal
             os.kill(os.getpid(), signal.SIGHUP)
             assert wait_for(lambda: seen == [signal.SIGHUP])
             assert not ctrl.teach and not arm.free_drive_active
             signal.signal(signal.SIGHUP, lambda s, f: seen.append(-s))  # a command restores
             arm.start_free_drive()
-            assert signal.getsignal(signal.SIGHUP) is ur5._on_signal
+            assert signal.getsignal(signal.SIGHUP) is ur5_arm._on_signal
             os.kill(os.getpid(), signal.SIGHUP)
             assert wait_for(lambda: seen == [signal.SIGHUP, -signal.SIGHUP])
             assert not ctrl.teach

@@ -146,14 +146,17 @@ def test_ur5_options_from_toml(tmp_path):
     f.write_text("[ur5]\nstale_timeout = 0.2\n")
     with pytest.raises(FileFormatError, match="unknown option.*stale_timeout"):
         load_ur5_options(f)
+    f.write_text("[ur5\n")  # read through the one TOML reader: its message, with the line
+    with pytest.raises(FileFormatError, match="TOML syntax error"):
+        load_ur5_options(f)
 
 
 def test_factory_builds_ur5_on_the_rig_clock(monkeypatch):
-    import teachtool.rig.ur5 as ur5
+    import teachtool.rig.ur5.sdk as ur5_sdk
     from teachtool.rig.factory import RigOptions, make_rig
 
     ctrl = FakeController()
-    monkeypatch.setattr(ur5, "INTERFACES_FACTORY", ctrl.interfaces)
+    monkeypatch.setattr(ur5_sdk, "INTERFACES_FACTORY", ctrl.interfaces)
     rig = make_rig(arm="ur5:192.0.2.10", skin="serial:/dev/null-skin",
                    options=RigOptions(extra={"ur5": {"stale_timeout_s": 0.3}}))
     assert isinstance(rig.arm, UR5Arm) and rig.arm.stale_timeout_s == 0.3

@@ -544,7 +544,7 @@ def test_cb3_controller_model():
 
 
 def test_an_interface_that_cannot_be_closed_is_kept_not_destroyed():
-    from teachtool.rig import ur5
+    from teachtool.rig.ur5 import sdk
 
     class DeadIO:
         def disconnect(self):
@@ -554,5 +554,5 @@ def test_an_interface_that_cannot_be_closed_is_kept_not_destroyed():
             raise RuntimeError("Could not connect")
 
     obj = DeadIO()
-    ur5._close_after_lost_link(obj, "test")
-    assert ur5._UNCLOSABLE[-1] is obj
+    sdk._close_after_lost_link(obj, "test")
+    assert sdk._UNCLOSABLE[-1] is obj
