@@ -93,6 +93,8 @@ class BatchConfig:
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     warmup_samples: int | None = None
     rig_config: str | None = None
+    #: Who resets and judges a real rig's trials: None/"person" or "emulator:HOST[:PORT]".
+    operator: str | None = None
     #: Blind control group: trajectory time (s) at which the recovery is applied regardless of
     #: the prediction (the decision filter's first possible decision, 7.0 s, by default).
     blind_at_s: float = 7.0
@@ -107,7 +109,7 @@ def rig_options(cfg: BatchConfig, seed: int = 0):
 
     return RigOptions(seed=seed, object=ObjectSpec.parse(cfg.object_spec),
                       temperature_c=cfg.temperature_c, realtime=cfg.realtime,
-                      rig_config=cfg.rig_config)
+                      rig_config=cfg.rig_config, operator=cfg.operator)
 
 
 def default_rig_factory(cfg: BatchConfig) -> Callable[[], object]:

@@ -18,7 +18,7 @@ def add_common(p: argparse.ArgumentParser) -> None:
 
 
 def add_rig_options(p: argparse.ArgumentParser) -> None:
-    """--rig/--arm/--skin/--object/--temperature-c/--realtime/--seed, shared by commands that
+    """--rig/--arm/--skin/--operator/--object/--temperature-c/--realtime/--rig-config, shared by commands that
     touch a rig."""
     g = p.add_argument_group("rig")
     g.add_argument("--rig", default="twin", metavar="SPEC",
@@ -38,6 +38,11 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--rig-config", default=None, metavar="FILE",
                    help="TOML with [ur5] arm options and [ur5.safety] limits for a real arm, "
                         "[twin.safety] limits of the twin (see README, 'Real rig')")
+    g.add_argument("--operator", default=None, metavar="SPEC",
+                   help="who resets the scene and judges each trial on a real rig: 'person' "
+                        "(default: trials stay unlabelled for 'teachtool label') or "
+                        "'emulator:HOST[:PORT]' (the 'ur-emulator --twin' control channel, "
+                        "port 29990 by default, resets the twin's scene and judges)")
 
 
 def emit_json(obj) -> None:

@@ -119,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"session {args.session!r} already exists at {root / args.session}; "
                         "choose another name")
     opts = RigOptions(seed=args.seed, object=obj, temperature_c=args.temperature_c,
-                      realtime=args.realtime, rig_config=getattr(args, "rig_config", None))
+                      realtime=args.realtime, rig_config=getattr(args, "rig_config", None),
+                      operator=getattr(args, "operator", None))
     rig = make_rig(args.rig, arm=args.arm, skin=args.skin, options=opts)
     if args.demo is None and args.duration is None and not rig.clock.realtime:
         # Nobody moves a fast-mode twin in free drive, and it would fill the disk as fast as the

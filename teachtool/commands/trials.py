@@ -130,6 +130,9 @@ def cmd_trials(args) -> int:
         raise UserError("choose one of --alternate and --alternate-blind")
     if not (0.0 <= args.blind_at <= 60.0):
         raise UserError(f"--blind-at must be between 0 and 60 s, got {args.blind_at}")
+    from teachtool.rig.factory import check_operator
+
+    check_operator(args.arm or args.rig, args.skin or args.rig, args.operator)
     session = _open(args)
     target = ObjectSpec.parse(args.object) if args.object else None
     plan_inputs = plan_inputs_from_session(session, target)
@@ -151,7 +154,7 @@ def cmd_trials(args) -> int:
                       temperature_c=args.temperature_c, realtime=args.realtime,
                       model_path=model_path, recovery=recovery_from_args(args),
                       warmup_samples=args.warmup, rig_config=args.rig_config,
-                      blind_at_s=args.blind_at)
+                      blind_at_s=args.blind_at, operator=args.operator)
     # The rig's limits (a bad config file fails here), before any trial starts: the radius
     # bounds every perturbation, the recovery shift every intervention.
     from teachtool.experiment import rig_options

@@ -43,6 +43,11 @@ def settings_from_args(args: argparse.Namespace):
         obj = ObjectSpec.parse(getattr(args, "object", None) or DEFAULT_OBJECT.spec)
     except ValueError as e:
         raise UserError(f"--object: {e}") from None
+    from teachtool.rig.factory import check_operator
+
+    rig = getattr(args, "rig", None) or "twin"
+    check_operator(getattr(args, "arm", None) or rig, getattr(args, "skin", None) or rig,
+                   getattr(args, "operator", None))
     return UiSettings(
         sessions_dir=sessions_dir(getattr(args, "sessions_dir", None)),
         models_dir=models_dir(getattr(args, "models_dir", None)),
@@ -54,6 +59,7 @@ def settings_from_args(args: argparse.Namespace):
         temperature_c=_temperature(args),
         realtime=not getattr(args, "fast", False),
         rig_config=getattr(args, "rig_config", None),
+        operator=getattr(args, "operator", None),
         session=getattr(args, "session", None),
     )
 

@@ -97,6 +97,8 @@ class RigOptions:
         twin. The factory reads it into ``extra``.
     extra: backend-specific options, by backend (``{"ur5": {...}, "twin": {...}}``); set
         directly by tests, or read from ``rig_config``.
+    operator: who resets the scene and judges a real rig's trials (``rig.operator``):
+        ``person`` (None: the default) or ``emulator:HOST[:PORT]``. Not for the twin rig.
     """
 
     seed: int = 0
@@ -105,6 +107,7 @@ class RigOptions:
     realtime: bool = False
     rig_config: str | None = None
     extra: dict = field(default_factory=dict)
+    operator: str | None = None
 
 
 class _Connectable(ABC):
@@ -210,20 +213,31 @@ class Skin(_Connectable):
 @dataclass
 class Rig:
     """An arm, a skin, and the clock they run on. ``kind`` names the rig for session metadata
-    (e.g. "twin", "ur5:192.168.1.10+serial:/dev/ttyACM0")."""
+    (e.g. "twin", "ur5:192.168.1.10+serial:/dev/ttyACM0"). ``operator`` (``rig.operator``'s
+    ``Operator``, optional): who resets the scene and judges the outcome on a real rig;
+    ``prepare_trial`` and ``judge`` delegate to it."""
 
     arm: Arm
     skin: Skin
     clock: Clock
     kind: str = "twin"
     info: dict | None = None
+    operator: object | None = None
 
     def connect(self) -> None:
-        self.arm.connect()
+        # The operator first: an unreachable one fails before the arm is touched.
+        if self.operator is not None:
+            self.operator.connect()
         try:
-            self.skin.connect()
+            self.arm.connect()
+            try:
+                self.skin.connect()
+            except BaseException:
+                self.arm.disconnect()
+                raise
         except BaseException:
-            self.arm.disconnect()
+            if self.operator is not None:
+                self.operator.disconnect()
             raise
 
     def disconnect(self) -> None:
@@ -236,6 +250,8 @@ class Rig:
         if self.skin.is_connected:
             steps += [self.skin.stop_stream]
         steps += [self.skin.disconnect, self.arm.disconnect]
+        if self.operator is not None:
+            steps.append(self.operator.disconnect)
         for step in steps:
             try:
                 step()
@@ -249,13 +265,31 @@ class Rig:
         recess re-centres the object), so nothing to do here (the replay moves the arm to the
         start pose through the safety limits); the twin resets its physics, re-places the object,
         puts the wrist at ``start_pose`` (default: its home pose) and draws the hand's posture
-        variation and skin noise from ``seed``."""
+        variation and skin noise from ``seed``. With an operator, the operator does it (e.g.
+        the emulator's twin resets its scene); if that moved the arm, this returns once the arm's
+        reading is newer than the reset, so the approach starts from where the arm now is."""
+        if self.operator is not None:
+            self.operator.prepare_trial(seed, start_pose)
+            if getattr(self.operator, "moves_arm", False) and self.arm.is_connected:
+                self._await_fresh_pose()
+
+    def _await_fresh_pose(self, margin_s: float = 0.02, timeout_s: float = 1.0) -> None:
+        """Wait (at most ``timeout_s``) for a pose reading stamped ``margin_s`` after now: the
+        readings a device thread keeps may predate a move made by someone else."""
+        t_done = self.clock.now()
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self.arm.latest_pose().t_s > t_done + margin_s:
+                return
+            time.sleep(0.002)
 
     def judge(self, trajectory_start_s: float | None = None):
         """The outcome of the trial just run, judged from the physics, as a
         ``(code, reason, details)`` tuple — or None on a real rig, where outcomes are labelled by
         the operator. ``trajectory_start_s``: rig-clock time of the first trajectory sample, so
-        that the judge reports trajectory time."""
+        that the judge reports trajectory time. With an operator, the operator's verdict."""
+        if self.operator is not None:
+            return self.operator.judge(trajectory_start_s)
         return None
 
     def __enter__(self) -> "Rig":

@@ -4,6 +4,8 @@ Specs:
   ``--rig twin``                 arm and skin both from the MuJoCo twin (the default)
   ``--arm twin|ur5:HOST``        the arm alone
   ``--skin twin|serial:PORT[@BAUD]``  the skin alone
+  ``--operator person|emulator:HOST[:PORT]``  who resets and judges a real rig's trials
+                                 (``rig.operator``; default person; not for the twin rig)
 
 Adding a backend means adding an entry to ``ARM_BACKENDS`` / ``SKIN_BACKENDS``; nothing in the
 core changes.
@@ -15,7 +17,7 @@ from typing import Callable
 
 from teachtool.rig.base import Rig, RigError, RigOptions, WallClock
 
-__all__ = ["RigOptions", "load_rig_config", "limits_for", "make_rig", "rig_extra"]
+__all__ = ["RigOptions", "check_operator", "load_rig_config", "limits_for", "make_rig", "rig_extra"]
 
 
 def load_rig_config(path) -> dict:
@@ -97,12 +99,15 @@ def make_rig(rig: str | None = "twin", arm: str | None = None, skin: str | None 
     A twin half combined with a real half shares the twin's simulation (e.g. a twin arm with a
     serial skin from the firmware emulator); a real rig runs on the wall clock.
     """
+    from teachtool.rig.operator import make_operator
+
     opts = options or RigOptions()
     rig_extra(opts)  # the rig config file, read once, before anything is built
     arm_spec = arm or rig or "twin"
     skin_spec = skin or rig or "twin"
     arm_kind, arm_arg = _split(arm_spec)
     skin_kind, skin_arg = _split(skin_spec)
+    check_operator(arm_spec, skin_spec, opts.operator)  # before anything is built
     for kind, table, what in ((arm_kind, ARM_BACKENDS, "arm"), (skin_kind, SKIN_BACKENDS, "skin")):
         if kind != "twin" and kind not in table:
             known = ", ".join(["twin", *table])
@@ -122,4 +127,18 @@ def make_rig(rig: str | None = "twin", arm: str | None = None, skin: str | None 
     skin_obj = twin.skin if skin_kind == "twin" else SKIN_BACKENDS[skin_kind](skin_arg, opts, clock)
     kind = "+".join(dict.fromkeys([arm_spec, skin_spec]))
     return Rig(arm=arm_obj, skin=skin_obj, clock=clock, kind=kind,
-               info=(twin.info if twin is not None else {}))
+               info=(twin.info if twin is not None else {}),
+               operator=make_operator(opts.operator, clock=clock))
+
+
+def check_operator(arm_spec: str | None, skin_spec: str | None, operator: str | None) -> None:
+    """Refuse an ``--operator`` spec that is malformed, or given for the twin rig (which resets
+    and judges itself): SpecError, exit 2."""
+    from teachtool.errors import SpecError
+    from teachtool.rig.operator import parse_operator_spec
+
+    parse_operator_spec(operator)
+    if operator is not None and _split(arm_spec or "twin")[0] == "twin" \
+            and _split(skin_spec or "twin")[0] == "twin":
+        raise SpecError(f"--operator {operator!r}: the twin rig resets and judges its trials "
+                        "itself; --operator is for a real arm (--arm ur5:HOST)")

@@ -33,6 +33,8 @@ class UiSettings:
         False (fast mode: simulated time advances only as fast as the recorder samples).
     rig_config: the rig config TOML (``--rig-config``): a UR5's options and safety limits, the
         twin's limits; it reaches every rig the UI builds (Teach and Replay alike).
+    operator: who resets and judges a real rig's trials (``--operator``: None/"person" or
+        "emulator:HOST[:PORT]"); reaches every rig the UI builds.
     session: name or path of the session to open at start (None: the sample session, else the
         newest one).
     poll_hz: how often the live displays ask the rig for its newest reading (Hz, 10-30).
@@ -52,6 +54,7 @@ class UiSettings:
     temperature_c: float = 22.0
     realtime: bool = True
     rig_config: str | None = None
+    operator: str | None = None
     session: str | None = None
     poll_hz: float = 15.0
     now: Callable[[], _dt.datetime] = field(default=_utc_now)
@@ -73,7 +76,8 @@ class UiSettings:
         obj = self.object if object_spec is None else ObjectSpec.parse(str(object_spec)) \
             if not isinstance(object_spec, ObjectSpec) else object_spec
         return RigOptions(seed=self.seed, object=obj, temperature_c=self.temperature_c,
-                          realtime=self.realtime, rig_config=self.rig_config)
+                          realtime=self.realtime, rig_config=self.rig_config,
+                          operator=self.operator)
 
     def build_rig(self, object_spec: str | ObjectSpec | None = None):
         """The one rig factory of the UI: builds (not connects) the settings' rig."""

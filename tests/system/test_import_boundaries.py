@@ -20,7 +20,7 @@ CORE = [
     "teachtool.legacy", "teachtool.cli", "teachtool.rig.base", "teachtool.rig.factory",
     "teachtool.predict.decision", "teachtool.predict.dataset", "teachtool.predict.config",
     "teachtool.predict.card", "teachtool.predict.catalog", "teachtool.files",
-    "teachtool.rig.safety", "teachtool.rig.twin.skin_model",
+    "teachtool.rig.safety", "teachtool.rig.twin.skin_model", "teachtool.rig.operator",
 ]
 FORBIDDEN = ["textual", "torch", "mujoco", "rtde_control", "rtde_receive", "serial"]
 #: What each check runs: import the module (or build the CLI's parser), print what it pulled in.

@@ -128,15 +128,23 @@ def make_twin(seed: int = 0, object_spec: str | None = None):
 
 
 def twin_ops(rig, arm: TwinWristArm, controller) -> dict:
-    """Control-channel operations of the twin's operator: judge the last grasp, reset the scene."""
+    """Control-channel operations of the twin's operator (``--operator emulator:HOST``): judge
+    the last grasp, reset the scene.
 
-    def judge():
+    ``judge {"ago_s": S?}`` -> ``{"label", "reason", "details"}``: ``ago_s``, how long ago (s)
+    the trial's trajectory started, makes the judge report trajectory time (the client's clock
+    has another origin); without it, times are since the last reset.
+    ``prepare_trial {"seed": N, "pose": [6]?}``: a new trial's scene (wrist at ``pose``)."""
+    from teachtool.files import toml_safe
+
+    def judge(ago_s=None):
         with controller.lock:
-            v = rig.judge()
+            start = None if ago_s is None else rig.clock.now() - float(ago_s)
+            v = rig.judge(trajectory_start_s=start)
         if v is None:
             return None
         code, reason, details = v
-        return {"label": code, "reason": reason}
+        return {"label": code, "reason": reason, "details": toml_safe(details)}
 
     def prepare_trial(seed: int = 0, pose=None):
         with controller.lock:
