@@ -46,9 +46,32 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
 
 
 def emit_json(obj) -> None:
-    """Print one JSON object on stdout (the only thing a --json command prints there)."""
-    sys.stdout.write(json.dumps(obj, indent=2, default=_json_default) + "\n")
+    """Print one JSON object on stdout (the only thing a --json command prints there). NaN and
+    ±inf, which JSON has no words for (Python would print a bare NaN that other readers
+    reject), are printed as null."""
+    text = json.dumps(_finite(obj), indent=2, default=_json_default, allow_nan=False)
+    sys.stdout.write(text + "\n")
     sys.stdout.flush()
+
+
+def _finite(o):
+    """``o`` with every non-finite float (and numpy value) replaced by None, recursively."""
+    import math
+
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    try:
+        import numpy as np
+
+        if isinstance(o, (np.generic, np.ndarray)):
+            return _finite(o.tolist())
+    except ImportError:  # pragma: no cover
+        pass
+    return o
 
 
 def _json_default(o):

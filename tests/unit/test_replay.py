@@ -255,3 +255,17 @@ def test_report_says_which_trials_it_left_out(tmp_path):
                for w in rep["skipped"])
     assert any(w.startswith("trial 2 skipped") for w in rep["skipped"])
     assert "2 left out: " in render_text(rep)
+
+
+def test_json_output_is_always_valid_json(capsys):
+    """--json never prints NaN or Infinity (not JSON): they become null."""
+    import json
+
+    from teachtool.commands.common import emit_json
+
+    emit_json({"a": float("nan"), "b": [1.0, float("inf")], "c": np.array([np.nan, 2.0]),
+               "d": np.float64("-inf"), "e": "text", "f": 3})
+    out = capsys.readouterr().out
+    assert "NaN" not in out and "Infinity" not in out
+    assert json.loads(out) == {"a": None, "b": [1.0, None], "c": [None, 2.0], "d": None,
+                               "e": "text", "f": 3}
