@@ -152,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         "rate_hz": st.rate_hz,
         "channels": len(session.meta.get("channels", [])),
         "dropped_frames": st.dropped_frames,
+        "bad_frames": st.bad_frames,
         "missing_frames": st.missing_frames,
         "superseded_frames": st.superseded_frames,
         "overrun_ticks": st.overrun_ticks,
@@ -165,5 +166,6 @@ def run(args: argparse.Namespace) -> int:
         emit_json(out)
     else:
         print(f"recorded {st.samples} samples ({st.duration_s:.1f} s at {st.rate_hz:g} Hz) into "
-              f"{session.path}; missing frames {st.missing_frames}, dropped {st.dropped_frames}")
+              f"{session.path}; missing frames {st.missing_frames}, dropped {st.dropped_frames}, "
+              f"bad lines {st.bad_frames}")
     return 0

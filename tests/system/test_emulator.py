@@ -263,3 +263,17 @@ def test_check_rig_needs_a_device(capsys):
     assert main(["check-rig"]) == 2
     assert "needs --arm" in capsys.readouterr().err
     assert main(["check-rig", "--skin", "serial:/dev/nonexistent-skin"]) == 1
+
+
+def test_cli_record_json_reports_the_bad_lines(tmp_path):
+    """``record --json`` says how many serial lines failed their checks, so the figure can be
+    compared with the emulator's --stats."""
+    src = np.random.default_rng(8).integers(6400, 6700, size=(200, 32))
+    with SkinEmulator(ArraySource(src), rate_hz=20.0, corrupt_rate=0.3, seed=4) as emu:
+        r = subprocess.run([sys.executable, "-m", "teachtool", "record", "--arm", "twin",
+                            "--skin", f"serial:{emu.path}", "--session", "bad",
+                            "--sessions-dir", str(tmp_path), "--duration", "1.0", "--json"],
+                           capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["bad_frames"] > 0
