@@ -200,11 +200,39 @@ def fmt_lags(lags: dict) -> str:
     return "  ".join(f"{lag / RATE_HZ:g}s:{v:.2f}" for lag, v in lags.items())
 
 
+def twin_trial_responses(path: Path, n: int = 40) -> int:
+    """Peak rise and fall (counts above each trial's first-20-sample baseline) and how many
+    channels moved more than 20 counts, over the first ``n`` trials of a twin session: the
+    twin's grasp responses, to set beside the real recording's press (+219 / -29, 13 channels)."""
+    from teachtool.session import Session
+
+    rises, falls, moved = [], [], []
+    for tr in Session.open(path).trials()[:n]:
+        x = np.asarray(tr.recording.skin, dtype=float)
+        x = x[np.all(np.isfinite(x), axis=1)]
+        d = x - x[:20].mean(axis=0)
+        rises.append(d.max())
+        falls.append(d.min())
+        moved.append(int((np.abs(d).max(axis=0) > 20).sum()))
+    if not rises:
+        print(f"{path}: no trials", file=sys.stderr)
+        return 2
+    print(f"twin trials ({len(rises)} of {path}): peak rise median {np.median(rises):.0f} "
+          f"[{min(rises):.0f}..{max(rises):.0f}], peak fall median {np.median(falls):.0f}, "
+          f"channels moved > 20 counts: median {int(np.median(moved))}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="folder with the legacy _data.csv files")
     ap.add_argument("--seeds", type=int, default=8, help="model trials (seeds) to average over")
+    ap.add_argument("--twin-session", type=Path, default=None, metavar="PATH",
+                    help="instead: the contact responses of the judged twin trials in PATH "
+                         "(first 40), to compare with the real press")
     args = ap.parse_args(argv)
+    if args.twin_session is not None:
+        return twin_trial_responses(args.twin_session)
     params = SkinParams()
     seeds = range(args.seeds)
     t0 = time.perf_counter()
