@@ -93,9 +93,74 @@ def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
         p[:2] += shift[i]
         arm.servo(p, times[i] - times[i - 1])
         clock.sleep_until(t0 + times[i])
-    code, reason, details = rig.judge()
+    code, reason, details = rig.judge(trajectory_start_s=t0)
     return {"seed": seed, "r_mm": r * 1000, "theta": th, "code": code, "reason": reason,
-            **{k: v for k, v in details.items() if isinstance(v, float)}}
+            **{k: v for k, v in details.items() if isinstance(v, float)},
+            **contact_timeline(rig, t0)}
+
+
+def contact_timeline(rig, t0: float) -> dict:
+    """Trajectory times (s) of the first contact events of a trial, from the physical log:
+    ``t_index`` / ``t_middle`` / ``t_thumb`` first force >= 0.2 N held 0.1 s, ``t_out`` the
+    object 12 mm from rest; NaN when it never happens. What the timeline table reports."""
+    from teachtool.rig.twin.judge import first_run
+
+    log = rig.sim.trial_log()
+    origin = t0 - rig._core.offset_s
+    t = np.asarray(log.t_s) - origin
+    dt = float(np.median(np.diff(t)))
+    out = {}
+    for name in ("index", "middle", "thumb"):
+        i = first_run(log.force_n[:, log.col(name)] >= 0.2, max(1, int(round(0.1 / dt))))
+        out[f"t_{name}"] = float(t[i]) if i is not None else float("nan")
+    rest = log.obj_rest_m
+    horiz = np.hypot(log.obj_pos_m[:, 0] - rest[0], log.obj_pos_m[:, 1] - rest[1])
+    i = first_run(horiz > 0.012, 1)
+    out["t_out"] = float(t[i]) if i is not None else float("nan")
+    for ts in (6.0, 7.0, 7.5, 8.0):  # signed x travel of the object from rest (mm)
+        j = int(np.searchsorted(t, ts))
+        if j < len(t):
+            out[f"dx{ts:g}_mm"] = float(log.obj_pos_m[j, 0] - rest[0]) * 1000
+    return out
+
+
+def timeline_table(results: list[dict]) -> str:
+    """Median (and share present) of the contact event times per outcome."""
+    keys = ["t_index", "t_middle", "t_thumb", "t_out", "dx6_mm", "dx7_mm", "dx7.5_mm", "dx8_mm"]
+    unit = {k: ("mm" if k.startswith("dx") else "s") for k in keys}
+    lines = ["| outcome | n | " + " | ".join(f"{k} median {unit[k]} (share)" for k in keys) + " |",
+             "| --- | --- | " + " | ".join("---" for _ in keys) + " |"]
+    for code in ["S1", "F1", "F2", "F3", "F4"]:
+        rs = [r for r in results if r["code"] == code]
+        if not rs:
+            continue
+        cells = []
+        for k in keys:
+            v = np.array([r.get(k, np.nan) for r in rs], dtype=float)
+            ok = np.isfinite(v)
+            cells.append(f"{np.median(v[ok]):.2f} ({ok.mean():.0%})" if ok.any() else "-")
+        lines.append(f"| {code} | {len(rs)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _variant(thumb_base_mm: str | None, wrist_dx_mm: float) -> None:
+    """Set the module's HAND / PLAN to a variant of the twin's defaults (what-if tuning runs;
+    the committed defaults are untouched)."""
+    import dataclasses
+
+    global HAND, PLAN
+    from teachtool.rig.twin.demo import DEFAULT_PLAN
+    from teachtool.rig.twin.scene import DEFAULT_HAND
+
+    if thumb_base_mm:
+        x_mm, z_mm = (float(v) for v in thumb_base_mm.split(","))
+        fingers = list(DEFAULT_HAND.fingers)
+        th = fingers[0]
+        fingers[0] = dataclasses.replace(th, base_m=(x_mm / 1000, th.base_m[1], z_mm / 1000))
+        HAND = dataclasses.replace(HAND or DEFAULT_HAND, fingers=tuple(fingers))
+    if wrist_dx_mm:
+        PLAN = dataclasses.replace(DEFAULT_PLAN, dx_m=tuple(v + wrist_dx_mm / 1000
+                                                             for v in DEFAULT_PLAN.dx_m))
 
 
 def _direction(theta: float) -> str:
@@ -161,15 +226,21 @@ def main(argv=None) -> int:
                     help="instead: one trial per x shift in LIST (mm, y = 0, trial seed 0) with "
                          "the posture variation switched off, to see the outcome as a function "
                          "of where the hand lands")
+    ap.add_argument("--thumb-base-mm", default=None, metavar="X,Z",
+                    help="try another thumb base position in the hand frame (mm; default "
+                         "38,-20): where the thumb meets the sphere")
+    ap.add_argument("--wrist-dx-mm", type=float, default=0.0,
+                    help="move the scripted demonstration's wrist path by this much in x (mm)")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args(argv)
+    _variant(a.thumb_base_mm, a.wrist_dx_mm)
     if a.sweep_dx_mm:
         import dataclasses
 
         from teachtool.rig.twin.scene import DEFAULT_HAND
 
         global HAND
-        HAND = dataclasses.replace(DEFAULT_HAND, rest_jitter_rad=0.0)
+        HAND = dataclasses.replace(HAND or DEFAULT_HAND, rest_jitter_rad=0.0)
         dxs = [float(v) for v in a.sweep_dx_mm.split(",")]
         res = [run_trial(0, 0.0, shift_m=(dx / 1000, 0.0)) for dx in dxs]
         print("x shift (mm), posture variation off: "
@@ -200,6 +271,7 @@ def main(argv=None) -> int:
     print(table(base, f"Baseline, perturbation r <= {a.radius_mm:g} mm, seeds "
                       f"{seeds[0]}..{seeds[-1]}"))
     print(f"\n({wall:.1f} s wall, {len(base) / wall:.2f} trials/s)")
+    print("\nContact timeline (trajectory time):\n" + timeline_table(base))
     if a.verbose:
         for r in base:
             print(f"seed {r['seed']:4d} r={r['r_mm']:.1f} th={math.degrees(r['theta']):6.0f} "
