@@ -12,6 +12,7 @@ import importlib
 import sys
 
 from teachtool import __version__
+from teachtool.commands.argtypes import Parser, document_ranges
 from teachtool.commands.common import add_common, add_rig_options, emit_json  # noqa: F401
 from teachtool.errors import UserError
 
@@ -30,7 +31,7 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="teachtool",
         description=(
             "Teach, author, replay and learn grasps with a passive sensorised hand on a UR5 "
@@ -45,6 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"teachtool.commands.{name}").register(sub)
+    document_ranges(parser)
     return parser
 
 

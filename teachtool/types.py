@@ -139,18 +139,17 @@ class ObjectSpec:
                 f"bad object spec {text!r}: expected sphere:DIAMETER_MM[:MASS_G], "
                 "box:WxDxH_MM[:MASS_G] or cylinder:DIAMETERxH_MM[:MASS_G] (e.g. sphere:60:34)"
             )
+        from teachtool.ranges import OBJECT_MASS_G, OBJECT_SIZE_MM, RangeError
+
         g = m.groupdict()
-        if shape == "sphere":
-            size = (float(g["d"]) / 1000.0,)
-        elif shape == "box":
-            size = (float(g["w"]) / 1000.0, float(g["dp"]) / 1000.0, float(g["h"]) / 1000.0)
-        else:
-            size = (float(g["d"]) / 1000.0, float(g["h"]) / 1000.0)
-        if any(v <= 0 for v in size) or any(v > 0.3 for v in size):
-            raise SpecError(f"bad object spec {text!r}: dimensions must be between 0 and 300 mm")
-        mass = float(g["m"]) / 1000.0 if g.get("m") else DEFAULT_MASS_KG
-        if mass <= 0 or mass > 5.0:
-            raise SpecError(f"bad object spec {text!r}: mass must be between 0 and 5000 g")
+        names = {"sphere": ("d",), "box": ("w", "dp", "h"), "cylinder": ("d", "h")}[shape]
+        words = {"d": "diameter", "w": "width", "dp": "depth", "h": "height"}
+        try:
+            size = tuple(OBJECT_SIZE_MM.parse(g[k], words[k]) / 1000.0 for k in names)
+            mass = OBJECT_MASS_G.parse(g["m"], "mass") / 1000.0 if g.get("m") \
+                else DEFAULT_MASS_KG
+        except RangeError as e:
+            raise SpecError(f"bad object spec {text!r}: {e}") from None
         return cls(shape=shape, size_m=size, mass_kg=mass)
 
 

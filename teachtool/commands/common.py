@@ -8,6 +8,9 @@ import argparse
 import json
 import sys
 
+from teachtool import ranges
+from teachtool.commands.argtypes import number
+
 
 def add_common(p: argparse.ArgumentParser) -> None:
     """Options every command accepts (also valid after the command name)."""
@@ -31,7 +34,7 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
                    help="object on the plate (twin): sphere:DIAMETER_MM[:MASS_G], box:WxDxH_MM, "
                         "cylinder:DIAMETERxH_MM; mass defaults to 34 g (default: sphere:60:34 "
                         "for a recording; the session's taught object for trials)")
-    g.add_argument("--temperature-c", type=float, default=22.0, metavar="C",
+    g.add_argument("--temperature-c", type=number(ranges.TEMPERATURE_C), default=22.0, metavar="C",
                    help="ambient temperature seen by the twin's skin, in °C (default 22)")
     g.add_argument("--realtime", action="store_true",
                    help="pace the twin like a real rig (default: as fast as the physics allows)")

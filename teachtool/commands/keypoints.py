@@ -12,7 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from teachtool import config
+from teachtool import config, ranges
+from teachtool.commands.argtypes import number, numbers
 from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 
@@ -34,18 +35,19 @@ def register(subparsers) -> None:
     add_common(p)
     p.add_argument("session", metavar="SESSION", help="session name or folder")
     mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--k", type=int, default=None, metavar="K",
+    mode.add_argument("--k", type=number(ranges.K_SEGMENTS), default=None, metavar="K",
                       help="number of segments (K+1 keypoints)")
     mode.add_argument("--auto", action="store_true",
                       help="fewest keypoints within the tolerance (default)")
     mode.add_argument("--set", default=None, metavar="I,J,...",
                       help="use these sample indices (must start at 0 and end at the last "
                            "sample, increasing)")
-    p.add_argument("--tol-mm", type=float, default=2.0, metavar="MM",
+    p.add_argument("--tol-mm", type=number(ranges.TOL_MM), default=2.0, metavar="MM",
                    help="position tolerance of --auto, millimetres (default 2)")
-    p.add_argument("--tol-deg", type=float, default=2.0, metavar="DEG",
+    p.add_argument("--tol-deg", type=number(ranges.TOL_DEG), default=2.0, metavar="DEG",
                    help="rotation tolerance of --auto, degrees (default 2)")
     p.add_argument("--thumb-axis", default=None, metavar="X,Y,Z",
+                   type=numbers(ranges.AXIS_COMPONENT, (3,), "0,1,0"),
                    help="direction toward the thumb in the tool frame, used by the thumb/finger "
                         "contact classes (default: the existing template's, else the session's "
                         "'thumb_axis', else +y: 0,1,0; write --thumb-axis=-1,0,0 when the first "
@@ -102,14 +104,11 @@ def _parse_set(text: str) -> list[int]:
     return out
 
 
-def _thumb_axis(text: str) -> list[float]:
-    try:
-        v = [float(x) for x in text.split(",")]
-    except ValueError:
-        v = []
-    if len(v) != 3 or not any(v):
-        raise UserError(f"--thumb-axis {text!r}: expected three numbers X,Y,Z in the tool frame, "
-                        "not all zero (e.g. 0,1,0)")
+def _thumb_axis(v: list[float]) -> list[float]:
+    """--thumb-axis, already three finite numbers (argtypes.numbers); not all zero."""
+    if not any(v):
+        raise UserError(f"--thumb-axis {','.join(f'{x:g}' for x in v)}: expected a direction "
+                        "X,Y,Z in the tool frame, not all zero (e.g. 0,1,0)")
     return v
 
 
@@ -148,8 +147,6 @@ def run_keypoints(args: argparse.Namespace) -> int:
     if n < 2:
         raise UserError(f"session {session.name!r}: the demonstration has {n} sample(s); "
                         "keypoints need at least 2")
-    if args.tol_mm <= 0 or args.tol_deg <= 0:
-        raise UserError("--tol-mm and --tol-deg must be positive")
     settings = ProposalSettings(tol_mm=args.tol_mm, tol_deg=args.tol_deg)
     prev = _previous_template(session, demo, _warn)
     if args.set is not None:

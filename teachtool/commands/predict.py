@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from teachtool import ranges
+from teachtool.commands.argtypes import number
 from teachtool.commands.common import add_common, emit_json
 from teachtool.config import models_dir, resolve_model, resolve_session, sessions_dir
 from teachtool.errors import UserError
@@ -34,16 +36,16 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="PATH", default=None,
                    help="weights file to write (default: MODELS/<first session>.pt); the card "
                         "goes beside it as .toml")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=number(ranges.SEED), default=0,
                    help="seed of the split, initial weights, dropout and augmentation")
-    p.add_argument("--epochs", type=int, default=None,
+    p.add_argument("--epochs", type=number(ranges.EPOCHS), default=None,
                    help="passes over the augmented set (default: TrainConfig.epochs, 4)")
-    p.add_argument("--held-out", type=float, default=None, metavar="N",
+    p.add_argument("--held-out", type=number(ranges.HELD_OUT), default=None, metavar="N",
                    help="held-out trials: a count (>= 1) or a fraction (< 1); default about 6%% "
                         "(the paper kept 40 of 650)")
     p.add_argument("--mode-head", action="store_true",
                    help="also train a small head that classifies the outcome code")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--threads", type=number(ranges.THREADS), default=1,
                    help="torch CPU threads (0 = all cores; 1 is usually fastest on a shared "
                         "2-core machine)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")

@@ -15,7 +15,8 @@ import sys
 import threading
 import time
 
-from teachtool import config
+from teachtool import config, ranges
+from teachtool.commands.argtypes import number
 from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
 
@@ -29,15 +30,15 @@ def register(subparsers) -> None:
     add_common(p)
     add_rig_options(p)
     if not any("--seed" in a.option_strings for a in p._actions):
-        p.add_argument("--seed", type=int, default=0, metavar="N",
+        p.add_argument("--seed", type=number(ranges.SEED), default=0, metavar="N",
                        help="seed of the twin's random processes and scripted demo (default 0)")
     p.add_argument("--session", required=True, metavar="NAME",
                    help="name of the new session (must not exist yet)")
     p.add_argument("--demo", choices=["scripted"], default=None,
                    help="'scripted': the twin's scripted operator performs the demonstration")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
+    p.add_argument("--duration", type=number(ranges.DURATION_S), default=None, metavar="S",
                    help="stop after S seconds (default: the scripted demo's length, or Ctrl-C)")
-    p.add_argument("--rate-hz", type=float, default=10.0, metavar="R",
+    p.add_argument("--rate-hz", type=number(ranges.RATE_HZ), default=10.0, metavar="R",
                    help="sampling rate in Hz (default 10, as in the paper)")
     p.add_argument("--notes", default="", metavar="TEXT", help="free text stored with the session")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -101,15 +102,12 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     from teachtool.record import record_demo
-    from teachtool.rig.factory import RigOptions, make_rig
+    from teachtool.rig.factory import RigOptions, check_rig_specs, make_rig
     from teachtool.session import Session, validate_name
     from teachtool.types import DEFAULT_OBJECT, ObjectSpec
 
-    validate_name(args.session)
-    if args.rate_hz <= 0 or args.rate_hz > 1000:
-        raise UserError(f"--rate-hz must be in (0, 1000], got {args.rate_hz}")
-    if args.duration is not None and args.duration <= 0:
-        raise UserError(f"--duration must be positive, got {args.duration}")
+    validate_name(args.session)  # the numbers were range-checked by argparse
+    check_rig_specs(args.rig, args.arm, args.skin, getattr(args, "operator", None))
     try:
         obj = ObjectSpec.parse(args.object or DEFAULT_OBJECT.spec)
     except ValueError as e:

@@ -11,6 +11,8 @@ import signal
 import sys
 import threading
 
+from teachtool import ranges
+from teachtool.commands.argtypes import number
 from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 
@@ -25,7 +27,7 @@ def register(subparsers) -> None:
     add_common(p)
     p.add_argument("--arm", metavar="SPEC", help="ur5:HOST (e.g. ur5:192.168.1.10)")
     p.add_argument("--skin", metavar="SPEC", help="serial:PORT[@BAUD] (e.g. serial:/dev/ttyACM0)")
-    p.add_argument("--seconds", type=float, default=1.0, metavar="S",
+    p.add_argument("--seconds", type=number(ranges.PROBE_S), default=1.0, metavar="S",
                    help="how long to measure each stream's rate (default 1 s)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=check_rig)
@@ -44,13 +46,14 @@ def register(subparsers) -> None:
                           "a legacy _data.csv)")
     src.add_argument("--twin", action="store_true",
                      help="stream the MuJoCo twin's skin while its scripted operator grasps")
-    e.add_argument("--corrupt-rate", type=float, default=0.0, metavar="P",
+    e.add_argument("--corrupt-rate", type=number(ranges.CORRUPT_RATE), default=0.0, metavar="P",
                    help="fraction of lines to garble (truncate, wrong field count, non-numeric, "
                         "out of range, merged lines); default 0")
-    e.add_argument("--seed", type=int, default=0, help="seed of the corruption draws (default 0)")
-    e.add_argument("--rate-hz", type=float, default=10.0, metavar="R",
+    e.add_argument("--seed", type=number(ranges.SEED), default=0,
+                   help="seed of the corruption draws (default 0)")
+    e.add_argument("--rate-hz", type=number(ranges.RATE_HZ), default=10.0, metavar="R",
                    help="readings per second while streaming (firmware: 10)")
-    e.add_argument("--frames", type=int, default=None, metavar="N",
+    e.add_argument("--frames", type=number(ranges.FRAMES), default=None, metavar="N",
                    help="stop streaming after N readings (the port stays open)")
     e.add_argument("--no-loop", action="store_true",
                    help="with --from: stop at the end of the recording instead of looping")
@@ -64,12 +67,19 @@ def check_rig(args) -> int:
 
     if not args.arm and not args.skin:
         raise UserError("check-rig needs --arm ur5:HOST and/or --skin serial:PORT[@BAUD]")
-    report: dict = {}
-    problems: list[str] = []
+    # Both specs are checked before anything connects (a spec is usage, exit 2).
+    host = None
     if args.arm:
         kind, _, host = args.arm.partition(":")
         if kind.lower() != "ur5" or not host:
             raise UserError(f"--arm {args.arm!r}: check-rig checks a real arm, ur5:HOST")
+    if args.skin:
+        from teachtool.rig.factory import parse_serial_spec
+
+        port, baud = parse_serial_spec(args.skin)  # check-rig checks a real skin only
+    report: dict = {}
+    problems: list[str] = []
+    if args.arm:
         from teachtool.rig.ur5 import probe
 
         try:
@@ -85,15 +95,10 @@ def check_rig(args) -> int:
                 problems.append(f"arm: {arm['problem']}")
         report["arm"] = arm
     if args.skin:
-        kind, _, arg = args.skin.partition(":")
-        if kind.lower() != "serial" or not arg:
-            raise UserError(f"--skin {args.skin!r}: check-rig checks a real skin, "
-                            "serial:PORT[@BAUD]")
-        port, _, baud = arg.partition("@")
         from teachtool.rig.skin_serial import probe_serial
 
         try:
-            skin = probe_serial(port, int(baud) if baud else 115200, seconds=args.seconds)
+            skin = probe_serial(port, baud, seconds=args.seconds)
         except RigError as e:
             skin = {"port": port, "error": str(e)}
             problems.append(str(e))
@@ -145,10 +150,7 @@ def skin_emulator(args) -> int:
 
     from teachtool.rig.emulator import ArraySource, SkinEmulator, TwinSource, load_session_skin
 
-    if args.rate_hz <= 0:
-        raise UserError(f"--rate-hz must be > 0, got {args.rate_hz}")
-    if not 0.0 <= args.corrupt_rate <= 1.0:
-        raise UserError(f"--corrupt-rate must be between 0 and 1, got {args.corrupt_rate}")
+    # --rate-hz, --corrupt-rate, --frames, --seed: range-checked by argparse.
     if args.from_session:
         counts = load_session_skin(args.from_session, getattr(args, "sessions_dir", None))
         source = ArraySource(counts, loop=not args.no_loop)

@@ -8,6 +8,8 @@ import argparse
 import sys
 import threading
 
+from teachtool import ranges
+from teachtool.commands.argtypes import number, numbers
 from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
 
@@ -30,14 +32,14 @@ def register(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("session", metavar="SESSION", help="session name or path (needs a template)")
-    p.add_argument("--n", type=int, default=10, help="number of trials")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--n", type=number(ranges.N_TRIALS), default=10, help="number of trials")
+    p.add_argument("--seed", type=number(ranges.SEED), default=0,
                    help="batch seed: trial k of a batch always gets the same perturbation and "
                         "twin variation")
-    p.add_argument("--perturb-mm", type=float, default=5.0,
+    p.add_argument("--perturb-mm", type=number(ranges.PERTURB_MM), default=5.0,
                    help="perturbation radius R in mm (0 = no perturbation; at most the rig's "
                         "max_perturbation_m limit, 10 mm by default)")
-    p.add_argument("--workers", type=int, default=2,
+    p.add_argument("--workers", type=number(ranges.WORKERS), default=2,
                    help="worker processes (twin, fast mode only)")
     p.add_argument("--predict", metavar="MODEL", default=None,
                    help="model (.pt path or name in the models folder) to run live")
@@ -48,15 +50,16 @@ def register(sub) -> None:
     p.add_argument("--alternate-blind", action="store_true",
                    help="baseline, intervention and blind control trials in turn (needs "
                         "--predict)")
-    p.add_argument("--blind-at", type=float, default=7.0, metavar="S",
+    p.add_argument("--blind-at", type=number(ranges.BLIND_AT_S), default=7.0, metavar="S",
                    help="trajectory time (s) at which the blind control group's recovery starts")
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
+                   type=numbers(ranges.RECOVER_STEP_MM, (2, 3), "2,0"),
                    help="recovery shift per ramp step in mm, base frame (default 2,0: +8 mm "
                         "in x over 4 steps, the shift the twin's recovery oracle found to "
                         "rescue most index traps; BENCHMARKS.md, 'Twin outcomes')")
-    p.add_argument("--recover-steps", type=int, default=argparse.SUPPRESS,
+    p.add_argument("--recover-steps", type=number(ranges.RECOVER_STEPS), default=argparse.SUPPRESS,
                    help="ramp-in steps, samples (default 4)")
-    p.add_argument("--warmup", type=int, default=None, metavar="SAMPLES",
+    p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     add_rig_options(p)
@@ -69,7 +72,8 @@ def register(sub) -> None:
                                    "modes), or a lab-defined code starting with S or F. The "
                                    "previous label is kept in the trial's history.")
     q.add_argument("session", metavar="SESSION")
-    q.add_argument("trial", metavar="TRIAL", type=int, help="trial index (folder trials/<n>)")
+    q.add_argument("trial", metavar="TRIAL", type=number(ranges.TRIAL_INDEX),
+                   help="trial index (folder trials/<n>)")
     q.add_argument("code", metavar="CODE")
     q.add_argument("--json", action="store_true")
     add_common(q)
@@ -100,13 +104,8 @@ def recovery_from_args(args):
 
     cfg = RecoveryConfig()
     if getattr(args, "recover_step_mm", None):
-        try:
-            vals = [float(v) / 1000.0 for v in args.recover_step_mm.split(",")]
-        except ValueError:
-            raise UserError(f"--recover-step-mm {args.recover_step_mm!r}: expected DX,DY[,DZ] "
-                            "in mm, e.g. -5,1") from None
-        if len(vals) not in (2, 3):
-            raise UserError("--recover-step-mm takes 2 or 3 numbers (mm)")
+        # Parsed and range-checked by argparse (argtypes.numbers): 2 or 3 finite mm values.
+        vals = [v / 1000.0 for v in args.recover_step_mm]
         cfg.step_m = tuple(vals + [0.0] * (3 - len(vals)))
     if getattr(args, "recover_steps", None) is not None:
         cfg.steps = args.recover_steps
@@ -120,19 +119,14 @@ def cmd_trials(args) -> int:
     from teachtool.replay import plan_inputs_from_session
     from teachtool.types import ObjectSpec
 
-    if args.n < 1:
-        raise UserError("--n must be at least 1")
-    if not args.perturb_mm >= 0:
-        raise UserError("--perturb-mm must be 0 or more")
+    # --n, --perturb-mm, --blind-at, ... were range-checked by argparse (teachtool.ranges).
     if (args.recover or args.alternate or args.alternate_blind) and not args.predict:
         raise UserError("--recover, --alternate and --alternate-blind need --predict MODEL")
     if args.alternate and args.alternate_blind:
         raise UserError("choose one of --alternate and --alternate-blind")
-    if not (0.0 <= args.blind_at <= 60.0):
-        raise UserError(f"--blind-at must be between 0 and 60 s, got {args.blind_at}")
-    from teachtool.rig.factory import check_operator
+    from teachtool.rig.factory import check_rig_specs
 
-    check_operator(args.arm or args.rig, args.skin or args.rig, args.operator)
+    check_rig_specs(args.rig, args.arm, args.skin, args.operator)
     session = _open(args)
     target = ObjectSpec.parse(args.object) if args.object else None
     plan_inputs = plan_inputs_from_session(session, target)

@@ -12,6 +12,8 @@ import sys
 
 
 def register(subparsers) -> None:
+    from teachtool import ranges
+    from teachtool.commands.argtypes import number
     from teachtool.commands.common import add_common, add_rig_options
 
     p = subparsers.add_parser(
@@ -23,7 +25,7 @@ def register(subparsers) -> None:
                    help="session to open at start (default: the sample session, else the "
                         "newest recorded one)")
     if not any("--seed" in a.option_strings for a in p._actions):
-        p.add_argument("--seed", type=int, default=0,
+        p.add_argument("--seed", type=number(ranges.SEED), default=0,
                        help="seed of the twin and of its scripted demonstration (default 0)")
     p.add_argument("--fast", action="store_true",
                    help="run the twin as fast as the physics allows instead of in real time "
@@ -43,11 +45,10 @@ def settings_from_args(args: argparse.Namespace):
         obj = ObjectSpec.parse(getattr(args, "object", None) or DEFAULT_OBJECT.spec)
     except ValueError as e:
         raise UserError(f"--object: {e}") from None
-    from teachtool.rig.factory import check_operator
+    from teachtool.rig.factory import check_rig_specs
 
-    rig = getattr(args, "rig", None) or "twin"
-    check_operator(getattr(args, "arm", None) or rig, getattr(args, "skin", None) or rig,
-                   getattr(args, "operator", None))
+    check_rig_specs(getattr(args, "rig", None) or "twin", getattr(args, "arm", None),
+                    getattr(args, "skin", None), getattr(args, "operator", None))
     return UiSettings(
         sessions_dir=sessions_dir(getattr(args, "sessions_dir", None)),
         models_dir=models_dir(getattr(args, "models_dir", None)),

@@ -9,7 +9,9 @@ import signal
 import sys
 import threading
 
-from teachtool.cli import add_common
+from teachtool import ranges
+from teachtool.commands.argtypes import PoseType, number
+from teachtool.commands.common import add_common
 from teachtool.errors import UserError
 
 
@@ -30,7 +32,7 @@ def register(subparsers) -> None:
     p.add_argument("--cb3", action="store_true",
                    help="report a CB3 controller (3.15, 125 Hz) instead of an e-Series (5.11, "
                         "500 Hz)")
-    p.add_argument("--control-port", type=int, default=29990, metavar="PORT",
+    p.add_argument("--control-port", type=number(ranges.PORT), default=29990, metavar="PORT",
                    help="port of the local control channel (default 29990)")
     p.add_argument("--twin", action="store_true",
                    help="drive the MuJoCo twin's wrist (real time) and serve the twin's skin on "
@@ -38,10 +40,12 @@ def register(subparsers) -> None:
     p.add_argument("--demo", choices=["scripted"], default=None,
                    help="with --twin: the twin's scripted operator guides the arm whenever "
                         "teach mode goes on")
-    p.add_argument("--seed", type=int, default=0, help="with --twin: the twin's seed (default 0)")
+    p.add_argument("--seed", type=number(ranges.SEED), default=0,
+                   help="with --twin: the twin's seed (default 0)")
     p.add_argument("--object", default=None, metavar="SPEC",
                    help="with --twin: the object on the plate (default sphere:60:34)")
     p.add_argument("--pose", default=None, metavar="X,Y,Z,RX,RY,RZ",
+                   type=PoseType(ranges.POSE_M, ranges.POSE_RAD),
                    help="initial tool pose (m, rad; default the lab's home pose)")
     p.add_argument("--stats", metavar="FILE", help="write the emulator's counts as JSON at exit")
     p.add_argument("--log", metavar="FILE",
@@ -57,14 +61,7 @@ def ur_emulator(args) -> int:
     from teachtool.rig.ur_emulator import ControlOps, Controller, Servers
     from teachtool.rig.ur_emulator.controller import HOME_POSE
 
-    pose = HOME_POSE
-    if args.pose:
-        try:
-            pose = [float(v) for v in args.pose.split(",")]
-        except ValueError:
-            pose = []
-        if len(pose) != 6:
-            raise UserError(f"--pose {args.pose!r}: six numbers x,y,z,rx,ry,rz")
+    pose = args.pose or HOME_POSE  # six finite numbers in range (argtypes.PoseType)
     if (args.demo or args.object) and not args.twin:
         raise UserError("--demo and --object need --twin")
     rig = skin = None

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 from typing import Callable
 
-from teachtool.rig.base import Rig, RigError, RigOptions, WallClock
+from teachtool.rig.base import Rig, RigOptions, WallClock
 
-__all__ = ["RigOptions", "check_operator", "load_rig_config", "limits_for", "make_rig", "rig_extra"]
+__all__ = ["RigOptions", "check_operator", "check_rig_specs", "load_rig_config", "limits_for",
+           "make_rig", "parse_serial_spec", "rig_extra"]
 
 
 def load_rig_config(path) -> dict:
@@ -70,8 +71,6 @@ def _twin_rig(opts: RigOptions):
 
 
 def _ur5_arm(arg: str, opts: RigOptions, clock):
-    if not arg:
-        raise RigError("arm spec 'ur5' needs a host: --arm ur5:HOST (e.g. ur5:192.168.1.10)")
     from teachtool.rig.ur5 import UR5Arm  # lazy: imports ur_rtde
 
     # The arm stamps poses on the rig clock, the same one the skin and the recorder use.
@@ -79,12 +78,69 @@ def _ur5_arm(arg: str, opts: RigOptions, clock):
 
 
 def _serial_skin(arg: str, opts: RigOptions, clock):
-    if not arg:
-        raise RigError("skin spec 'serial' needs a port: --skin serial:/dev/ttyACM0[@115200]")
     from teachtool.rig.skin_serial import SerialSkin  # lazy: imports pyserial
 
+    port, baud = parse_serial_spec(f"serial:{arg}")
+    return SerialSkin(port, baud, clock=clock)
+
+
+def parse_serial_spec(spec: str, option: str = "--skin") -> tuple[str, int]:
+    """``(port, baud)`` of ``serial:PORT[@BAUD]`` (baud 115200 by default, as the firmware);
+    SpecError (exit 2) saying what is expected."""
+    from teachtool.errors import SpecError
+    from teachtool.ranges import BAUD, RangeError
+
+    kind, arg = _split(spec)
     port, _, baud = arg.partition("@")
-    return SerialSkin(port, int(baud) if baud else 115200, clock=clock)
+    if kind != "serial" or not port.strip():
+        raise SpecError(f"{option} {spec!r}: expected serial:PORT[@BAUD] (e.g. "
+                        "serial:/dev/ttyACM0 or serial:/dev/ttyACM0@115200)")
+    try:
+        return port.strip(), BAUD.parse(baud, "baud") if baud else 115200
+    except RangeError as e:
+        raise SpecError(f"{option} {spec!r}: {e}") from None
+
+
+def check_rig_specs(rig: str | None, arm: str | None = None, skin: str | None = None,
+                    operator: str | None = None) -> None:
+    """Refuse malformed ``--rig``/``--arm``/``--skin``/``--operator`` specs before anything is
+    built: a spec is a usage mistake (SpecError, exit 2), not a rig fault (exit 3). The message
+    says what is wrong and what is expected."""
+    from teachtool.errors import SpecError
+
+    rig_spec = rig or "twin"
+    rig_kind, _ = _split(rig_spec)
+    # --rig fills whichever half --arm/--skin leave open; only the twin is both halves.
+    if rig_kind != "twin" and ((arm is None and rig_kind not in ARM_BACKENDS)
+                               or (skin is None and rig_kind not in SKIN_BACKENDS)):
+        if rig_kind in ARM_BACKENDS:
+            hint = (f"'{rig_kind}' is an arm only: use --arm {rig_spec} with --skin "
+                    "serial:PORT[@BAUD] (or --skin twin)")
+        elif rig_kind in SKIN_BACKENDS:
+            hint = (f"'{rig_kind}' is a skin only: use --skin {rig_spec} with --arm "
+                    "ur5:HOST (or --arm twin)")
+        else:
+            hint = ("expected 'twin', or a real arm and skin given apart: --arm ur5:HOST "
+                    "--skin serial:PORT[@BAUD]")
+        raise SpecError(f"--rig {rig_spec!r}: --rig sets both the arm and the skin; {hint}")
+    arm_spec = arm or rig_spec
+    skin_spec = skin or rig_spec
+    arm_kind, arm_arg = _split(arm_spec)
+    skin_kind, _ = _split(skin_spec)
+    if arm_kind != "twin":
+        if arm_kind not in ARM_BACKENDS:
+            known = ", ".join(["twin", *(f"{k}:HOST" for k in ARM_BACKENDS)])
+            raise SpecError(f"--arm {arm_spec!r}: unknown arm; expected one of {known}")
+        if not arm_arg:
+            raise SpecError(f"--arm {arm_spec!r}: needs the controller's address: "
+                            f"{arm_kind}:HOST (e.g. {arm_kind}:192.168.1.10)")
+    if skin_kind != "twin":
+        if skin_kind not in SKIN_BACKENDS:
+            raise SpecError(f"--skin {skin_spec!r}: unknown skin; expected twin or "
+                            "serial:PORT[@BAUD]")
+        if skin_kind == "serial":
+            parse_serial_spec(skin_spec)
+    check_operator(arm_spec, skin_spec, operator)
 
 
 #: kind -> builder(arg, options, clock) for the non-twin backends.
@@ -102,16 +158,12 @@ def make_rig(rig: str | None = "twin", arm: str | None = None, skin: str | None 
     from teachtool.rig.operator import make_operator
 
     opts = options or RigOptions()
+    check_rig_specs(rig, arm, skin, opts.operator)  # a bad spec is usage (exit 2), checked first
     rig_extra(opts)  # the rig config file, read once, before anything is built
     arm_spec = arm or rig or "twin"
     skin_spec = skin or rig or "twin"
     arm_kind, arm_arg = _split(arm_spec)
     skin_kind, skin_arg = _split(skin_spec)
-    check_operator(arm_spec, skin_spec, opts.operator)  # before anything is built
-    for kind, table, what in ((arm_kind, ARM_BACKENDS, "arm"), (skin_kind, SKIN_BACKENDS, "skin")):
-        if kind != "twin" and kind not in table:
-            known = ", ".join(["twin", *table])
-            raise RigError(f"unknown {what} spec {kind!r}: known kinds are {known}")
     twin = None
     if arm_kind == "twin" or skin_kind == "twin":
         twin = _twin_rig(opts)
