@@ -13,7 +13,22 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
+from teachtool.ranges import RATE_HZ, Range, RangeError
 from teachtool.types import DEFAULT_RATE_HZ, N_CHANNELS
+
+#: The documented range of each number of a ``ModelConfig`` (and so of a model file): a file
+#: with a negative hidden size or a zero clip is refused when read, not when it runs.
+MODEL_RANGES: dict[str, Range] = {
+    "n_skin_channels": Range(1, 1024, "channels", integer=True),
+    "rate_hz": RATE_HZ,
+    "hidden1": Range(1, 4096, "units", integer=True),
+    "hidden2": Range(1, 4096, "units", integer=True),
+    "dropout": Range(0.0, 1.0, hi_open=True),
+    "baseline_samples": Range(1, 10000, "samples", integer=True),
+    #: A scale floor above the ADC's whole range (65535 counts) would flatten every input.
+    "min_scale_counts": Range(0.0, 65535.0, "counts", lo_open=True),
+    "input_clip": Range(0.0, 1e6, lo_open=True),
+}
 
 
 @dataclass
@@ -63,6 +78,20 @@ class ModelConfig:
     def n_inputs(self) -> int:
         return len(self.channels)
 
+    def validate(self, where: str = "model_config") -> None:
+        """Refuse a number outside ``MODEL_RANGES`` or a channel outside the skin: RangeError
+        (a UserError and a ValueError) naming ``where.field``."""
+        for name, rng in MODEL_RANGES.items():
+            setattr(self, name, rng.check(getattr(self, name), f"{where}.{name}"))
+        if not isinstance(self.mode_head, bool):
+            raise RangeError(f"{where}.mode_head", f"must be true or false (got "
+                                                   f"{self.mode_head!r})")
+        chans = Range(0, self.n_skin_channels - 1, integer=True)
+        if not self.channels:
+            raise RangeError(f"{where}.channels", "needs at least one channel")
+        self.channels = tuple(chans.check(c, f"{where}.channels[{j}]")
+                              for j, c in enumerate(self.channels))
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["channels"] = list(self.channels)
@@ -73,7 +102,7 @@ class ModelConfig:
         known = {f.name for f in fields(cls)}
         kw = {k: v for k, v in d.items() if k in known}
         if "channels" in kw:
-            kw["channels"] = tuple(int(c) for c in kw["channels"])
+            kw["channels"] = tuple(kw["channels"])  # checked, as numbers, by validate()
         return cls(**kw)
 
 
@@ -182,3 +211,4 @@ class TrainConfig:
             raise ValueError("dropout must be in [0, 1)")
         if m.baseline_samples < 1:
             raise ValueError("baseline_samples must be at least 1")
+        m.validate("model")

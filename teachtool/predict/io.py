@@ -20,7 +20,8 @@ import numpy as np
 import torch
 
 from teachtool.errors import UserError
-from teachtool.predict.config import ModelConfig
+from teachtool.predict.config import MODEL_RANGES, ModelConfig
+from teachtool.ranges import Range, RangeError
 from teachtool.predict.dataset import Normaliser
 from teachtool.predict.model import FailureNet, Predictor
 
@@ -73,11 +74,15 @@ def load_model(path: str | os.PathLike, expect_channels: int | None = None) -> P
                         f"reads version {VERSION}")
     try:
         cfg = ModelConfig.from_dict(payload["model_config"])
+        cfg.validate()
         norm = Normaliser.from_dict(payload["normaliser"])
         codes = [str(c) for c in payload.get("codes", [])]
         state = payload["state_dict"]
+    except RangeError as e:
+        raise UserError(f"{path}: {e}") from None
     except (KeyError, TypeError, ValueError) as e:
         raise UserError(f"{path}: model file is missing or has a bad field ({e})") from None
+    _check_normaliser(path, norm)
     if expect_channels is not None and cfg.n_skin_channels != expect_channels:
         raise UserError(f"{path}: model was trained for a {cfg.n_skin_channels}-channel skin, "
                         f"this skin has {expect_channels} channels")
@@ -86,6 +91,12 @@ def load_model(path: str | os.PathLike, expect_channels: int | None = None) -> P
         raise UserError(f"{path}: normalisation does not match the model's {cfg.n_inputs} inputs")
     if any(not 0 <= c < cfg.n_skin_channels for c in cfg.channels):
         raise UserError(f"{path}: model inputs name channels outside 0..{cfg.n_skin_channels - 1}")
+    if not isinstance(state, dict):
+        raise UserError(f"{path}: state_dict is not a mapping of weights")
+    for name, t in state.items():
+        # NaN or infinite weights make every prediction NaN: refuse them when read, naming one.
+        if isinstance(t, torch.Tensor) and t.is_floating_point() and not torch.isfinite(t).all():
+            raise UserError(f"{path}: weight {name!r} holds NaN or infinite values")
     net = FailureNet(cfg, n_codes=len(codes))
     try:
         net.load_state_dict(state, strict=True)
@@ -94,3 +105,16 @@ def load_model(path: str | os.PathLike, expect_channels: int | None = None) -> P
         raise UserError(f"{path}: weights do not fit the model described in the file "
                         f"({first[:200]})") from None
     return Predictor(net, norm, codes, payload.get("info") or {})
+
+
+def _check_normaliser(path: Path, norm: Normaliser) -> None:
+    """The normalisation's numbers in the ranges a model config documents: every scale finite
+    and above 0 counts (a zero scale divides by zero), the clip and baseline in range."""
+    try:
+        MODEL_RANGES["baseline_samples"].check(norm.baseline_samples, "normaliser.baseline_samples")
+        MODEL_RANGES["input_clip"].check(norm.input_clip, "normaliser.input_clip")
+        scale = Range(0.0, 1e9, "counts", lo_open=True)
+        for j, v in enumerate(np.asarray(norm.scale_counts, dtype=np.float64).reshape(-1)):
+            scale.check(float(v), f"normaliser.scale_counts[{j}]")
+    except RangeError as e:
+        raise UserError(f"{path}: {e}") from None

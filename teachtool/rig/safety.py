@@ -12,6 +12,7 @@ rz radians, base frame).
 from __future__ import annotations
 
 import math
+import numbers
 import os
 from dataclasses import asdict, dataclass, field, fields
 
@@ -54,10 +55,16 @@ class SafetyLimits:
     min_step_s: float = 0.002
 
     def __post_init__(self) -> None:
-        self.workspace_min_m = tuple(float(v) for v in self.workspace_min_m)  # type: ignore
-        self.workspace_max_m = tuple(float(v) for v in self.workspace_max_m)  # type: ignore
-        if len(self.workspace_min_m) != 3 or len(self.workspace_max_m) != 3:
-            raise ValueError("workspace_min_m and workspace_max_m need 3 values (x, y, z metres)")
+        for name in ("workspace_min_m", "workspace_max_m"):
+            v = getattr(self, name)
+            # A TOML string or a bare number is a wrong type: say which key, not "not iterable".
+            ok = isinstance(v, (list, tuple, np.ndarray)) and len(v) == 3 and all(
+                isinstance(x, numbers.Real) and not isinstance(x, bool) and math.isfinite(x)
+                for x in v)
+            if not ok:
+                raise ValueError(f"safety limit {name} must be 3 finite numbers (x, y, z "
+                                 f"metres), got {v!r}")
+            setattr(self, name, tuple(float(x) for x in v))
         for lo, hi, ax in zip(self.workspace_min_m, self.workspace_max_m, "xyz"):
             if not lo < hi:
                 raise ValueError(f"workspace {ax}: min {lo} m must be below max {hi} m")
