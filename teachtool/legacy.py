@@ -277,6 +277,10 @@ def export_legacy(session: Session, out_dir, stem: str | None = None, *,
     it was; otherwise one is made from the samples. Refuses to overwrite unless asked."""
     out_dir = Path(out_dir)
     stem = stem or session.name
+    if out_dir.exists() and not out_dir.is_dir():
+        # Never written over, --force or not: --force is for the two files inside the folder.
+        raise UserError(f"{out_dir}: is a file, not a folder; refusing to touch it "
+                        "(give a folder for the _data.csv and _traj.json)")
     rec = session.load_demo()
     data_p = out_dir / f"{stem}_data.csv"
     traj_p = out_dir / f"{stem}_traj.json"

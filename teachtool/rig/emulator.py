@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import errno
+import math
 import os
 import select
 import threading
@@ -162,8 +163,25 @@ def load_session_skin(arg: str, sessions_dir=None) -> np.ndarray:
 def _read_skin_csv(path: Path) -> np.ndarray:
     from teachtool.errors import FileFormatError
 
+    with open(path, "rb") as fb:
+        head = fb.read(8192)
+    if b"\0" in head:
+        raise FileFormatError(path, "binary data (NUL bytes), not a CSV text file; expected a "
+                                    "session's demo.csv or a legacy _data.csv")
+    try:
+        return _parse_skin_csv(path)
+    except UnicodeDecodeError as e:
+        raise FileFormatError(path, f"not UTF-8 text at byte {e.start}; expected a CSV text "
+                                    "file (a session's demo.csv or a legacy _data.csv)") from None
+    except csv.Error as e:
+        raise FileFormatError(path, f"not a readable CSV file ({e})") from None
+
+
+def _parse_skin_csv(path: Path) -> np.ndarray:
+    from teachtool.errors import FileFormatError
+
     rows: list[list[float]] = []
-    with open(path, newline="") as fh:
+    with open(path, newline="", encoding="utf-8") as fh:
         lines = (ln for ln in fh if not ln.startswith("#"))
         reader = csv.reader(lines)
         header = next(reader, None)
@@ -182,10 +200,13 @@ def _read_skin_csv(path: Path) -> np.ndarray:
             if len(vals) != N_CHANNELS or any(v.strip() == "" for v in vals):
                 continue
             try:
-                rows.append([float(v) for v in vals])
+                row_vals = [float(v) for v in vals]
             except ValueError as e:
                 raise FileFormatError(path, f"skin value is not a number ({e})",
                                       line=lineno) from None
+            if not all(math.isfinite(v) for v in row_vals):
+                raise FileFormatError(path, "skin value is not a finite number", line=lineno)
+            rows.append(row_vals)
     if not rows:
         raise FileFormatError(path, "no rows with 32 skin values")
     return np.array(rows)
