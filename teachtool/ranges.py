@@ -15,6 +15,7 @@ readers share it.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 from teachtool.errors import UserError
@@ -72,7 +73,7 @@ class Range:
     def check(self, value, what: str | None = None):
         """``value`` (a number from a file or a widget) as an int or float if it is in range;
         else ``RangeError``. A bool or a string is not a number here (TOML ``true`` is not 1)."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             got = repr(value) if isinstance(value, str) else type(value).__name__
             raise RangeError(what, f"{self.expected()} (got {got})")
         v = float(value)

@@ -54,6 +54,7 @@ class ReplaySetup:
     def validate(self, limits=None) -> None:
         """Refuse a setup that cannot run: the perturbation radius is checked against
         ``limits`` (the rig's ``SafetyLimits``; default: the defaults every rig starts from)."""
+        from teachtool import ranges
         from teachtool.errors import UserError
         from teachtool.experiment import MODES
         from teachtool.rig.safety import DEFAULT_LIMITS
@@ -64,11 +65,14 @@ class ReplaySetup:
             raise UserError(f"unknown mode {self.mode!r}")
         if self.mode != "open-loop" and not self.model_path:
             raise UserError(f"mode {self.mode!r} needs a model: press m to pick one")
-        if not 1 <= int(self.n_trials) <= 10000:
-            raise UserError("number of trials must be 1..10000")
-        r = float(self.perturb_mm)
-        if not r >= 0:
-            raise UserError("perturbation radius must be 0 mm or more")
+        # The same documented ranges as the CLI's options (teachtool.ranges), then the rig's
+        # own perturbation limit.
+        self.n_trials = ranges.N_TRIALS.check(self.n_trials, "number of trials")
+        self.seed = ranges.SEED.check(self.seed, "batch seed")
+        r = self.perturb_mm = ranges.PERTURB_MM.check(self.perturb_mm, "perturbation radius")
+        if self.warmup_samples is not None:
+            self.warmup_samples = ranges.WARMUP_SAMPLES.check(self.warmup_samples,
+                                                              "warm-up samples")
         (limits or DEFAULT_LIMITS).check_perturbation(r / 1000.0)
         if self.mode in ("recover", "alternate", "alternate-blind") and self.recovery is not None:
             self.recovery.validate()

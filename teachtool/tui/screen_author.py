@@ -202,14 +202,15 @@ class AuthorScreen(TeachtoolScreen):
         def done(ans: dict | None) -> None:
             if ans is None:
                 return
+            from teachtool.ranges import K_SEGMENTS, RangeError
+
             text = ans["k"].strip().lower()
             k = None
             if text not in ("", "auto", "a"):
                 try:
-                    k = int(text)
-                except ValueError:
-                    self.notify(f"k must be a whole number of segments or blank, got {text!r}",
-                                severity="error")
+                    k = K_SEGMENTS.parse(text, "segments k")
+                except RangeError as e:
+                    self.notify(f"{e} (or blank for automatic)", severity="error")
                     return
             self._do_propose(k)
 
@@ -274,12 +275,14 @@ class AuthorScreen(TeachtoolScreen):
         def done(ans: dict | None) -> None:
             if ans is None:
                 return
+            from teachtool.ranges import OFFSET_MM
             from teachtool.types import ObjectSpec
 
             with self.guard("preview"):
                 t_obj = ObjectSpec.parse(taught)
                 target = ObjectSpec.parse(ans["object"] or taught)
-                off = [float(v) / 1000.0 for v in (ans["dx"] or "0", ans["dy"] or "0")]
+                off = [OFFSET_MM.parse(v or "0", what) / 1000.0
+                       for v, what in ((ans["dx"], "moved by x"), (ans["dy"], "moved by y"))]
                 poses = m.adapted(t_obj, target, (off[0], off[1], 0.0))
                 self._preview = preview_text(m, poses, t_obj.spec, target.spec, off)
                 pv.update(self._preview)

@@ -300,14 +300,17 @@ class ReplayScreen(TeachtoolScreen):
         def done(ans: dict | None) -> None:
             if not ans:
                 return
+            from teachtool import ranges
             from teachtool.types import ObjectSpec
 
             with self.guard("replay settings"):
                 obj = ObjectSpec.parse(ans["object"] or st.object_spec).spec
-                r = float(ans["radius"])
-                n = int(ans["trials"])
-                seed = int(ans["seed"])
-                warm = int(ans["warmup"]) if ans.get("warmup") else None
+                # Each field checked against the range its CLI option documents.
+                r = ranges.PERTURB_MM.parse(ans["radius"], "perturbation radius")
+                n = ranges.N_TRIALS.parse(ans["trials"], "number of trials")
+                seed = ranges.SEED.parse(ans["seed"], "batch seed")
+                warm = ranges.WARMUP_SAMPLES.parse(ans["warmup"], "warm-up samples") \
+                    if ans.get("warmup") else None
                 new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, st.recovery)
                 new.validate(self.settings.safety_limits())
                 self.setup = new

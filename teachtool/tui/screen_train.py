@@ -236,9 +236,15 @@ class TrainScreen(TeachtoolScreen):
         def done(ans: dict | None) -> None:
             if not ans:
                 return
+            from teachtool import ranges
+
             with self.guard("training settings"):
-                new = TrainSetup(int(ans["epochs"]), float(ans["held_out"]),
-                                 int(ans["augment"]), int(ans["seed"]), int(ans["threads"]))
+                # The ranges `teachtool train` documents for the same settings.
+                new = TrainSetup(ranges.EPOCHS.parse(ans["epochs"], "epochs"),
+                                 ranges.HELD_OUT.parse(ans["held_out"], "held out"),
+                                 ranges.AUGMENT_FACTOR.parse(ans["augment"], "augmented copies"),
+                                 ranges.SEED.parse(ans["seed"], "seed"),
+                                 ranges.THREADS.parse(ans["threads"], "torch threads"))
                 new.config().validate()
                 self.setup = new
             self._update_dataset()
