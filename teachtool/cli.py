@@ -52,7 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:
+        # A usage mistake (one line on stderr, exit 2) or --help/--version (exit 0): returned,
+        # not raised, so an in-process caller gets the code like any other outcome.
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     if not getattr(args, "func", None):
         if args.command is None:
             from teachtool.commands.ui import run_ui

@@ -112,8 +112,8 @@ def test_tag_by_position_and_sample_and_keep_on_reproposal(tmp_path, capsys):
     (["keypoints", "syn", "--set", "0,50,300"], "outside the demonstration"),
     (["keypoints", "syn", "--set", "3,50,249"], "first keypoint must be"),
     (["keypoints", "syn", "--set", "0,a,249"], "not a sample index"),
-    (["keypoints", "syn", "--k", "0"], "k must be"),
-    (["keypoints", "syn", "--tol-mm", "0"], "must be positive"),
+    (["keypoints", "syn", "--k", "0"], "--k: must be a whole number in [1, 1000] (got 0)"),
+    (["keypoints", "syn", "--tol-mm", "0"], "--tol-mm: must be a finite number in (0, 1000] mm"),
     (["keypoints", "nosuch"], "no such session"),
 ])
 def test_user_errors_exit_2_with_one_line(tmp_path, capsys, argv, match):
