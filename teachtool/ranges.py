@@ -101,20 +101,23 @@ class Range:
 
 
 def parse_list(text: str, rng: Range, counts: tuple[int, ...], what: str | None = None,
-               example: str = "") -> list:
-    """Comma-separated numbers (``DX,DY[,DZ]``), each checked against ``rng``; ``counts``: how
-    many may be given."""
-    parts = [p for p in str(text).split(",")]
+               form: str = "", example: str = "") -> list:
+    """Comma-separated numbers, each checked against ``rng``; ``counts``: how many may be
+    given; ``form`` (``DX,DY[,DZ]``) and ``example`` (``2,0``) go into the message."""
+    parts = str(text).split(",")
     n_text = " or ".join(str(c) for c in counts)
+    shape = f"{form}, " if form else ""
+    ex = f" (e.g. {example})" if example else ""
     if len(parts) not in counts:
-        ex = f", e.g. {example}" if example else ""
-        raise RangeError(what, f"expected {n_text} comma-separated numbers{ex} (got {text!r})")
+        raise RangeError(what, f"expected {shape}{n_text} comma-separated numbers{ex} "
+                               f"(got {text!r})")
     out = []
     for j, p in enumerate(parts):
         try:
             out.append(rng.parse(p))
         except RangeError as e:
-            raise RangeError(what, f"item {j + 1}: {e.detail}") from None
+            raise RangeError(what, f"expected {form or 'numbers'}{ex}: item {j + 1} "
+                                   f"{e.detail}") from None
     return out
 
 

@@ -42,15 +42,17 @@ class NumberType:
 class NumberListType:
     """``type=`` for comma-separated numbers (``DX,DY[,DZ]``), each in ``range``."""
 
-    def __init__(self, rng: Range, counts: tuple[int, ...], example: str) -> None:
+    def __init__(self, rng: Range, counts: tuple[int, ...], form: str, example: str) -> None:
         self.range = rng
         self.counts = counts
+        self.form = form
         self.example = example
         self.__name__ = "numbers"
 
     def __call__(self, text: str) -> list:
         try:
-            return parse_list(text, self.range, self.counts, example=self.example)
+            return parse_list(text, self.range, self.counts, form=self.form,
+                              example=self.example)
         except RangeError as e:
             raise argparse.ArgumentTypeError(e.detail) from None
 
@@ -87,8 +89,9 @@ def number(rng: Range) -> NumberType:
     return NumberType(rng)
 
 
-def numbers(rng: Range, counts: tuple[int, ...], example: str = "") -> NumberListType:
-    return NumberListType(rng, counts, example)
+def numbers(rng: Range, counts: tuple[int, ...], form: str, example: str = "") -> NumberListType:
+    """Comma-separated numbers in the shape ``form`` (e.g. ``DX,DY[,DZ]``), ``counts`` of them."""
+    return NumberListType(rng, counts, form, example)
 
 
 def finite_float(lo: float, hi: float, unit: str = "", *, lo_open: bool = False,

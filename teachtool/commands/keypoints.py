@@ -47,7 +47,7 @@ def register(subparsers) -> None:
     p.add_argument("--tol-deg", type=number(ranges.TOL_DEG), default=2.0, metavar="DEG",
                    help="rotation tolerance of --auto, degrees (default 2)")
     p.add_argument("--thumb-axis", default=None, metavar="X,Y,Z",
-                   type=numbers(ranges.AXIS_COMPONENT, (3,), "0,1,0"),
+                   type=numbers(ranges.AXIS_COMPONENT, (3,), "X,Y,Z", "0,1,0"),
                    help="direction toward the thumb in the tool frame, used by the thumb/finger "
                         "contact classes (default: the existing template's, else the session's "
                         "'thumb_axis', else +y: 0,1,0; write --thumb-axis=-1,0,0 when the first "

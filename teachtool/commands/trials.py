@@ -53,7 +53,7 @@ def register(sub) -> None:
     p.add_argument("--blind-at", type=number(ranges.BLIND_AT_S), default=7.0, metavar="S",
                    help="trajectory time (s) at which the blind control group's recovery starts")
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
-                   type=numbers(ranges.RECOVER_STEP_MM, (2, 3), "2,0"),
+                   type=numbers(ranges.RECOVER_STEP_MM, (2, 3), "DX,DY[,DZ]", "2,0"),
                    help="recovery shift per ramp step in mm, base frame (default 2,0: +8 mm "
                         "in x over 4 steps, the shift the twin's recovery oracle found to "
                         "rescue most index traps; BENCHMARKS.md, 'Twin outcomes')")
