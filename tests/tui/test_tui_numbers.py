@@ -1,0 +1,114 @@
+"""The UI's number fields take the same documented ranges as the CLI's options
+(``teachtool.ranges``): NaN, infinities, negative counts and values beyond the maximum become
+one notification naming the field and the range, and the settings stay as they were (issue 12,
+section 3)."""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+
+import pytest
+
+from teachtool.tui.app import make_app
+from teachtool.tui.replay_runner import ReplaySetup
+from teachtool.tui.settings import UiSettings
+
+from fakes import make_session, replay_factory
+
+FIXED_NOW = dt.datetime(2026, 12, 13, 9, 30, tzinfo=dt.timezone.utc)
+
+
+def build_app(tmp_path):
+    make_session(tmp_path / "sessions")
+    st = UiSettings(sessions_dir=tmp_path / "sessions", now=lambda: FIXED_NOW, hangup_exit=False,
+                    realtime=False, session="s1")
+    return make_app(st, replay_rig_factory=replay_factory(), models_dir=tmp_path / "models")
+
+
+async def fill(pilot, app, values: dict) -> None:
+    await pilot.press("e")
+    await pilot.pause()
+    for key, val in values.items():
+        app.screen.query_one(f"#f-{key}").value = val
+    await pilot.press("ctrl+s")
+    await pilot.pause()
+
+
+def notes(app) -> str:
+    return " | ".join(str(n.message) for n in app._notifications)
+
+
+REPLAY_CASES = [
+    ({"radius": "nan"}, "perturbation radius: must be a finite number in [0, 100] mm (got nan)"),
+    ({"radius": "-1"}, "perturbation radius: must be a finite number in [0, 100] mm (got -1)"),
+    ({"radius": "inf"}, "(got inf)"),
+    ({"trials": "0"}, "number of trials: must be a whole number in [1, 10000] (got 0)"),
+    ({"trials": "1e9"}, "number of trials: must be a whole number in [1, 10000]"),
+    ({"seed": "-3"}, "batch seed: must be a whole number in [0, 4294967295] (got -3)"),
+    ({"seed": "1.5"}, "batch seed: must be a whole number"),
+    ({"warmup": "-5"}, "warm-up samples: must be a whole number in [0, 10000] samples (got -5)"),
+]
+
+
+@pytest.mark.parametrize("values,message", REPLAY_CASES)
+def test_replay_settings_refuse_out_of_range_numbers(tmp_path, values, message):
+    async def run():
+        app = build_app(tmp_path)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            assert scr.MODE == "replay"
+            await fill(pilot, app, {"radius": "3", "trials": "7", "seed": "4", "warmup": "30"})
+            good = scr.setup
+            assert (good.perturb_mm, good.n_trials, good.seed) == (3.0, 7, 4)
+            app.clear_notifications()
+            await fill(pilot, app, values)
+            assert message in notes(app)
+            assert scr.setup is good  # unchanged
+
+    asyncio.run(run())
+
+
+TRAIN_CASES = [
+    ({"epochs": "0"}, "epochs: must be a whole number in [1, 1000] (got 0)"),
+    ({"held_out": "nan"}, "held out: must be a finite number in [0, 100000] (got nan)"),
+    ({"augment": "-10"}, "augmented copies: must be a whole number in [1, 10000] (got -10)"),
+    ({"seed": "inf"}, "seed: must be a whole number in [0, 4294967295] (got inf)"),
+    ({"threads": "1000"}, "torch threads: must be a whole number in [0, 256] (got 1000)"),
+]
+
+
+@pytest.mark.parametrize("values,message", TRAIN_CASES)
+def test_training_settings_refuse_out_of_range_numbers(tmp_path, values, message):
+    async def run():
+        app = build_app(tmp_path)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("6")
+            await pilot.pause()
+            scr = app.screen
+            assert scr.MODE == "train"
+            before = scr.setup
+            app.clear_notifications()
+            await fill(pilot, app, values)
+            assert message in notes(app)
+            assert scr.setup is before
+
+    asyncio.run(run())
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("n_trials", 0, "number of trials: must be a whole number in [1, 10000] (got 0)"),
+    ("perturb_mm", float("nan"), "perturbation radius: must be a finite number in [0, 100] mm"),
+    ("seed", -1, "batch seed: must be a whole number"),
+    ("warmup_samples", -2, "warm-up samples: must be a whole number"),
+])
+def test_replay_setup_validate_uses_the_same_ranges(field, value, message):
+    """Every front end builds a ReplaySetup: its validate() applies the ranges too."""
+    from teachtool.errors import UserError
+
+    st = ReplaySetup(**{field: value})
+    with pytest.raises(UserError) as e:
+        st.validate()
+    assert message in str(e.value)
