@@ -1,8 +1,9 @@
 """Command-line entry point: ``teachtool [COMMAND] ...``; no command opens the terminal UI.
 
 Each command lives in ``teachtool/commands/<name>.py`` with ``register(subparsers)`` adding its
-parser and setting ``func``. ``--json`` commands print exactly one JSON object on stdout; progress
-and logs go to stderr.
+parser and setting ``func``; every numeric option takes its type from ``commands/argtypes.py``.
+``--json`` commands print exactly one JSON object on stdout; progress and logs go to stderr.
+Exit codes: 2 for a usage mistake, 3 for a rig fault (``teachtool/errors.py``).
 """
 
 from __future__ import annotations

@@ -1,5 +1,11 @@
 """Errors a user can cause. The CLI prints their message on one line (no traceback) and exits 2;
-the UI shows it as a notification."""
+the UI shows it as a notification.
+
+Exit codes of ``teachtool``: 0 done; 2 a usage mistake (a bad option, number, spec or file:
+``UserError`` and argparse's own errors, before any work starts where it can be known then); 3 a
+rig fault (``teachtool.rig.base.RigError``: protective stop, lost link, unreachable controller);
+130 interrupted. A malformed rig spec is a ``SpecError`` (2), not a rig fault: nothing was
+asked of the hardware yet. Out-of-range numbers raise ``teachtool.ranges.RangeError``."""
 
 from __future__ import annotations
 
