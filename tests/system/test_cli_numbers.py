@@ -213,3 +213,20 @@ def test_values_in_range_are_accepted(cmd, name):
     ns = p.parse_args([good if v == "__VALID__" else v.replace("__VALID__", good)
                        for v in argv])
     assert getattr(ns, target.dest) is not None
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["record"], "teachtool record: the following arguments are required: --session"),
+    (["trials", "s", "--bogus"], "teachtool: unrecognized arguments: --bogus"),
+    (["nosuch"], "teachtool: COMMAND: invalid choice: 'nosuch'"),
+    (["trials", "s", "--n"], "teachtool trials: --n: expected one argument"),
+])
+def test_other_usage_mistakes_are_one_line_too(tmp_path, capsys, argv, needle):
+    rc = main(["--sessions-dir", str(tmp_path / "sessions"), *argv])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.strip().splitlines() == [err.strip()] and needle in err, err
+
+
+def test_help_still_exits_0(capsys):
+    assert main(["trials", "--help"]) == 0
+    assert "(allowed: [0, 100] mm)" in " ".join(capsys.readouterr().out.split())
