@@ -48,7 +48,7 @@ def run_import(args: argparse.Namespace) -> int:
         try:
             obj = ObjectSpec.parse(args.object).spec
         except ValueError as e:
-            raise UserError(str(e))
+            raise UserError(f"--object: {e}") from None
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
     r = import_legacy(root, args.session, args.data_csv, args.traj, object_spec=obj)
     for w in r.warnings:

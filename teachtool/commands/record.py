@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         obj = ObjectSpec.parse(args.object or DEFAULT_OBJECT.spec)
     except ValueError as e:
-        raise UserError(str(e))
+        raise UserError(f"--object: {e}") from None
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
     if (root / args.session).exists() and any((root / args.session).iterdir()):
         raise UserError(f"session {args.session!r} already exists at {root / args.session}; "

@@ -128,7 +128,10 @@ def cmd_trials(args) -> int:
 
     check_rig_specs(args.rig, args.arm, args.skin, args.operator)
     session = _open(args)
-    target = ObjectSpec.parse(args.object) if args.object else None
+    try:
+        target = ObjectSpec.parse(args.object) if args.object else None
+    except ValueError as e:
+        raise UserError(f"--object: {e}") from None
     plan_inputs = plan_inputs_from_session(session, target)
     model_path = None
     if args.predict:

@@ -180,8 +180,29 @@ def _argv(cmd: str, name: str, text: str) -> list[str]:
     return head + opts + ["--"] + vals
 
 
+@pytest.fixture
+def no_work(monkeypatch):
+    """Every command's handler replaced by one that records the call: a refused number must
+    never reach it (and a broken check cannot start an emulator that serves forever)."""
+    import teachtool.cli as cli
+
+    started: list[str] = []
+    real = cli.build_parser
+
+    def build():
+        parser = real()
+        for name, p in _subparsers(parser):
+            if p.get_default("func") is not None:
+                p.set_defaults(func=lambda args, name=name: started.append(name) or 99)
+        return parser
+
+    monkeypatch.setattr(cli, "build_parser", build)
+    return started
+
+
 @pytest.mark.parametrize("cmd,name,text,expect", CASES)
-def test_out_of_range_numbers_exit_2_with_one_line(tmp_path, capsys, cmd, name, text, expect):
+def test_out_of_range_numbers_exit_2_with_one_line(tmp_path, capsys, no_work, cmd, name, text,
+                                                   expect):
     sessions = tmp_path / "sessions"
     argv = ["--sessions-dir", str(sessions), "--models-dir", str(tmp_path / "models")] + \
         _argv(cmd, name, text)
@@ -196,7 +217,8 @@ def test_out_of_range_numbers_exit_2_with_one_line(tmp_path, capsys, cmd, name, 
     if expect is not None:
         assert "must be a" in lines[0] and expect in lines[0], lines[0]
     assert out == ""
-    assert not sessions.exists() and not (tmp_path / "models").exists()  # no work started
+    assert no_work == []  # the command's handler never ran
+    assert not sessions.exists() and not (tmp_path / "models").exists()
 
 
 @pytest.mark.parametrize("cmd,name", sorted({(c.values[0], c.values[1]) for c in CASES}))

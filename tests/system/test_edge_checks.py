@@ -46,8 +46,11 @@ def _assert_refused(rc, out, err, root, *needles):
     (["trials", "s", "--temperature-c", "1e6"], ["--temperature-c", "(got 1e6)"]),
     (["trials", "s", "--seed", "-1"], ["--seed", "whole number in [0, 4294967295]"]),
     (["record", "--session", "r", "--object", "sphere:0.001", "--duration", "1"],
-     ["sphere:0.001", "diameter", "[10, 150] mm"]),
-    (["trials", "s", "--object", "sphere:300"], ["sphere:300", "diameter", "[10, 150] mm"]),
+     ["--object", "sphere:0.001", "diameter", "[10, 150] mm"]),
+    (["trials", "s", "--object", "sphere:300"],
+     ["--object", "sphere:300", "diameter", "[10, 150] mm"]),
+    (["import-legacy", "x_data.csv", "--session", "r", "--object", "cylinder:40x5"],
+     ["--object", "height", "(got 5)"]),
     (["trials", "s", "--object", "box:40x40x1.2.3"], ["height", "'1.2.3'"]),
     (["keypoints", "s", "--k", "120"], ["k=120", "120"]),
     (["keypoints", "s", "--k", "5000"], ["--k", "[1, 1000]"]),
@@ -59,7 +62,6 @@ def _assert_refused(rc, out, err, root, *needles):
     (["skin-emulator", "--frames", "-1"], ["--frames", "whole number"]),
     (["trials", "s", "--recover-step-mm", "nan,0"], ["--recover-step-mm", "item 1"]),
     (["keypoints", "s", "--thumb-axis", "0,inf,0"], ["--thumb-axis", "item 2"]),
-    (["ur-emulator", "--pose", "0.4,0,0.2,nan,0,0"], ["--pose", "rx"]),
 ])
 def test_issue_cases_are_refused_before_any_work(capsys, root, argv, needles):
     _assert_refused(*_run(capsys, root, *argv), root, *needles)
