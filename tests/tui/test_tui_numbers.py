@@ -112,3 +112,32 @@ def test_replay_setup_validate_uses_the_same_ranges(field, value, message):
     with pytest.raises(UserError) as e:
         st.validate()
     assert message in str(e.value)
+
+
+@pytest.mark.parametrize("key,values,message", [
+    ("p", {"k": "-3"}, "segments k: must be a whole number in [1, 1000] (got -3)"),
+    ("p", {"k": "nan"}, "segments k: must be a whole number in [1, 1000] (got nan)"),
+    ("v", {"dx": "nan"}, "moved by x: must be a finite number in [-100, 100] mm (got nan)"),
+    ("v", {"dy": "1e9"}, "moved by y: must be a finite number in [-100, 100] mm (got 1e9)"),
+    ("v", {"object": "sphere:0.001"}, "diameter: must be a finite number in [10, 150] mm"),
+])
+def test_author_fields_refuse_out_of_range_numbers(tmp_path, key, values, message):
+    async def run():
+        app = build_app(tmp_path)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("3")
+            await pilot.pause()
+            scr = app.screen
+            assert scr.MODE == "author"
+            before = [kp.index for kp in scr.model.keypoints]
+            app.clear_notifications()
+            await pilot.press(key)
+            await pilot.pause()
+            for k, val in values.items():
+                app.screen.query_one(f"#f-{k}").value = val
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            assert message in notes(app)
+            assert [kp.index for kp in scr.model.keypoints] == before
+
+    asyncio.run(run())
