@@ -114,7 +114,8 @@ def _cases():
                 texts.append(",".join(ok[:5]))
                 expect = None
             for text in texts:
-                yield pytest.param(cmd, name, text, expect, id=f"{cmd or 'teachtool'} {name}={text}")
+                yield pytest.param(cmd, name, text, expect,
+                                   id=f"{cmd or 'teachtool'} {name}={text}")
 
 
 CASES = list(_cases())
