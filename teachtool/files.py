@@ -1,21 +1,25 @@
 """Files, read and written the one way the project does: text with errors naming the file, TOML
-read with the line of a syntax error, TOML written by write-then-rename, and the one converter
-to TOML-writable values (``toml_safe``).
+read with the line of a syntax error, files written by write-then-rename (``atomic_file``,
+``write_toml_atomic``), write errors turned into one-line ``StorageError``s naming the path
+(``storage_errors``), the probe of a folder before long work (``check_writable``), and the one
+converter to TOML-writable values (``toml_safe``).
 
 Imports tomllib and tomli_w only (no mujoco, textual or torch)."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import os
 import re
 import tomllib
 from pathlib import Path
+from typing import IO, Iterator
 
 import numpy as np
 import tomli_w
 
-from teachtool.errors import FileFormatError
+from teachtool.errors import FileFormatError, StorageError
 
 
 def fsync_dir(path: Path) -> None:
@@ -67,25 +71,85 @@ def toml_safe(obj):
     return str(obj)
 
 
-def write_toml_atomic(path, data: dict) -> None:
-    """Write ``data`` as TOML by write-then-rename: a temp file in the same folder, fsync,
-    ``os.replace``, fsync of the folder. None values are left out (TOML has no null)."""
+@contextlib.contextmanager
+def storage_errors(path, action: str = "cannot write") -> Iterator[None]:
+    """Turn an OSError inside the block into a StorageError naming ``path`` and the errno's
+    meaning: a write to a full or read-only disk raises OSError without a file name (from
+    ``write``, ``flush``, ``fsync``), so the writer, which knows the path, says it."""
+    try:
+        yield
+    except StorageError:
+        raise
+    except OSError as e:
+        raise StorageError(path, e, action) from None
+
+
+def _unlink_quietly(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+
+
+@contextlib.contextmanager
+def atomic_file(path, mode: str = "w", newline: str | None = "\n") -> Iterator[IO]:
+    """Write ``path`` by write-then-rename: yields a file open on a temp file in the same
+    folder; when the block ends without error the temp file is fsynced and ``os.replace``d onto
+    ``path`` (and the folder fsynced), so ``path`` is always the old or the new version. On any
+    error the temp file is removed (a full disk leaves no ``.tmp`` behind) and an OSError is
+    raised as a StorageError naming ``path``. ``mode`` "w" (UTF-8 text) or "wb"."""
     path = Path(path)
-    text = tomli_w.dumps(toml_safe(data))
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
+        with storage_errors(path):
+            if "b" in mode:
+                f = open(tmp, mode)
+            else:
+                f = open(tmp, mode, encoding="utf-8", newline=newline)
+            with f:
+                yield f
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
     except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
+        _unlink_quietly(tmp)
         raise
     fsync_dir(path.parent)
+
+
+def write_toml_atomic(path, data: dict) -> None:
+    """Write ``data`` as TOML by write-then-rename (``atomic_file``). None values are left out
+    (TOML has no null)."""
+    text = tomli_w.dumps(toml_safe(data))
+    with atomic_file(path) as f:
+        f.write(text)
+
+
+#: Bytes the writability probe writes: one page, so a file system with no free block fails.
+PROBE_BYTES = 4096
+
+
+def check_writable(folder, what: str = "") -> Path:
+    """Fail now, not after an hour of work, when ``folder`` cannot take new files: create it
+    if needed, write, fsync and remove a probe temp file in it. StorageError naming the folder
+    and the errno's meaning (full disk, read-only file system, no permission); returns the
+    folder. ``what`` says what the folder is for, in the message ("sessions folder")."""
+    folder = Path(folder)
+    label = f"{folder} ({what})" if what else str(folder)
+    with storage_errors(label, "cannot create the folder"):
+        folder.mkdir(parents=True, exist_ok=True)
+    probe = folder / f".teachtool-probe.{os.getpid()}.tmp"
+    try:
+        with storage_errors(label, "not writable"):
+            fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            try:
+                os.write(fd, b"\0" * PROBE_BYTES)
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+    finally:
+        _unlink_quietly(probe)
+    return folder
 
 
 _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")

@@ -45,9 +45,11 @@ from typing import Callable
 
 import numpy as np
 
+from teachtool.errors import StorageError, UserError
 from teachtool.files import toml_safe
 from teachtool.rig.base import Rig
 from teachtool.session import SampleWriter, Session
+from teachtool.session.trials import abort_reason
 from teachtool.types import DEFAULT_RATE_HZ, N_CHANNELS, Sample
 
 
@@ -283,18 +285,30 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
     Free drive is ended and the files are closed on every exit path."""
     rec = Recorder(rig, rate_hz, stop_event=stop_event, on_sample=on_sample)
     meta = session.meta
-    meta.update({"rate_hz": float(rate_hz), "status": "recording", "rig": rig.kind})
+    meta.update({"rate_hz": float(rate_hz), "rig": rig.kind})
     if rig.info:
         meta["rig_info"] = toml_safe(rig.info)
         # The hand's "toward the thumb" direction in the tool frame, when the rig knows it (the
         # twin does): template adaptation (thumb/finger contact classes) needs it.
         if "thumb_axis" in rig.info and "thumb_axis" not in meta:
             meta["thumb_axis"] = [float(v) for v in rig.info["thumb_axis"]]
-    session.save_meta()
+    # demo.csv first: its writer's flock is what tells a reader that the "recording" marker
+    # has a live recorder behind it.
     writer = session.demo_writer()
+    try:
+        session.mark_recording()
+    except BaseException:
+        writer.close_quietly()
+        try:
+            session.demo_path.unlink()  # header only: nothing recorded yet
+        except OSError:
+            pass
+        raise
     started_fd = False
     demo = None
     status = "error"
+    error: BaseException | None = None
+    close_error: StorageError | None = None
     try:
         rig.skin.start_stream()
         rig.arm.start_free_drive()
@@ -303,8 +317,6 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
         if scripted_seed is not None:
             start = getattr(rig, "start_scripted_demo", None)
             if start is None:
-                from teachtool.errors import UserError
-
                 raise UserError(f"rig {rig.kind!r} has no scripted demonstration (twin only)")
 
             def begin():
@@ -322,12 +334,26 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
 
         st = rec.run(writer, duration_s=duration_s, on_begin=begin_and_report)
         status = "complete" if st.stopped_by in ("duration", "max_samples") else "stopped"
+    except BaseException as e:
+        error = e
+        raise
     finally:
         try:
             if started_fd:
                 rig.arm.stop_free_drive()
         finally:
-            writer.close()
+            if error is None:
+                try:
+                    writer.close()
+                except StorageError as e:  # the last rows did not reach the disk
+                    error = close_error = e
+            else:
+                writer.close_quietly()  # the error in flight is the one to report
+            if isinstance(error, StorageError):
+                # A disk that refused a write: the recording is cut short, say why.
+                status = "aborted"
+                meta["abort_reason"] = abort_reason(error)
+            meta.pop("writer", None)
             st = rec.stats
             meta.update({
                 "samples": st.samples,
@@ -346,5 +372,15 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
                     demo.phase_boundaries, getattr(demo, "rate_hz", rate_hz), rate_hz,
                     st.samples)
                 meta["demo"] = "scripted"
-            session.save_meta()
+            if error is None:
+                session.save_meta()
+            else:
+                # On the way out of an error the final metadata may not be writable either (a
+                # full disk): the recorder's lock is released, so readers see it as aborted.
+                try:
+                    session.save_meta()
+                except (UserError, OSError):
+                    pass
+                if close_error is not None:
+                    raise close_error
     return st

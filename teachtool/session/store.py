@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 from pathlib import Path
 from typing import Sequence
@@ -14,7 +15,8 @@ from teachtool.session.recording import (
     DEMO_FILE, Recording, SCHEMA_VERSION, SESSION_FILE, TEMPLATE_FILE, TRIALS_DIR, TRIAL_FILE,
     TRIAL_SAMPLES,
 )
-from teachtool.session.trials import Trial, TrialWriter
+from teachtool.session.lock import LOCK_FILE, session_lock, stale_note, writer_alive, writer_info
+from teachtool.session.trials import Trial, TrialWriter, read_as_stale
 from teachtool.session.validation import (
     convert_labels, now_iso, validate_trial_meta, validate_label, validate_name, validate_session_meta,
 )
@@ -55,8 +57,13 @@ class Session:
             if any(path.iterdir()):
                 raise UserError(f"session {name!r} already exists at {path}; choose another "
                                 "name or remove it")
-        root.mkdir(parents=True, exist_ok=True)
-        path.mkdir(exist_ok=True)
+        from teachtool.files import storage_errors
+
+        with storage_errors(root, "cannot create the sessions folder"):
+            root.mkdir(parents=True, exist_ok=True)
+        made = not path.exists()
+        with storage_errors(path, "cannot create the session folder"):
+            path.mkdir(exist_ok=True)
         full = {
             "schema_version": SCHEMA_VERSION,
             "name": name,
@@ -76,8 +83,15 @@ class Session:
         full["schema_version"] = SCHEMA_VERSION
         full["name"] = name
         s = cls(path, full)
-        validate_session_meta(path / SESSION_FILE, toml_safe(full))
-        s.save_meta()
+        try:
+            validate_session_meta(path / SESSION_FILE, toml_safe(full))
+            s.save_meta()
+        except BaseException:
+            if made:
+                # A disk that refuses session.toml leaves no half-made session folder.
+                _remove_quietly(path / LOCK_FILE)
+                _rmdir_quietly(path)
+            raise
         return s
 
     @classmethod
@@ -93,10 +107,34 @@ class Session:
         validate_session_meta(f, meta)
         if isinstance(meta.get("created"), _dt.datetime):
             meta["created"] = meta["created"].isoformat()
-        return cls(path, meta)
+        s = cls(path, meta)
+        if meta.get("status") == "recording" and not writer_alive(s.demo_path,
+                                                                  meta.get("writer")):
+            # The recorder is gone without its final metadata (killed, or a full disk refused
+            # it): read as aborted, never as a recording in progress.
+            meta["status"] = "aborted"
+            meta.setdefault("abort_reason", stale_note(meta.get("writer")))
+            s.stale_marker = True
+        return s
+
+    #: True when session.toml said "recording" but its recorder is gone (read as aborted).
+    stale_marker = False
+
+    def locked(self):
+        """The session's metadata lock (``lock.session_lock``): hold it from reading a file of
+        the session to writing it back, so a concurrent change is not lost."""
+        return session_lock(self.path)
 
     def save_meta(self) -> None:
-        write_toml_atomic(self.path / SESSION_FILE, self.meta)
+        with self.locked():
+            write_toml_atomic(self.path / SESSION_FILE, self.meta)
+
+    def mark_recording(self) -> None:
+        """Say in session.toml that the demonstration is being recorded, and by whom (the
+        demo writer must be open: its flock is what readers check)."""
+        self.meta["status"] = "recording"
+        self.meta["writer"] = writer_info()
+        self.save_meta()
 
     # -- the demonstration --
 
@@ -134,7 +172,10 @@ class Session:
         return read_toml(self.template_path)
 
     def save_template(self, data: dict) -> None:
-        write_toml_atomic(self.template_path, data)
+        """Write template.toml. A read-modify-write (``tag``) holds ``locked()`` around its
+        read and this call."""
+        with self.locked():
+            write_toml_atomic(self.template_path, data)
 
     # -- trials --
 
@@ -151,16 +192,28 @@ class Session:
     def new_trial(self, meta: dict, extra_columns: Sequence[str] = ()) -> TrialWriter:
         """Start trial ``trials/<n>/`` at the next free n (0-based); trial.toml says
         status="running" until the writer finishes or aborts."""
-        self.trials_path.mkdir(exist_ok=True)
-        idx = (max(self.trial_indices()) + 1) if self.trial_indices() else 0
-        while True:
-            p = self.trials_path / str(idx)
+        from teachtool.files import storage_errors
+
+        with self.locked():
+            with storage_errors(self.trials_path, "cannot create the trials folder"):
+                self.trials_path.mkdir(exist_ok=True)
+            idx = (max(self.trial_indices()) + 1) if self.trial_indices() else 0
+            while True:
+                p = self.trials_path / str(idx)
+                try:
+                    # Under the lock no other teachtool numbers a trial; the exclusive mkdir
+                    # also keeps a writer that does not lock (an older version) out.
+                    with storage_errors(p, "cannot create the trial folder"):
+                        p.mkdir()
+                    break
+                except FileExistsError:
+                    idx += 1
             try:
-                p.mkdir()  # atomic claim: two writers never share a folder
-                break
-            except FileExistsError:
-                idx += 1
-        return TrialWriter(p, idx, meta, extra_columns, label_schema=self.schema_version)
+                return TrialWriter(p, idx, meta, extra_columns,
+                                   label_schema=self.schema_version)
+            except BaseException:
+                _rmdir_quietly(p)  # a trial the disk refused leaves no empty folder
+                raise
 
     def trial_path(self, index: int) -> Path:
         return self.trials_path / str(int(index))
@@ -172,6 +225,7 @@ class Session:
         f = p / TRIAL_FILE
         meta = read_toml(f)
         validate_trial_meta(f, meta, index)
+        meta = read_as_stale(meta, p / TRIAL_SAMPLES)
         return convert_labels(meta, self.schema_version, SCHEMA_VERSION)
 
     def load_trial(self, index: int) -> Trial:
@@ -202,16 +256,22 @@ class Session:
         code = validate_label(code)
         if source not in ("auto", "operator"):
             raise UserError(f"bad label source {source!r}: 'auto' or 'operator'")
-        meta = self.load_trial_meta(index)
-        hist = list(meta.get("label_history", []))
-        if meta.get("label") is not None:
-            hist.append({"label": meta["label"], "label_source": meta.get("label_source", ""),
-                         "replaced": now_iso()})
-        meta["label_history"] = hist
-        meta["label"] = code
-        meta["label_source"] = source
-        write_toml_atomic(self.trial_path(index) / TRIAL_FILE,
-                          convert_labels(meta, SCHEMA_VERSION, self.schema_version))
+        with self.locked():
+            meta = self.load_trial_meta(index)
+            if meta.get("status") == "running":
+                raise UserError(f"{self.trial_path(index) / TRIAL_FILE}: trial {index} is still "
+                                "being run; label it when it has ended")
+            meta.pop("stale_marker", None)
+            hist = list(meta.get("label_history", []))
+            if meta.get("label") is not None:
+                hist.append({"label": meta["label"],
+                             "label_source": meta.get("label_source", ""),
+                             "replaced": now_iso()})
+            meta["label_history"] = hist
+            meta["label"] = code
+            meta["label_source"] = source
+            write_toml_atomic(self.trial_path(index) / TRIAL_FILE,
+                              convert_labels(meta, SCHEMA_VERSION, self.schema_version))
 
     # -- summary --
 
@@ -226,7 +286,9 @@ class Session:
                 self.warnings.append(f"trial {i}: {e}")
         m = self.meta
         samples = m.get("samples", 0)
-        incomplete = m.get("status") == "recording"
+        # a recorder that never wrote its final metadata (read as aborted), or one a full disk
+        # stopped
+        incomplete = m.get("status") in ("recording", "aborted")
         if incomplete and self.demo_path.exists():
             # the recorder never wrote its final metadata (killed): count the rows on disk
             with open(self.demo_path, "rb") as f:
@@ -246,6 +308,20 @@ class Session:
             "has_template": self.template_path.exists(),
             "path": str(self.path),
         }
+
+
+def _remove_quietly(path: Path) -> None:
+    try:
+        path.unlink()
+    except OSError:
+        pass
+
+
+def _rmdir_quietly(path: Path) -> None:
+    try:
+        path.rmdir()  # only an empty folder: never removes anything recorded
+    except OSError:
+        pass
 
 
 def list_sessions(root) -> list[dict]:

@@ -1,5 +1,7 @@
 """The crash-safe sample writer: rows appended and flushed to the OS as they are taken, fsynced
-at most once a second (``FSYNC_INTERVAL_S``)."""
+at most once a second (``FSYNC_INTERVAL_S``). While it writes it holds an exclusive flock on its
+file, so readers can tell a live writer from one that is gone (``lock.writer_alive``); a write
+the disk refuses is a ``StorageError`` naming the file."""
 
 from __future__ import annotations
 
@@ -13,7 +15,8 @@ from typing import IO, Mapping, Sequence
 import numpy as np
 
 from teachtool.errors import UserError
-from teachtool.files import fsync_dir
+from teachtool.files import fsync_dir, storage_errors
+from teachtool.session.lock import hold_writer_lock
 from teachtool.session.recording import COUNT_MAX, COUNT_MIN, DEMO_COLUMNS, POSE_ABS_MAX, skin_row
 from teachtool.types import N_CHANNELS, Sample
 
@@ -47,16 +50,29 @@ class SampleWriter:
                 raise ValueError(f"bad extra column name {c!r}")
         if len(set(self.extra_columns)) != len(self.extra_columns):
             raise ValueError("duplicate extra column names")
-        try:
-            self._f: IO[str] | None = open(self.path, "x", encoding="ascii", newline="")
-        except FileExistsError:
-            raise UserError(f"{self.path}: already exists; refusing to overwrite recorded data")
+        with storage_errors(self.path):
+            try:
+                self._f: IO[str] | None = open(self.path, "x", encoding="ascii", newline="")
+            except FileExistsError:
+                raise UserError(f"{self.path}: already exists; refusing to overwrite recorded "
+                                "data") from None
+        hold_writer_lock(self._f.fileno())
         self.rows = 0
         self._last_n: int | None = None
         self._last_t: float | None = None
-        self._f.write(",".join(DEMO_COLUMNS + self.extra_columns) + "\n")
-        self._f.flush()
-        os.fsync(self._f.fileno())
+        try:
+            with storage_errors(self.path):
+                self._f.write(",".join(DEMO_COLUMNS + self.extra_columns) + "\n")
+                self._f.flush()
+                os.fsync(self._f.fileno())
+        except BaseException:
+            # Nothing recorded yet: a header-only file from a full disk is not kept.
+            self.close_quietly()
+            try:
+                self.path.unlink()
+            except OSError:
+                pass
+            raise
         fsync_dir(self.path.parent)
         self._last_sync = time.monotonic()
 
@@ -90,25 +106,43 @@ class SampleWriter:
             v = extra.get(c)
             fields.append("" if v is None or (isinstance(v, float) and math.isnan(v))
                           else _fmt(v))
-        self._f.write(",".join(fields) + "\n")
-        self._f.flush()
+        with storage_errors(self.path):
+            self._f.write(",".join(fields) + "\n")
+            self._f.flush()
         self.rows += 1
         self._last_n = int(sample.n)
         self._last_t = float(sample.t_s)
         now = time.monotonic()
         if now - self._last_sync >= FSYNC_INTERVAL_S:
-            os.fsync(self._f.fileno())
+            with storage_errors(self.path):
+                os.fsync(self._f.fileno())
             self._last_sync = now
 
     def close(self) -> None:
+        """Flush, fsync and close (which releases the writer's flock); StorageError when the
+        disk refuses the last rows (the file is closed all the same)."""
         if self._f is None:
             return
+        f, self._f = self._f, None
+        with storage_errors(self.path):
+            try:
+                f.flush()
+                os.fsync(f.fileno())
+            finally:
+                try:
+                    f.close()
+                except OSError:
+                    # close() flushes again; the rows the disk refused are lost either way,
+                    # and the descriptor is closed regardless.
+                    pass
+
+    def close_quietly(self) -> None:
+        """Close on the way out of an error: whatever the disk says, the file is closed and
+        its flock released (the error being handled is the one to report)."""
         try:
-            self._f.flush()
-            os.fsync(self._f.fileno())
-        finally:
-            self._f.close()
-            self._f = None
+            self.close()
+        except (OSError, UserError):
+            pass
 
     @property
     def closed(self) -> bool:

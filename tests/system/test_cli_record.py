@@ -226,7 +226,9 @@ def test_twin_realtime_kill_9_leaves_readable_session(tmp_path):
     # a progress line is printed after its row was appended and flushed, so every reported row
     # is on disk (the brief allows losing up to the last second; nothing is lost here)
     assert len(rec) >= last
-    assert s.meta["status"] == "recording"  # killed before the final metadata
+    # killed before the final metadata: the file says recording, a reader sees aborted
+    assert 'status = "recording"' in (s.path / "session.toml").read_text()
+    assert s.meta["status"] == "aborted" and s.stale_marker
     assert list(rec.n) == list(range(len(rec)))
 
 

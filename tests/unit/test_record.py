@@ -264,7 +264,10 @@ def test_kill_9_leaves_readable_session(tmp_path):
         p.wait(30)
     assert last >= 40
     s = Session.open(tmp_path / "crash")
-    assert s.meta["status"] == "recording"  # metadata never got its final update
+    # the metadata never got its final update; its recorder is gone, so it reads as aborted
+    assert 'status = "recording"' in (s.path / "session.toml").read_text()
+    assert s.meta["status"] == "aborted" and s.stale_marker
+    assert "is gone" in s.meta["abort_reason"]
     rec = s.load_demo()
     # every row the child reported as written is there (flushed per row; at 50 Hz a second is
     # 50 rows, so "missing at most the last second" holds with a wide margin)
