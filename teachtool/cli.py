@@ -13,7 +13,7 @@ import sys
 
 from teachtool import __version__
 from teachtool.commands.common import add_common, add_rig_options, emit_json  # noqa: F401
-from teachtool.errors import UserError
+from teachtool.errors import UserError, os_error_text
 
 #: Command modules, in the order ``--help`` lists them.
 COMMAND_MODULES = (
@@ -79,5 +79,22 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(e, RigError):
             print(f"teachtool: rig error: {e}", file=sys.stderr)
             return 3
+        if isinstance(e, OSError):
+            # The net under the writers (which raise StorageError naming their file): a disk
+            # full, read-only or forbidden is the user's to fix, said on one line.
+            print(f"teachtool: error: {os_error_line(e)}", file=sys.stderr)
+            return 2
         raise
     return int(rc or 0)
+
+
+def os_error_line(e: OSError) -> str:
+    """One line for an OSError no writer named: the path(s) it carries and the errno's
+    meaning; a chained cause's path when the error itself has none."""
+    names = [n for n in (getattr(e, "filename", None), getattr(e, "filename2", None)) if n]
+    cause = e.__cause__ or e.__context__
+    while not names and isinstance(cause, OSError):
+        names = [n for n in (cause.filename, cause.filename2) if n]
+        cause = cause.__cause__ or cause.__context__
+    where = " -> ".join(str(n) for n in names) or "(file not named)"
+    return f"{where}: {os_error_text(e)}"

@@ -24,6 +24,7 @@ from teachtool.recovery import RecoveryConfig
 from teachtool.replay import (
     REPLAY_COLUMNS, ReplayPlan, StopRequested, TrialData, make_plan, run_trial,
 )
+from teachtool.session.trials import abort_reason
 from teachtool.types import ObjectSpec, Perturbation, is_success
 
 #: Batch modes. open-loop: no predictor. predict: predictor runs, never intervenes.
@@ -288,7 +289,7 @@ class TrialRunner:
                 summary.interrupted = True
                 break
             except BaseException as e:
-                w.abort(f"{type(e).__name__}: {e}")
+                w.abort(abort_reason(e))
                 if ev.trial_ended:
                     ev.trial_ended(k, spec, w, None, "aborted")
                 raise
@@ -391,11 +392,12 @@ def extra_columns(cfg: BatchConfig) -> tuple[str, ...]:
 
 def write_trial(session, spec: TrialSpec, cfg: BatchConfig, data: TrialData) -> int:
     """Write a finished trial produced in a worker; returns its index in the session."""
-    w = session.new_trial(trial_meta(spec, cfg), extra_columns=extra_columns(cfg))
     cols = extra_columns(cfg)
-    for sample, extra in zip(data.samples, data.extras):
-        w.append(sample, {c: extra.get(c, math.nan) for c in cols})
-    w.finish(trial_meta(spec, cfg, data))
+    # The writer's context aborts the trial (where the disk still allows) if a row fails.
+    with session.new_trial(trial_meta(spec, cfg), extra_columns=cols) as w:
+        for sample, extra in zip(data.samples, data.extras):
+            w.append(sample, {c: extra.get(c, math.nan) for c in cols})
+        w.finish(trial_meta(spec, cfg, data))
     return w.index
 
 

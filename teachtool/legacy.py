@@ -17,14 +17,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.files import fsync_dir
+from teachtool.files import atomic_file
 from teachtool.session import COUNT_MAX, COUNT_MIN, POSE_ABS_MAX, Recording, Session
 from teachtool.session.reader import line_ranges
 from teachtool.types import DEFAULT_OBJECT, N_CHANNELS
@@ -219,23 +218,39 @@ def import_legacy(root, name: str, data_csv, traj_json=None, *, object_spec: str
     if traj is not None:
         meta["legacy_traj"] = LEGACY_TRAJ_FILE
     session = Session.create(root, name, meta)
-    with session.demo_writer() as w:
-        for s in rec.samples():
-            w.append(s)
-    if traj is not None:
-        _write_atomic(session.path / LEGACY_TRAJ_FILE, json.dumps(traj))
+    try:
+        with session.demo_writer() as w:
+            for s in rec.samples():
+                w.append(s)
+        if traj is not None:
+            _write_atomic(session.path / LEGACY_TRAJ_FILE, json.dumps(traj))
+    except BaseException:
+        # A disk that fills up during the import leaves no half session claiming to be
+        # complete; the legacy files it came from are untouched, so nothing is lost.
+        _remove_new_session(session.path)
+        raise
     return ImportResult(session, len(rec), data.short_lines,
                         len(traj) if traj is not None else None, list(rec.warnings))
 
 
+def _remove_new_session(path: Path) -> None:
+    from teachtool.session import DEMO_FILE, SESSION_FILE
+    from teachtool.session.lock import LOCK_FILE
+
+    for name in (DEMO_FILE, LEGACY_TRAJ_FILE, SESSION_FILE, LOCK_FILE):
+        try:
+            (path / name).unlink()
+        except OSError:
+            pass
+    try:
+        path.rmdir()
+    except OSError:
+        pass
+
+
 def _write_atomic(path: Path, text: str, newline: str = "\n") -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8", newline=newline) as f:
+    with atomic_file(path, newline=newline) as f:
         f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
 
 
 def _lfmt(v: float) -> str:

@@ -368,6 +368,20 @@ def render_text(rep: dict) -> str:
     return "\n".join(lines)
 
 
+def _save_png(fig, path: str) -> None:
+    """Write a figure by write-then-rename (a full disk leaves the old file, or none, and no
+    temp file) and close it whatever happens."""
+    import matplotlib.pyplot as plt
+
+    from teachtool.files import atomic_file
+
+    try:
+        with atomic_file(path, "wb") as f:
+            fig.savefig(f, dpi=120, format="png")
+    finally:
+        plt.close(fig)
+
+
 def write_plots(rep: dict, out_dir) -> list[str]:
     """PNG figures of the report into ``out_dir``; returns the paths written."""
     import os
@@ -377,7 +391,9 @@ def write_plots(rep: dict, out_dir) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    os.makedirs(out_dir, exist_ok=True)
+    from teachtool.files import check_writable
+
+    check_writable(out_dir, "plot folder")
     paths = []
     sr = rep["success_rates"]["arms"]
     if sr:
@@ -388,8 +404,7 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         ax.set_title("Success by arm")
         p = os.path.join(out_dir, "success_rates.png")
         fig.tight_layout()
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
+        _save_png(fig, p)
         paths.append(p)
     dt = rep["decision_times"]
     if dt["counts"]:
@@ -405,8 +420,7 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         ax.legend(fontsize=6)
         p = os.path.join(out_dir, "decision_times.png")
         fig.tight_layout()
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
+        _save_png(fig, p)
         paths.append(p)
     pol = rep["outcome_by_perturbation"]
     if any(s["n"] for s in pol["sectors"]):
@@ -420,7 +434,6 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         ax.set_title("success rate (%) by perturbation direction")
         p = os.path.join(out_dir, "outcome_by_direction.png")
         fig.tight_layout()
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
+        _save_png(fig, p)
         paths.append(p)
     return paths

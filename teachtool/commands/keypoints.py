@@ -15,6 +15,7 @@ from pathlib import Path
 from teachtool import config
 from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(subparsers) -> None:
@@ -135,6 +136,15 @@ def _warn(msg: str) -> None:
 
 
 def run_keypoints(args: argparse.Namespace) -> int:
+    session = _open(args)
+    check_writable(session.path, "session folder")
+    # From reading the old template (its classes are kept) to writing the new one: a 'tag' or
+    # the UI saving meanwhile would otherwise be lost.
+    with session.locked():
+        return _keypoints_locked(args, session)
+
+
+def _keypoints_locked(args: argparse.Namespace, session) -> int:
     from teachtool.keypoints import (
         Keypoint, ProposalSettings, max_error, propose_keypoints, score_keypoints,
         validate_indices,
@@ -142,7 +152,6 @@ def run_keypoints(args: argparse.Namespace) -> int:
     from teachtool.class_suggestions import suggest_classes
     from teachtool.template import make_template, template_to_dict
 
-    session = _open(args)
     demo = session.load_demo()
     n = len(demo.t_s)
     if n < 2:
@@ -241,10 +250,16 @@ def run_classes(args: argparse.Namespace) -> int:
 
 
 def run_tag(args: argparse.Namespace) -> int:
+    session = _open(args)
+    check_writable(session.path, "session folder")
+    with session.locked():  # from reading template.toml to writing it back
+        return _tag_locked(args, session)
+
+
+def _tag_locked(args, session) -> int:
     from teachtool.interaction_classes import load_classes
     from teachtool.template import template_from_dict, template_to_dict
 
-    session = _open(args)
     d = session.load_template()
     if not d:
         raise UserError(f"session {session.name!r} has no template yet: run 'teachtool keypoints "

@@ -9,6 +9,7 @@ import sys
 from teachtool import config
 from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(subparsers) -> None:
@@ -50,6 +51,7 @@ def run_import(args: argparse.Namespace) -> int:
         except ValueError as e:
             raise UserError(str(e))
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
+    check_writable(root, "sessions folder")
     r = import_legacy(root, args.session, args.data_csv, args.traj, object_spec=obj)
     for w in r.warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)

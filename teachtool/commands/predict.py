@@ -14,6 +14,7 @@ from pathlib import Path
 from teachtool.commands.common import add_common, emit_json
 from teachtool.config import models_dir, resolve_model, resolve_session, sessions_dir
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(sub) -> None:
@@ -113,6 +114,8 @@ def cmd_train(args) -> int:
         raise UserError(f"--out {out}: the weights file must end in .pt")
     if out.exists() and not args.force:
         raise UserError(f"{out} exists; choose another --out or pass --force")
+    # Training takes minutes to hours: a full or read-only disk is said now, not at the end.
+    check_writable(out.parent, "models folder")
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
 
@@ -146,8 +149,16 @@ def cmd_train(args) -> int:
 
         pred, card = train_model(trials, cfg, seed=args.seed, progress_cb=on_epoch,
                                  sources=sources)
+    existed = out.exists()
     save_model(pred, out)
-    cpath = write_card(card, card_path(out))
+    try:
+        cpath = write_card(card, card_path(out))
+    except OSError:
+        if not existed:
+            # New weights without their card (normalisation, training data) are half a model:
+            # leave nothing rather than that. (With --force the old weights are gone already.)
+            out.unlink(missing_ok=True)
+        raise
     tr = card["training"]
     held = card.get("held_out")
     summary = {

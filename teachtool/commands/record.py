@@ -18,6 +18,7 @@ import time
 from teachtool import config
 from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(subparsers) -> None:
@@ -115,6 +116,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UserError(str(e))
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
+    check_writable(root, "sessions folder")  # a full or read-only disk: say so before recording
     if (root / args.session).exists() and any((root / args.session).iterdir()):
         raise UserError(f"session {args.session!r} already exists at {root / args.session}; "
                         "choose another name")

@@ -10,6 +10,7 @@ import threading
 
 from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(sub) -> None:
@@ -134,6 +135,7 @@ def cmd_trials(args) -> int:
 
     check_operator(args.arm or args.rig, args.skin or args.rig, args.operator)
     session = _open(args)
+    check_writable(session.path, "session folder")  # before any trial moves the arm
     target = ObjectSpec.parse(args.object) if args.object else None
     plan_inputs = plan_inputs_from_session(session, target)
     model_path = None
@@ -213,6 +215,7 @@ def cmd_trials(args) -> int:
 
 def cmd_label(args) -> int:
     session = _open(args)
+    check_writable(session.path, "session folder")
     if args.trial not in session.trial_indices():
         raise UserError(f"{session.path}: no trial {args.trial} "
                         f"(trials: {_ranges(session.trial_indices())})")

@@ -152,11 +152,14 @@ def _compact_arrays(text: str, width: int = 96) -> str:
 
 def write_card(card: dict, path: str | os.PathLike) -> Path:
     """Write ``card`` as TOML (write-then-rename)."""
+    from teachtool.files import atomic_file, storage_errors
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(_compact_arrays(tomli_w.dumps(_clean(card))), encoding="utf-8")
-    os.replace(tmp, path)
+    with storage_errors(path.parent, "cannot create the folder"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+    text = _compact_arrays(tomli_w.dumps(_clean(card)))
+    with atomic_file(path) as f:
+        f.write(text)
     return path
 
 

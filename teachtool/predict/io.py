@@ -31,7 +31,6 @@ VERSION = 1
 def save_model(pred: Predictor, path: str | os.PathLike) -> Path:
     """Write ``pred`` to ``path`` (parent folders created). Returns the path."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
         "format": FORMAT,
         "version": VERSION,
@@ -41,12 +40,13 @@ def save_model(pred: Predictor, path: str | os.PathLike) -> Path:
         "info": dict(pred.info),
         "state_dict": {k: v.detach().cpu().clone() for k, v in pred.net.state_dict().items()},
     }
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
+    from teachtool.files import atomic_file, storage_errors
+
+    with storage_errors(path.parent, "cannot create the folder"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+    # write-then-rename: a full disk leaves the old weights (if any) and no temp file
+    with atomic_file(path, "wb") as f:
         torch.save(payload, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
     return path
 
 

@@ -171,10 +171,26 @@ class Session:
             return None
         return read_toml(self.template_path)
 
-    def save_template(self, data: dict) -> None:
-        """Write template.toml. A read-modify-write (``tag``) holds ``locked()`` around its
-        read and this call."""
+    def template_stamp(self) -> str | None:
+        """A fingerprint of template.toml as it is on disk now (None: no template), to tell
+        later whether someone else changed it."""
+        import hashlib
+
+        try:
+            return hashlib.sha1(self.template_path.read_bytes()).hexdigest()
+        except FileNotFoundError:
+            return None
+
+    def save_template(self, data: dict, expect_stamp: object = ...) -> None:
+        """Write template.toml. A read-modify-write that reads and writes at once (``tag``)
+        holds ``locked()`` around both; one that keeps the template for a while (the UI)
+        passes the ``template_stamp()`` it read as ``expect_stamp``, and a template changed
+        since is refused (UserError) instead of overwritten."""
         with self.locked():
+            if expect_stamp is not ... and self.template_stamp() != expect_stamp:
+                raise UserError(f"{self.template_path}: changed by another program since it "
+                                "was opened (e.g. 'teachtool tag'); not overwritten: open the "
+                                "session again to see the change")
             write_toml_atomic(self.template_path, data)
 
     # -- trials --
@@ -270,6 +286,14 @@ class Session:
             meta["label_history"] = hist
             meta["label"] = code
             meta["label_source"] = source
+            write_toml_atomic(self.trial_path(index) / TRIAL_FILE,
+                              convert_labels(meta, SCHEMA_VERSION, self.schema_version))
+
+    def restore_trial_meta(self, index: int, meta: dict) -> None:
+        """Write back trial metadata read earlier with ``load_trial_meta`` (an undo), in this
+        session's own label schema, under the session's lock."""
+        meta = {k: v for k, v in meta.items() if k != "stale_marker"}
+        with self.locked():
             write_toml_atomic(self.trial_path(index) / TRIAL_FILE,
                               convert_labels(meta, SCHEMA_VERSION, self.schema_version))
 

@@ -405,11 +405,13 @@ def write_exit_state(session_path: Path, state: dict) -> None:
     fields are kept."""
     from teachtool.files import toml_safe
     from teachtool.session import Session
+    from teachtool.session.lock import session_lock
 
     try:
-        sess = Session.open(session_path)
-        sess.meta["ui_exit"] = toml_safe(state)
-        sess.save_meta()
+        with session_lock(session_path):  # the re-read and the write, as one change
+            sess = Session.open(session_path)
+            sess.meta["ui_exit"] = toml_safe(state)
+            sess.save_meta()
     except Exception as e:  # noqa: BLE001 - leaving anyway; the log has it
         log.warning("could not note the exit in %s: %s", session_path, e)
 

@@ -43,6 +43,8 @@ class AuthorModel:
     thumb_axis: tuple | None = None
     classes_file: str | None = None
     class_table: dict | None = None  # name -> template.InteractionClass
+    #: ``Session.template_stamp()`` of the template this model was read from (None: none).
+    template_stamp: str | None = None
     _act: object = None
     _motion: object = None
 
@@ -60,6 +62,7 @@ class AuthorModel:
         m = cls(np.asarray(rec.t_s, float), np.asarray(rec.pose, float),
                 np.asarray(rec.skin, float))
         m._analyse()
+        m.template_stamp = session.template_stamp()
         tdict = session.load_template()
         if tdict:
             tpl = template_from_dict(tdict, demo_pose=m.pose, base_dir=session.path,
@@ -112,7 +115,11 @@ class AuthorModel:
         return d
 
     def save(self, session) -> None:
-        session.save_template(self.to_dict())
+        """Save to the session, unless its template was changed elsewhere since it was read
+        (UserError: the other change is not overwritten)."""
+        with session.locked():
+            session.save_template(self.to_dict(), expect_stamp=self.template_stamp)
+            self.template_stamp = session.template_stamp()
         self.dirty = False
 
     def class_names(self) -> list[tuple[str, str]]:

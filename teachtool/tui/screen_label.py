@@ -376,16 +376,13 @@ class LabelScreen(TeachtoolScreen):
                 return
 
     def action_undo(self) -> None:
-        from teachtool.files import write_toml_atomic
-        from teachtool.session import TRIAL_FILE
-
         sess = self.session
         if sess is None or not self._undo:
             self.notify("nothing to undo", timeout=2)
             return
         idx, before = self._undo.pop()
         with self.guard(f"undoing the label of trial {idx}"):
-            write_toml_atomic(sess.trial_path(idx) / TRIAL_FILE, before)
+            sess.restore_trial_meta(idx, before)
             self._reload_row(idx)
             rows = [k for k, m in enumerate(self._metas) if int(m.get("index", -1)) == idx]
             if rows:
