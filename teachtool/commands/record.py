@@ -17,7 +17,7 @@ import time
 
 from teachtool import config
 from teachtool.commands.common import add_common, add_rig_options, emit_json
-from teachtool.errors import UserError
+from teachtool.errors import StorageError, UserError
 from teachtool.files import check_writable
 
 
@@ -133,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
     prog = _Progress(quiet=False)
     with stop_on_signals(stop):
         rig.connect()
+        session = None
         try:
             session = Session.create(root, args.session, {
                 "rig": rig.kind, "object": obj.spec, "seed": args.seed,
@@ -143,6 +144,11 @@ def run(args: argparse.Namespace) -> int:
             st = record_demo(rig, session, rate_hz=args.rate_hz, duration_s=args.duration,
                              scripted_seed=args.seed if args.demo == "scripted" else None,
                              stop_event=stop, on_sample=prog.sample, on_start=prog.start)
+        except StorageError:
+            if session is not None:
+                # the disk refused the recording before its first row: no empty session left
+                session.discard_if_empty()
+            raise
         finally:
             prog.end()
             rig.disconnect()

@@ -44,9 +44,16 @@ def save_model(pred: Predictor, path: str | os.PathLike) -> Path:
 
     with storage_errors(path.parent, "cannot create the folder"):
         path.parent.mkdir(parents=True, exist_ok=True)
+    # Serialised in memory first: torch's zip writer turns a refused write into a RuntimeError
+    # about file positions, while a plain write raises the OSError that names the disk's
+    # problem. (Weights are small: the paper's net is about 20 k parameters.)
+    import io
+
+    buf = io.BytesIO()
+    torch.save(payload, buf)
     # write-then-rename: a full disk leaves the old weights (if any) and no temp file
     with atomic_file(path, "wb") as f:
-        torch.save(payload, f)
+        f.write(buf.getbuffer())
     return path
 
 

@@ -289,6 +289,25 @@ class Session:
             write_toml_atomic(self.trial_path(index) / TRIAL_FILE,
                               convert_labels(meta, SCHEMA_VERSION, self.schema_version))
 
+    def discard_if_empty(self) -> bool:
+        """Remove this session's folder if nothing was recorded into it (no demo rows, no
+        template, no trials): what a recording the disk refused at its start leaves. Returns
+        whether it was removed; anything recorded is never touched."""
+        if self.template_path.exists() or self.trials_path.exists():
+            return False
+        if self.demo_path.exists():
+            try:
+                with open(self.demo_path, "rb") as f:
+                    if f.read().count(b"\n") > 1:  # more than the header
+                        return False
+            except OSError:
+                return False
+            _remove_quietly(self.demo_path)
+        for name in (SESSION_FILE, LOCK_FILE):
+            _remove_quietly(self.path / name)
+        _rmdir_quietly(self.path)
+        return not self.path.exists()
+
     def restore_trial_meta(self, index: int, meta: dict) -> None:
         """Write back trial metadata read earlier with ``load_trial_meta`` (an undo), in this
         session's own label schema, under the session's lock."""
