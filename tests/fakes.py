@@ -11,6 +11,8 @@
   instead of the MuJoCo twin to keep the UI and experiment tests fast.
 - Builders: a session with a demonstration and a template (``make_session``), a small trained
   model (``train_tiny_model``), scripted live hooks (``scripted_hooks``), legacy CSV rows.
+- A refusing disk (``FakeDisk``): writes fail with ENOSPC, EROFS or EACCES from the first byte or
+  after a budget of bytes, the way a full, read-only or forbidden file system fails them.
 - Paths: ``REPO``, and ``REAL_DATA``, the real recordings in ``../shared/data/sensing_hand``.
 """
 
@@ -618,3 +620,104 @@ def legacy_row(k, skin=True):
     if skin:
         f += [f"{6500 + j + k:.1f}" for j in range(32)]
     return ",".join(f)
+
+
+class _CountingFile:
+    """A real file whose writes draw on a ``FakeDisk``'s byte budget."""
+
+    def __init__(self, f, disk: "FakeDisk") -> None:
+        self._f = f
+        self._disk = disk
+
+    def write(self, data):
+        self._disk.spend(len(data))
+        return self._f.write(data)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._f.close()
+
+    def __iter__(self):
+        return iter(self._f)
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
+
+
+class FakeDisk:
+    """Make teachtool's writers meet a refusing file system (``install(monkeypatch)``).
+
+    ``err``: errno.ENOSPC (full: new files can be made, their bytes fail once ``budget`` bytes
+    are spent; 0 = already full), errno.EROFS or errno.EACCES (read-only / forbidden: creating
+    or opening any file for writing fails at once). Like a real file system the byte error
+    carries no file name (``write`` and ``fsync`` do not know it). Reads are untouched.
+    ``refused`` counts refusals, to show a test did hit the disk. ``then_budget``: the budget
+    after a refusal (0: stays full; more: space was freed, e.g. for the abort marker)."""
+
+    def __init__(self, err: int, budget: int = 0, then_budget: int = 0) -> None:
+        import errno as _errno
+        import os as _os
+
+        self.err = err
+        self.budget = budget
+        self.then_budget = then_budget
+        self.refused = 0
+        self.full = err == _errno.ENOSPC
+        self._strerror = _os.strerror(err)
+
+    def _refuse(self, path=None):
+        self.refused += 1
+        if path is None:
+            return OSError(self.err, self._strerror)
+        return OSError(self.err, self._strerror, str(path))
+
+    def spend(self, n: int) -> None:
+        if self.full:
+            if n > self.budget:
+                self.budget = self.then_budget
+                raise self._refuse()
+            self.budget -= n
+
+    def install(self, monkeypatch) -> "FakeDisk":
+        import builtins
+        import os as _os
+
+        import teachtool.files
+        import teachtool.session.writer
+
+        real_open, real_os_open, real_os_write = builtins.open, _os.open, _os.write
+        real_mkdir = _os.mkdir
+        writing = _os.O_WRONLY | _os.O_RDWR | _os.O_CREAT
+        disk = self
+
+        def fake_open(file, mode="r", *a, **kw):
+            if any(c in mode for c in "wxa+"):
+                if not disk.full:
+                    raise disk._refuse(file)
+                return _CountingFile(real_open(file, mode, *a, **kw), disk)
+            return real_open(file, mode, *a, **kw)
+
+        def fake_os_open(path, flags, *a, **kw):
+            if flags & writing and not disk.full:
+                raise disk._refuse(path)
+            return real_os_open(path, flags, *a, **kw)
+
+        def fake_mkdir(path, *a, **kw):
+            if not disk.full:
+                if _os.path.isdir(path):
+                    raise FileExistsError(17, "File exists", str(path))
+                raise disk._refuse(path)
+            return real_mkdir(path, *a, **kw)
+
+        def fake_os_write(fd, data):
+            disk.spend(len(data))
+            return real_os_write(fd, data)
+
+        for mod in (teachtool.files, teachtool.session.writer):
+            monkeypatch.setattr(mod, "open", fake_open, raising=False)
+        monkeypatch.setattr(_os, "open", fake_os_open)
+        monkeypatch.setattr(_os, "write", fake_os_write)
+        monkeypatch.setattr(_os, "mkdir", fake_mkdir)
+        return self

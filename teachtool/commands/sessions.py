@@ -76,8 +76,10 @@ def show_data(path) -> dict:
         if len(rec):
             demo["pose_start"] = [float(v) for v in rec.pose[0]]
             demo["pose_end"] = [float(v) for v in rec.pose[-1]]
-        if s.meta.get("status") == "recording":
-            demo["incomplete"] = True  # recorder did not finish (crash or kill)
+        if s.meta.get("status") in ("recording", "aborted"):
+            # recorder did not finish: killed (a "recording" marker whose writer is gone reads
+            # as aborted), or a full disk stopped it
+            demo["incomplete"] = True
     out["demo"] = demo
     out["template"] = s.template_path.exists()
     trials = []
@@ -102,7 +104,8 @@ def run_show(args: argparse.Namespace) -> int:
         return 0
     m = d["meta"]
     print(f"session {d['session']}  ({d['path']})")
-    for k in ("created", "rig", "object", "seed", "rate_hz", "source", "status", "notes"):
+    for k in ("created", "rig", "object", "seed", "rate_hz", "source", "status", "abort_reason",
+              "notes"):
         if m.get(k) not in (None, ""):
             print(f"  {k:16} {m[k]}")
     demo = d["demo"]
