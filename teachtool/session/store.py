@@ -216,14 +216,14 @@ class Session:
             idx = (max(self.trial_indices()) + 1) if self.trial_indices() else 0
             while True:
                 p = self.trials_path / str(idx)
-                try:
-                    # Under the lock no other teachtool numbers a trial; the exclusive mkdir
-                    # also keeps a writer that does not lock (an older version) out.
-                    with storage_errors(p, "cannot create the trial folder"):
+                # Under the lock no other teachtool numbers a trial; the exclusive mkdir also
+                # keeps out a writer that does not lock (an older version).
+                with storage_errors(p, "cannot create the trial folder"):
+                    try:
                         p.mkdir()
-                    break
-                except FileExistsError:
-                    idx += 1
+                        break
+                    except FileExistsError:
+                        idx += 1
             try:
                 return TrialWriter(p, idx, meta, extra_columns,
                                    label_schema=self.schema_version)
