@@ -688,7 +688,7 @@ class FakeDisk:
         import teachtool.session.writer
 
         real_open, real_os_open, real_os_write = builtins.open, _os.open, _os.write
-        real_mkdir = _os.mkdir
+        real_mkdir, real_os_close = _os.mkdir, _os.close
         writing = _os.O_WRONLY | _os.O_RDWR | _os.O_CREAT
         disk = self
 
@@ -699,10 +699,19 @@ class FakeDisk:
                 return _CountingFile(real_open(file, mode, *a, **kw), disk)
             return real_open(file, mode, *a, **kw)
 
+        files_fds: set[int] = set()  # descriptors of files opened for writing (not pipes)
+
         def fake_os_open(path, flags, *a, **kw):
             if flags & writing and not disk.full:
                 raise disk._refuse(path)
-            return real_os_open(path, flags, *a, **kw)
+            fd = real_os_open(path, flags, *a, **kw)
+            if flags & writing:
+                files_fds.add(fd)
+            return fd
+
+        def fake_os_close(fd):
+            files_fds.discard(fd)
+            return real_os_close(fd)
 
         def fake_mkdir(path, *a, **kw):
             if not disk.full:
@@ -712,7 +721,8 @@ class FakeDisk:
             return real_mkdir(path, *a, **kw)
 
         def fake_os_write(fd, data):
-            disk.spend(len(data))
+            if fd in files_fds:
+                disk.spend(len(data))
             return real_os_write(fd, data)
 
         for mod in (teachtool.files, teachtool.session.writer):
@@ -720,4 +730,5 @@ class FakeDisk:
         monkeypatch.setattr(_os, "open", fake_os_open)
         monkeypatch.setattr(_os, "write", fake_os_write)
         monkeypatch.setattr(_os, "mkdir", fake_mkdir)
+        monkeypatch.setattr(_os, "close", fake_os_close)
         return self
