@@ -8,6 +8,7 @@ Layout::
                           phase_boundaries for scripted twin demos, ...)
       demo.csv            the demonstration: header n,t,x,y,z,rx,ry,rz,s0..s31, one row per sample
       template.toml       the authored template (written by the template module)
+      .lock               the session's lock file (``lock.session_lock``; holds nothing)
       trials/<n>/         one folder per trial, n = 0, 1, ...
         trial.toml        the trial's metadata (status running/done/aborted, seed, label, ...)
         samples.csv       its samples: the demo columns plus extra named columns
@@ -21,10 +22,15 @@ the last second. A torn final line (no line end) is dropped with a warning, neve
 Metadata is written by write-then-rename (temp file, fsync, ``os.replace``), so a TOML file is
 always either the old or the new version. Nothing here overwrites an existing data file.
 
+A full or read-only disk: writes raise ``StorageError`` naming the file. A trial or recording it
+interrupts is marked aborted where the disk still allows; a ``running`` / ``recording`` marker
+whose writer is gone (the writer's flock on its samples file is free) is read as aborted.
+Read-modify-writes of a session's files hold its lock (``Session.locked()``).
+
 Imports numpy, tomllib and tomli_w only (no mujoco, textual or torch).
 
 The package, by idea: ``recording`` (the layout's names, ``Recording``), ``writer`` (the
-crash-safe sample writer), ``reader`` (the validating CSV reader), ``validation`` (what the TOML
+crash-safe sample writer), ``lock`` (the session lock, whether a writer is alive), ``reader`` (the validating CSV reader), ``validation`` (what the TOML
 files may hold, names, labels), ``trials`` (``Trial``, ``TrialWriter``), ``store`` (``Session``,
 ``list_sessions``). TOML reading and writing is ``teachtool.files``; the original lab's format is
 ``teachtool.legacy``.
