@@ -103,12 +103,11 @@ class TrialWriter:
         self._done = True
         try:
             self._writer.close()
-        except BaseException:
+        except OSError as e:  # StorageError: the last rows did not reach the disk
             if status == "done":
-                # The last rows did not reach the disk: the trial is not done. Say so if the
-                # disk still takes the marker; the error is the caller's to report.
-                self._write_end("aborted", {"abort_reason": abort_reason(_current_error())},
-                                quiet=True)
+                # The trial is not done. Say so if the disk still takes the marker; the error
+                # is the caller's to report.
+                self._write_end("aborted", {"abort_reason": abort_reason(e)}, quiet=True)
                 raise
             # already aborting: the reason given stands
         self._write_end(status, updates, quiet=status != "done")
@@ -149,9 +148,3 @@ class TrialWriter:
             self.abort(abort_reason(exc) if exc is not None else exc_type.__name__)
         elif not self._done:
             self.abort("trial writer closed without finish()")
-
-
-def _current_error() -> BaseException:
-    import sys
-
-    return sys.exc_info()[1] or RuntimeError("unknown error")

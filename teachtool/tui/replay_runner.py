@@ -232,6 +232,10 @@ class ReplayRunner:
         err = None
         frozen = False
         try:
+            from teachtool.files import check_writable
+
+            # a full or read-only disk is said before the first trial moves the arm
+            check_writable(self.session.path, "session folder")
             pi = self._plan_inputs
             if pi is None:
                 pi = plan_inputs_from_session(self.session, ObjectSpec.parse(st.object_spec))

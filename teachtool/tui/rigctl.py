@@ -211,6 +211,10 @@ class RigController:
             self._arm()
         if self.recording:
             raise RigError("already recording")
+        from teachtool.files import check_writable
+
+        # a full or read-only disk is said now, before free drive starts
+        check_writable(session.path, "session folder")
         if scripted_seed is not None and getattr(self.rig, "start_scripted_demo", None) is None:
             raise RigError(f"{self.rig.kind}: no scripted demonstration on a real rig; "
                            "press r and move the arm by hand in free drive")
