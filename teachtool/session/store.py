@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 from pathlib import Path
 from typing import Sequence
