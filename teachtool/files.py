@@ -152,6 +152,35 @@ def check_writable(folder, what: str = "") -> Path:
     return folder
 
 
+#: Bytes a writer keeps in reserve for its final metadata (two pages: the temp file of a
+#: write-then-rename needs new blocks before the old ones are freed).
+RESERVE_BYTES = 8192
+
+
+class SpaceReserve:
+    """Room kept on the disk for a writer's last word. A writer that may be stopped by a full
+    disk (a trial, a recording) makes one when it starts and ``release``s it just before its
+    final metadata write, so that write finds free blocks even when the samples filled the
+    disk, and the marker says "aborted" instead of staying "running". Best effort: where the
+    reserve itself cannot be made, there is none (the readers' stale-marker check remains)."""
+
+    def __init__(self, folder) -> None:
+        self.path: Path | None = Path(folder) / f".teachtool-reserve.{os.getpid()}"
+        try:
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            try:
+                os.write(fd, b"\0" * RESERVE_BYTES)
+            finally:
+                os.close(fd)
+        except OSError:
+            self.release()
+
+    def release(self) -> None:
+        if self.path is not None:
+            _unlink_quietly(self.path)
+            self.path = None
+
+
 _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")
 
 

@@ -46,7 +46,7 @@ from typing import Callable
 import numpy as np
 
 from teachtool.errors import StorageError, UserError
-from teachtool.files import toml_safe
+from teachtool.files import SpaceReserve, toml_safe
 from teachtool.rig.base import Rig
 from teachtool.session import SampleWriter, Session
 from teachtool.session.trials import abort_reason
@@ -304,6 +304,7 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
         except OSError:
             pass
         raise
+    reserve = SpaceReserve(session.path)  # room for the final session.toml on a full disk
     started_fd = False
     demo = None
     status = "error"
@@ -354,6 +355,7 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
                 status = "aborted"
                 meta["abort_reason"] = abort_reason(error)
             meta.pop("writer", None)
+            reserve.release()
             st = rec.stats
             meta.update({
                 "samples": st.samples,

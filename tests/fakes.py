@@ -653,16 +653,16 @@ class FakeDisk:
     are spent; 0 = already full), errno.EROFS or errno.EACCES (read-only / forbidden: creating
     or opening any file for writing fails at once). Like a real file system the byte error
     carries no file name (``write`` and ``fsync`` do not know it). Reads are untouched.
-    ``refused`` counts refusals, to show a test did hit the disk. ``then_budget``: the budget
-    after a refusal (0: stays full; more: space was freed, e.g. for the abort marker)."""
+    ``refused`` counts refusals, to show a test did hit the disk. Removing a writer's space
+    reserve (``files.SpaceReserve``) gives its bytes back; the probe's page is not given back,
+    as if another program took it at once (the disk filling between the probe and the write)."""
 
-    def __init__(self, err: int, budget: int = 0, then_budget: int = 0) -> None:
+    def __init__(self, err: int, budget: int = 0) -> None:
         import errno as _errno
         import os as _os
 
         self.err = err
         self.budget = budget
-        self.then_budget = then_budget
         self.refused = 0
         self.full = err == _errno.ENOSPC
         self._strerror = _os.strerror(err)
@@ -676,7 +676,7 @@ class FakeDisk:
     def spend(self, n: int) -> None:
         if self.full:
             if n > self.budget:
-                self.budget = self.then_budget
+                self.budget = 0
                 raise self._refuse()
             self.budget -= n
 
@@ -688,7 +688,7 @@ class FakeDisk:
         import teachtool.session.writer
 
         real_open, real_os_open, real_os_write = builtins.open, _os.open, _os.write
-        real_mkdir, real_os_close = _os.mkdir, _os.close
+        real_mkdir, real_os_close, real_unlink = _os.mkdir, _os.close, _os.unlink
         writing = _os.O_WRONLY | _os.O_RDWR | _os.O_CREAT
         disk = self
 
@@ -699,19 +699,27 @@ class FakeDisk:
                 return _CountingFile(real_open(file, mode, *a, **kw), disk)
             return real_open(file, mode, *a, **kw)
 
-        files_fds: set[int] = set()  # descriptors of files opened for writing (not pipes)
+        # descriptors of files opened for writing (not pipes) -> path; bytes written per path
+        # by os.write (a file removed gives its bytes back, like the space reserve's)
+        files_fds: dict[int, str] = {}
+        written: dict[str, int] = {}
 
         def fake_os_open(path, flags, *a, **kw):
             if flags & writing and not disk.full:
                 raise disk._refuse(path)
             fd = real_os_open(path, flags, *a, **kw)
             if flags & writing:
-                files_fds.add(fd)
+                files_fds[fd] = _os.path.realpath(path)
             return fd
 
         def fake_os_close(fd):
-            files_fds.discard(fd)
+            files_fds.pop(fd, None)
             return real_os_close(fd)
+
+        def fake_unlink(path, *a, **kw):
+            real_unlink(path, *a, **kw)
+            if disk.full and _os.path.basename(path).startswith(".teachtool-reserve"):
+                disk.budget += written.pop(_os.path.realpath(path), 0)
 
         def fake_mkdir(path, *a, **kw):
             if not disk.full:
@@ -723,6 +731,7 @@ class FakeDisk:
         def fake_os_write(fd, data):
             if fd in files_fds:
                 disk.spend(len(data))
+                written[files_fds[fd]] = written.get(files_fds[fd], 0) + len(data)
             return real_os_write(fd, data)
 
         for mod in (teachtool.files, teachtool.session.writer):
@@ -731,4 +740,5 @@ class FakeDisk:
         monkeypatch.setattr(_os, "write", fake_os_write)
         monkeypatch.setattr(_os, "mkdir", fake_mkdir)
         monkeypatch.setattr(_os, "close", fake_os_close)
+        monkeypatch.setattr(_os, "unlink", fake_unlink)
         return self

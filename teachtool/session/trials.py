@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from teachtool.errors import StorageError
-from teachtool.files import write_toml_atomic
+from teachtool.files import SpaceReserve, write_toml_atomic
 from teachtool.session.lock import session_lock, stale_note, writer_alive, writer_info
 from teachtool.session.recording import SCHEMA_VERSION, TRIAL_FILE, TRIAL_SAMPLES, Recording
 from teachtool.session.validation import convert_labels, now_iso, validate_label
@@ -88,6 +88,7 @@ class TrialWriter:
             except OSError:
                 pass
             raise
+        self._reserve = SpaceReserve(path)  # room for the final trial.toml on a full disk
         self._done = False
 
     @property
@@ -113,6 +114,7 @@ class TrialWriter:
         self._write_end(status, updates, quiet=status != "done")
 
     def _write_end(self, status: str, updates: dict, quiet: bool) -> None:
+        self._reserve.release()
         self.meta.update(updates)
         self.meta["status"] = status
         self.meta["index"] = self.index

@@ -165,11 +165,10 @@ def test_a_trial_the_disk_refuses_is_never_left_running(tmp_path, monkeypatch, b
         assert "No space left on device (ENOSPC)" in meta["abort_reason"]
 
 
-def test_the_abort_marker_is_written_when_the_disk_still_allows(tmp_path, monkeypatch):
+def test_the_abort_marker_fits_in_the_space_kept_for_it(tmp_path, monkeypatch):
     s = make_session(tmp_path)
-    # the samples file fills the disk, which then has room again for the marker (another
-    # program freed space)
-    disk = FakeDisk(errno.ENOSPC, budget=10**9, then_budget=10**9).install(monkeypatch)
+    # the samples file fills the disk; the writer's space reserve, released, takes the marker
+    disk = FakeDisk(errno.ENOSPC, budget=10**9).install(monkeypatch)
     with pytest.raises(StorageError):
         with s.new_trial(_trial_meta(1)) as w:
             for k in range(5):
@@ -180,6 +179,35 @@ def test_the_abort_marker_is_written_when_the_disk_still_allows(tmp_path, monkey
     text = (s.trial_path(0) / "trial.toml").read_text()
     assert 'status = "aborted"' in text and "No space left on device (ENOSPC)" in text
     assert "writer" not in read_toml(s.trial_path(0) / "trial.toml")
+    assert sorted(p.name for p in s.trial_path(0).iterdir()) == ["samples.csv", "trial.toml"]
+
+
+class _NoReserve:
+    """A disk too full even for the writer's space reserve."""
+
+    def __init__(self, folder):
+        pass
+
+    def release(self):
+        pass
+
+
+def test_without_a_reserve_the_refused_marker_reads_as_aborted(tmp_path, monkeypatch):
+    import teachtool.session.trials
+
+    s = make_session(tmp_path)
+    monkeypatch.setattr(teachtool.session.trials, "SpaceReserve", _NoReserve)
+    disk = FakeDisk(errno.ENOSPC, budget=10**9).install(monkeypatch)
+    with pytest.raises(StorageError):
+        with s.new_trial(_trial_meta(1)) as w:
+            for k in range(5):
+                w.append(_sample(k))
+            disk.budget = 0
+            w.append(_sample(5))
+    monkeypatch.undo()
+    assert 'status = "running"' in (s.trial_path(0) / "trial.toml").read_text()
+    meta = s.load_trial_meta(0)
+    assert meta["status"] == "aborted" and meta["stale_marker"]
 
 
 def test_a_session_the_disk_refuses_leaves_no_folder(tmp_path, monkeypatch):
@@ -198,11 +226,11 @@ def test_recording_cut_by_a_full_disk_is_aborted_with_its_rows(tmp_path, monkeyp
     rig = make_fake_rig()
     rig.connect()
     s = Session.create(tmp_path, "r", {})
-    disk = FakeDisk(errno.ENOSPC, budget=10**9, then_budget=10**9).install(monkeypatch)
+    disk = FakeDisk(errno.ENOSPC, budget=10**9).install(monkeypatch)
 
     def fill_after_10(sample, st):
         if st.samples == 10:
-            disk.budget = 0  # the next row is refused; the final metadata fits again
+            disk.budget = 0  # the next row is refused; the final metadata takes the reserve
 
     with pytest.raises(StorageError, match="demo.csv: cannot write: No space left"):
         record_demo(rig, s, duration_s=10.0, on_sample=fill_after_10)
@@ -212,11 +240,14 @@ def test_recording_cut_by_a_full_disk_is_aborted_with_its_rows(tmp_path, monkeyp
     assert "No space left on device (ENOSPC)" in s2.meta["abort_reason"]
     assert len(s2.load_demo()) == s2.meta["samples"] == 10
     assert _markers(tmp_path) == ([], [])
+    assert not list(s.path.glob(".teachtool-reserve*"))
 
 
 def test_recording_whose_final_metadata_is_refused_reads_as_aborted(tmp_path, monkeypatch):
+    import teachtool.record
     from teachtool.record import record_demo
 
+    monkeypatch.setattr(teachtool.record, "SpaceReserve", _NoReserve)
     rig = make_fake_rig()
     rig.connect()
     s = Session.create(tmp_path, "r", {})
