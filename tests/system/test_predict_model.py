@@ -53,7 +53,7 @@ def test_save_load_roundtrip(tmp_path):
     assert q.codes == ["F1", "S1"] and q.info["sources"] == ["a", "b"]
     assert q.config == p.config
     assert np.array_equal(q.norm.scale_counts, p.norm.scale_counts)
-    assert not (tmp_path / "m" / "x.pt.tmp").exists()
+    assert [f.name for f in (tmp_path / "m").iterdir()] == ["x.pt"]  # no temp file left
 
 
 def test_missing_corrupt_and_truncated_files_are_refused(tmp_path):
