@@ -368,3 +368,22 @@ def test_cli_a_stray_oserror_is_one_line_too(tmp_path, monkeypatch, capsys):
     assert rc == 2
     line = _one_error_line(capsys.readouterr().err, tmp_path, errno.EACCES)
     assert "(EACCES)" in line
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() == 0,
+                    reason="root writes into read-only folders: chmod proves nothing")
+def test_cli_on_a_real_read_only_folder(lab, capsys):
+    root, _legacy = lab
+    before = _files(root)
+    folders = [d for d, _, _ in os.walk(root)]
+    for d in folders:
+        os.chmod(d, 0o555)
+    try:
+        rc = main(["--sessions-dir", str(root), "tag", "s1", "1", "approach"])
+        err = capsys.readouterr().err
+    finally:
+        for d in folders:
+            os.chmod(d, 0o755)
+    assert rc == 2
+    _one_error_line(err, root, errno.EACCES)
+    assert _files(root) == before
