@@ -1,8 +1,9 @@
 """Command-line entry point: ``teachtool [COMMAND] ...``; no command opens the terminal UI.
 
 Each command lives in ``teachtool/commands/<name>.py`` with ``register(subparsers)`` adding its
-parser and setting ``func``. ``--json`` commands print exactly one JSON object on stdout; progress
-and logs go to stderr.
+parser and setting ``func``; every numeric option takes its type from ``commands/argtypes.py``.
+``--json`` commands print exactly one JSON object on stdout; progress and logs go to stderr.
+Exit codes: 2 for a usage mistake, 3 for a rig fault (``teachtool/errors.py``).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import importlib
 import sys
 
 from teachtool import __version__
+from teachtool.commands.argtypes import Parser, document_ranges
 from teachtool.commands.common import add_common, add_rig_options, emit_json  # noqa: F401
 from teachtool.errors import UserError, os_error_text
 
@@ -30,7 +32,7 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="teachtool",
         description=(
             "Teach, author, replay and learn grasps with a passive sensorised hand on a UR5 "
@@ -45,12 +47,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"teachtool.commands.{name}").register(sub)
+    document_ranges(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:
+        # A usage mistake (one line on stderr, exit 2) or --help/--version (exit 0): returned,
+        # not raised, so an in-process caller gets the code like any other outcome.
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     if not getattr(args, "func", None):
         if args.command is None:
             from teachtool.commands.ui import run_ui
