@@ -18,7 +18,8 @@ import time
 from teachtool import config, ranges
 from teachtool.commands.argtypes import number
 from teachtool.commands.common import add_common, add_rig_options, emit_json
-from teachtool.errors import UserError
+from teachtool.errors import StorageError, UserError
+from teachtool.files import check_writable
 
 
 def register(subparsers) -> None:
@@ -113,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UserError(f"--object: {e}") from None
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
+    check_writable(root, "sessions folder")  # a full or read-only disk: say so before recording
     if (root / args.session).exists() and any((root / args.session).iterdir()):
         raise UserError(f"session {args.session!r} already exists at {root / args.session}; "
                         "choose another name")
@@ -129,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
     prog = _Progress(quiet=False)
     with stop_on_signals(stop):
         rig.connect()
+        session = None
         try:
             session = Session.create(root, args.session, {
                 "rig": rig.kind, "object": obj.spec, "seed": args.seed,
@@ -139,6 +142,11 @@ def run(args: argparse.Namespace) -> int:
             st = record_demo(rig, session, rate_hz=args.rate_hz, duration_s=args.duration,
                              scripted_seed=args.seed if args.demo == "scripted" else None,
                              stop_event=stop, on_sample=prog.sample, on_start=prog.start)
+        except StorageError:
+            if session is not None:
+                # the disk refused the recording before its first row: no empty session left
+                session.discard_if_empty()
+            raise
         finally:
             prog.end()
             rig.disconnect()

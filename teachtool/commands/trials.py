@@ -12,6 +12,7 @@ from teachtool import ranges
 from teachtool.commands.argtypes import number, numbers
 from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(sub) -> None:
@@ -128,6 +129,7 @@ def cmd_trials(args) -> int:
 
     check_rig_specs(args.rig, args.arm, args.skin, args.operator)
     session = _open(args)
+    check_writable(session.path, "session folder")  # before any trial moves the arm
     try:
         target = ObjectSpec.parse(args.object) if args.object else None
     except ValueError as e:
@@ -210,6 +212,7 @@ def cmd_trials(args) -> int:
 
 def cmd_label(args) -> int:
     session = _open(args)
+    check_writable(session.path, "session folder")
     if args.trial not in session.trial_indices():
         raise UserError(f"{session.path}: no trial {args.trial} "
                         f"(trials: {_ranges(session.trial_indices())})")
