@@ -14,6 +14,8 @@ import statistics
 import sys
 import time
 
+import numpy as np
+
 
 def one_trial(seed: int) -> tuple[float, float, str]:
     from teachtool.rig.factory import RigOptions
@@ -29,8 +31,7 @@ def one_trial(seed: int) -> tuple[float, float, str]:
     rig.skin.start_stream()
     c = rig.clock
     t_start = c.now()
-    rig.arm.servo(poses[0], 1.0)
-    c.sleep_until(t_start + 1.0)
+    rig.arm.move_waypoints(poses[:1], np.array([1.0]), c)  # the approach, as run_trial's
     t0 = c.now()
     n_frames = 0
     for i in range(1, len(times)):

@@ -84,9 +84,7 @@ def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
         shift = np.outer(ramp, [sx, sy])
     rig.prepare_trial(seed, start_pose=poses[0])
     arm, clock = rig.arm, rig.clock
-    t0 = clock.now()
-    arm.servo(poses[0], 1.0)
-    clock.sleep_until(t0 + 1.0)
+    arm.move_waypoints(poses[:1], np.array([1.0]), clock)  # the approach, as run_trial's
     t0 = clock.now()
     for i in range(1, len(times)):
         p = poses[i].copy()

@@ -317,20 +317,43 @@ class TrialRunner:
 
 def check_trial(limits, cfg: BatchConfig, spec: TrialSpec, plan: ReplayPlan) -> None:
     """Every check of ``limits`` for one trial, before it moves: the perturbation, the recovery
-    shift an intervention may add, and the planned poses against the workspace, speed and
-    acceleration limits (a real arm only sees absolute poses, so the replay checks what it
-    adds). Raises ``SafetyLimitError`` naming the limit and the trial."""
+    shift an intervention may add, and the whole planned stream (``safety.check_plan``, the
+    checker ``move_waypoints`` uses too): sample times that increase, every step's duration
+    within [min_step_s, max_servo_step_s], and the poses against the workspace, speed and
+    acceleration limits, both as planned and with every recovery shift a live decision could
+    add (``recovery_envelope``: an intervention or blind trial's shift is not known before it
+    runs, its envelope is). A real arm only sees absolute poses, so the replay checks what it
+    adds. Raises ``SafetyLimitError`` naming the trial, the sample (and its demo.csv row) and
+    the limit.
+
+    A gap in the demonstration's ``t`` longer than ``max_servo_step_s`` is refused here, not
+    split: the plan keeps the demonstration's sample times so sample i is the same phase of the
+    grasp in every trial (the predictor was trained on 10 Hz samples); a demonstration that
+    lost samples should be recorded again (or the limit raised in the rig config)."""
+    from teachtool.recovery import recovery_envelope
     from teachtool.rig.base import SafetyLimitError
-    from teachtool.rig.safety import MotionGuard
+    from teachtool.rig.safety import check_plan, check_times
 
     try:
         limits.check_perturbation(spec.perturbation.r_m)
+        offsets = None
         if cfg.model_path and spec.group in ("intervention", "blind"):
             limits.check_recovery_shift(cfg.recovery.full_shift_m)
-        guard = MotionGuard(limits)
-        guard.reset(limits.check_pose(plan.poses[0]))
-        for i in range(1, len(plan)):
-            guard.check(plan.poses[i], max(float(plan.times_s[i] - plan.times_s[i - 1]), 1e-3))
+            offsets = recovery_envelope(cfg.recovery, plan.release_sample, len(plan),
+                                        plan.rate_hz)[:, 1:]
+        name = (lambda i: plan.sample_name(i + 1))
+        durations = check_times(plan.times_s[1:], start_s=float(plan.times_s[0]), name=name)
+        try:
+            check_plan(limits, limits.check_pose(plan.poses[0]), plan.poses[1:], durations,
+                       name=name, offsets=offsets,
+                       offset_name=lambda d: f"with the recovery shift decided at sample {d}")
+        except SafetyLimitError as e:
+            if "max_servo_step_s" in str(e):
+                raise SafetyLimitError(
+                    f"{e}: the demonstration's t has a gap there (samples lost while "
+                    "recording); record it again, or raise max_servo_step_s in the rig "
+                    "config's [twin.safety] / [ur5.safety] table") from None
+            raise
     except SafetyLimitError as e:
         raise SafetyLimitError(f"trial {spec.number} refused before any motion: {e}") from None
 

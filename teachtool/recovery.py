@@ -84,3 +84,17 @@ def recovery_profile(cfg: RecoveryConfig, decided_sample: int, release_sample: i
         frac_out = 1.0 if i < out_start else max((release_sample - i) / n_out, 0.0)
         out[i, :3] = full * min(frac_in, frac_out)
     return out
+
+
+def recovery_envelope(cfg: RecoveryConfig, release_sample: int, n_samples: int,
+                      rate_hz: float) -> np.ndarray:
+    """Every shift profile a live recovery can apply to a trial, (D, n_samples, 3) (x, y, z m):
+    one per sample the failure may be decided at (``recovery_profile``), whatever the
+    prediction, the decision filter and ``latest_decision_s`` end up doing (a superset: the
+    envelope is known before the trial starts, so the plan can be checked with it). Empty
+    (0, n_samples, 3) when no decision can still ramp in before the release."""
+    profiles = [recovery_profile(cfg, d, release_sample, n_samples, rate_hz)[:, :3]
+                for d in range(0, max(release_sample - 1, 0))]
+    if not profiles:
+        return np.zeros((0, n_samples, 3))
+    return np.stack(profiles)

@@ -47,9 +47,18 @@ class ReplayPlan:
     keypoint_samples: np.ndarray
     release_sample: int
     rate_hz: float = 10.0
+    #: demo.csv row of each plan sample (-1 for the tail after the last keypoint), for messages.
+    demo_index: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.times_s)
+
+    def sample_name(self, i: int) -> str:
+        """Plan sample ``i`` as a message names it, with the demo.csv row it was planned from."""
+        row = None if self.demo_index is None else int(self.demo_index[i])
+        src = "" if row is None else (", after the last keypoint" if row < 0
+                                      else f", demo.csv sample {row}")
+        return f"sample {i} (t = {float(self.times_s[i]):.3f} s{src})"
 
     def keypoint_at(self, i: int) -> int:
         """Index of the keypoint segment sample i is in (0 = before/at the first keypoint)."""
@@ -137,7 +146,9 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
                 raise StopRequested(f"stopped at sample {i}")
             cmd = plan.poses[i] + shift
             if i > 0:
-                cmd = arm.servo(cmd, max(float(plan.times_s[i]) - prev_t, 1e-3))
+                # The true step time: the plan was checked whole before the trial (check_trial),
+                # and the arm checks each step again; never turn a bad dt into a short one.
+                cmd = arm.servo(cmd, float(plan.times_s[i]) - prev_t)
             prev_t = float(plan.times_s[i])
             clock.sleep_until(t0 + prev_t)
             reading = arm.latest_pose()
@@ -232,9 +243,13 @@ def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
         release = int(kp_samples[classes.index("release", 1) - 1])
     else:
         release = int(kp_samples[max(len(kp_samples) - 3, 0)])
+    n_body = int(kps[-1] - kps[0] + 1)
+    demo_index = np.concatenate([np.arange(kps[0], kps[-1] + 1),
+                                 np.full(len(times) - n_body, -1)]).astype(int)
     return ReplayPlan(times_s=np.asarray(times, dtype=float) - float(times[0]),
                       poses=np.asarray(poses, dtype=float), keypoint_samples=kp_samples,
-                      release_sample=release, rate_hz=plan_inputs.get("rate_hz", 10.0))
+                      release_sample=release, rate_hz=plan_inputs.get("rate_hz", 10.0),
+                      demo_index=demo_index)
 
 
 def replay_trajectory(template: Template, demo_t_s, keypoint_poses, perturbation: Perturbation,
@@ -247,7 +262,12 @@ def replay_trajectory(template: Template, demo_t_s, keypoint_poses, perturbation
     trial is the same phase of the motion; times start at 0 at the first keypoint). Then a tail
     of ``taper_s`` at ``rate_hz`` holds the final pose. The perturbation's planar shift (dx, dy)
     is added to x, y up to the last keypoint and tapered linearly to zero over the tail (the
-    original lab's replay)."""
+    original lab's replay).
+
+    The demonstration's time steps are kept as they are, gaps included: a gap in ``t`` longer
+    than the rig's ``max_servo_step_s`` is not split into extra steps (that would change which
+    phase of the grasp sample i is) but refused before the trial moves, naming the demo.csv
+    sample (``experiment.check_trial``)."""
     t = np.asarray(demo_t_s, dtype=float).reshape(-1)
     if len(t) != template.n_samples:
         raise UserError(f"the demonstration has {len(t)} samples but the template was made for "

@@ -267,6 +267,15 @@ class TrackingArm(Arm):
         self.sent.append(self.target.copy())
         return self.target
 
+    def move_waypoints(self, poses, times_s, clock):
+        """An ideal arm: one command and one tick per waypoint (the tests built on this rig
+        count ticks: tick 0 is the approach). The checked, split stream of the base class is
+        tested on its own (test_trial_runner)."""
+        t0 = clock.now()
+        for pose, t in zip(np.asarray(poses, float).reshape(-1, 6), np.ravel(times_s)):
+            self.servo(pose, float(t))
+            clock.sleep_until(t0 + float(t))
+
     def stop(self):
         self.target = self.pose.copy()
 
@@ -527,9 +536,10 @@ def replay_factory(kind: str = "twin", realtime: bool = False, pace_s: float = 0
     return build
 
 
-def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34"):
+def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34", t_s=None):
     """A session with a 12 s demonstration (reach, grasp, lift, release) and a 5-keypoint
-    template, written the way the recorder and the Author screen write them."""
+    template, written the way the recorder and the Author screen write them. ``t_s``: the
+    demonstration's sample times instead of every 0.1 s (e.g. with a gap)."""
     from teachtool.keypoints import set_keypoints
     from teachtool.session import Session
     from teachtool.template import make_template, template_to_dict
@@ -538,6 +548,8 @@ def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34"):
                                     "created": "2026-12-13T09:30:00+00:00"})
     t = np.arange(DEMO_N) / 10.0
     u = t / t[-1]
+    if t_s is not None:
+        t = np.asarray(t_s, dtype=float)
     pose = np.tile(HOME, (DEMO_N, 1))
     pose[:, 2] = 0.20 - 0.08 * np.clip(u / 0.4, 0, 1) + 0.06 * np.clip((u - 0.6) / 0.2, 0, 1)
     pose[:, 0] = 0.40 + 0.03 * np.clip((u - 0.8) / 0.2, 0, 1)

@@ -173,6 +173,17 @@ def cmd_trials(args) -> int:
         except SafetyLimitError as e:
             raise UserError(f"recovery shift: {e}") from None
     specs = trial_specs(args.n, args.seed, args.perturb_mm / 1000.0, mode)
+    # Every trial's whole plan against the limits, before the rig is even built: a refused
+    # trial is a problem of the input (demonstration, template, options, limits), one line,
+    # exit 2, nothing moved. The trial loop checks again before each trial moves.
+    from teachtool.experiment import check_trial
+    from teachtool.replay import make_plan
+
+    for spec in specs:
+        try:
+            check_trial(limits, cfg, spec, make_plan(cfg.plan_inputs, spec.perturbation))
+        except SafetyLimitError as e:
+            raise UserError(str(e)) from None
     stop = threading.Event()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
         TimeRemainingColumn

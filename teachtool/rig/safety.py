@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import asdict, dataclass, field, fields
+from typing import Callable
 
 import numpy as np
 
@@ -52,6 +53,12 @@ class SafetyLimits:
     #: Shortest duration of one streamed step, seconds (guards against a zero or negative dt,
     #: which would mean an unbounded speed).
     min_step_s: float = 0.002
+    #: Longest duration of one streamed step, seconds: 2.5 periods of the 10 Hz replay (recorded
+    #: and replayed steps take 0.100-0.128 s). A longer step is a gap, e.g. a demonstration that
+    #: lost samples or a wrong time argument (``servo(pose, 1e6)``): the controller would creep
+    #: towards the target for that long with nothing checking the path, so it is refused.
+    #: ``move_waypoints`` splits longer segments into eased sub-steps itself.
+    max_servo_step_s: float = 0.25
 
     def __post_init__(self) -> None:
         self.workspace_min_m = tuple(float(v) for v in self.workspace_min_m)  # type: ignore
@@ -68,6 +75,9 @@ class SafetyLimits:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"safety limit {f.name} must be a positive number, got {v!r}")
             setattr(self, f.name, float(v))
+        if not self.min_step_s < self.max_servo_step_s:
+            raise ValueError(f"min_step_s {self.min_step_s} s must be below max_servo_step_s "
+                             f"{self.max_servo_step_s} s")
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -120,6 +130,22 @@ class SafetyLimits:
                 raise SafetyLimitError(
                     f"workspace limit: {ax} = {p[i]:.4f} m is outside [{lo:.3f}, {hi:.3f}] m")
         return p
+
+    def check_step_duration(self, duration_s) -> float:
+        """The duration (s) of one streamed step if it lies in [min_step_s, max_servo_step_s];
+        else refuse (a zero or negative step is an unbounded speed, a long one a gap)."""
+        try:
+            d = float(duration_s)
+        except (TypeError, ValueError):
+            raise SafetyLimitError(f"step duration must be a number of seconds, got "
+                                   f"{duration_s!r}") from None
+        if not (math.isfinite(d) and d >= self.min_step_s):
+            raise SafetyLimitError(f"min_step_s limit: step duration {d!r} s is below "
+                                   f"{self.min_step_s} s")
+        if d > self.max_servo_step_s + 1e-9:
+            raise SafetyLimitError(f"max_servo_step_s limit: step duration {d:.3f} s exceeds "
+                                   f"{self.max_servo_step_s:.3f} s")
+        return d
 
     def check_perturbation(self, r_m: float) -> float:
         """Refuse a planar perturbation larger than ``max_perturbation_m``."""
@@ -217,10 +243,209 @@ def eased_steps(start: np.ndarray, goal: np.ndarray, duration_s: float,
     return poses, times
 
 
+def check_times(times_s, *, start_s: float = 0.0,
+                name: Callable[[int], str] | None = None) -> np.ndarray:
+    """The durations (s) between consecutive ``times_s`` (the first from ``start_s``), if the
+    times are finite and strictly increasing; else refuse, naming the first bad one
+    (``name(i)``, default "waypoint i"): a time that goes backwards is a negative step, which
+    must not be quietly turned into a short one."""
+    name = name or (lambda i: f"waypoint {i}")
+    t = np.asarray(times_s, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(t)):
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise SafetyLimitError(f"{name(i)}: time {float(t[i])} s is not a finite number")
+    prev = np.concatenate([[float(start_s)], t[:-1]])
+    dt = t - prev
+    bad = np.flatnonzero(dt <= 0)
+    if len(bad):
+        i = int(bad[0])
+        before = "the start" if i == 0 else name(i - 1)
+        raise SafetyLimitError(f"{name(i)}: time goes backwards ({t[i]:.3f} s is not after "
+                               f"{before} at {prev[i]:.3f} s); times must increase")
+    return dt
+
+
+@dataclass
+class Stream:
+    """The servo commands a plan becomes: (K, 6) ``poses`` (m, rad), (K,) ``durations_s`` of the
+    steps reaching them, (K,) ``times_s`` from the start, and for each step the waypoint it
+    belongs to and its place among that waypoint's sub-steps (for messages)."""
+
+    poses: np.ndarray
+    durations_s: np.ndarray
+    times_s: np.ndarray
+    waypoint: np.ndarray
+    sub: np.ndarray
+    n_sub: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.durations_s)
+
+    def name(self, i: int) -> str:
+        wp, k, n = int(self.waypoint[i]), int(self.sub[i]), int(self.n_sub[i])
+        where = f"waypoint {wp}" + (f", sub-step {k + 1} of {n}" if n > 1 else "")
+        return f"{where} (t = {self.times_s[i]:.3f} s)"
+
+
+def waypoint_stream(start_pose, poses, times_s, *, split_s: float,
+                    substep_s: float = 0.02) -> Stream:
+    """The servo steps of a move through (N, 6) ``poses`` reached at ``times_s`` (s from now)
+    starting from ``start_pose`` at rest: a segment up to ``split_s`` long is one step; a longer
+    one is split into cosine-eased sub-steps of ``substep_s`` from rest to rest
+    (``eased_steps``), since one long step would ask for a jump in speed. Refuses times that
+    are not finite or do not increase (``check_times``)."""
+    poses = np.asarray(poses, dtype=float).reshape(-1, 6)
+    times_s = np.asarray(times_s, dtype=float).reshape(-1)
+    if len(poses) != len(times_s):
+        raise SafetyLimitError(f"{len(poses)} poses but {len(times_s)} times")
+    segs = check_times(times_s)
+    out_p, out_t, wp, sub, nsub = [], [], [], [], []
+    prev_pose, prev_t = np.asarray(start_pose, dtype=float).reshape(6), 0.0
+    for j, (pose, seg) in enumerate(zip(poses, segs)):
+        if seg > split_s + 1e-9:
+            sp, st = eased_steps(prev_pose, pose, float(seg), substep_s)
+        else:
+            sp, st = pose[None, :], np.array([float(seg)])
+        out_p.append(sp)
+        out_t.append(prev_t + st)
+        wp += [j] * len(st)
+        sub += list(range(len(st)))
+        nsub += [len(st)] * len(st)
+        prev_pose, prev_t = pose, float(times_s[j])
+    times = np.concatenate(out_t) if out_t else np.zeros(0)
+    return Stream(poses=np.vstack(out_p) if out_p else np.zeros((0, 6)),
+                  durations_s=np.diff(np.concatenate([[0.0], times])), times_s=times,
+                  waypoint=np.array(wp, dtype=int), sub=np.array(sub, dtype=int),
+                  n_sub=np.array(nsub, dtype=int))
+
+
+def check_poses(limits: SafetyLimits, poses, *, name: Callable[[int], str] | None = None
+                ) -> None:
+    """Every (N, 6) pose inside the workspace (``check_pose``), or refuse naming the first one
+    outside (``name(i)``, default "waypoint i")."""
+    name = name or (lambda i: f"waypoint {i}")
+    for i, p in enumerate(np.asarray(poses, dtype=float).reshape(-1, 6)):
+        try:
+            limits.check_pose(p)
+        except SafetyLimitError as e:
+            raise SafetyLimitError(f"{name(i)}: {e}") from None
+
+
+def plan_waypoints(limits: SafetyLimits, start_pose, poses, times_s, *, split_s: float,
+                   substep_s: float = 0.02) -> Stream:
+    """The checked servo stream of a move through waypoints (what ``move_waypoints`` sends),
+    from ``start_pose`` (the measured pose, at rest): the waypoints against the workspace and
+    their times (``check_times``), then every step of the stream (``waypoint_stream``) against
+    every limit (``check_plan``). Raises ``SafetyLimitError`` before anything is sent."""
+    poses = np.asarray(poses, dtype=float).reshape(-1, 6)
+    check_poses(limits, poses)
+    stream = waypoint_stream(start_pose, poses, times_s, split_s=split_s, substep_s=substep_s)
+    check_plan(limits, start_pose, stream.poses, stream.durations_s, name=stream.name)
+    return stream
+
+
+def _step_problem(lim: SafetyLimits, ref: np.ndarray, pose, duration_s, v0: float, w0: float,
+                  w: float | None = None) -> tuple[str | None, np.ndarray | None, float, float]:
+    """The one rule for one streamed step from ``ref`` (previous target, speeds ``v0`` m/s and
+    ``w0`` rad/s) to ``pose`` in ``duration_s``: (what is wrong or None, the pose as a (6,)
+    array, its translational and rotational speed). Checks, in this order: the pose (finite,
+    workspace), the step duration, the speed, the angular speed, the acceleration, the angular
+    acceleration. ``w``: the rotational speed when already known (the recovery envelope only
+    shifts positions). Used by ``MotionGuard`` (each command) and ``check_plan`` (a whole plan
+    before its first command), so both apply the same limits the same way."""
+    try:
+        p = lim.check_pose(pose)
+        d = lim.check_step_duration(duration_s)
+    except SafetyLimitError as e:
+        return str(e), None, v0, w0
+    v = float(np.linalg.norm(p[:3] - ref[:3])) / d
+    if w is None:
+        w = rotation_angle_between(ref[3:], p[3:]) / d
+    if v > lim.max_speed_m_s:
+        return (f"max_speed_m_s limit: command needs {v:.3f} m/s "
+                f"(> {lim.max_speed_m_s:.3f} m/s)"), p, v, w
+    if w > lim.max_angular_speed_rad_s:
+        return (f"max_angular_speed_rad_s limit: command needs {w:.3f} rad/s "
+                f"(> {lim.max_angular_speed_rad_s:.3f} rad/s)"), p, v, w
+    a = abs(v - v0) / d
+    alpha = abs(w - w0) / d
+    if a > lim.max_accel_m_s2:
+        return (f"max_accel_m_s2 limit: command needs {a:.3f} m/s^2 "
+                f"(> {lim.max_accel_m_s2:.3f} m/s^2)"), p, v, w
+    if alpha > lim.max_angular_accel_rad_s2:
+        return (f"max_angular_accel_rad_s2 limit: command needs {alpha:.3f} rad/s^2 "
+                f"(> {lim.max_angular_accel_rad_s2:.3f} rad/s^2)"), p, v, w
+    return None, p, v, w
+
+
+def check_plan(limits: SafetyLimits, start_pose, poses, durations_s, *,
+               name: Callable[[int], str] | None = None, offsets=None,
+               offset_name: Callable[[int], str] | None = None) -> None:
+    """Check a whole plan before its first command: the (K, 6) ``poses`` reached in turn by
+    steps of ``durations_s`` (s), starting from ``start_pose`` at rest, against every limit of
+    one step (``_step_problem``: workspace, step duration, speed, acceleration, and their
+    rotational counterparts). ``offsets``: (D, K, 3) position offsets (m) that may be added to
+    the plan at run time (the envelope of a live recovery shift: one profile per possible
+    decision); the plan with each of them must pass too. Raises ``SafetyLimitError`` naming the
+    first bad step (``name(i)``, default "step i") and, for an offset, which one
+    (``offset_name(d)``)."""
+    lim = limits
+    name = name or (lambda i: f"step {i}")
+    P = np.asarray(poses, dtype=float).reshape(-1, 6)
+    dt = np.asarray(durations_s, dtype=float).reshape(-1)
+    if len(P) != len(dt):
+        raise SafetyLimitError(f"{len(P)} poses but {len(dt)} step durations")
+    start = np.asarray(start_pose, dtype=float).reshape(-1)
+    if start.shape != (6,) or not np.all(np.isfinite(start)):
+        raise SafetyLimitError(f"start pose must be 6 finite numbers, got {start.tolist()!r}")
+    # The workspace of every pose first: a plan that leaves the box is reported as such, not
+    # as the first step whose speed happens to be too high on the way out.
+    check_poses(lim, P, name=name)
+    ref, v, w = start, 0.0, 0.0
+    ws = np.zeros(len(P))
+    for i in range(len(P)):
+        problem, p, v, w = _step_problem(lim, ref, P[i], dt[i], v, w)
+        if problem:
+            raise SafetyLimitError(f"{name(i)}: {problem}")
+        ws[i] = w
+        ref = p
+    if offsets is None or len(P) == 0:
+        return
+    off = np.asarray(offsets, dtype=float).reshape(-1, len(P), 3)
+    if not np.all(np.isfinite(off)):
+        raise SafetyLimitError("recovery envelope: offsets must be finite")
+    # Vectorised first pass over every offset (the rotation is the plan's, unchanged), then the
+    # one rule above on the first offset that fails, for its message.
+    pos = P[None, :, :3] + off
+    prev = np.concatenate([np.broadcast_to(start[:3], (len(off), 1, 3)), pos[:, :-1]], axis=1)
+    vel = np.linalg.norm(pos - prev, axis=2) / dt
+    acc = np.abs(np.diff(np.concatenate([np.zeros((len(off), 1)), vel], axis=1), axis=1)) / dt
+    lo, hi = np.asarray(lim.workspace_min_m), np.asarray(lim.workspace_max_m)
+    bad = (np.any((pos < lo) | (pos > hi), axis=2) | (vel > lim.max_speed_m_s)
+           | (acc > lim.max_accel_m_s2))
+    rows = np.flatnonzero(bad.any(axis=1))
+    if not len(rows):
+        return
+    d = int(rows[0])
+    label = offset_name(d) if offset_name else f"offset {d}"
+    ref, v, w = start, 0.0, 0.0
+    for i in range(len(P)):
+        pose = np.concatenate([pos[d, i], P[i, 3:]])
+        problem, p, v, w = _step_problem(lim, ref, pose, dt[i], v, w, w=ws[i])
+        if problem:
+            raise SafetyLimitError(f"{name(i)} {label}: {problem}")
+        ref = p
+    # Unreachable unless the two passes disagree; refuse rather than pass silently.
+    raise SafetyLimitError(f"{label}: outside the limits")
+
+
 @dataclass
 class MotionGuard:
-    """Checks a stream of motion commands against ``limits``: workspace for every target, speed
-    from the previous target, acceleration from the previous speed.
+    """Checks a stream of motion commands against ``limits`` (the same rule as ``check_plan``,
+    one command at a time): workspace for every target, step duration, speed from the previous
+    target, acceleration from the previous speed. The second line of defence behind a whole-
+    plan check: it catches what a plan check cannot see (the measured start pose, a hook's
+    shift).
 
     ``reset(pose)`` starts a new stream from the arm's measured pose at rest; each ``check`` that
     passes becomes the reference for the next. A refused command leaves the reference unchanged.
@@ -242,29 +467,14 @@ class MotionGuard:
 
     def check(self, pose: np.ndarray, duration_s: float) -> np.ndarray:
         """The target as sent (a (6,) array), or SafetyLimitError naming the limit and value."""
-        lim = self.limits
-        p = lim.check_pose(pose)
-        if not (math.isfinite(duration_s) and duration_s >= lim.min_step_s):
-            raise SafetyLimitError(f"min_step_s limit: step duration {duration_s!r} s is below "
-                                   f"{lim.min_step_s} s")
         if self._last is None:
+            self.limits.check_pose(pose)
+            self.limits.check_step_duration(duration_s)
             raise SafetyLimitError("no reference pose: the speed of the first command cannot be "
                                    "checked (reset the guard from the measured pose first)")
-        v = float(np.linalg.norm(p[:3] - self._last[:3])) / duration_s
-        w = rotation_angle_between(self._last[3:], p[3:]) / duration_s
-        if v > lim.max_speed_m_s:
-            raise SafetyLimitError(f"max_speed_m_s limit: command needs {v:.3f} m/s "
-                                   f"(> {lim.max_speed_m_s:.3f} m/s)")
-        if w > lim.max_angular_speed_rad_s:
-            raise SafetyLimitError(f"max_angular_speed_rad_s limit: command needs {w:.3f} rad/s "
-                                   f"(> {lim.max_angular_speed_rad_s:.3f} rad/s)")
-        a = abs(v - self._v) / duration_s
-        alpha = abs(w - self._w) / duration_s
-        if a > lim.max_accel_m_s2:
-            raise SafetyLimitError(f"max_accel_m_s2 limit: command needs {a:.3f} m/s^2 "
-                                   f"(> {lim.max_accel_m_s2:.3f} m/s^2)")
-        if alpha > lim.max_angular_accel_rad_s2:
-            raise SafetyLimitError(f"max_angular_accel_rad_s2 limit: command needs {alpha:.3f} "
-                                   f"rad/s^2 (> {lim.max_angular_accel_rad_s2:.3f} rad/s^2)")
+        problem, p, v, w = _step_problem(self.limits, self._last, pose, duration_s, self._v,
+                                         self._w)
+        if problem:
+            raise SafetyLimitError(problem)
         self._last, self._v, self._w = p.copy(), v, w
         return p

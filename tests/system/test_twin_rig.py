@@ -64,7 +64,7 @@ def test_servo_and_clock(rig):
     assert np.allclose(r0.pose[:3], home[:3], atol=1e-3)
     target = home + np.array([0.02, 0.01, -0.03, 0, 0, 0])
     t0 = rig.clock.now()
-    sent = rig.arm.servo(target, 0.5)
+    sent = rig.arm.servo(target, 0.25)
     assert np.array_equal(sent, target)
     rig.clock.sleep_until(t0 + 0.7)
     r1 = rig.arm.latest_pose()
@@ -79,6 +79,30 @@ def test_safety_limits(rig):
         rig.arm.servo(bad, 0.1)
     with pytest.raises(SafetyLimitError):
         rig.arm.servo(np.array([0, 0, np.nan, 0, 0, 0]), 0.1)
+    # the step time is bounded as on a UR5 (max_servo_step_s), both ways
+    for dur in (1e6, 0.3, 0.0, -0.1, float("nan")):
+        with pytest.raises(SafetyLimitError, match="max_servo_step_s|min_step_s"):
+            rig.arm.servo(rig.home_pose(), dur)
+
+
+def test_move_waypoints_is_checked_whole_and_split(rig):
+    """The twin's approach (the base class's move_waypoints): a 1 s segment in eased 20 ms
+    steps; a plan beyond the limits refused before its first command."""
+    rig.prepare_trial(1)
+    home = rig.home_pose()
+    target = home + np.array([0.02, 0.0, -0.02, 0, 0, 0])
+    rig.arm.move_waypoints(target[None, :], np.array([1.0]), rig.clock)
+    assert np.allclose(rig.arm.latest_pose().pose[:3], target[:3], atol=1e-3)
+    sent = []
+    real = rig.arm.servo
+    rig.arm.servo = lambda p, d: sent.append(d) or real(p, d)
+    with pytest.raises(SafetyLimitError, match=r"twin: plan refused before any motion: "
+                                               r"waypoint 1: time goes backwards"):
+        rig.arm.move_waypoints(np.array([home, target]), np.array([0.2, 0.1]), rig.clock)
+    far = home + np.array([0.3, 0.0, 0.0, 0, 0, 0])
+    with pytest.raises(SafetyLimitError, match=r"sub-step 2 of 25 .*max_accel_m_s2"):
+        rig.arm.move_waypoints(far[None, :], np.array([0.5]), rig.clock)
+    assert sent == []
 
 
 def test_skin_frames_at_10hz(rig):
@@ -199,9 +223,7 @@ def _replay(rig, trial_seed, shift_xy=(0.0, 0.0), recovery=None):
         poses[:, 0] += ramp * sx
         poses[:, 1] += ramp * sy
     rig.prepare_trial(trial_seed, start_pose=poses[0])
-    t0 = rig.clock.now()
-    rig.arm.servo(poses[0], 1.0)
-    rig.clock.sleep_until(t0 + 1.0)
+    rig.arm.move_waypoints(poses[:1], np.array([1.0]), rig.clock)  # as run_trial's approach
     t0 = rig.clock.now()
     for i in range(1, len(times)):
         rig.arm.servo(poses[i], times[i] - times[i - 1])

@@ -162,3 +162,78 @@ def test_factory_builds_ur5_on_the_rig_clock(monkeypatch):
     assert isinstance(rig.arm, UR5Arm) and rig.arm.stale_timeout_s == 0.3
     assert rig.arm._clock is rig.clock and rig.skin._clock is rig.clock
     assert rig.kind == "ur5:192.0.2.10+serial:/dev/null-skin"
+
+
+def test_a_plan_refused_for_speed_or_time_sends_no_servol():
+    """The whole plan is checked before the first command (issue 12): a 1 s eased approach over
+    0.6 m (peak 0.94 m/s) sent 9 servoL commands before the step-by-step check refused it, and
+    a plan whose times go backwards sent 25. Now: none, and one clear error."""
+    ctrl = FakeController()
+    start = np.array(HOME_POSE)
+    far = start.copy()
+    far[1] += 0.6
+    near = start.copy()
+    near[2] += 0.01
+    with UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), poll_s=0.001) as arm:
+        with pytest.raises(SafetyLimitError, match=r"ur5:192\.0\.2\.10: plan refused before any "
+                           r"motion: waypoint 0, sub-step \d+ of 50 .*max_speed_m_s limit"):
+            arm.move_waypoints(far[None, :], np.array([1.0]), WallClock())
+        poses = np.array([near, start, near, start])
+        with pytest.raises(SafetyLimitError, match=r"plan refused before any motion: waypoint 3: "
+                           r"time goes backwards \(0\.200 s is not after waypoint 2 at 0\.300 s"):
+            arm.move_waypoints(poses, np.array([0.1, 0.2, 0.3, 0.2]), WallClock())
+        with pytest.raises(SafetyLimitError, match=r"waypoint 1: time nan s is not a finite"):
+            arm.move_waypoints(poses[:2], np.array([0.1, np.nan]), WallClock())
+    assert ctrl.args_of("servoL") == [] and not ctrl.violations
+
+
+def test_a_plan_refused_for_acceleration_sends_no_servol():
+    ctrl = FakeController()
+    start = np.array(HOME_POSE)
+    # short segments (no easing) that jump from rest to 0.3 m/s in one 0.1 s step: 3 m/s^2 is
+    # the limit, so refused at the first step, before anything is sent
+    poses = np.array([start + [0.03 * k, 0, 0, 0, 0, 0] for k in range(1, 4)])
+    with UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), poll_s=0.001,
+                limits=SafetyLimits(max_accel_m_s2=2.0)) as arm:
+        with pytest.raises(SafetyLimitError, match=r"waypoint 0 \(t = 0\.100 s\): max_accel_m_s2"):
+            arm.move_waypoints(poses, np.array([0.1, 0.2, 0.3]), WallClock())
+    assert ctrl.args_of("servoL") == []
+
+
+def test_servo_step_time_has_an_upper_bound():
+    """``servo(pose, 1e6)`` passed the check and was sent; now max_servo_step_s refuses it."""
+    ctrl = FakeController()
+    with UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), poll_s=0.001) as arm:
+        for dur in (1e6, 0.3, float("inf")):
+            with pytest.raises(SafetyLimitError, match=r"step duration .* s (exceeds 0\.250 s|"
+                                                       r"is below)"):
+                arm.servo(np.array(HOME_POSE), dur)
+        arm.servo(np.array(HOME_POSE), 0.25)  # the bound itself is allowed
+    assert [a[3] for a in ctrl.args_of("servoL")] == [0.25] and not ctrl.violations
+
+
+def test_max_servo_step_s_is_a_documented_limit_read_from_the_config(tmp_path):
+    assert SafetyLimits().max_servo_step_s == 0.25
+    f = tmp_path / "rig.toml"
+    f.write_text("[ur5.safety]\nmax_servo_step_s = 0.15\n")
+    assert SafetyLimits.from_toml(f, "ur5.safety").max_servo_step_s == 0.15
+    f.write_text("[ur5.safety]\nmax_servo_step_s = 0.001\n")
+    with pytest.raises(FileFormatError, match="min_step_s 0.002 s must be below max_servo_step_s"):
+        SafetyLimits.from_toml(f, "ur5.safety")
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
+    assert "| `max_servo_step_s` | 0.25 |" in readme
+
+
+def test_a_long_segment_is_split_below_a_lower_max_servo_step_s():
+    """A segment between ``max_servo_step_s`` and ``max_step_s`` is eased in sub-steps rather
+    than sent as one step the limit would refuse."""
+    ctrl = FakeController()
+    goal = np.array(HOME_POSE)
+    goal[2] += 0.01
+    with UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), poll_s=0.001,
+                limits=SafetyLimits(max_servo_step_s=0.1)) as arm:
+        arm.move_waypoints(goal[None, :], np.array([0.2]), WallClock())
+    sent = ctrl.args_of("servoL")
+    assert len(sent) == 10 and all(a[3] == pytest.approx(0.02) for a in sent)

@@ -4,6 +4,7 @@ and the stop event. On the kinematic fake rig (no physics)."""
 
 from __future__ import annotations
 
+import re
 import threading
 
 import numpy as np
@@ -48,13 +49,26 @@ def test_a_batch_within_the_limits_runs_and_releases_its_rig(session):
     (SafetyLimits(max_perturbation_m=0.002), "open-loop", "max_perturbation_m"),
     (SafetyLimits(max_recovery_shift_m=0.004), "recover", "max_recovery_shift_m"),
     (SafetyLimits(workspace_max_m=(0.8, 0.8, 0.15)), "open-loop", "workspace limit: z"),
-    (SafetyLimits(max_speed_m_s=0.01), "open-loop", "max_speed_m_s"),
+    (SafetyLimits(max_speed_m_s=0.01), "open-loop", r"sample 1 .*max_speed_m_s"),
+    # the demonstration's first step asks for ~0.17 m/s^2
+    (SafetyLimits(max_accel_m_s2=0.1), "open-loop", r"sample 1 .*max_accel_m_s2"),
+    # every 0.1 s step is beyond a 0.05 s bound
+    (SafetyLimits(max_servo_step_s=0.05, min_step_s=0.001), "open-loop",
+     r"sample 1 .*max_servo_step_s limit: step duration 0\.100 s exceeds 0\.050 s"),
+    # the plan fits, but a recovery shift decided early would leave the box (the envelope)
+    (SafetyLimits(workspace_max_m=(0.8, 0.8, 0.201)), "recover",
+     r"with the recovery shift decided at sample 0: workspace limit: z"),
+    (SafetyLimits(workspace_max_m=(0.8, 0.8, 0.201)), "alternate-blind",
+     r"trial 1 .*with the recovery shift decided at sample 0"),
 ])
 def test_every_limit_is_checked_before_the_first_motion(session, limits, mode, match):
-    runner, rig = runner_for(session, limits, model_path="m.pt" if mode != "open-loop" else None)
+    runner, rig = runner_for(session, limits, model_path="m.pt" if mode != "open-loop" else None,
+                             recovery=RecoveryConfig(step_m=(0.0, 0.0, 0.002)))
     specs = trial_specs(3, 0, 0.005, mode)
-    with pytest.raises(SafetyLimitError, match=f"refused before any motion: {match}"):
+    with pytest.raises(SafetyLimitError) as err:
         runner.run(session, specs)
+    assert "refused before any motion: " in str(err.value)
+    assert re.search(match, str(err.value)), str(err.value)
     runner.close()
     assert rig.arm.servos == 0 and rig.trials == 0 and rig.connected_count == 0
     assert session.trial_indices() == []
@@ -95,3 +109,70 @@ def test_fake_rig_plays_back_a_seeded_trial():
     fa, fb = a.skin.read_frames(), b.skin.read_frames()
     assert len(fa) == 1 and np.array_equal(fa[0].counts, fb[0].counts)
     assert a.judge()[0] == OUTCOMES[7 % len(OUTCOMES)]
+
+
+def test_a_gap_in_the_demonstration_is_refused_naming_its_sample(tmp_path):
+    """A demonstration that lost samples (t jumps 0.6 s at sample 50) would ask for one 0.6 s
+    servo step: the trial is refused before anything moves, naming the demo.csv sample."""
+    from fakes import DEMO_N
+
+    t = np.arange(DEMO_N) / 10.0
+    t[50:] += 0.5
+    session = make_session(tmp_path / "sessions", t_s=t)
+    runner, rig = runner_for(session)
+    with pytest.raises(SafetyLimitError, match=r"trial 0 refused before any motion: sample 50 "
+                       r"\(t = 5\.500 s, demo.csv sample 50\): max_servo_step_s limit: step "
+                       r"duration 0\.600 s exceeds 0\.250 s: the demonstration's t has a gap"):
+        runner.run(session, trial_specs(2, 0, 0.005, "open-loop"))
+    runner.close()
+    assert rig.arm.servos == 0 and rig.trials == 0 and session.trial_indices() == []
+
+
+def test_a_step_below_min_step_s_and_times_that_go_back_are_refused(session):
+    from teachtool.experiment import check_trial
+    from teachtool.replay import make_plan
+
+    runner, rig = runner_for(session)
+    spec = trial_specs(1, 0, 0.0, "open-loop")[0]
+    plan = make_plan(runner.cfg.plan_inputs, spec.perturbation)
+    plan.times_s[10] = plan.times_s[9] + 0.001
+    with pytest.raises(SafetyLimitError, match=r"sample 10 .*min_step_s limit"):
+        check_trial(DEFAULT_LIMITS, runner.cfg, spec, plan)
+    plan.times_s[10] = plan.times_s[9] - 0.05
+    with pytest.raises(SafetyLimitError, match=r"sample 10 .*time goes backwards"):
+        check_trial(DEFAULT_LIMITS, runner.cfg, spec, plan)
+    assert rig.arm.servos == 0
+
+
+def test_the_recovery_envelope_covers_every_decision(session):
+    from teachtool.recovery import recovery_envelope, recovery_profile
+
+    cfg = RecoveryConfig()
+    env = recovery_envelope(cfg, release_sample=20, n_samples=30, rate_hz=10.0)
+    assert env.shape == (19, 30, 3)  # decisions at samples 0..18 can still ramp in
+    for d in (0, 7, 18):
+        np.testing.assert_allclose(env[d], recovery_profile(cfg, d, 20, 30, 10.0)[:, :3])
+    assert recovery_envelope(cfg, 1, 30, 10.0).shape == (0, 30, 3)
+
+
+def test_the_base_arm_checks_a_whole_move_before_its_first_command():
+    """``Arm.move_waypoints`` (the twin's and every arm without its own): long segments eased
+    in sub-steps, and a plan beyond a limit refused before the first ``servo``."""
+    rig = ReplayFakeRig()
+    rig.connect()
+    arm = rig.arm
+    start = arm.latest_pose().pose
+    goal = start.copy()
+    goal[0] -= 0.1
+    arm.move_waypoints(goal[None, :], np.array([1.0]), rig.clock)
+    assert arm.servos == 50  # 20 ms eased sub-steps, none longer than max_servo_step_s
+    np.testing.assert_allclose(arm.target, goal)
+    far = start.copy()
+    far[0] -= 0.6  # 0.6 m in 1 s, eased: peaks at 0.94 m/s
+    for poses, times, match in ((far[None, :], [1.0], r"waypoint 0, sub-step \d+ of 50 .*max_speed_m_s"),
+                                (np.array([goal, start]), [0.5, 0.3],
+                                 r"waypoint 1: time goes backwards")):
+        before = arm.servos
+        with pytest.raises(SafetyLimitError, match=r"plan refused before any motion: " + match):
+            arm.move_waypoints(poses, np.array(times), rig.clock)
+        assert arm.servos == before

@@ -195,9 +195,13 @@ class TwinArm(Arm):
 
     def servo(self, pose: np.ndarray, duration_s: float) -> np.ndarray:
         """Move the wrist target linearly from the current target to ``pose`` over
-        ``duration_s`` (velocity fed forward), then hold. Returns the pose sent."""
+        ``duration_s`` (velocity fed forward), then hold. Returns the pose sent. A duration
+        outside the limits' [``min_step_s``, ``max_servo_step_s``] is refused
+        (``SafetyLimitError``), as a UR5 refuses it: a plan that would not run on the arm does
+        not run on the twin either (``move_waypoints`` splits long segments)."""
         self._require()
         pose = self._check(pose)
+        self.limits.check_step_duration(duration_s)
         c = self._core
         with c.lock:
             q = pose_to_joints(pose, near=c.sim.wrist_target())

@@ -43,8 +43,9 @@ import weakref
 
 import numpy as np
 
-from teachtool.rig.base import Arm, Clock, RigError, RigFault, RigTimeout, WallClock
-from teachtool.rig.safety import MotionGuard, SafetyLimits, eased_steps
+from teachtool.rig.base import (Arm, Clock, RigError, RigFault, RigTimeout, SafetyLimitError,
+                                WallClock)
+from teachtool.rig.safety import MotionGuard, SafetyLimits, plan_waypoints
 from teachtool.rig.ur5 import sdk
 from teachtool.rig.ur5.device import DeviceLoop
 from teachtool.rig.ur5.sdk import (RTDEInterfaces, _close_after_lost_link, _sdk_output_to_stderr,
@@ -258,7 +259,9 @@ class UR5Arm(DeviceLoop, Arm):
     def servo(self, pose: np.ndarray, duration_s: float) -> np.ndarray:
         """Send one streamed step: reach ``pose`` (x, y, z m, rx, ry, rz rad) in ``duration_s``
         seconds via ``servoL``. Returns the pose sent. Refuses (SafetyLimitError) a command
-        outside the limits, and (RigError) any command while free drive is on."""
+        outside the limits (workspace, speed, acceleration, and a duration outside
+        [``min_step_s``, ``max_servo_step_s``]: ``servo(pose, 1e6)`` is never sent), and
+        (RigError) any command while free drive is on."""
         self._require()
         self._check_fault()
         if self._free_drive:
@@ -300,33 +303,34 @@ class UR5Arm(DeviceLoop, Arm):
         """Move through (N, 6) poses, reaching pose i at ``times_s[i]`` seconds from now, then
         stop servo mode so the arm holds the last pose under position control.
 
-        Each segment longer than ``max_step_s`` is streamed as ``servoL`` sub-steps with a
-        cosine ease from rest to rest (``safety.eased_steps``): a single long ``servoL`` step
-        (e.g. a replay's 1 s approach to the start pose) would ask for an instant jump in speed.
-        Every waypoint is checked against the workspace before anything is sent, so a refused
-        plan never starts moving."""
+        Each segment longer than ``max_step_s`` (or the limits' ``max_servo_step_s``, whichever
+        is shorter) is streamed as ``servoL`` sub-steps with a cosine ease from rest to rest
+        (``safety.eased_steps``): a single long ``servoL`` step (e.g. a replay's 1 s approach to
+        the start pose) would ask for an instant jump in speed.
+
+        The whole plan, every step that will be sent, is checked before the first command
+        (``safety.check_plan``: times that increase, step durations, workspace, speed and
+        acceleration from the measured pose at rest), so a refused plan never starts moving:
+        ``SafetyLimitError`` naming the waypoint and the limit, and no ``servoL`` sent. Each
+        ``servo`` checks its step again as it goes (a second line)."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 6)
         times_s = np.asarray(times_s, dtype=float).reshape(-1)
         if len(poses) != len(times_s):
             raise ValueError(f"{len(poses)} poses but {len(times_s)} times")
-        for p in poses:
-            self.limits.check_pose(p)
+        self._require()
+        self._check_fault()
         t_start = clock.now()
+        start = self.latest_pose().pose
         try:
-            prev_pose = self.latest_pose().pose
-            prev_t = 0.0
-            for pose, t in zip(poses, times_s):
-                seg = float(t) - prev_t
-                if seg > self.max_step_s + 1e-9:
-                    sub, sub_t = eased_steps(prev_pose, pose, seg, self.substep_s)
-                else:
-                    sub, sub_t = pose[None, :], np.array([max(seg, self.limits.min_step_s)])
-                last = 0.0
-                for p, st in zip(sub, sub_t):
-                    self.servo(p, float(st) - last)
-                    last = float(st)
-                    clock.sleep_until(t_start + prev_t + last)
-                prev_pose, prev_t = pose, float(t)
+            stream = plan_waypoints(self.limits, start, poses, times_s,
+                                    split_s=min(self.max_step_s, self.limits.max_servo_step_s),
+                                    substep_s=self.substep_s)
+        except SafetyLimitError as e:
+            raise SafetyLimitError(f"{self.spec}: plan refused before any motion: {e}") from None
+        try:
+            for p, dur, t in zip(stream.poses, stream.durations_s, stream.times_s):
+                self.servo(p, float(dur))
+                clock.sleep_until(t_start + float(t))
         except BaseException:
             # Stop, but never let a failing stop (the script dies with a protective stop) hide
             # the reason the move ended.
