@@ -24,6 +24,7 @@ import numpy as np
 
 from teachtool.legacy import LEGACY_HEADER
 from teachtool.rig.base import Arm, Clock, FrameQueue, Rig, Skin, WallClock
+from teachtool.rig.safety import CheckedMoves
 from teachtool.types import N_CHANNELS, PoseReading, Sample, SkinCounters, SkinFrame
 
 #: The repository, and the real recordings of the original rig beside it (may be absent).
@@ -54,7 +55,7 @@ class SimClock(Clock):
             cb(self.t)
 
 
-class FakeArm(Arm):
+class FakeArm(CheckedMoves, Arm):
     spec = "fake-arm"
 
     def __init__(self, clock: Clock) -> None:
@@ -375,7 +376,7 @@ class RealtimeClock(WallClock):
         self._rig.step(self.now())
 
 
-class KinArm(Arm):
+class KinArm(CheckedMoves, Arm):
     spec = "fake-arm"
 
     def __init__(self) -> None:

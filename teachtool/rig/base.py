@@ -166,25 +166,13 @@ class Arm(_Connectable):
         trajectory, e.g. 0.1 s at 10 Hz). Returns the pose actually sent. Raises SafetyLimitError
         if the command is outside the limits."""
 
+    @abstractmethod
     def move_waypoints(self, poses: np.ndarray, times_s: np.ndarray, clock: Clock) -> None:
         """Move through (N, 6) ``poses`` reaching pose i at time ``times_s[i]`` (seconds from
-        now). Blocking. The default streams them through ``servo`` on ``clock``: segments
-        longer than the limits' ``max_servo_step_s`` as cosine-eased sub-steps of 20 ms, and
-        the whole stream is checked against the arm's ``limits`` (``SafetyLimits``; the defaults
-        when the arm has none) before the first command, so a refused plan never starts
-        moving (``safety.check_plan``)."""
-        from teachtool.rig.safety import DEFAULT_LIMITS, plan_waypoints
-
-        lim = getattr(self, "limits", None) or DEFAULT_LIMITS
-        t0 = clock.now()
-        start = np.asarray(self.latest_pose().pose, dtype=float)
-        try:
-            stream = plan_waypoints(lim, start, poses, times_s, split_s=lim.max_servo_step_s)
-        except SafetyLimitError as e:
-            raise SafetyLimitError(f"{self.spec}: plan refused before any motion: {e}") from None
-        for pose, dur, t in zip(stream.poses, stream.durations_s, stream.times_s):
-            self.servo(pose, float(dur))
-            clock.sleep_until(t0 + float(t))
+        now). Blocking. The whole move is checked against the arm's limits before its first
+        command, so a refused plan never starts moving (``safety.CheckedMoves`` does it for an
+        arm that streams through ``servo``; ``UR5Arm`` has its own, through the same checker).
+        """
 
     @abstractmethod
     def stop(self) -> None:

@@ -344,6 +344,26 @@ def plan_waypoints(limits: SafetyLimits, start_pose, poses, times_s, *, split_s:
     return stream
 
 
+class CheckedMoves:
+    """``move_waypoints`` for an arm that streams through its own ``servo`` and has ``limits``
+    (``SafetyLimits``; the defaults when it has none), ``latest_pose`` and ``spec``: segments
+    longer than ``max_servo_step_s`` become cosine-eased 20 ms sub-steps, and the whole stream
+    is checked (``plan_waypoints``) before the first command, so a refused plan never starts
+    moving. Mixed into the twin's arm (and test arms) ahead of ``Arm``."""
+
+    def move_waypoints(self, poses, times_s, clock) -> None:
+        lim = getattr(self, "limits", None) or DEFAULT_LIMITS
+        t0 = clock.now()
+        start = np.asarray(self.latest_pose().pose, dtype=float)
+        try:
+            stream = plan_waypoints(lim, start, poses, times_s, split_s=lim.max_servo_step_s)
+        except SafetyLimitError as e:
+            raise SafetyLimitError(f"{self.spec}: plan refused before any motion: {e}") from None
+        for pose, dur, t in zip(stream.poses, stream.durations_s, stream.times_s):
+            self.servo(pose, float(dur))
+            clock.sleep_until(t0 + float(t))
+
+
 def _step_problem(lim: SafetyLimits, ref: np.ndarray, pose, duration_s, v0: float, w0: float,
                   w: float | None = None) -> tuple[str | None, np.ndarray | None, float, float]:
     """The one rule for one streamed step from ``ref`` (previous target, speeds ``v0`` m/s and

@@ -114,7 +114,7 @@ def read_samples_csv(path, extra_columns: Sequence[str] | None = None) -> Record
                                   line=lineno, column="n")
         if k and vals[0] <= t[k - 1]:
             raise FileFormatError(path, f"t={vals[0]!r} does not increase (previous row "
-                                  f"t={t[k - 1]!r})", line=lineno, column="t")
+                                  f"t={float(t[k - 1])!r})", line=lineno, column="t")
         n[k] = nv
         t[k] = vals[0]
         pose[k] = vals[1:]

@@ -149,3 +149,111 @@ def test_a_closed_pipe_is_not_a_traceback(tmp_path):
     err = p.stderr.read().decode()
     assert p.wait(timeout=60) == 0, err
     assert "Traceback" not in err
+
+
+# --------------------------------------------------------------------------- the rig's limits
+
+
+def _count_motion(monkeypatch):
+    """Every servo / move_waypoints the twin's arm gets in this process."""
+    from teachtool.rig.twin.rig import TwinArm
+
+    calls = []
+    real_servo, real_move = TwinArm.servo, TwinArm.move_waypoints
+    monkeypatch.setattr(TwinArm, "servo",
+                        lambda self, *a, **k: calls.append("servo") or real_servo(self, *a, **k))
+    monkeypatch.setattr(TwinArm, "move_waypoints",
+                        lambda self, *a, **k: calls.append("move") or real_move(self, *a, **k))
+    return calls
+
+
+def _edit_demo_times(session_dir, edit):
+    """Rewrite demo.csv's t column with ``edit(t)`` (a demonstration with a gap, a tiny step)."""
+    f = session_dir / "demo.csv"
+    lines = f.read_text().splitlines()
+    head = lines[0].split(",")
+    ti = head.index("t")
+    rows = [ln.split(",") for ln in lines[1:]]
+    t = edit([float(r[ti]) for r in rows])
+    for r, v in zip(rows, t):
+        r[ti] = repr(float(v))
+    f.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+
+
+@pytest.mark.parametrize("table, demo_edit, argv, match", [
+    ("max_speed_m_s = 0.01", None, [], r"trial 0 refused before any motion: sample \d+ "
+     r"\(t = [\d.]+ s, demo.csv sample \d+\): max_speed_m_s limit"),
+    ("max_accel_m_s2 = 0.01", None, [], r"sample \d+ .*max_accel_m_s2 limit"),
+    ("max_angular_speed_rad_s = 0.001", None, [], r"sample \d+ .*max_angular_speed_rad_s limit"),
+    ("max_angular_accel_rad_s2 = 0.001", None, [], r"max_angular_accel_rad_s2 limit"),
+    ("workspace_max_m = [0.8, 0.8, 0.12]", None, [], r"workspace limit: z"),
+    ("max_servo_step_s = 0.05\nmin_step_s = 0.001", None, [],
+     r"sample 1 .*max_servo_step_s limit: step duration 0\.100 s exceeds 0\.050 s"),
+    ("", lambda t: [v + (0.5 if i >= 40 else 0.0) for i, v in enumerate(t)], [],
+     r"demo.csv sample 40\): max_servo_step_s limit: step duration 0\.600 s exceeds 0\.250 s: "
+     r"the demonstration's t has a gap"),
+    ("", lambda t: [v - (0.0995 if i >= 40 else 0.0) for i, v in enumerate(t)], [],
+     r"demo.csv sample 40\): min_step_s limit"),
+    # times that go back: the reader refuses the file, naming the line
+    ("", lambda t: [v - (0.3 if i == 40 else 0.0) for i, v in enumerate(t)], [],
+     r"demo.csv:42: column 't': t=3\.7 does not increase \(previous row t=3\.9\)"),
+    ("max_perturbation_m = 0.002", None, ["--perturb-mm", "3"], r"max_perturbation_m limit"),
+])
+def test_trials_refuses_a_plan_beyond_each_limit_before_anything_moves(
+        base_session, tmp_path, capsys, monkeypatch, table, demo_edit, argv, match):
+    """A test per limit through the CLI: exit 2, one line naming the limit (and the trial and
+    demo sample), no trial written, and the twin's arm never commanded."""
+    import re
+
+    root = clone(base_session, tmp_path)
+    cfg = tmp_path / "cell.toml"
+    cfg.write_text(f"[twin.safety]\n{table}\n")
+    if demo_edit is not None:
+        _edit_demo_times(root / "s", demo_edit)
+    calls = _count_motion(monkeypatch)
+    capsys.readouterr()
+    rc = main(["--sessions-dir", str(root), "trials", "s", "--n", "3", "--seed", "0",
+               "--workers", "1", "--rig-config", str(cfg), *argv])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.startswith("teachtool: error: ") and err.count("\n") == 1, err
+    assert re.search(match, err), err
+    assert calls == []
+    assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory):
+    from fakes import train_tiny_model
+
+    return train_tiny_model(tmp_path_factory.mktemp("models") / "tiny.pt")
+
+
+@pytest.mark.parametrize("mode", ["--recover", "--alternate", "--alternate-blind"])
+def test_trials_refuses_a_recovery_beyond_the_limits_before_anything_moves(
+        base_session, tmp_path, capsys, monkeypatch, tiny_model, mode):
+    """The recovery shift (its size, and its envelope: the plan with the shift of every
+    possible decision) is part of the plan: exit 2, one line, nothing moved."""
+    import re
+
+    from teachtool.replay import make_plan, plan_inputs_from_session
+    from teachtool.types import Perturbation
+
+    root = clone(base_session, tmp_path)
+    plan = make_plan(plan_inputs_from_session(Session.open(root / "s")), Perturbation())
+    z_top = float(plan.poses[:, 2].max())
+    cfg = tmp_path / "cell.toml"
+    for table, match in (("max_recovery_shift_m = 0.004", r"max_recovery_shift_m limit"),
+                         # the plan fits under the lid; 8 mm up from an early decision does not
+                         (f"workspace_max_m = [0.8, 0.8, {z_top + 0.001}]",
+                          r"with the recovery shift decided at sample \d+: workspace limit: z")):
+        cfg.write_text(f"[twin.safety]\n{table}\n")
+        calls = _count_motion(monkeypatch)
+        capsys.readouterr()
+        rc = main(["--sessions-dir", str(root), "trials", "s", "--n", "3", "--workers", "1",
+                   "--perturb-mm", "0", "--predict", str(tiny_model), mode,
+                   "--recover-step-mm", "0,0,2", "--rig-config", str(cfg)])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and re.search(match, err), err
+        assert calls == []
+        assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())

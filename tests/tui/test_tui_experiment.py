@@ -600,3 +600,55 @@ def test_train_screen_defaults_are_the_predictors():
 
     st, cfg = TrainSetup(), TrainConfig()
     assert (st.epochs, st.augment_factor) == (cfg.epochs, cfg.augment_factor) == (4, 80)
+
+
+def _gap_times(at: int, gap_s: float):
+    from fakes import DEMO_N
+
+    t = np.arange(DEMO_N) / 10.0
+    t[at:] += gap_s
+    return t
+
+
+@pytest.mark.parametrize("limits, t_s, match", [
+    (dict(max_speed_m_s=0.01), None, r"sample 1 .*max_speed_m_s limit"),
+    (dict(max_accel_m_s2=0.1), None, r"sample 1 .*max_accel_m_s2 limit"),
+    (dict(workspace_max_m=(0.8, 0.8, 0.15)), None, r"workspace limit: z"),
+    (dict(max_servo_step_s=0.05, min_step_s=0.001), None, r"max_servo_step_s limit"),
+    ({}, _gap_times(50, 0.5), r"demo.csv sample 50\): max_servo_step_s limit: step duration "
+                              r"0\.600 s exceeds 0\.250 s: the demonstration's t has a gap"),
+    ({}, _gap_times(50, -0.0995), r"demo.csv sample 50\): min_step_s limit"),
+])
+def test_replay_screen_refuses_a_plan_beyond_each_limit(tmp_path, limits, t_s, match):
+    """A test per limit through the UI: the Replay screen's run goes through the same plan check
+    as the CLI; refused with the limit named, the arm never moves, no trial written."""
+    import re
+
+    from fakes import make_session as _make
+
+    async def run():
+        factory = limited_factory(**limits)
+        _make(tmp_path / "sessions", t_s=t_s)
+        app = make_app(settings(tmp_path), replay_rig_factory=factory)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="2", radius="1")
+            app.clear_notifications()
+            before = scr.runner
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not before
+                           and scr.runner.summary is not None)
+            await pilot.pause(0.1)
+            s = scr.runner.summary
+            assert s["done"] == 0 and s["error"]
+            assert "refused before any motion" in s["error"] and re.search(match, s["error"]), \
+                s["error"]
+            notes = " ".join(str(n.message) for n in app._notifications)
+            assert "replay failed" in notes
+            rig = factory.made[-1]
+            assert rig.arm.servos == 0 and rig.trials == 0  # the arm never moved
+            assert Session.open(app.session.path).trial_indices() == []
+
+    asyncio.run(run())

@@ -156,7 +156,7 @@ def test_the_recovery_envelope_covers_every_decision(session):
 
 
 def test_the_base_arm_checks_a_whole_move_before_its_first_command():
-    """``Arm.move_waypoints`` (the twin's and every arm without its own): long segments eased
+    """``safety.CheckedMoves`` (the twin's move_waypoints, and the fakes'): long segments eased
     in sub-steps, and a plan beyond a limit refused before the first ``servo``."""
     rig = ReplayFakeRig()
     rig.connect()

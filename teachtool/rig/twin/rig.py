@@ -27,7 +27,7 @@ from teachtool.rig.base import (
     Arm, Clock, FrameQueue, NotConnectedError, Rig, RigError, RigOptions, SafetyLimitError, Skin,
     WallClock,
 )
-from teachtool.rig.safety import SafetyLimits, limits_for
+from teachtool.rig.safety import CheckedMoves, SafetyLimits, limits_for
 from teachtool.rig.twin.demo import ScriptedDemo, scripted_demo
 from teachtool.rig.twin.judge import judge_log
 from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE, HandParams, SceneParams
@@ -137,8 +137,9 @@ class RealtimeTwinClock(WallClock):
             time.sleep(0.001)
 
 
-class TwinArm(Arm):
-    """The twin's wrist. Poses are UR tool poses in the scene's base frame (see ``scene.py``)."""
+class TwinArm(CheckedMoves, Arm):
+    """The twin's wrist. Poses are UR tool poses in the scene's base frame (see ``scene.py``).
+    ``move_waypoints`` (``CheckedMoves``) checks a whole move before its first ``servo``."""
 
     spec = "twin"
 
@@ -200,8 +201,17 @@ class TwinArm(Arm):
         (``SafetyLimitError``), as a UR5 refuses it: a plan that would not run on the arm does
         not run on the twin either (``move_waypoints`` splits long segments)."""
         self._require()
-        pose = self._check(pose)
+        self._check(pose)
         self.limits.check_step_duration(duration_s)
+        return self.drive_to(pose, duration_s)
+
+    def drive_to(self, pose: np.ndarray, duration_s: float) -> np.ndarray:
+        """The motion itself: the wrist target moves linearly to ``pose`` over ``duration_s``
+        (s), workspace checked but no step-time bound. For a controller's own moves (the UR
+        emulator's ``moveL`` takes as long as its speed says), not for a client's stream:
+        teachtool's commands go through ``servo``."""
+        self._require()
+        pose = self._check(pose)
         c = self._core
         with c.lock:
             q = pose_to_joints(pose, near=c.sim.wrist_target())

@@ -2,8 +2,8 @@
 simulation running in real time in the emulator's process.
 
 ``TwinWristArm`` has the ``KinematicArm`` interface the controller drives: servoL/moveL become
-the twin arm's ``servo`` segments, stops hold the wrist, and the reported pose is the twin's wrist
-pose (read once per controller cycle). Teach mode is hand-guiding: with ``demo="scripted"`` the
+the twin arm's ``drive_to`` segments, stops hold the wrist, and the reported pose is the twin's
+wrist pose (read once per controller cycle). Teach mode is hand-guiding: with ``demo="scripted"`` the
 twin's scripted operator performs a grasp from the moment teach mode goes on (a new seed each
 time). ``LiveSkinSource`` feeds the twin's 10 Hz skin frames to ``SkinEmulator``.
 """
@@ -51,7 +51,9 @@ class TwinWristArm:
 
     def servo_to(self, now: float, target, duration: float) -> None:
         target = [float(v) for v in target]
-        self.rig.arm.servo(np.asarray(target), max(float(duration), 1e-3))
+        # The controller's own motion: its moveL lasts as long as its speed says, so not
+        # through the client-side step bound of TwinArm.servo (max_servo_step_s).
+        self.rig.arm.drive_to(np.asarray(target), max(float(duration), 1e-3))
         self.target = target
         self._mode = "servo"
         self._moving_until = now + float(duration)
