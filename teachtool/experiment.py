@@ -269,7 +269,7 @@ class TrialRunner:
                 summary.interrupted = True
                 break
             hook = self.hook(spec.group)
-            w = session.new_trial(trial_meta(spec, self.cfg), extra_columns=cols)
+            w = session.new_trial(trial_meta(spec, self.cfg, plan=plan), extra_columns=cols)
             if ev.trial_started:
                 ev.trial_started(k, spec, plan, hook, w)
             try:
@@ -292,7 +292,7 @@ class TrialRunner:
                 if ev.trial_ended:
                     ev.trial_ended(k, spec, w, None, "aborted")
                 raise
-            w.finish(trial_meta(spec, self.cfg, data))
+            w.finish(trial_meta(spec, self.cfg, data, plan=plan))
             if ev.trial_ended:
                 ev.trial_ended(k, spec, w, data, "done")
             summary.add(spec.group, data.meta.get("label"))
@@ -381,8 +381,11 @@ def _worker_run(spec: TrialSpec):
 # --------------------------------------------------------------------------- parent side
 
 
-def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None) -> dict:
-    """The trial.toml contents for a spec (and its result when known)."""
+def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None,
+               plan: ReplayPlan | None = None) -> dict:
+    """The trial.toml contents for a spec (and its result when known). ``plan``: the trial's
+    plan, whose length is kept as ``planned_samples`` (a trial marked done with fewer rows is
+    cut short: ``trial_status.trial_problem``)."""
     meta = {
         "number_in_batch": spec.number,
         "seed": spec.seed,
@@ -392,6 +395,8 @@ def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None)
         "mode": spec.group,  # the stored name of the group (schema 1)
         "rig": cfg.rig if not (cfg.arm or cfg.skin) else f"{cfg.arm}+{cfg.skin}",
     }
+    if plan is not None:
+        meta["planned_samples"] = len(plan)
     if cfg.model_path:
         meta["model"] = os.path.basename(cfg.model_path)
         rec = asdict(cfg.recovery)
@@ -414,11 +419,12 @@ def extra_columns(cfg: BatchConfig) -> tuple[str, ...]:
 
 def write_trial(session, spec: TrialSpec, cfg: BatchConfig, data: TrialData) -> int:
     """Write a finished trial produced in a worker; returns its index in the session."""
-    w = session.new_trial(trial_meta(spec, cfg), extra_columns=extra_columns(cfg))
+    plan = make_plan(cfg.plan_inputs, spec.perturbation)
+    w = session.new_trial(trial_meta(spec, cfg, plan=plan), extra_columns=extra_columns(cfg))
     cols = extra_columns(cfg)
     for sample, extra in zip(data.samples, data.extras):
         w.append(sample, {c: extra.get(c, math.nan) for c in cols})
-    w.finish(trial_meta(spec, cfg, data))
+    w.finish(trial_meta(spec, cfg, data, plan=plan))
     return w.index
 
 

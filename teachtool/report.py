@@ -237,16 +237,20 @@ def prediction_accuracy(rows: list[TrialRow]) -> dict:
 
 def build_report(session) -> dict:
     """The whole report for a session, as a JSON-able dict. ``skipped`` says which trials were
-    left out and why (unreadable, aborted, still running), so nothing is dropped silently."""
+    left out and why (unreadable, aborted, still running, marked done but cut short:
+    ``trial_status.trial_problem``), so nothing is dropped silently."""
+    from teachtool.trial_status import trial_problem
+
     trials = session.trials()
-    rows = rows_from_trials(trials)
     skipped = [str(w) for w in session.warnings if "skipped" in str(w)]
+    usable = []
     for t in trials:
-        st = t.meta.get("status", "done")
-        if st != "done":
-            why = t.meta.get("abort_reason")
-            skipped.append(f"trial {t.index} skipped: status {st!r}"
-                           + (f" ({why})" if why else ""))
+        why = trial_problem(t.meta, len(t.recording))
+        if why:
+            skipped.append(f"trial {t.index} skipped: {why}")
+        else:
+            usable.append(t)
+    rows = rows_from_trials(usable)
     return {
         "session": session.name,
         "skipped": skipped,

@@ -68,13 +68,17 @@ def register(sub) -> None:
     q.set_defaults(func=cmd_eval)
 
 
-def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
+def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str], list[str]]:
+    """The trials of ``names`` (each session once), their session names, the warnings (a
+    session named twice, identical samples, unreadable files, a trial marked done but cut
+    short) and what will be left out and why (``skipped``: "SESSION trial N: reason")."""
     from teachtool.session import Session
+    from teachtool.trial_status import trial_problem
 
     import hashlib
 
     root = getattr(args, "sessions_dir", None)
-    trials, sources, warnings = [], [], []
+    trials, sources, warnings, skipped = [], [], [], []
     seen_paths: dict = {}
     seen_samples: dict = {}
     for name in names:
@@ -91,6 +95,13 @@ def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
         seen_paths[key] = name
         s = Session.open(path)
         for tr in s.trials():
+            why = trial_problem(tr.meta, len(tr.recording))
+            if why is None and not tr.meta.get("label"):
+                why = "unlabelled"
+            if why:
+                skipped.append(f"{s.name} trial {tr.index}: {why}")
+                if "cut short" in why:  # a done trial that is not: say so, not just count it
+                    warnings.append(f"{s.name}: trial {tr.index} skipped: {why}")
             skin = getattr(tr.recording, "skin", None)
             digest = (hashlib.sha1(skin.tobytes()).hexdigest() if skin is not None and len(skin)
                       else None)
@@ -101,12 +112,13 @@ def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
                 seen_samples[digest] = f"{s.name} trial {tr.index}"
             trials.append(tr)
         warnings.extend(f"{s.name}: {w}" for w in s.warnings)
+        skipped.extend(f"{s.name}: {w}" for w in s.warnings if "skipped" in str(w))
         sources.append(s.name)
-    return trials, sources, warnings
+    return trials, sources, warnings, skipped
 
 
 def cmd_train(args) -> int:
-    trials, sources, warnings = _load_trials(args.sessions, args)
+    trials, sources, warnings, skipped = _load_trials(args.sessions, args)
     out = Path(args.out) if args.out else models_dir(getattr(args, "models_dir", None)) / \
         f"{sources[0]}.pt"
     if out.suffix != ".pt":
@@ -165,6 +177,8 @@ def cmd_train(args) -> int:
         "final_loss": tr["loss_curve"][-1],
         "held_out_lengths_s": held["lengths_s"] if held else [],
         "held_out_accuracy": held["accuracy"] if held else [],
+        "skipped": skipped,
+        "warnings": warnings,
     }
     if args.json:
         emit_json(summary)
@@ -179,7 +193,7 @@ def cmd_train(args) -> int:
 
 def cmd_eval(args) -> int:
     mp = resolve_model(args.model, getattr(args, "models_dir", None))
-    trials, sources, warnings = _load_trials([args.session], args)
+    trials, sources, warnings, skipped_why = _load_trials([args.session], args)
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
 
@@ -193,7 +207,8 @@ def cmd_eval(args) -> int:
         raise UserError(f"session {sources[0]!r} has no labelled, finished trials to evaluate")
     check_rate(seqs, pred.config.rate_hz)
     rep = evaluate(pred, seqs)
-    rep = {"model": str(mp), "session": sources[0], "n_skipped": len(skipped), **rep}
+    rep = {"model": str(mp), "session": sources[0], "n_skipped": len(skipped),
+           "skipped": skipped_why, "warnings": warnings, **rep}
     if args.json:
         emit_json(rep)
     else:

@@ -40,6 +40,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from teachtool.errors import UserError
+from teachtool.trial_status import trial_problem
 from teachtool.types import N_CHANNELS, is_success
 
 
@@ -68,9 +69,9 @@ def as_sequences(trials: Iterable, n_skin_channels: int = N_CHANNELS
 
     Accepts ``teachtool.session.Trial`` objects (``.meta['label']``, ``.recording.skin``,
     ``.recording.t_s``, ``.path``) or ``LabelledSequence``. Trials without a label, or whose
-    ``status`` is not "done" (still running, or aborted: their recording stops short), are
-    skipped and their names returned as the second value. A recording with another channel count raises
-    UserError naming the trial.
+    data is not a finished trial (``trial_status.trial_problem``: still running, aborted, or
+    marked done but cut short), are skipped and their names returned as the second value. A
+    recording with another channel count raises UserError naming the trial.
     """
     out: list[LabelledSequence] = []
     skipped: list[str] = []
@@ -82,11 +83,10 @@ def as_sequences(trials: Iterable, n_skin_channels: int = N_CHANNELS
             label = meta.get("label")
             path = getattr(tr, "path", None)
             name = str(path) if path is not None else f"trial {getattr(tr, 'index', '?')}"
-            status = meta.get("status", "done")
-            if not label or status != "done":
+            rec = tr.recording
+            if not label or trial_problem(meta, len(rec.t_s)):
                 skipped.append(name)
                 continue
-            rec = tr.recording
             seq = LabelledSequence(np.asarray(rec.skin, dtype=np.float64),
                                    np.asarray(rec.t_s, dtype=np.float64), str(label), name)
         if seq.skin.ndim != 2 or seq.skin.shape[1] != n_skin_channels:

@@ -103,3 +103,37 @@ def test_a_session_named_twice_is_trained_on_once(sessions, tmp_path, capsys):
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert "synthB_copy: trial 0 has the same samples as synthB trial 0" in cap.err
+
+
+def test_a_trial_marked_done_but_cut_short_is_left_out_with_a_warning(sessions, tmp_path,
+                                                                       capsys):
+    """train and eval leave out a trial whose samples.csv stops short of its trial.toml's count
+    and say so: a warning naming it on stderr, and 'skipped' / 'warnings' in --json."""
+    import shutil
+
+    root, a, b = sessions
+    work = tmp_path / "sessions"
+    shutil.copytree(b, work / "cut")
+    f = work / "cut" / "trials" / "3" / "samples.csv"
+    lines = f.read_text().splitlines(keepends=True)
+    n = len(lines) - 1
+    f.write_text("".join(lines[:1 + 49]))
+    out = tmp_path / "m.pt"
+    rc = main(["train", "cut", "--sessions-dir", str(work), "--out", str(out), "--epochs", "1",
+               "--held-out", "4", "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    why = f"trial 3 skipped: marked done but cut short: 49 of {n} rows (trial.toml's samples)"
+    assert f"teachtool: warning: cut: {why}" in cap.err
+    summary = json.loads(cap.out)
+    assert summary["n_train"] + summary["n_held_out"] == 29
+    assert f"cut: {why}" in summary["warnings"]
+    assert any(s.startswith("cut trial 3: marked done but cut short") for s in summary["skipped"])
+    rc = main(["eval", str(out), "cut", "--sessions-dir", str(work), "--json"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    rep = json.loads(cap.out)
+    assert rep["n_trials"] == 29 and rep["n_skipped"] == 1
+    assert f"cut: {why}" in rep["warnings"] and f"cut: {why}" in cap.err
+    assert rep["skipped"] == [f"cut trial 3: marked done but cut short: 49 of {n} rows "
+                              "(trial.toml's samples)"]

@@ -257,6 +257,62 @@ def test_report_says_which_trials_it_left_out(tmp_path):
     assert "2 left out: " in render_text(rep)
 
 
+def _cut_short(trial_dir, keep: int) -> None:
+    """Truncate a finished trial's samples.csv to ``keep`` rows (what a disk or a hand did)."""
+    f = trial_dir / "samples.csv"
+    lines = f.read_text().splitlines(keepends=True)
+    f.write_text("".join(lines[:1 + keep]))
+
+
+def test_trial_problem_rule():
+    from teachtool.trial_status import trial_problem
+
+    assert trial_problem({"status": "done", "samples": 211}, 211) is None
+    assert trial_problem({"status": "done"}, 3) is None  # nothing to compare with
+    assert trial_problem({"status": "done", "samples": 211}, 49) == \
+        "marked done but cut short: 49 of 211 rows (trial.toml's samples)"
+    assert "of 200 rows (its plan)" in trial_problem(
+        {"status": "done", "samples": 150, "planned_samples": 200}, 150)
+    assert trial_problem({"status": "aborted", "abort_reason": "x"}, 5) == "status 'aborted' (x)"
+    assert trial_problem({"status": "running"}, 5) == "status 'running'"
+
+
+def test_report_leaves_out_a_trial_marked_done_but_cut_short(tmp_path):
+    from teachtool.report import build_report
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    s = Session.create(tmp_path, "s", {"rate_hz": 10.0, "rig": "twin"})
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    for k in range(3):
+        w = s.new_trial({"seed": k, "mode": "open-loop", "planned_samples": 20})
+        for i in range(20):
+            w.append(Sample(i, 0.1 * i, pose, np.full(32, 6500.0)))
+        w.finish({"label": "S1", "label_source": "auto"})
+    _cut_short(s.trial_path(1), 7)
+    rep = build_report(Session.open(s.path))
+    assert rep["trials"] == 2
+    assert rep["skipped"] == ["trial 1 skipped: marked done but cut short: 7 of 20 rows "
+                              "(trial.toml's samples)"]
+    assert "1 left out: trial 1 skipped: marked done but cut short" in render_text(rep)
+
+
+def test_trials_record_their_planned_length(tmp_path):
+    from fakes import make_session, ReplayFakeRig
+    from teachtool.experiment import BatchConfig, TrialRunner, trial_specs
+    from teachtool.replay import plan_inputs_from_session
+
+    session = make_session(tmp_path / "sessions")
+    rig = ReplayFakeRig()
+    cfg = BatchConfig(plan_inputs=plan_inputs_from_session(session))
+    runner = TrialRunner(cfg, rig_factory=lambda: rig)
+    spec = trial_specs(1, 0, 0.0, "open-loop")[0]
+    runner.run(session, [spec])
+    runner.close()
+    meta = session.load_trial_meta(0)
+    assert meta["planned_samples"] == len(runner.plan(spec)) == meta["samples"]
+
+
 def test_json_output_is_always_valid_json(capsys):
     """--json never prints NaN or Infinity (not JSON): they become null."""
     import json
