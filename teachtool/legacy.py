@@ -177,6 +177,24 @@ def read_legacy_traj(path) -> list:
     return data
 
 
+#: How many more trajectory entries than data rows a legacy pair may have: the lab's recorder
+#: wrote one or two more (78 for 76 rows, 250 for 248, in the real files), our export writes
+#: N + 1 (the start pose, then one per sample).
+TRAJ_EXTRA_ENTRIES = (0, 1, 2)
+
+
+def check_traj_length(traj_path, n_entries: int, data_path, n_rows: int) -> None:
+    """Refuse a ``_traj.json`` whose length does not go with its ``_data.csv``: N, N + 1 or
+    N + 2 entries for N rows are accepted (``TRAJ_EXTRA_ENTRIES``); anything else is a
+    trajectory from another recording, refused with both lengths."""
+    if n_entries - n_rows not in TRAJ_EXTRA_ENTRIES:
+        raise FileFormatError(
+            traj_path, f"{n_entries} trajectory entries for the {n_rows} data rows of "
+                       f"{Path(data_path).name}: expected {n_rows} to {n_rows + 2} (the lab's "
+                       "files have one or two more entries than rows); is it from another "
+                       "recording?")
+
+
 def _jnum(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -199,6 +217,8 @@ def import_legacy(root, name: str, data_csv, traj_json=None, *, object_spec: str
     data = read_legacy_csv(data_csv)
     traj = read_legacy_traj(traj_json) if traj_json is not None else None
     rec = data.recording
+    if traj is not None:
+        check_traj_length(traj_json, len(traj), data_csv, len(rec))
     dt = np.diff(rec.t_s)
     rate = float(round(1.0 / float(np.median(dt)), 1)) if dt.size else 10.0
     meta = {

@@ -147,6 +147,15 @@ def test_import_export_legacy_cli(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"{bad}:2:" in err and "fields" in err
     assert not (tmp_path / "s" / "B").exists()
+    # a trajectory from another recording (250 entries for 8 rows): one line, both lengths
+    other = tmp_path / "o_traj.json"
+    other.write_text(json.dumps([[[0.4, 0.1, 0.2, 0.0, 3.1, 0.0], 0.1, 0]] * 250))
+    assert main(["import-legacy", str(data), "--traj", str(other), "--session", "T",
+                 "--sessions-dir", sd]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert f"{other}: 250 trajectory entries for the 8 data rows of x_data.csv" in err
+    assert not (tmp_path / "s" / "T").exists()
 
 
 _CHILD = textwrap.dedent("""

@@ -155,3 +155,22 @@ def test_legacy_complete_last_line_without_line_end_is_kept(tmp_path):
     p.write_bytes(("\r\n".join([HDR, _lrow(0), _lrow(1)])).encode())
     d = read_legacy_csv(p)
     assert len(d.recording) == 2 and not d.recording.warnings
+
+
+@pytest.mark.parametrize("extra", [0, 1, 2])
+def test_traj_with_zero_to_two_more_entries_than_rows_is_accepted(tmp_path, extra):
+    """Real files have one or two more trajectory entries than data rows (78 for 76, 250 for
+    248); our export writes N + 1."""
+    p = _legacy(tmp_path, [HDR] + [_lrow(k) for k in range(10)])
+    r = import_legacy(tmp_path / "s", "ok", p, _traj(tmp_path, 10 + extra - 1))
+    assert r.samples == 10 and r.traj_entries == 10 + extra
+
+
+@pytest.mark.parametrize("entries", [9, 13, 250])
+def test_traj_from_another_recording_is_refused_with_both_lengths(tmp_path, entries):
+    p = _legacy(tmp_path, [HDR] + [_lrow(k) for k in range(10)])
+    tj = _traj(tmp_path, entries - 1)
+    with pytest.raises(FileFormatError, match=rf"x_traj.json: {entries} trajectory entries for "
+                       r"the 10 data rows of x_data.csv: expected 10 to 12"):
+        import_legacy(tmp_path / "s", "bad", p, tj)
+    assert not (tmp_path / "s" / "bad").exists()  # validated before the session is created
