@@ -98,6 +98,9 @@ class BatchConfig:
     #: Blind control group: trajectory time (s) at which the recovery is applied regardless of
     #: the prediction (the decision filter's first possible decision, 7.0 s, by default).
     blind_at_s: float = 7.0
+    #: The batch record (``teachtool.batches``) the trials belong to, kept in each trial.toml
+    #: as ``batch`` (None: not recorded, e.g. the UI's batches).
+    batch: int | None = None
 
 
 # --------------------------------------------------------------------------- the trial loop
@@ -388,6 +391,7 @@ def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None,
     cut short: ``trial_status.trial_problem``)."""
     meta = {
         "number_in_batch": spec.number,
+        **({} if cfg.batch is None else {"batch": int(cfg.batch)}),
         "seed": spec.seed,
         "perturbation": {"r_m": spec.perturbation.r_m, "theta_rad": spec.perturbation.theta_rad,
                          "dx_m": spec.perturbation.dx_m, "dy_m": spec.perturbation.dy_m},

@@ -58,10 +58,20 @@ def register(sub) -> None:
                    help="ramp-in steps, samples (default 4)")
     p.add_argument("--warmup", type=int, default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the session's last batch where it stopped: the options it "
+                        "was started with (recorded in SESSION/batches/), skipping the trials "
+                        "already done; trial k gets the same draw as in an uninterrupted run. "
+                        "Options given with --resume must match the recorded ones")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     add_rig_options(p)
     add_common(p)
     p.set_defaults(func=cmd_trials)
+    from teachtool.batches import RECORDED_OPTIONS
+
+    # What each recorded option is when not given, to tell a --resume clash from a default.
+    p.set_defaults(trials_defaults={k: (None if p.get_default(k) == argparse.SUPPRESS
+                                        else p.get_default(k)) for k in RECORDED_OPTIONS})
 
     q = sub.add_parser("label", help="set an operator label on a trial",
                        description="Set the outcome of a trial by hand (real rigs: judged by eye "
@@ -114,12 +124,54 @@ def recovery_from_args(args):
     return cfg
 
 
+def _resolved_options(args) -> dict:
+    """The recorded options of a batch (``batches.RECORDED_OPTIONS``) as ``args`` has them,
+    with the model and the rig config as absolute paths (a resume may run from elsewhere)."""
+    import os
+
+    from teachtool.batches import RECORDED_OPTIONS
+    from teachtool.config import resolve_model
+
+    out = {k: getattr(args, k, None) for k in RECORDED_OPTIONS}
+    if out["predict"]:
+        out["predict"] = str(resolve_model(out["predict"], getattr(args, "models_dir", None))
+                             .resolve())
+    if out["rig_config"]:
+        out["rig_config"] = os.path.abspath(out["rig_config"])
+    return out
+
+
+def _resume_options(args, session) -> tuple[int, dict]:
+    """For ``--resume``: the session's last batch (id, record) with its recorded options put
+    into ``args``. An option given on the command line that differs from the recorded one is a
+    usage mistake (the batch would no longer be the one that was started)."""
+    from teachtool.batches import latest_batch
+
+    bid, rec = latest_batch(session)
+    recorded = rec["options"]
+    defaults = getattr(args, "trials_defaults", {})
+    given = _resolved_options(args)
+    for key, default in defaults.items():
+        val = getattr(args, key, None)
+        if val is not None and val != default and given[key] != recorded.get(key, default):
+            flag = "--" + key.replace("_", "-")
+            raise UserError(f"--resume continues batch {bid} as it was started "
+                            f"({flag} {recorded.get(key, default)!r}); {flag} {val!r} differs "
+                            "(leave it out, or start a new batch without --resume)")
+    for key, default in defaults.items():
+        setattr(args, key, recorded.get(key, default))
+    return bid, rec
+
+
 def cmd_trials(args) -> int:
     from teachtool.config import resolve_model
     from teachtool.experiment import BatchConfig, run_batch, trial_specs
     from teachtool.replay import plan_inputs_from_session
     from teachtool.types import ObjectSpec
 
+    resume = None
+    if getattr(args, "resume", False):
+        resume = _resume_options(args, _open(args))
     if args.n < 1:
         raise UserError("--n must be at least 1")
     if not args.perturb_mm >= 0:
@@ -184,6 +236,37 @@ def cmd_trials(args) -> int:
             check_trial(limits, cfg, spec, make_plan(cfg.plan_inputs, spec.perturbation))
         except SafetyLimitError as e:
             raise UserError(str(e)) from None
+    from teachtool import batches
+
+    warnings: list[str] = []
+    n_already = 0
+    if resume is not None:
+        batch_id = resume[0]
+        done = batches.done_numbers(session, batch_id)
+        n_already = sum(1 for sp in specs if sp.number in done)
+        specs = [sp for sp in specs if sp.number not in done]
+        if not specs:
+            msg = (f"batch {batch_id} is complete: its {args.n} trials are done "
+                   f"(trials {batches.ranges(done.values())}); nothing to resume")
+            if args.json:
+                emit_json({"session": session.name, "batch": batch_id, "resumed": True,
+                           "trials": 0, "already_done": n_already, "warnings": []})
+            else:
+                print(msg)
+            return 0
+    rep = batches.repeated_draws(session, specs,
+                                 exclude_batch=resume[0] if resume is not None else None)
+    if rep:
+        warnings.append(
+            f"trials {batches.ranges(k for k, _ in rep)} of this batch repeat the draws "
+            f"(perturbation and twin variation) of existing trials "
+            f"{batches.ranges(i for _, i in rep)} (--seed {args.seed} again?); use another "
+            "--seed for new draws, or --resume to continue an interrupted batch")
+    for w in warnings:
+        print(f"teachtool: warning: {w}", file=sys.stderr)
+    if resume is None:
+        batch_id = batches.new_batch(session, _resolved_options(args))
+    cfg.batch = batch_id
     stop = threading.Event()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
         TimeRemainingColumn
@@ -199,9 +282,24 @@ def cmd_trials(args) -> int:
             prog.update(task, completed=done, last=f"last: trial {info['trial']} "
                                                     f"{info['label'] or '?'}")
 
-        summary = run_batch(session, cfg, specs, workers=max(1, args.workers),
-                            progress=progress, stop_event=stop)
+        summary = None
+        try:
+            summary = run_batch(session, cfg, specs, workers=max(1, args.workers),
+                                progress=progress, stop_event=stop)
+        finally:
+            # Best effort: a batch left "running" (the process died) is resumed the same way.
+            done_all = (summary is not None and not summary.interrupted
+                        and summary.n_done == len(specs))
+            try:
+                batches.set_batch_status(session, batch_id,
+                                         "done" if done_all else "interrupted")
+            except (OSError, UserError):
+                pass
     out = summary.to_json()
+    out["batch"] = batch_id
+    out["resumed"] = resume is not None
+    out["already_done"] = n_already
+    out["warnings"] = warnings
     out["mode"] = mode
     out["seed"] = args.seed
     out["perturb_mm"] = args.perturb_mm
@@ -209,6 +307,8 @@ def cmd_trials(args) -> int:
     if args.json:
         emit_json(out)
     else:
+        if resume is not None:
+            print(f"resumed batch {batch_id}: {n_already} of its {args.n} trials were done")
         print(f"{summary.n_done} trials in {session.path}/trials "
               f"({out['seconds_per_trial'] or 0:.2f} s/trial)"
               + (" — interrupted, finished trials kept" if summary.interrupted else ""))

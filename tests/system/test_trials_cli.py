@@ -257,3 +257,96 @@ def test_trials_refuses_a_recovery_beyond_the_limits_before_anything_moves(
         assert rc == 2 and err.count("\n") == 1 and re.search(match, err), err
         assert calls == []
         assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())
+
+
+# --------------------------------------------------------------------------- batches
+
+
+def _interrupt_after(monkeypatch, n_done):
+    """Ctrl-C once ``n_done`` trials of the batch have finished (as an operator would)."""
+    import teachtool.experiment as ex
+
+    real = ex.TrialRunner.run
+
+    def run(self, session, specs, *, progress=None, **kw):
+        def prog(done, total, info):
+            if progress:
+                progress(done, total, info)
+            if done >= n_done:
+                raise KeyboardInterrupt
+        return real(self, session, specs, progress=prog, **kw)
+
+    monkeypatch.setattr(ex.TrialRunner, "run", run)
+
+
+def test_resume_continues_an_interrupted_batch_with_the_same_draws(base_session, tmp_path,
+                                                                   capsys, monkeypatch):
+    from teachtool.experiment import trial_specs
+
+    root = clone(base_session, tmp_path)
+    argv = ["--sessions-dir", str(root), "trials", "s", "--workers", "1"]
+    _interrupt_after(monkeypatch, 2)
+    capsys.readouterr()
+    assert main(argv + ["--n", "4", "--seed", "3", "--perturb-mm", "4"]) == 130
+    monkeypatch.undo()
+    s = Session.open(root / "s")
+    assert s.trial_indices() == [0, 1]
+    rec = tomllib_load(root / "s" / "batches" / "0.toml")
+    assert rec["status"] == "interrupted"
+    assert rec["options"]["seed"] == 3 and rec["options"]["n"] == 4
+    assert rec["options"]["perturb_mm"] == 4.0
+
+    # options given with --resume must be the recorded ones
+    capsys.readouterr()
+    assert main(argv + ["--resume", "--seed", "5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--resume continues batch 0" in err and "--seed 5" in err
+
+    out = run_json(capsys, argv + ["--resume", "--json"])
+    assert out["batch"] == 0 and out["resumed"] and out["already_done"] == 2
+    assert out["trials"] == 2 and out["warnings"] == []
+    s = Session.open(root / "s")
+    metas = [s.load_trial_meta(i) for i in s.trial_indices()]
+    assert [m["number_in_batch"] for m in metas] == [0, 1, 2, 3]
+    assert all(m["batch"] == 0 for m in metas)
+    want = trial_specs(4, 3, 0.004, "open-loop")
+    assert [m["seed"] for m in metas] == [sp.seed for sp in want]
+    assert [m["perturbation"]["r_m"] for m in metas] == \
+        pytest.approx([sp.perturbation.r_m for sp in want])
+    assert tomllib_load(root / "s" / "batches" / "0.toml")["status"] == "done"
+
+    # a complete batch: nothing to do
+    out = run_json(capsys, argv + ["--resume", "--json"])
+    assert out["trials"] == 0 and out["already_done"] == 4
+    assert Session.open(root / "s").trial_indices() == [0, 1, 2, 3]
+
+
+def test_a_new_batch_that_repeats_existing_draws_is_warned_about(base_session, tmp_path, capsys):
+    root = clone(base_session, tmp_path)
+    argv = ["--sessions-dir", str(root), "trials", "s", "--workers", "1", "--json"]
+    first = run_json(capsys, argv + ["--n", "2", "--seed", "3"])
+    assert first["warnings"] == [] and first["batch"] == 0
+    capsys.readouterr()
+    assert main(argv + ["--n", "3", "--seed", "3"]) == 0
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["batch"] == 1 and len(out["warnings"]) == 1
+    w = out["warnings"][0]
+    assert w.startswith("trials 0-1 of this batch repeat the draws") and "existing trials 0-1" in w
+    assert f"teachtool: warning: {w}" in cap.err
+    # another seed: new draws, no warning
+    assert run_json(capsys, argv + ["--n", "1", "--seed", "4"])["warnings"] == []
+
+
+def test_resume_without_a_recorded_batch_is_a_usage_error(base_session, tmp_path, capsys):
+    root = clone(base_session, tmp_path)
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "trials", "s", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no batch recorded to resume" in err
+
+
+def tomllib_load(path):
+    import tomllib
+
+    return tomllib.loads(path.read_text())

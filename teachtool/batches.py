@@ -1,0 +1,148 @@
+"""Batch records: the options a ``teachtool trials`` batch ran with, kept with the session
+(``SESSION/batches/<id>.toml``) so an interrupted batch can be continued with the same draws
+(``--resume``); and the check that a new batch's draws repeat existing trials'.
+
+Trial k of a batch with seed S always gets the same draw (``experiment.trial_specs``: its seed
+and perturbation come from (S, k)), so running a batch again with the same seed recreates
+identical trials. Each trial's trial.toml says which batch it belongs to (``batch``) and its
+``number_in_batch``; the record says what the batch was asked to do.
+
+Core module: plain Python and the session files (no numpy, torch, Textual or MuJoCo).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from teachtool.errors import FileFormatError, UserError
+from teachtool.files import read_toml, write_toml_atomic
+from teachtool.session.validation import now_iso
+
+#: The folder of batch records inside a session.
+BATCHES_DIR = "batches"
+
+#: The ``teachtool trials`` options that decide what a batch's trials are (their draws,
+#: groups, plan, rig and model), recorded with the batch and reused by ``--resume``. Options
+#: that only change how it runs (``--workers``, ``--json``, ``--operator``) are not.
+RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate",
+                    "alternate_blind", "blind_at", "recover_step_mm", "recover_steps", "warmup",
+                    "object", "rig", "arm", "skin", "temperature_c", "realtime", "rig_config")
+
+
+def _dir(session) -> Path:
+    return Path(session.path) / BATCHES_DIR
+
+
+def batch_ids(session) -> list[int]:
+    d = _dir(session)
+    if not d.is_dir():
+        return []
+    return sorted(int(p.stem) for p in d.glob("*.toml") if p.stem.isdigit())
+
+
+def batch_path(session, batch_id: int) -> Path:
+    return _dir(session) / f"{int(batch_id)}.toml"
+
+
+def new_batch(session, options: dict) -> int:
+    """Record a new batch with ``options`` (None values left out); returns its id (the next
+    free number; claimed by an exclusive create, so two batches never share one)."""
+    d = _dir(session)
+    d.mkdir(exist_ok=True)
+    ids = batch_ids(session)
+    bid = (ids[-1] + 1) if ids else 0
+    while True:
+        p = batch_path(session, bid)
+        try:
+            fd = os.open(p, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            os.close(fd)
+            break
+        except FileExistsError:
+            bid += 1
+    write_toml_atomic(p, {"id": bid, "status": "running", "started": now_iso(),
+                          "options": {k: v for k, v in options.items() if v is not None}})
+    return bid
+
+
+def load_batch(session, batch_id: int) -> dict:
+    """A batch record, or FileFormatError naming the file."""
+    p = batch_path(session, batch_id)
+    rec = read_toml(p)
+    if not isinstance(rec.get("options"), dict):
+        raise FileFormatError(p, "missing the [options] table of the batch")
+    opts = rec["options"]
+    for key in ("n", "seed"):
+        if not isinstance(opts.get(key), int) or isinstance(opts.get(key), bool):
+            raise FileFormatError(p, f"options.{key} must be an integer, got {opts.get(key)!r}",
+                                  column=f"options.{key}")
+    return rec
+
+
+def set_batch_status(session, batch_id: int, status: str) -> None:
+    """Mark a batch "done" or "interrupted" (a batch whose process died stays "running";
+    ``--resume`` goes by the trials on disk, not by this)."""
+    rec = load_batch(session, batch_id)
+    rec["status"] = status
+    rec["updated"] = now_iso()
+    write_toml_atomic(batch_path(session, batch_id), rec)
+
+
+def latest_batch(session) -> tuple[int, dict]:
+    """The session's last batch (id, record), or UserError when it has none."""
+    ids = batch_ids(session)
+    if not ids:
+        raise UserError(f"{session.path}: no batch recorded to resume (batches are recorded in "
+                        f"{BATCHES_DIR}/ when 'teachtool trials' starts one); run 'teachtool "
+                        f"trials {session.name} --n N' instead")
+    return ids[-1], load_batch(session, ids[-1])
+
+
+def _trial_metas(session) -> list[tuple[int, dict]]:
+    out = []
+    for i in session.trial_indices():
+        try:
+            out.append((i, session.load_trial_meta(i)))
+        except UserError as e:  # an unreadable trial.toml: said elsewhere, not a draw
+            session.warnings.append(f"trial {i}: {e}")
+    return out
+
+
+def done_numbers(session, batch_id: int) -> dict[int, int]:
+    """{number in batch: trial index} of the batch's trials that finished ("done"). An aborted
+    or still-"running" trial of the batch is not done: ``--resume`` runs its spec again (the
+    old folder stays, as it was)."""
+    out = {}
+    for i, meta in _trial_metas(session):
+        if meta.get("batch") == batch_id and meta.get("status") == "done":
+            k = meta.get("number_in_batch")
+            if isinstance(k, int):
+                out.setdefault(k, i)
+    return out
+
+
+def repeated_draws(session, specs, exclude_batch: int | None = None) -> list[tuple[int, int]]:
+    """(number in the new batch, existing trial index) for every spec whose draw (trial seed:
+    the same seed gives the same perturbation and twin variation) an existing trial already
+    had; trials of ``exclude_batch`` (the batch being resumed) do not count."""
+    seen: dict[int, int] = {}
+    for i, meta in _trial_metas(session):
+        if exclude_batch is not None and meta.get("batch") == exclude_batch:
+            continue
+        s = meta.get("seed")
+        if isinstance(s, int):
+            seen.setdefault(s, i)
+    return [(sp.number, seen[sp.seed]) for sp in specs if sp.seed in seen]
+
+
+def ranges(values) -> str:
+    """``[0, 1, 2, 5]`` as ``0-2, 5``."""
+    vals = sorted(set(int(v) for v in values))
+    parts, i = [], 0
+    while i < len(vals):
+        j = i
+        while j + 1 < len(vals) and vals[j + 1] == vals[j] + 1:
+            j += 1
+        parts.append(str(vals[i]) if i == j else f"{vals[i]}-{vals[j]}")
+        i = j + 1
+    return ", ".join(parts)
