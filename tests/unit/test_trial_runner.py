@@ -169,7 +169,8 @@ def test_the_base_arm_checks_a_whole_move_before_its_first_command():
     np.testing.assert_allclose(arm.target, goal)
     far = start.copy()
     far[0] -= 0.6  # 0.6 m in 1 s, eased: peaks at 0.94 m/s
-    for poses, times, match in ((far[None, :], [1.0], r"waypoint 0, sub-step \d+ of 50 .*max_speed_m_s"),
+    for poses, times, match in ((far[None, :], [1.0],
+                                 r"waypoint 0, sub-step \d+ of 50 .*max_speed_m_s"),
                                 (np.array([goal, start]), [0.5, 0.3],
                                  r"waypoint 1: time goes backwards")):
         before = arm.servos

@@ -3,9 +3,10 @@ simulation running in real time in the emulator's process.
 
 ``TwinWristArm`` has the ``KinematicArm`` interface the controller drives: servoL/moveL become
 the twin arm's ``drive_to`` segments, stops hold the wrist, and the reported pose is the twin's
-wrist pose (read once per controller cycle). Teach mode is hand-guiding: with ``demo="scripted"`` the
-twin's scripted operator performs a grasp from the moment teach mode goes on (a new seed each
-time). ``LiveSkinSource`` feeds the twin's 10 Hz skin frames to ``SkinEmulator``.
+wrist pose (read once per controller cycle). Teach mode is hand-guiding: with
+``demo="scripted"`` the twin's scripted operator performs a grasp from the moment teach mode
+goes on (a new seed each time). ``LiveSkinSource`` feeds the twin's 10 Hz skin frames to
+``SkinEmulator``.
 """
 
 from __future__ import annotations
