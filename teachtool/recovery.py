@@ -73,17 +73,26 @@ def recovery_profile(cfg: RecoveryConfig, decided_sample: int, release_sample: i
     decision comes too close to the release for a full ramp, the ramp-out starts where the ramp-in
     ends and the peak is whatever was reached: the shift is never applied at the release."""
     out = np.zeros((n_samples, 6))
+    out[:, :3] = _ramps(cfg, np.array([int(decided_sample)]), release_sample, n_samples,
+                        rate_hz)[0]
+    return out
+
+
+def _ramps(cfg: RecoveryConfig, decided: np.ndarray, release_sample: int, n_samples: int,
+           rate_hz: float) -> np.ndarray:
+    """The shift profiles (x, y, z m) of decisions at the samples ``decided``, (D, n_samples,
+    3): the one definition of the ramp that ``recovery_profile`` (one decision, live) and
+    ``recovery_envelope`` (every decision, before the trial) share."""
     full = cfg.full_shift_m
     n_out = max(int(round(cfg.ramp_out_s * rate_hz)), 1)
     out_start = release_sample - n_out
-    start = decided_sample + 1
-    if start >= release_sample:
-        return out
-    for i in range(start, min(n_samples, release_sample)):
-        frac_in = min((i - start + 1) / cfg.steps, 1.0)
-        frac_out = 1.0 if i < out_start else max((release_sample - i) / n_out, 0.0)
-        out[i, :3] = full * min(frac_in, frac_out)
-    return out
+    i = np.arange(n_samples)[None, :]
+    start = decided[:, None] + 1
+    frac_in = np.minimum((i - start + 1) / cfg.steps, 1.0)
+    frac_out = np.where(i < out_start, 1.0, np.maximum((release_sample - i) / n_out, 0.0))
+    frac = np.minimum(frac_in, frac_out)
+    frac[(i < start) | (i >= release_sample) | (start >= release_sample)] = 0.0
+    return frac[:, :, None] * full[None, None, :]
 
 
 def recovery_envelope(cfg: RecoveryConfig, release_sample: int, n_samples: int,
@@ -93,8 +102,7 @@ def recovery_envelope(cfg: RecoveryConfig, release_sample: int, n_samples: int,
     prediction, the decision filter and ``latest_decision_s`` end up doing (a superset: the
     envelope is known before the trial starts, so the plan can be checked with it). Empty
     (0, n_samples, 3) when no decision can still ramp in before the release."""
-    profiles = [recovery_profile(cfg, d, release_sample, n_samples, rate_hz)[:, :3]
-                for d in range(0, max(release_sample - 1, 0))]
-    if not profiles:
+    decided = np.arange(0, max(int(release_sample) - 1, 0))
+    if not len(decided):
         return np.zeros((0, n_samples, 3))
-    return np.stack(profiles)
+    return _ramps(cfg, decided, release_sample, n_samples, rate_hz)

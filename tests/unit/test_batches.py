@@ -1,0 +1,46 @@
+"""Batch records (``teachtool.batches``): ids claimed once, a bad record named, done trials and
+repeated draws found from the trial files."""
+
+from __future__ import annotations
+
+import pytest
+
+from teachtool import batches
+from teachtool.errors import FileFormatError, UserError
+from teachtool.experiment import trial_specs
+from teachtool.session import Session
+
+
+def test_ids_options_status_and_a_bad_record(tmp_path):
+    s = Session.create(tmp_path, "s", {"rig": "twin"})
+    with pytest.raises(UserError, match="no batch recorded to resume"):
+        batches.latest_batch(s)
+    assert batches.new_batch(s, {"n": 4, "seed": 3, "predict": None}) == 0
+    assert batches.new_batch(s, {"n": 2, "seed": 5}) == 1
+    bid, rec = batches.latest_batch(s)
+    assert bid == 1 and rec["status"] == "running" and rec["options"] == {"n": 2, "seed": 5}
+    batches.set_batch_status(s, 0, "interrupted")
+    assert batches.load_batch(s, 0)["status"] == "interrupted"
+    assert batches.load_batch(s, 0)["options"] == {"n": 4, "seed": 3}  # None left out
+    batches.batch_path(s, 1).write_text('id = 1\n[options]\nn = 2\nseed = "five"\n')
+    with pytest.raises(FileFormatError, match=r"1.toml.*options.seed must be an integer"):
+        batches.latest_batch(s)
+
+
+def test_done_numbers_and_repeated_draws(tmp_path):
+    s = Session.create(tmp_path, "s", {"rig": "twin"})
+    specs = trial_specs(4, 3, 0.005, "open-loop")
+    for sp, status in zip(specs[:3], ("done", "aborted", "done")):
+        w = s.new_trial({"batch": 0, "number_in_batch": sp.number, "seed": sp.seed})
+        w.finish() if status == "done" else w.abort("test")
+    assert batches.done_numbers(s, 0) == {0: 0, 2: 2}
+    assert batches.done_numbers(s, 1) == {}
+    again = trial_specs(4, 3, 0.005, "open-loop")
+    assert batches.repeated_draws(s, again) == [(0, 0), (1, 1), (2, 2)]
+    assert batches.repeated_draws(s, again, exclude_batch=0) == []
+    assert batches.repeated_draws(s, trial_specs(4, 4, 0.005, "open-loop")) == []
+
+
+def test_ranges():
+    assert batches.ranges([5, 0, 1, 2, 7, 8]) == "0-2, 5, 7-8"
+    assert batches.ranges([]) == ""
