@@ -443,20 +443,17 @@ def check_plan(limits: SafetyLimits, start_pose, poses, durations_s, *,
     lo, hi = np.asarray(lim.workspace_min_m), np.asarray(lim.workspace_max_m)
     bad = (np.any((pos < lo) | (pos > hi), axis=2) | (vel > lim.max_speed_m_s)
            | (acc > lim.max_accel_m_s2))
-    rows = np.flatnonzero(bad.any(axis=1))
-    if not len(rows):
-        return
-    d = int(rows[0])
-    label = offset_name(d) if offset_name else f"offset {d}"
-    ref, v, w = start, 0.0, 0.0
-    for i in range(len(P)):
-        pose = np.concatenate([pos[d, i], P[i, 3:]])
-        problem, p, v, w = _step_problem(lim, ref, pose, dt[i], v, w, w=ws[i])
-        if problem:
-            raise SafetyLimitError(f"{name(i)} {label}: {problem}")
-        ref = p
-    # Unreachable unless the two passes disagree; refuse rather than pass silently.
-    raise SafetyLimitError(f"{label}: outside the limits")
+    for d in np.flatnonzero(bad.any(axis=1)):
+        # The rule decides; the first pass only picks the offsets to look at (at a bound, its
+        # rounding may differ from the rule's by an ulp).
+        label = offset_name(int(d)) if offset_name else f"offset {int(d)}"
+        ref, v, w = start, 0.0, 0.0
+        for i in range(len(P)):
+            pose = np.concatenate([pos[d, i], P[i, 3:]])
+            problem, p, v, w = _step_problem(lim, ref, pose, dt[i], v, w, w=ws[i])
+            if problem:
+                raise SafetyLimitError(f"{name(i)} {label}: {problem}")
+            ref = p
 
 
 @dataclass

@@ -237,3 +237,53 @@ def test_a_long_segment_is_split_below_a_lower_max_servo_step_s():
         arm.move_waypoints(goal[None, :], np.array([0.2]), WallClock())
     sent = ctrl.args_of("servoL")
     assert len(sent) == 10 and all(a[3] == pytest.approx(0.02) for a in sent)
+
+
+def test_the_plan_check_and_the_per_command_guard_agree():
+    """One rule: a plan passes ``check_plan`` exactly when every command of it passes the
+    ``MotionGuard`` one after the other, and both name the same limit (seeded random plans,
+    near the limits)."""
+    from teachtool.rig.safety import check_plan
+
+    rng = np.random.default_rng(12)
+    lim = SafetyLimits(max_speed_m_s=0.3, max_accel_m_s2=2.0, max_angular_speed_rad_s=1.0,
+                       max_angular_accel_rad_s2=8.0)
+    outcomes = set()
+    for _ in range(200):
+        k = int(rng.integers(1, 8))
+        start = np.array(HOME_POSE)
+        steps = rng.normal(0, 0.012, (k, 6)) * [1, 1, 1, 4, 4, 4]
+        poses = start + np.cumsum(steps, axis=0)
+        durs = rng.choice([0.001, 0.02, 0.1, 0.1, 0.1, 0.3], size=k)
+        try:
+            check_plan(lim, start, poses, durs)
+            plan_err = None
+        except SafetyLimitError as e:
+            plan_err = str(e).split(": ", 1)[1]
+        g = MotionGuard(lim)
+        g.reset(start)
+        guard_err = None
+        for p, d in zip(poses, durs):
+            try:
+                g.check(p, d)
+            except SafetyLimitError as e:
+                guard_err = str(e)
+                break
+        assert plan_err == guard_err
+        outcomes.add(None if plan_err is None else plan_err.split(" ")[0])
+    assert None in outcomes and len(outcomes) >= 4  # the cases cover passes and several limits
+
+
+def test_the_recovery_envelope_is_checked_for_speed_too():
+    from teachtool.rig.safety import check_plan
+
+    start = np.array(HOME_POSE)
+    poses = start + np.outer(np.arange(1, 11), [0.02, 0, 0, 0, 0, 0])  # 0.2 m/s in x
+    durs = np.full(10, 0.1)
+    ramp = np.zeros((2, 10, 3))
+    ramp[1, 3:, 0] = np.minimum(np.arange(1, 8), 3) * 0.012  # +0.12 m/s for 3 steps
+    lim = SafetyLimits(max_speed_m_s=0.3, max_accel_m_s2=10.0)
+    check_plan(lim, start, poses, durs)  # as planned: fine
+    with pytest.raises(SafetyLimitError, match=r"step 3 with shift 1: max_speed_m_s limit: "
+                                               r"command needs 0\.320 m/s"):
+        check_plan(lim, start, poses, durs, offsets=ramp, offset_name=lambda d: f"with shift {d}")
