@@ -537,10 +537,12 @@ def replay_factory(kind: str = "twin", realtime: bool = False, pace_s: float = 0
     return build
 
 
-def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34", t_s=None):
+def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34", t_s=None,
+                 turn_rad: float = 0.0):
     """A session with a 12 s demonstration (reach, grasp, lift, release) and a 5-keypoint
     template, written the way the recorder and the Author screen write them. ``t_s``: the
-    demonstration's sample times instead of every 0.1 s (e.g. with a gap)."""
+    demonstration's sample times instead of every 0.1 s (e.g. with a gap); ``turn_rad``: a
+    wrist turn about the rotation vector's z over the demonstration (rad)."""
     from teachtool.keypoints import set_keypoints
     from teachtool.session import Session
     from teachtool.template import make_template, template_to_dict
@@ -554,6 +556,7 @@ def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34", t_s=
     pose = np.tile(HOME, (DEMO_N, 1))
     pose[:, 2] = 0.20 - 0.08 * np.clip(u / 0.4, 0, 1) + 0.06 * np.clip((u - 0.6) / 0.2, 0, 1)
     pose[:, 0] = 0.40 + 0.03 * np.clip((u - 0.8) / 0.2, 0, 1)
+    pose[:, 5] = turn_rad * u
     rng = np.random.default_rng(0)
     with s.demo_writer() as w:
         for i in range(DEMO_N):

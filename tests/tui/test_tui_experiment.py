@@ -612,6 +612,9 @@ def _gap_times(at: int, gap_s: float):
 
 @pytest.mark.parametrize("limits, t_s, match", [
     (dict(max_speed_m_s=0.01), None, r"sample 1 .*max_speed_m_s limit"),
+    # the demonstration turns the wrist by 0.5 rad over 12 s (make_session(turn_rad=0.5))
+    (dict(max_angular_speed_rad_s=0.01), None, r"sample 1 .*max_angular_speed_rad_s limit"),
+    (dict(max_angular_accel_rad_s2=0.1), None, r"sample 1 .*max_angular_accel_rad_s2 limit"),
     (dict(max_accel_m_s2=0.1), None, r"sample 1 .*max_accel_m_s2 limit"),
     (dict(workspace_max_m=(0.8, 0.8, 0.15)), None, r"workspace limit: z"),
     (dict(max_servo_step_s=0.05, min_step_s=0.001), None, r"max_servo_step_s limit"),
@@ -628,7 +631,7 @@ def test_replay_screen_refuses_a_plan_beyond_each_limit(tmp_path, limits, t_s, m
 
     async def run():
         factory = limited_factory(**limits)
-        _make(tmp_path / "sessions", t_s=t_s)
+        _make(tmp_path / "sessions", t_s=t_s, turn_rad=0.5)
         app = make_app(settings(tmp_path), replay_rig_factory=factory)
         async with app.run_test(size=(100, 30)) as pilot:
             await pilot.press("4")
@@ -649,6 +652,39 @@ def test_replay_screen_refuses_a_plan_beyond_each_limit(tmp_path, limits, t_s, m
             assert "replay failed" in notes
             rig = factory.made[-1]
             assert rig.arm.servos == 0 and rig.trials == 0  # the arm never moved
+            assert Session.open(app.session.path).trial_indices() == []
+
+    asyncio.run(run())
+
+
+def test_replay_screen_refuses_a_recovery_whose_envelope_leaves_the_limits(tmp_path, tiny_model):
+    """The plan fits the workspace (z up to 0.20 m), but a recovery of +8 mm z decided early
+    would take the hand past its z bound: refused before the first motion, naming the decision
+    sample."""
+    from teachtool.recovery import RecoveryConfig
+
+    async def run():
+        factory = limited_factory(workspace_max_m=(0.8, 0.8, 0.2005))
+        app = build_app(tmp_path, models=tiny_model.parent, hooks=scripted_hooks(),
+                        replay_rig=factory)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="2", radius="0")
+            await pilot.press("m", "2")  # the tiny model: mode becomes recover
+            await pilot.pause()
+            assert scr.setup.mode == "recover"
+            scr.setup.recovery = RecoveryConfig(step_m=(0.0, 0.0, 0.002))  # no field for it
+            before = scr.runner
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not before
+                           and scr.runner.summary is not None)
+            s = scr.runner.summary
+            assert s["done"] == 0
+            assert "with the recovery shift decided at sample 0: workspace limit: z" in s["error"]
+            rig = factory.made[-1]
+            assert rig.arm.servos == 0 and rig.trials == 0
             assert Session.open(app.session.path).trial_indices() == []
 
     asyncio.run(run())
