@@ -29,6 +29,23 @@ RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate"
                     "alternate_blind", "blind_at", "recover_step_mm", "recover_steps", "warmup",
                     "object", "rig", "arm", "skin", "temperature_c", "realtime", "rig_config")
 
+#: The type each recorded option must have in a record (a hand-edited record is refused with
+#: the field named, not used).
+_TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover": bool,
+          "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": str,
+          "recover_steps": int, "warmup": int, "object": str, "rig": str, "arm": str,
+          "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str}
+
+
+def _type_ok(value, kind) -> bool:
+    if kind is bool:
+        return isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    return isinstance(value, kind)
+
 
 def _dir(session) -> Path:
     return Path(session.path) / BATCHES_DIR
@@ -73,8 +90,17 @@ def load_batch(session, batch_id: int) -> dict:
         raise FileFormatError(p, "missing the [options] table of the batch")
     opts = rec["options"]
     for key in ("n", "seed"):
-        if not isinstance(opts.get(key), int) or isinstance(opts.get(key), bool):
-            raise FileFormatError(p, f"options.{key} must be an integer, got {opts.get(key)!r}",
+        if key not in opts:
+            raise FileFormatError(p, f"options.{key} is missing", column=f"options.{key}")
+    for key, value in opts.items():
+        kind = _TYPES.get(key)
+        if kind is None:
+            raise FileFormatError(p, f"unknown option {key!r} (known: "
+                                     f"{', '.join(RECORDED_OPTIONS)})", column=f"options.{key}")
+        if not _type_ok(value, kind):
+            what = {int: "an integer", float: "a number", bool: "true or false",
+                    str: "a string"}[kind]
+            raise FileFormatError(p, f"options.{key} must be {what}, got {value!r}",
                                   column=f"options.{key}")
     return rec
 

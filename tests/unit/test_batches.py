@@ -22,9 +22,13 @@ def test_ids_options_status_and_a_bad_record(tmp_path):
     batches.set_batch_status(s, 0, "interrupted")
     assert batches.load_batch(s, 0)["status"] == "interrupted"
     assert batches.load_batch(s, 0)["options"] == {"n": 4, "seed": 3}  # None left out
-    batches.batch_path(s, 1).write_text('id = 1\n[options]\nn = 2\nseed = "five"\n')
-    with pytest.raises(FileFormatError, match=r"1.toml.*options.seed must be an integer"):
-        batches.latest_batch(s)
+    for body, match in (('n = 2\nseed = "five"', r"options.seed must be an integer"),
+                        ("n = 2", r"options.seed is missing"),
+                        ("n = 2\nseed = 1\nperturb_mm = \"5\"", r"options.perturb_mm must be a number"),
+                        ("n = 2\nseed = 1\nsede = 1", r"unknown option 'sede'")):
+        batches.batch_path(s, 1).write_text(f"id = 1\n[options]\n{body}\n")
+        with pytest.raises(FileFormatError, match=r"1.toml: column 'options\.\w+': " + match):
+            batches.latest_batch(s)
 
 
 def test_done_numbers_and_repeated_draws(tmp_path):
