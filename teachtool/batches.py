@@ -32,7 +32,7 @@ RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate"
 #: The type each recorded option must have in a record (a hand-edited record is refused with
 #: the field named, not used).
 _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover": bool,
-          "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": str,
+          "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": list,
           "recover_steps": int, "warmup": int, "object": str, "rig": str, "arm": str,
           "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str}
 
@@ -44,6 +44,8 @@ def _type_ok(value, kind) -> bool:
         return isinstance(value, int) and not isinstance(value, bool)
     if kind is float:
         return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is list:
+        return isinstance(value, list) and all(_type_ok(v, float) for v in value)
     return isinstance(value, kind)
 
 
@@ -99,7 +101,7 @@ def load_batch(session, batch_id: int) -> dict:
                                      f"{', '.join(RECORDED_OPTIONS)})", column=f"options.{key}")
         if not _type_ok(value, kind):
             what = {int: "an integer", float: "a number", bool: "true or false",
-                    str: "a string"}[kind]
+                    str: "a string", list: "a list of numbers"}[kind]
             raise FileFormatError(p, f"options.{key} must be {what}, got {value!r}",
                                   column=f"options.{key}")
     return rec

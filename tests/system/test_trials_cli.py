@@ -350,3 +350,19 @@ def tomllib_load(path):
     import tomllib
 
     return tomllib.loads(path.read_text())
+
+
+def test_resume_checks_the_recorded_numbers_like_typed_ones(base_session, tmp_path, capsys):
+    """A hand-edited batch record goes through the same range checks as the command line."""
+    root = clone(base_session, tmp_path)
+    d = root / "s" / "batches"
+    d.mkdir()
+    (d / "0.toml").write_text("id = 0\nstatus = \"running\"\n[options]\nn = 2\nseed = 1\n"
+                              "perturb_mm = 500.0\n")
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "trials", "s", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert "0.toml: column 'options.perturb_mm': options.perturb_mm: must be a finite number " \
+           "in [0, 100] mm" in err
+    assert not (root / "s" / "trials").exists()
