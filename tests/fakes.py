@@ -26,6 +26,7 @@ import numpy as np
 
 from teachtool.legacy import LEGACY_HEADER
 from teachtool.rig.base import Arm, Clock, FrameQueue, Rig, Skin, WallClock
+from teachtool.rig.safety import CheckedMoves
 from teachtool.types import N_CHANNELS, PoseReading, Sample, SkinCounters, SkinFrame
 
 #: The repository, and the real recordings of the original rig beside it (may be absent).
@@ -56,7 +57,7 @@ class SimClock(Clock):
             cb(self.t)
 
 
-class FakeArm(Arm):
+class FakeArm(CheckedMoves, Arm):
     spec = "fake-arm"
 
     def __init__(self, clock: Clock) -> None:
@@ -269,6 +270,15 @@ class TrackingArm(Arm):
         self.sent.append(self.target.copy())
         return self.target
 
+    def move_waypoints(self, poses, times_s, clock):
+        """An ideal arm: one command and one tick per waypoint (the tests built on this rig
+        count ticks: tick 0 is the approach). The checked, split stream of the base class is
+        tested on its own (test_trial_runner)."""
+        t0 = clock.now()
+        for pose, t in zip(np.asarray(poses, float).reshape(-1, 6), np.ravel(times_s)):
+            self.servo(pose, float(t))
+            clock.sleep_until(t0 + float(t))
+
     def stop(self):
         self.target = self.pose.copy()
 
@@ -368,7 +378,7 @@ class RealtimeClock(WallClock):
         self._rig.step(self.now())
 
 
-class KinArm(Arm):
+class KinArm(CheckedMoves, Arm):
     spec = "fake-arm"
 
     def __init__(self) -> None:
@@ -529,9 +539,12 @@ def replay_factory(kind: str = "twin", realtime: bool = False, pace_s: float = 0
     return build
 
 
-def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34"):
+def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34", t_s=None,
+                 turn_rad: float = 0.0):
     """A session with a 12 s demonstration (reach, grasp, lift, release) and a 5-keypoint
-    template, written the way the recorder and the Author screen write them."""
+    template, written the way the recorder and the Author screen write them. ``t_s``: the
+    demonstration's sample times instead of every 0.1 s (e.g. with a gap); ``turn_rad``: a
+    wrist turn about the rotation vector's z over the demonstration (rad)."""
     from teachtool.keypoints import set_keypoints
     from teachtool.session import Session
     from teachtool.template import make_template, template_to_dict
@@ -540,9 +553,12 @@ def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34"):
                                     "created": "2026-12-13T09:30:00+00:00"})
     t = np.arange(DEMO_N) / 10.0
     u = t / t[-1]
+    if t_s is not None:
+        t = np.asarray(t_s, dtype=float)
     pose = np.tile(HOME, (DEMO_N, 1))
     pose[:, 2] = 0.20 - 0.08 * np.clip(u / 0.4, 0, 1) + 0.06 * np.clip((u - 0.6) / 0.2, 0, 1)
     pose[:, 0] = 0.40 + 0.03 * np.clip((u - 0.8) / 0.2, 0, 1)
+    pose[:, 5] = turn_rad * u
     rng = np.random.default_rng(0)
     with s.demo_writer() as w:
         for i in range(DEMO_N):

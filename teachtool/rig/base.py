@@ -166,17 +166,13 @@ class Arm(_Connectable):
         trajectory, e.g. 0.1 s at 10 Hz). Returns the pose actually sent. Raises SafetyLimitError
         if the command is outside the limits."""
 
+    @abstractmethod
     def move_waypoints(self, poses: np.ndarray, times_s: np.ndarray, clock: Clock) -> None:
         """Move through (N, 6) ``poses`` reaching pose i at time ``times_s[i]`` (seconds from
-        now). Blocking. The default streams them through ``servo`` on ``clock``."""
-        poses = np.asarray(poses, dtype=float)
-        times_s = np.asarray(times_s, dtype=float)
-        t0 = clock.now()
-        prev = 0.0
-        for pose, t in zip(poses, times_s):
-            self.servo(pose, max(float(t) - prev, 1e-3))
-            clock.sleep_until(t0 + float(t))
-            prev = float(t)
+        now). Blocking. The whole move is checked against the arm's limits before its first
+        command, so a refused plan never starts moving (``safety.CheckedMoves`` does it for an
+        arm that streams through ``servo``; ``UR5Arm`` has its own, through the same checker).
+        """
 
     @abstractmethod
     def stop(self) -> None:
