@@ -50,6 +50,11 @@ def register(subparsers) -> None:
                         "contact classes (default: the existing template's, else the session's "
                         "'thumb_axis', else +y: 0,1,0; write --thumb-axis=-1,0,0 when the first "
                         "value is negative)")
+    p.add_argument("--compare", default=None, metavar="I,J,...",
+                   help="score the keypoints against these hand-picked sample indices: how many "
+                        "interior picks a keypoint matches within 3 samples, one-to-one (the "
+                        "forced first and last keypoints do not count); the template is written "
+                        "as without it")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run_keypoints)
 
@@ -87,7 +92,7 @@ def _open(args):
     return Session.open(config.resolve_session(args.session, getattr(args, "sessions_dir", None)))
 
 
-def _parse_set(text: str) -> list[int]:
+def _parse_set(text: str, option: str = "--set") -> list[int]:
     out = []
     for j, tok in enumerate(t.strip() for t in text.split(",")):
         if not tok:
@@ -95,11 +100,24 @@ def _parse_set(text: str) -> list[int]:
         try:
             out.append(int(tok))
         except ValueError:
-            raise UserError(f"--set: item {j} ({tok!r}) is not a sample index; expected e.g. "
-                            "--set 0,35,80,247") from None
+            raise UserError(f"{option}: item {j} ({tok!r}) is not a sample index; expected e.g. "
+                            f"{option} 0,35,80,247") from None
     if not out:
-        raise UserError("--set: no sample indices given")
+        raise UserError(f"{option}: no sample indices given")
     return out
+
+
+def _parse_compare(text: str, last: int) -> list[int]:
+    """Hand-picked indices for --compare: whole numbers within 0..last, no repeats (the order
+    does not matter)."""
+    picks = _parse_set(text, "--compare")
+    for j, i in enumerate(picks):
+        if not 0 <= i <= last:
+            raise UserError(f"--compare: item {j} ({i}) is outside the keypoint range 0..{last}")
+    dup = sorted({i for i in picks if picks.count(i) > 1})
+    if dup:
+        raise UserError(f"--compare: sample {dup[0]} is listed twice")
+    return sorted(picks)
 
 
 def _thumb_axis(text: str) -> list[float]:
@@ -136,8 +154,8 @@ def _warn(msg: str) -> None:
 
 def run_keypoints(args: argparse.Namespace) -> int:
     from teachtool.keypoints import (
-        Keypoint, ProposalSettings, max_error, propose_keypoints, score_keypoints,
-        validate_indices,
+        Keypoint, ProposalSettings, compare_keypoints, max_error, propose_keypoints,
+        score_keypoints, validate_indices,
     )
     from teachtool.class_suggestions import suggest_classes
     from teachtool.template import make_template, template_to_dict
@@ -151,6 +169,9 @@ def run_keypoints(args: argparse.Namespace) -> int:
     if args.tol_mm <= 0 or args.tol_deg <= 0:
         raise UserError("--tol-mm and --tol-deg must be positive")
     settings = ProposalSettings(tol_mm=args.tol_mm, tol_deg=args.tol_deg)
+    last = n - 1
+    # Checked before anything is written: a bad --compare must not replace the template.
+    picks = _parse_compare(args.compare, last) if args.compare is not None else None
     prev = _previous_template(session, demo, _warn)
     if args.set is not None:
         idx = validate_indices(_parse_set(args.set), n)
@@ -182,6 +203,7 @@ def run_keypoints(args: argparse.Namespace) -> int:
     score = None
     if bounds:
         score = score_keypoints(indices, [int(v) for v in bounds.values()])
+    compared = compare_keypoints(indices, picks, last) if picks is not None else None
     rows = [{"index": kp.index, "t_s": float(demo.t_s[kp.index] - demo.t_s[0]),
              "reason": kp.reason, "class": kp.class_name, "suggested_class": kp.suggested_class,
              "suggestion_reason": kp.suggestion_reason} for kp in tpl.keypoints]
@@ -194,6 +216,8 @@ def run_keypoints(args: argparse.Namespace) -> int:
             out["score_of"] = len(indices)
             out["score_tol_samples"] = 3
             out["phase_boundaries"] = {k: int(v) for k, v in bounds.items()}
+        if compared is not None:
+            out["compare"] = {"picks": picks, **compared}
         emit_json(out)
         return 0
     print(f"session {session.name}: {len(indices)} keypoints ({mode}); interpolation error "
@@ -205,6 +229,12 @@ def run_keypoints(args: argparse.Namespace) -> int:
     if score is not None:
         print(f"score: {score} of {len(indices)} within 3 samples of a phase boundary "
               f"({', '.join(f'{k} {v}' for k, v in bounds.items())})")
+    if compared is not None:
+        c = compared
+        print(f"compare: {c['matched']} of {c['of']} interior picks matched within "
+              f"{c['tol_samples']} samples (one-to-one)"
+              + (f"; missed {','.join(map(str, c['missed']))}" if c["missed"] else "")
+              + (f"; unmatched keypoints {','.join(map(str, c['extra']))}" if c["extra"] else ""))
     print(f"saved {session.path / 'template.toml'}; change a class with 'teachtool tag "
           f"{session.name} KEYPOINT CLASS'")
     return 0

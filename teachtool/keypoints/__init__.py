@@ -51,7 +51,7 @@ from teachtool.keypoints.rotations import (
     unwrap_rotvec,
 )
 from teachtool.keypoints.fit import interpolation_error, max_error
-from teachtool.keypoints.selection import propose_keypoints, score_keypoints
+from teachtool.keypoints.selection import compare_keypoints, propose_keypoints, score_keypoints
 from teachtool.keypoints.editing import (
     add_keypoint, nudge_keypoint, remove_keypoint, set_keypoints, validate_indices,
 )
@@ -61,6 +61,6 @@ __all__ = [
     "ProposalSettings", "SkinActivity", "sensor_events", "skin_activity", "motion_events",
     "wrist_motion", "angle_between", "continuous_rotvec", "interpolate", "interpolate_between",
     "quaternions", "slerp", "unwrap_rotvec", "interpolation_error", "max_error",
-    "propose_keypoints", "score_keypoints", "add_keypoint", "nudge_keypoint", "remove_keypoint",
+    "compare_keypoints", "propose_keypoints", "score_keypoints", "add_keypoint", "nudge_keypoint", "remove_keypoint",
     "set_keypoints", "validate_indices",
 ]

@@ -13,6 +13,9 @@ from teachtool.types import CHANNEL_GROUPS, N_CHANNELS
 
 FIRST_REASON = "first sample"
 LAST_REASON = "last sample"
+#: Reason of the last keypoint with ``until`` B (the full text names B): after it the
+#: demonstration is replayed as recorded.
+UNTIL_REASON = "end of the keyframed part"
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from teachtool.errors import UserError
 from teachtool.keypoints.fit import _Track, _errors_of, _segments_of
 from teachtool.keypoints.model import (
     DEFAULT_SETTINGS, Event, FIRST_REASON, Keypoint, LAST_REASON, Motion, Proposal,
-    ProposalSettings, _check_inputs,
+    ProposalSettings, UNTIL_REASON, _check_inputs,
 )
 from teachtool.keypoints.motion import motion_events, wrist_motion
 from teachtool.keypoints.rotations import quaternions
@@ -165,7 +165,8 @@ def _prune(trk: _Track, idx: list[int], mandatory: set[int]) -> list[int]:
 
 
 def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
-                      settings: ProposalSettings = DEFAULT_SETTINGS) -> Proposal:
+                      settings: ProposalSettings = DEFAULT_SETTINGS,
+                      until: int | None = None) -> Proposal:
     """Propose keypoints for a demonstration.
 
     ``k`` given: exactly ``k`` segments, i.e. ``k + 1`` keypoints including the first and last
@@ -184,12 +185,22 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     proven minimum).
 
     ``skin`` None or all-NaN: motion and geometry only.
+
+    ``until`` B (a sample index): keypoints over samples 0..B only, with 0 and B the first and
+    last (the lab keyframed the approach, contact, press, grasp and lift start and replayed the
+    rest as recorded). Skin baseline, noise and wrist motion are still estimated on the whole
+    demonstration (its end at rest anchors the baseline), and only events up to B are used.
     """
     st = settings
     t, p, s = _check_inputs(t_s, pose, skin)
-    n = len(t)
+    n_all = len(t)
     if s is None:
-        s = np.full((n, N_CHANNELS), np.nan)
+        s = np.full((n_all, N_CHANNELS), np.nan)
+    if until is not None:
+        if int(until) != until or not 1 <= until <= n_all - 1:
+            raise UserError(f"until must be a sample index within 1..{n_all - 1}, got {until}")
+        until = int(until)
+    n = n_all if until is None else until + 1
     if k is not None:
         if int(k) != k or k < 1:
             raise UserError(f"k must be a whole number of segments >= 1, got {k}")
@@ -199,10 +210,14 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     if st.tol_mm <= 0 or st.tol_deg <= 0:
         raise UserError("tolerances must be positive (--tol-mm, --tol-deg)")
     act = skin_activity(t, s, st)
-    mo = wrist_motion(t, p, st)
-    sev = sensor_events(t, s, st, act)
-    mev = motion_events(t, p, st, mo)
+    mo_all = wrist_motion(t, p, st)
+    sev = [e for e in sensor_events(t, s, st, act) if e.index < n]
+    mev = [e for e in motion_events(t, p, st, mo_all) if e.index < n]
     events = sorted(sev + mev, key=lambda e: (e.index, e.kind))
+    # Selection sees samples 0..n-1 only (n = B + 1 with until B).
+    mo = mo_all if n == n_all else Motion(
+        mo_all.velocity[:n], mo_all.speed_m_s[:n], mo_all.ang_speed_rad_s[:n], mo_all.moving[:n])
+    t, p = t[:n], p[:n]
     q = quaternions(p[:, 3:])
     trk = _Track(t, p[:, :3], q, st.tol_mm / 1000.0, math.radians(st.tol_deg))
     cand = np.array(sorted({e.index for e in events if 0 < e.index < n - 1}), dtype=int)
@@ -242,14 +257,16 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     have = {e.index for e in events}
     events += [Event(i, "wrist_pauses", extra[i]) for i in idx if i in extra and i not in have]
     events.sort(key=lambda e: (e.index, e.kind))
-    kps = _with_reasons(trk, idx, n, events, st.merge_samples)
+    kps = _with_reasons(trk, idx, n, events, st.merge_samples,
+                        last_reason=LAST_REASON if n == n_all else
+                        f"{UNTIL_REASON} (until {n - 1}): later samples replay as recorded")
     pe, re = _errors_of(trk, idx)
-    return Proposal(kps, float(pe.max() * 1000.0), float(np.degrees(re.max())), events, act, mo,
-                    st)
+    return Proposal(kps, float(pe.max() * 1000.0), float(np.degrees(re.max())), events, act,
+                    mo_all, st)
 
 
 def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event],
-                  merge: int = 3) -> list[Keypoint]:
+                  merge: int = 3, last_reason: str = LAST_REASON) -> list[Keypoint]:
     idx_set = set(idx)
     near: dict[int, list[str]] = {}
     by_index: dict[int, list[Event]] = {}
@@ -268,7 +285,7 @@ def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event],
         if i == 0:
             parts.append(FIRST_REASON)
         if i == n - 1:
-            parts.append(LAST_REASON)
+            parts.append(last_reason)
         # Sensor reasons first: they name the interaction.
         evs = sorted(by_index.get(i, []), key=lambda e: (not e.sensor, e.kind))
         parts += [e.reason for e in evs]
@@ -310,3 +327,37 @@ def score_keypoints(indices: Sequence[int], boundaries: Iterable[int], tol_sampl
     if len(b) == 0:
         return 0
     return int(sum(np.min(np.abs(b - int(i))) <= tol_samples for i in indices))
+
+
+def compare_keypoints(proposed: Sequence[int], picks: Sequence[int], last: int,
+                      tol_samples: int = 3) -> dict:
+    """Score a proposal against a hand-picked list (an expert's keypoints of the same range).
+
+    Only interior keypoints count: the first (0) and the last (``last``: the final sample, or
+    B of ``--until B``) are forced on every proposal, so matching them says nothing. Matching
+    is one-to-one: each pick pairs with at most one proposed keypoint within ``tol_samples``
+    samples and vice versa, so two proposals near one pick count once. On a line with a
+    tolerance window, matching greedily in sorted order (each pick takes the earliest free
+    proposal that is not too early) gives the largest number of pairs.
+
+    Returns ``matched`` (count), ``of`` (interior picks), ``pairs`` [[pick, proposed], ...],
+    ``missed`` (picks without a match), ``extra`` (interior proposals without one) and
+    ``tol_samples``."""
+    if tol_samples < 0:
+        raise UserError(f"tolerance must be >= 0 samples, got {tol_samples}")
+    inner_p = sorted({int(i) for i in proposed if 0 < int(i) < last})
+    inner_h = sorted({int(i) for i in picks if 0 < int(i) < last})
+    pairs: list[list[int]] = []
+    used = set()
+    j = 0
+    for h in inner_h:
+        while j < len(inner_p) and inner_p[j] < h - tol_samples:
+            j += 1
+        if j < len(inner_p) and inner_p[j] <= h + tol_samples:
+            pairs.append([h, inner_p[j]])
+            used.add(inner_p[j])
+            j += 1
+    matched_h = {h for h, _ in pairs}
+    return {"matched": len(pairs), "of": len(inner_h), "pairs": pairs,
+            "missed": [h for h in inner_h if h not in matched_h],
+            "extra": [p for p in inner_p if p not in used], "tol_samples": int(tol_samples)}

@@ -113,6 +113,9 @@ def test_tag_by_position_and_sample_and_keep_on_reproposal(tmp_path, capsys):
     (["keypoints", "syn", "--set", "3,50,249"], "first keypoint must be"),
     (["keypoints", "syn", "--set", "0,a,249"], "not a sample index"),
     (["keypoints", "syn", "--k", "0"], "k must be"),
+    (["keypoints", "syn", "--compare", "10,x"], "--compare: item 1 ('x') is not a sample index"),
+    (["keypoints", "syn", "--compare", "10,400"], "outside the keypoint range 0..249"),
+    (["keypoints", "syn", "--compare", "10,10"], "listed twice"),
     (["keypoints", "syn", "--tol-mm", "0"], "must be positive"),
     (["keypoints", "nosuch"], "no such session"),
 ])
@@ -124,6 +127,46 @@ def test_user_errors_exit_2_with_one_line(tmp_path, capsys, argv, match):
     assert match in err
     assert len(err.strip().splitlines()) == 1
     assert out == ""
+
+
+def test_compare_scores_hand_picks_text_and_json(tmp_path, capsys):
+    s, d = _make_session(tmp_path)
+    sd = str(tmp_path)
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "7", "--json", "--sessions-dir", sd)
+    plain = json.loads(out)["indices"]
+    tpl_plain = (s.path / "template.toml").read_text()
+    inner = plain[1:-1]
+    # Picks: three interior keypoints shifted by 2 samples (match), one far from any (miss),
+    # and the forced first/last (not counted).
+    far = next(i for i in range(5, 245) if min(abs(i - j) for j in plain) > 10)
+    picks = [0, inner[0] + 2, inner[1] - 2, inner[2], far, 249]
+    rc, out, err = _run(capsys, "keypoints", "syn", "--k", "7", "--json", "--compare",
+                        ",".join(map(str, picks)), "--sessions-dir", sd)
+    assert rc == 0, err
+    obj = json.loads(out)
+    c = obj["compare"]
+    assert c["of"] == 4 and c["matched"] == 3 and c["missed"] == [far]
+    assert c["tol_samples"] == 3 and c["picks"] == sorted(picks)
+    assert len(c["extra"]) == len(inner) - 3
+    # The template is written as the mode would without --compare.
+    assert obj["indices"] == plain
+    assert (s.path / "template.toml").read_text() == tpl_plain
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "7", "--compare",
+                      ",".join(map(str, picks)), "--sessions-dir", sd)
+    assert rc == 0
+    assert f"compare: 3 of 4 interior picks matched within 3 samples (one-to-one); missed {far}" \
+        in out
+
+
+def test_bad_compare_leaves_the_template(tmp_path, capsys):
+    s, _ = _make_session(tmp_path)
+    sd = str(tmp_path)
+    assert _run(capsys, "keypoints", "syn", "--k", "7", "--sessions-dir", sd)[0] == 0
+    before = (s.path / "template.toml").read_text()
+    rc, _, err = _run(capsys, "keypoints", "syn", "--k", "3", "--compare", "5,999",
+                      "--sessions-dir", sd)
+    assert rc == 2 and "--compare" in err
+    assert (s.path / "template.toml").read_text() == before
 
 
 def test_tag_without_template(tmp_path, capsys):
