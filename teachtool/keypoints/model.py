@@ -32,8 +32,15 @@ class ProposalSettings:
     contact_on: float = 8.0
     #: ...and stays in contact until the deviation falls below this (hysteresis).
     contact_off: float = 4.0
-    #: Contact runs shorter than this many samples are noise, not contact.
+    #: Contact needs this many consecutive samples at or above ``contact_on`` (a one-sample
+    #: spike is noise, not contact).
     min_contact_samples: int = 2
+    #: ...and the summed deviation of all channels (sum of |z|) must rise this many of its own
+    #: resting spreads above its resting level (a single channel drifting or stepping by a few
+    #: noise units while the skin as a whole is at rest is no contact)...
+    aggregate_on: float = 4.0
+    #: ...and the contact lasts while it stays above this many spreads (hysteresis).
+    aggregate_off: float = 2.0
     #: Width of the bins of the drift-following baseline, seconds.
     baseline_window_s: float = 10.0
     #: Start (and end) of the demonstration assumed at rest for the first baseline pass, seconds.
@@ -49,6 +56,10 @@ class ProposalSettings:
     move_deg_s: float = 3.0
     #: A stop must last at least this many samples (shorter dips are not stops).
     min_still_samples: int = 2
+    #: A still spell between two motions lasting this long (seconds) is a hold: both its ends
+    #: are candidates of k mode (one keypoint in the middle would let the replay drift through
+    #: the hold instead of stopping), a shorter one gives one candidate.
+    hold_s: float = 2.0
     #: Turning angle of the wrist's path that counts as a direction change, degrees.
     turn_deg: float = 45.0
     #: Events this close (samples) are merged into one; a geometric pick snaps to an event this
@@ -69,6 +80,10 @@ class Event:
     kind: str
     reason: str
     channels: tuple[int, ...] = ()
+    #: A finger group joining or leaving a contact that goes on (another group stays in
+    #: contact) without a clear change of the summed deviation: a lesser boundary than the
+    #: contact's own onset, peak and release.
+    minor: bool = False
 
     @property
     def sensor(self) -> bool:
@@ -89,8 +104,12 @@ class SkinActivity:
 
     valid: (N,) rows with a full skin reading. baseline: (N, 32) counts. noise: (32,) counts.
     z: (N, 32) signed deviation from baseline in noise units (0 on invalid rows).
-    contact: (N, 32) bool, per-channel contact (hysteresis). aggregate: (N,) sum of |z| over
-    channels in contact.
+    contact: (N, 32) bool, per-channel contact (hysteresis, inside a rise of the summed
+    deviation). aggregate: (N,) sum of |z| over channels in contact. total: (N,) sum of |z|
+    over all channels; total_rest, total_spread: its resting level and robust spread (noise
+    units), estimated from the samples with no channel above ``contact_on``; rest_spread:
+    (32,) robust spread of each channel about its baseline at rest, counts (``noise`` is the
+    larger of it and the sample-to-sample noise).
     """
 
     valid: np.ndarray
@@ -99,6 +118,10 @@ class SkinActivity:
     z: np.ndarray
     contact: np.ndarray
     aggregate: np.ndarray
+    total: np.ndarray | None = None
+    total_rest: float = 0.0
+    total_spread: float = 1.0
+    rest_spread: np.ndarray | None = None
 
     def group_contact(self) -> dict[str, np.ndarray]:
         """(N,) bool per finger group (``types.CHANNEL_GROUPS``): any channel of it in contact."""
@@ -108,12 +131,15 @@ class SkinActivity:
 @dataclass
 class Motion:
     """Wrist motion from the pose: velocity (N, 3) m/s, linear speed (N,) m/s, angular speed (N,)
-    rad/s, moving (N,) bool."""
+    rad/s, moving (N,) bool; move_m_s / move_rad_s: the speeds above which motion starts (the
+    settings', or more where the pose jitters more at rest)."""
 
     velocity: np.ndarray
     speed_m_s: np.ndarray
     ang_speed_rad_s: np.ndarray
     moving: np.ndarray
+    move_m_s: float = 0.005
+    move_rad_s: float = 0.05236
 
 
 @dataclass

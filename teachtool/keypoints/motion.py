@@ -7,16 +7,39 @@ import math
 
 import numpy as np
 from scipy import ndimage, signal
+from scipy.spatial.transform import Rotation
+from teachtool.keypoints.hysteresis import hysteresis_runs
 from teachtool.keypoints.model import (
     DEFAULT_SETTINGS, Event, Motion, ProposalSettings, _check_inputs,
 )
 from teachtool.keypoints.rotations import angle_between, quaternions
 
 
+def _speed_jitter(t: np.ndarray, x: np.ndarray) -> float:
+    """The speed (unit of ``x`` per second) that the stream's own noise makes a still wrist seem
+    to move at, from the data: the noise of ``x`` (N, 3) is estimated from second differences,
+    where a smooth hand motion at 10 Hz adds little and noise adds sqrt(6) of its std per axis;
+    their lower quartile (norm over the axes) keeps the faster parts of the motion out. A
+    demonstration that never rests gives a low estimate: the settings' floors then decide."""
+    if len(x) < 5:
+        return 0.0
+    d2 = np.linalg.norm(np.diff(x, 2, axis=0), axis=1)
+    sigma = float(np.percentile(d2, 25)) / (1.1 * math.sqrt(6.0))
+    dt = float(np.median(np.diff(t)))
+    # Norm of a 3-axis central difference of white noise: about 1.54 * sigma * sqrt(2) / (2 dt).
+    return 1.54 * sigma * math.sqrt(2.0) / (2.0 * max(dt, 1e-6))
+
+
 def wrist_motion(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS) -> Motion:
     """Velocity, linear and angular speed (central differences over the sample times) and a
-    moving flag (above ``move_mm_s`` or ``move_deg_s``; stops shorter than
-    ``min_still_samples`` are bridged)."""
+    moving flag.
+
+    Moving is hysteresis on the speed, with thresholds from the data where its jitter at rest
+    is larger than the settings: motion starts once the wrist is faster than ``move_mm_s`` (or
+    ``move_deg_s``; or 6x the speed its noise alone would show, whichever is larger) for two samples in a
+    row, and extends before and after while it is faster than half that (or 3x the jitter), so
+    a start or stop lands where the wrist really leaves or reaches rest rather than where it
+    crosses one threshold. Stops shorter than ``min_still_samples`` are bridged."""
     st = settings
     t, p, _ = _check_inputs(t_s, pose)
     n = len(t)
@@ -31,7 +54,17 @@ def wrist_motion(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS) -> Mo
     ang[0] = angle_between(q[1], q[0]) / (tt[1] - tt[0])
     ang[-1] = angle_between(q[-1], q[-2]) / (tt[-1] - tt[-2])
     speed = np.linalg.norm(vel, axis=1)
-    moving = (speed > st.move_mm_s / 1000.0) | (ang > math.radians(st.move_deg_s))
+    v_on = st.move_mm_s / 1000.0
+    w_on = math.radians(st.move_deg_s)
+    jit_v = _speed_jitter(tt, p[:, :3])
+    # The rotation's path as the running sum of the small rotations between samples (tool
+    # frame): continuous like an unwrapped rotation vector, and vectorised.
+    r = Rotation.from_quat(q)
+    steps = (r[:-1].inv() * r[1:]).as_rotvec() if n > 1 else np.zeros((0, 3))
+    jit_w = _speed_jitter(tt, np.vstack([np.zeros((1, 3)), np.cumsum(steps, axis=0)]))
+    hi_v, hi_w = max(v_on, 6.0 * jit_v), max(w_on, 6.0 * jit_w)
+    lo_v, lo_w = max(0.5 * hi_v, 3.0 * jit_v), max(0.5 * hi_w, 3.0 * jit_w)
+    moving = hysteresis_runs((speed > hi_v) | (ang > hi_w), (speed > lo_v) | (ang > lo_w), 2)
     # Bridge short still runs (a single slow sample inside a motion is not a stop).
     still = ~moving
     lab, nl = ndimage.label(still)
@@ -44,7 +77,8 @@ def wrist_motion(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS) -> Mo
             if edge:
                 short[edge] = False
         moving = moving | short[lab]
-    return Motion(velocity=vel, speed_m_s=speed, ang_speed_rad_s=ang, moving=moving)
+    return Motion(velocity=vel, speed_m_s=speed, ang_speed_rad_s=ang, moving=moving,
+                  move_m_s=hi_v, move_rad_s=hi_w)
 
 
 def _times(t_s, n: int) -> np.ndarray:
@@ -62,8 +96,24 @@ def motion_events(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS,
     mv = mo.moving
     n = len(mv)
     d = np.diff(mv.astype(np.int8))
-    ev = [Event(int(i), "wrist_starts", "wrist starts") for i in np.flatnonzero(d == 1)]
-    ev += [Event(int(i) + 1, "wrist_stops", "wrist stops") for i in np.flatnonzero(d == -1)]
+    # The reason gives the speed the wrist reaches just after a start (just before a stop) and
+    # the threshold that was crossed, so a start on a jittery pose stream can be judged.
+    on = f"{mo.move_m_s * 1000:.0f} mm/s or {math.degrees(mo.move_rad_s):.0f}°/s"
+
+    def peak(a, b):
+        a, b = max(0, a), min(n, b)
+        return (1000 * float(mo.speed_m_s[a:b].max()), math.degrees(float(mo.ang_speed_rad_s[a:b].max()))) \
+            if b > a else (0.0, 0.0)
+
+    ev = []
+    for i in np.flatnonzero(d == 1):
+        v, w = peak(i + 1, i + 4)
+        ev.append(Event(int(i), "wrist_starts",
+                        f"wrist starts (to {v:.0f} mm/s, {w:.0f}°/s within 3 samples; motion above {on})"))
+    for i in np.flatnonzero(d == -1):
+        v, w = peak(i - 2, i + 1)
+        ev.append(Event(int(i) + 1, "wrist_stops",
+                        f"wrist stops (from {v:.0f} mm/s, {w:.0f}°/s; motion above {on})"))
     # Pauses and slow-downs: minima of the wrist's speed (in units of the moving thresholds)
     # well below the motion on both sides. A hand-guided or scripted operator slows down or
     # stops between interactions, so these are the likeliest phase boundaries, and they sit in

@@ -40,7 +40,7 @@ def _snap_batch(j, a, b, e_at, cand: np.ndarray, m: int) -> np.ndarray:
 def _k_candidates(t, mo: Motion, events: list[Event], n: int, st: ProposalSettings):
     """Candidate keypoints of k mode in order of trust: (1) one per pause of the wrist (a still
     spell between two motions: its slowest pause event, else its slowest sample; both ends of a
-    hold longer than 2 s), (2) skin events, (3) every other motion event. Returns (tiers,
+    hold of ``hold_s`` or longer), (2) skin events, (3) every other motion event. Returns (tiers,
     still-spell labels (N,; 0 outside spells and on holds) that group candidates of which only
     one may be picked, extra pause events {index: reason} for spells that had no pause event)."""
     still_lab, nl = ndimage.label(~mo.moving)
@@ -54,9 +54,17 @@ def _k_candidates(t, mo: Motion, events: list[Event], n: int, st: ProposalSettin
         if sl is None:
             continue
         a, b = sl[0].start, sl[0].stop - 1
-        if a == 0 or b == n - 1:
-            continue  # rest before the first or after the last motion: the ends cover it
-        if t[b] - t[a] > 2.0:
+        if a == 0 and b == n - 1:
+            continue  # no motion at all
+        if a == 0:
+            # Rest before the first motion: the first sample covers the rest, but where the
+            # wrist leaves it is where the demonstration starts to matter (the approach).
+            tier1.append(b)
+            group[a:b + 1] = 0
+            continue
+        if b == n - 1:
+            continue  # rest after the last motion: the last sample covers it
+        if t[b] - t[a] >= st.hold_s:
             tier1 += [a, b]
             group[a:b + 1] = 0  # a hold: both ends are keypoints, not one per spell
             continue
@@ -67,9 +75,12 @@ def _k_candidates(t, mo: Motion, events: list[Event], n: int, st: ProposalSettin
             i = a + int(np.argmin(sn[a:b + 1]))
             tier1.append(i)
             extra[i] = "wrist pauses"
-    tier2 = sorted({e.index for e in events if e.sensor})
+    # A finger joining or leaving a contact that goes on, with no clear change of the summed
+    # deviation, is a lesser boundary than the contact's own onset, peak and release: it
+    # competes with the other motion events.
+    tier2 = sorted({e.index for e in events if e.sensor and not e.minor})
     used = set(tier1) | set(tier2)
-    tier3 = sorted({e.index for e in events if not e.sensor} - used)
+    tier3 = sorted({e.index for e in events if not e.sensor or e.minor} - used)
     tiers = [np.array([i for i in tr if 0 < i < n - 1], dtype=int)
              for tr in (sorted(set(tier1)), tier2, tier3)]
     return tiers, group, {i: r for i, r in extra.items() if 0 < i < n - 1}
@@ -216,7 +227,8 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
     events = sorted(sev + mev, key=lambda e: (e.index, e.kind))
     # Selection sees samples 0..n-1 only (n = B + 1 with until B).
     mo = mo_all if n == n_all else Motion(
-        mo_all.velocity[:n], mo_all.speed_m_s[:n], mo_all.ang_speed_rad_s[:n], mo_all.moving[:n])
+        mo_all.velocity[:n], mo_all.speed_m_s[:n], mo_all.ang_speed_rad_s[:n], mo_all.moving[:n],
+        mo_all.move_m_s, mo_all.move_rad_s)
     t, p = t[:n], p[:n]
     q = quaternions(p[:, 3:])
     trk = _Track(t, p[:, :3], q, st.tol_mm / 1000.0, math.radians(st.tol_deg))

@@ -10,6 +10,7 @@ from typing import Iterable
 import numpy as np
 from scipy import ndimage, signal
 
+from teachtool.keypoints.hysteresis import hysteresis_runs
 from teachtool.keypoints.model import DEFAULT_SETTINGS, Event, ProposalSettings, SkinActivity
 from teachtool.types import CHANNEL_GROUPS
 
@@ -126,8 +127,30 @@ def _masked_or(v, fallback):
     return np.where(np.isfinite(v), v, fallback)
 
 
+def _rest_spread(res: np.ndarray, rest: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Per-channel robust spread (counts) of the deviation from baseline over rest samples: 1.4826
+    MAD about the median. A channel whose level wanders slowly (1/f noise, small pressure
+    changes in the chambers) has a spread larger than its sample-to-sample noise suggests, and
+    its z must be measured against the spread it really has at rest. ``fallback`` where a
+    channel has fewer than 10 rest samples."""
+    out = np.array(fallback, dtype=float)
+    for c in range(res.shape[1]):
+        v = res[rest[:, c], c]
+        if len(v) >= 10:
+            out[c] = 1.4826 * float(np.median(np.abs(v - np.median(v))))
+    return out
+
+
 def skin_activity(t_s, skin, settings: ProposalSettings = DEFAULT_SETTINGS) -> SkinActivity:
     """Baseline, noise scale, standardised deviation and per-channel contact of a skin stream.
+
+    Everything is estimated from the data: each channel's noise (the larger of its
+    sample-to-sample noise and its spread about the baseline at rest), its drift (the
+    baseline), and the resting level and spread of the summed deviation of all channels.
+    Contact is hysteresis twice over: a channel is in contact over a run above ``contact_off``
+    noise units that holds ``contact_on`` for ``min_contact_samples`` samples in a row, and
+    only while the summed deviation is in a rise that reaches ``aggregate_on`` of its resting
+    spreads above its resting level and has not fallen back below ``aggregate_off``.
 
     Rows containing NaN (no reading: legacy recordings start without skin values; a replay
     tick without a frame) are invalid: no baseline contribution, z = 0, no contact."""
@@ -139,29 +162,34 @@ def skin_activity(t_s, skin, settings: ProposalSettings = DEFAULT_SETTINGS) -> S
     base = np.full_like(s, np.nan)
     z = np.zeros_like(s)
     noise = np.full(s.shape[1], st.min_noise_counts)
+    spread = noise.copy()
     if valid.sum() >= 2:
         tv, xv = t[valid], s[valid]
         noise = _robust_noise(xv, st.min_noise_counts)
         bv = _baseline(tv, xv, noise, st)
         base[valid] = bv
-        z[valid] = (xv - bv) / noise[None, :]
+        res = xv - bv
+        spread = _rest_spread(res, np.abs(res) < st.contact_off * noise[None, :], noise)
+        noise = np.maximum(noise, spread)
+        z[valid] = res / noise[None, :]
     a = np.abs(z)
-    # Hysteresis per channel: runs above contact_off (in time) that reach contact_on somewhere.
-    above = a >= st.contact_off
-    labels, nlab = ndimage.label(above, structure=np.array([[0, 1, 0]] * 3))
-    contact = np.zeros_like(above)
-    if nlab:
-        seeds = np.unique(labels[(a >= st.contact_on) & above])
-        seeds = seeds[seeds > 0]
-        sizes = np.bincount(labels.ravel(), minlength=nlab + 1)
-        keep = np.zeros(nlab + 1, dtype=bool)
-        keep[seeds] = True
-        keep &= sizes >= st.min_contact_samples
-        keep[0] = False
-        contact = keep[labels]
+    chan = hysteresis_runs(a >= st.contact_on, a >= st.contact_off, st.min_contact_samples)
+    total = np.where(valid, a.sum(axis=1), 0.0)
+    quiet = valid & ~(a >= st.contact_on).any(axis=1)
+    ref = total[quiet] if quiet.sum() >= 10 else total[valid]
+    if len(ref):
+        rest_level = float(np.median(ref))
+        rest_sp = max(1.4826 * float(np.median(np.abs(ref - rest_level))), 1.0)
+    else:
+        rest_level, rest_sp = 0.0, 1.0
+    excess = (total - rest_level) / rest_sp
+    rise = hysteresis_runs(valid & (excess >= st.aggregate_on),
+                            valid & (excess >= st.aggregate_off), st.min_contact_samples)
+    contact = chan & rise[:, None]
     agg = np.where(contact, a, 0.0).sum(axis=1)
     return SkinActivity(valid=valid, baseline=base, noise=noise, z=z, contact=contact,
-                        aggregate=agg)
+                        aggregate=agg, total=total, total_rest=rest_level,
+                        total_spread=rest_sp, rest_spread=spread)
 
 
 def _channels_text(chs: Iterable[int]) -> str:
@@ -205,7 +233,29 @@ def sensor_events(t_s, skin, settings: ProposalSettings = DEFAULT_SETTINGS,
             idx = grp[0][0]
             parts = [f"{r[2]} (ch {_channels_text(r[3])})" for r in grp]
             chans = tuple(sorted({c for r in grp for c in r[3]}))
-            events.append(Event(idx, kind, f"{word}: " + ", ".join(parts), chans))
+            # Does contact go on around it (another group in contact just before an onset, or
+            # just after a release)? Then a finger joins or leaves an ongoing contact.
+            other = np.ones(act.contact.shape[1], dtype=bool)
+            other[list(chans)] = False
+            j = idx - 1 if kind == "contact_onset" else idx + 1
+            within = 0 <= j < n and bool(act.contact[j, other].any())
+            # What the joining (leaving) channels add to the summed deviation, in its resting
+            # spreads: a finger pressing hard is a new interaction, a faint one is not.
+            w0, w1 = (idx, min(n, idx + m + 1)) if kind == "contact_onset" else \
+                (max(0, idx - m), idx + 1)
+            share = float(np.abs(act.z[w0:w1, list(chans)]).sum(axis=1).max()) \
+                / act.total_spread if chans else 0.0
+            minor = within and share < st.aggregate_on
+            peak_z = float(np.abs(act.z[idx:min(n, idx + m + 1), list(chans)]).max()) \
+                if chans else 0.0
+            exc = (act.total[idx] - act.total_rest) / act.total_spread \
+                if act.total is not None else float("nan")
+            why = (f" ({peak_z:.0f} noise units; summed deviation {exc:.1f} resting spreads "
+                   "above rest)" if kind == "contact_onset" else "")
+            tail = (" joins the contact" if kind == "contact_onset" else " leaves the contact") \
+                if within else ""
+            events.append(Event(idx, kind, f"{word}: " + ", ".join(parts) + tail + why, chans,
+                                minor=minor))
     agg = act.aggregate
     top = float(agg.max()) if len(agg) else 0.0
     if top > 0:

@@ -131,3 +131,47 @@ def test_the_replay_screen_offers_every_batch_mode():
     from teachtool.tui.replay_render import MODE_TEXT
 
     assert set(MODE_TEXT) == set(MODES)
+
+
+# --------------------------------------------------------------------------- heatmap scale
+
+
+def _rest_frames(rng, n, noise_counts):
+    return [rng.normal(0.0, noise_counts, 32) for _ in range(n)]
+
+
+def test_heat_scale_follows_the_skins_noise_and_its_peaks():
+    from teachtool.tui.widgets import HEAT_FULL_SCALE, HeatScale
+
+    rng = np.random.default_rng(4)
+    quiet, noisy = HeatScale(), HeatScale()
+    assert quiet.value == HEAT_FULL_SCALE  # nothing seen yet
+    for f in _rest_frames(rng, 60, 2.0):
+        quiet.update(f)
+    for f in _rest_frames(rng, 60, 15.0):
+        noisy.update(f)
+    # At rest the scale is a multiple of the skin's own noise: resting noise never reaches
+    # a third of full colour on either skin.
+    assert 15 < quiet.value < 60 and 150 < noisy.value < 500
+    for sc, sd in ((quiet, 2.0), (noisy, 15.0)):
+        assert 3 * sd < sc.value / 3
+    # A touch of 80 counts on the quiet skin is the full scale (it stands out), and drops out
+    # of the window again after 100 frames.
+    touch = np.zeros(32)
+    touch[5] = 80.0
+    assert quiet.update(touch) == 80.0
+    for f in _rest_frames(rng, 100, 2.0):
+        quiet.update(f)
+    assert quiet.value < 60
+
+
+def test_heat_scale_ignores_missing_and_repeated_frames():
+    from teachtool.tui.widgets import HeatScale
+
+    sc = HeatScale()
+    f = np.full(32, 3.0)
+    for _ in range(10):
+        sc.update(f)  # one frame repeated: no noise samples, still the initial scale
+    assert sc.value == sc.initial
+    bad = np.full(32, np.nan)
+    assert sc.update(bad) == sc.initial and sc.update(None) == sc.initial
