@@ -202,7 +202,7 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
     target = target or taught
     kp_poses = adapt(tpl, demo.pose, taught, target, object_offset_m=object_offset_m,
                      lift_height_m=lift_height_m)
-    return {
+    out = {
         "template": tpl,
         "t_s": [float(v) for v in demo.t_s],
         "keypoint_poses": np.asarray(kp_poses, dtype=float).tolist(),
@@ -211,6 +211,10 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
         "taught_object": taught.spec,
         "target_object": target.spec,
     }
+    if tpl.until is not None:
+        # The samples after B are replayed as recorded: the plan needs the demo's poses there.
+        out["demo_pose"] = np.asarray(demo.pose, dtype=float).tolist()
+    return out
 
 
 def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
@@ -218,18 +222,23 @@ def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
     poses at the demonstration's sample times, plus the planar perturbation up to the last
     keypoint, tapered to zero over the following ``taper_s`` (as the original code did)."""
     tpl: Template = plan_inputs["template"]
+    demo_pose = plan_inputs.get("demo_pose")
     times, poses = replay_trajectory(
         tpl, np.asarray(plan_inputs["t_s"]), np.asarray(plan_inputs["keypoint_poses"]),
         perturbation, taper_s=plan_inputs.get("taper_s", 1.0),
-        rate_hz=plan_inputs.get("rate_hz", 10.0))
+        rate_hz=plan_inputs.get("rate_hz", 10.0),
+        demo_pose=None if demo_pose is None else np.asarray(demo_pose, dtype=float))
     kps = tpl.indices
     kp_samples = np.asarray(kps) - kps[0]
     classes = [kp.class_name for kp in tpl.keypoints]
     # The keypoint tagged "release" is the pose pushed into the dowel; the segment leading to it
     # is the push, so a recovery shift must be gone at the keypoint before it. Without a release
-    # tag, assume the usual ending (..., carry, release, retreat).
+    # tag, assume the usual ending (..., carry, release, retreat); with --until B and no release
+    # tag, the shift must be gone by B, where the as-recorded part begins.
     if "release" in classes[1:]:
         release = int(kp_samples[classes.index("release", 1) - 1])
+    elif tpl.until is not None:
+        release = int(kp_samples[-1])
     else:
         release = int(kp_samples[max(len(kp_samples) - 3, 0)])
     return ReplayPlan(times_s=np.asarray(times, dtype=float) - float(times[0]),
@@ -238,16 +247,23 @@ def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
 
 
 def replay_trajectory(template: Template, demo_t_s, keypoint_poses, perturbation: Perturbation,
-                      taper_s: float = 1.0, rate_hz: float = 10.0
+                      taper_s: float = 1.0, rate_hz: float = 10.0, demo_pose=None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """The commanded trajectory of one trial: (times_s (M,), poses (M, 6)).
 
     From the first to the last keypoint the poses are interpolated between ``keypoint_poses``
     (K, 6; e.g. from ``adapt``) at the demonstration's own sample times (so sample i of every
-    trial is the same phase of the motion; times start at 0 at the first keypoint). Then a tail
-    of ``taper_s`` at ``rate_hz`` holds the final pose. The perturbation's planar shift (dx, dy)
-    is added to x, y up to the last keypoint and tapered linearly to zero over the tail (the
-    original lab's replay)."""
+    trial is the same phase of the motion; times start at 0 at the first keypoint).
+
+    Whole demonstration (``template.until`` None): then a tail of ``taper_s`` at ``rate_hz``
+    holds the final pose. ``--until B``: the samples after B are the demonstration's own
+    (``demo_pose`` (N, 6) is required), at their recorded times, moved with B's keypoint so the
+    motion continues from where the keyframed part ended (the adaptation at B, position and
+    rotation, carried over; zero when B is not adapted: then exactly as recorded).
+
+    The perturbation's planar shift (dx, dy) is added to x, y up to the last keypoint and
+    tapered linearly to zero over the following ``taper_s`` seconds (the original lab's
+    replay: over its tail, or over the first second of the as-recorded part)."""
     t = np.asarray(demo_t_s, dtype=float).reshape(-1)
     if len(t) != template.n_samples:
         raise UserError(f"the demonstration has {len(t)} samples but the template was made for "
@@ -255,14 +271,49 @@ def replay_trajectory(template: Template, demo_t_s, keypoint_poses, perturbation
     if rate_hz <= 0 or taper_s < 0:
         raise UserError("rate_hz must be positive and taper_s not negative")
     idx = template.indices
-    body = interpolate_between(t, idx, keypoint_poses)
+    kp = np.asarray(keypoint_poses, dtype=float)
+    body = interpolate_between(t, idx, kp)
     times = t[idx[0]:idx[-1] + 1] - t[idx[0]]
-    n_tail = int(round(taper_s * rate_hz))
-    tail_t = times[-1] + np.arange(1, n_tail + 1) / rate_hz
-    tail = np.repeat(body[-1:], n_tail, axis=0)
+    if template.until is None:
+        n_tail = int(round(taper_s * rate_hz))
+        tail_t = times[-1] + np.arange(1, n_tail + 1) / rate_hz
+        tail = np.repeat(body[-1:], n_tail, axis=0)
+    else:
+        if demo_pose is None:
+            raise UserError("the template keyframes only up to sample "
+                            f"{template.until} (--until): the replay needs the demonstration's "
+                            "poses after it")
+        dp = np.asarray(demo_pose, dtype=float)
+        if dp.shape != (len(t), 6):
+            raise UserError(f"demo poses must have shape ({len(t)}, 6), got {dp.shape}")
+        b = idx[-1]
+        tail_t = t[b + 1:] - t[idx[0]]
+        tail = _follow(dp[b + 1:], dp[b], kp[-1])
     poses = np.vstack([body, tail])
     times_out = np.concatenate([times, tail_t])
-    gain = np.concatenate([np.ones(len(body)), 1.0 - np.arange(1, n_tail + 1) / max(n_tail, 1)])
+    after = times_out - times[-1]
+    gain = np.clip(1.0 - after / taper_s, 0.0, 1.0) if taper_s > 0 else \
+        (after <= 0).astype(float)
     poses[:, 0] += gain * perturbation.dx_m
     poses[:, 1] += gain * perturbation.dy_m
     return times_out, poses
+
+
+def _follow(rec: np.ndarray, rec_b: np.ndarray, new_b: np.ndarray) -> np.ndarray:
+    """Recorded poses (M, 6) after B, moved by the change B's pose went through (recorded
+    ``rec_b`` -> commanded ``new_b``): the same translation, and the same rotation applied in the
+    base frame about B's position, so the recorded motion continues from the new B. Unchanged B:
+    the recorded poses themselves."""
+    from scipy.spatial.transform import Rotation
+
+    from teachtool.keypoints import unwrap_rotvec
+
+    if not len(rec) or np.allclose(rec_b, new_b, rtol=0.0, atol=1e-12):
+        return np.array(rec, dtype=float)
+    d_rot = Rotation.from_rotvec(new_b[3:]) * Rotation.from_rotvec(rec_b[3:]).inv()
+    out = np.empty_like(rec)
+    out[:, :3] = new_b[:3] + d_rot.apply(rec[:, :3] - rec_b[:3])
+    rv = (d_rot * Rotation.from_rotvec(rec[:, 3:])).as_rotvec()
+    # Continuous with B's rotation vector (UR vectors near pi flip sign otherwise).
+    out[:, 3:] = unwrap_rotvec(np.vstack([new_b[None, 3:], rv]))[1:]
+    return out

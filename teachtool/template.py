@@ -63,10 +63,18 @@ class Template:
     thumb_axis: tuple[float, float, float] = DEFAULT_THUMB_AXIS
     classes_file: str | None = None
     classes: dict[str, InteractionClass] = field(default_factory=builtin_classes)
+    #: B of ``--until B``: the keypoints cover samples 0..B (the last keypoint is B) and the
+    #: replay plays the samples after B as recorded. None: the whole demonstration.
+    until: int | None = None
 
     @property
     def indices(self) -> list[int]:
         return [kp.index for kp in self.keypoints]
+
+    @property
+    def last(self) -> int:
+        """The last keyframed sample: ``until``, or the demonstration's last sample."""
+        return self.n_samples - 1 if self.until is None else int(self.until)
 
     @property
     def poses(self) -> np.ndarray:
@@ -104,14 +112,16 @@ def make_template(keypoints: Sequence[Keypoint], demo_pose: np.ndarray,
                   suggestions: Sequence[tuple[str, str]] | None = None,
                   previous: Template | None = None, tol_mm: float = 2.0, tol_deg: float = 2.0,
                   thumb_axis=None, classes_file: str | None = None,
-                  classes: dict[str, InteractionClass] | None = None) -> Template:
+                  classes: dict[str, InteractionClass] | None = None,
+                  until: int | None = None) -> Template:
     """A template from proposed keypoints and the demo's poses. Classes: a keypoint at the same
     sample as one of ``previous`` whose class the operator changed (it differs from its
     suggestion) keeps that class (the tag survives a re-proposal); others take their suggestion
     (``free`` without one)."""
     pose = np.asarray(demo_pose, dtype=float)
     n = len(pose)
-    validate_indices([kp.index for kp in keypoints], n)
+    until = None if until is None or int(until) == n - 1 else int(until)
+    validate_indices([kp.index for kp in keypoints], n, last=until)
     classes = classes if classes is not None else (
         previous.classes if previous is not None else load_classes(classes_file))
     # Only an operator's choice survives: a class equal to its old suggestion was never
@@ -128,14 +138,15 @@ def make_template(keypoints: Sequence[Keypoint], demo_pose: np.ndarray,
     if classes_file is None and previous is not None:
         classes_file = previous.classes_file
     return Template(n, out, float(tol_mm), float(tol_deg), _unit_axis(axis), classes_file,
-                    classes)
+                    classes, until)
 
 
 def template_to_dict(template: Template) -> dict:
     """The storage form (TOML-friendly: no None values) for ``Session.save_template``:
     ``schema_version``, ``demo_samples`` (length of the demo the indices point into),
     ``tolerance_mm``, ``tolerance_deg``, ``thumb_axis`` [3] (tool frame), ``classes_file`` (only
-    with user classes) and ``keypoints``: a list of tables {index, reason, class,
+    with user classes), ``until`` (only with ``--until B``: the last keyframed sample) and
+    ``keypoints``: a list of tables {index, reason, class,
     suggested_class, suggestion_reason, pose [x, y, z m, rx, ry, rz rad]}."""
     d: dict[str, Any] = {
         "schema_version": SCHEMA_VERSION,
@@ -146,6 +157,8 @@ def template_to_dict(template: Template) -> dict:
     }
     if template.classes_file:
         d["classes_file"] = str(template.classes_file)
+    if template.until is not None:
+        d["until"] = int(template.until)
     kps = []
     for kp in template.keypoints:
         e = {"index": int(kp.index), "reason": kp.reason, "class": kp.class_name,
@@ -198,6 +211,13 @@ def template_from_dict(d: Mapping, demo_pose: np.ndarray | None = None,
     except UserError:
         raise bad(f"thumb_axis must be a non-zero list of 3 numbers, got {axis!r}",
                   "thumb_axis") from None
+    until = d.get("until")
+    if until is not None and (not isinstance(until, int) or isinstance(until, bool)
+                              or not 1 <= until <= n - 1):
+        raise bad(f"until must be a sample index within 1..{n - 1} (the last keyframed sample), "
+                  f"got {until!r}", "until")
+    if until == n - 1:
+        until = None
     cfile = d.get("classes_file")
     if cfile is not None and not isinstance(cfile, str):
         raise bad(f"classes_file must be a path, got {cfile!r}", "classes_file")
@@ -246,14 +266,15 @@ def template_from_dict(d: Mapping, demo_pose: np.ndarray | None = None,
         kps.append(TemplateKeypoint(idx, texts["reason"], names["class"], names["suggested_class"],
                                     texts["suggestion_reason"], pose))
     try:
-        validate_indices([kp.index for kp in kps], n)
+        validate_indices([kp.index for kp in kps], n, last=until)
     except UserError as err:
         raise bad(f"keypoints: {err}", "keypoints") from None
     if demo_pose is not None:
         dp = np.asarray(demo_pose, dtype=float)
         for kp in kps:
             kp.pose = dp[kp.index].copy()
-    return Template(n, kps, tol["tolerance_mm"], tol["tolerance_deg"], axis, cfile, classes)
+    return Template(n, kps, tol["tolerance_mm"], tol["tolerance_deg"], axis, cfile, classes,
+                    until)
 
 
 # --------------------------------------------------------------------------- adaptation

@@ -50,6 +50,12 @@ def register(subparsers) -> None:
                         "contact classes (default: the existing template's, else the session's "
                         "'thumb_axis', else +y: 0,1,0; write --thumb-axis=-1,0,0 when the first "
                         "value is negative)")
+    p.add_argument("--until", default=None, metavar="B",
+                   help="keyframe only samples 0..B (a sample index, or seconds from the start "
+                        "with an s suffix: 108 or 10.8s), with 0 and B the first and last "
+                        "keypoints; the replay plays the samples after B as recorded, the "
+                        "perturbation tapered over the next second (default: the whole "
+                        "demonstration)")
     p.add_argument("--compare", default=None, metavar="I,J,...",
                    help="score the keypoints against these hand-picked sample indices: how many "
                         "interior picks a keypoint matches within 3 samples, one-to-one (the "
@@ -105,6 +111,41 @@ def _parse_set(text: str, option: str = "--set") -> list[int]:
     if not out:
         raise UserError(f"{option}: no sample indices given")
     return out
+
+
+def parse_until(text: str, t_s) -> int:
+    """``--until B``: a sample index (``108``) or seconds from the first sample (``10.8s``: the
+    sample nearest that time). UserError unless it lands within 1..N-1."""
+    import math
+
+    import numpy as np
+
+    t = np.asarray(t_s, dtype=float)
+    n = len(t)
+    raw = text.strip()
+    if raw.lower().endswith("s"):
+        try:
+            sec = float(raw[:-1])
+        except ValueError:
+            sec = float("nan")
+        if not math.isfinite(sec):
+            raise UserError(f"--until {text!r}: expected a sample index (e.g. 108) or seconds "
+                            "with an s suffix (e.g. 10.8s)")
+        span = float(t[-1] - t[0])
+        if not 0 < sec <= span + 0.5 * float(np.median(np.diff(t))):
+            raise UserError(f"--until {text!r}: {sec:g} s is outside the demonstration "
+                            f"(0..{span:.2f} s after its first sample)")
+        b = int(np.argmin(np.abs((t - t[0]) - sec)))
+    else:
+        try:
+            b = int(raw)
+        except ValueError:
+            raise UserError(f"--until {text!r}: expected a sample index (e.g. 108) or seconds "
+                            "with an s suffix (e.g. 10.8s)") from None
+    if not 1 <= b <= n - 1:
+        raise UserError(f"--until {text!r}: sample {b} is outside 1..{n - 1} (the "
+                        "demonstration's samples after the first)")
+    return b
 
 
 def _parse_compare(text: str, last: int) -> list[int]:
@@ -169,13 +210,17 @@ def run_keypoints(args: argparse.Namespace) -> int:
     if args.tol_mm <= 0 or args.tol_deg <= 0:
         raise UserError("--tol-mm and --tol-deg must be positive")
     settings = ProposalSettings(tol_mm=args.tol_mm, tol_deg=args.tol_deg)
-    last = n - 1
+    until = parse_until(args.until, demo.t_s) if args.until is not None else None
+    if until == n - 1:
+        until = None  # the whole demonstration
+    last = n - 1 if until is None else until
     # Checked before anything is written: a bad --compare must not replace the template.
     picks = _parse_compare(args.compare, last) if args.compare is not None else None
     prev = _previous_template(session, demo, _warn)
     if args.set is not None:
-        idx = validate_indices(_parse_set(args.set), n)
-        prop = propose_keypoints(demo.t_s, demo.pose, demo.skin, settings=settings)
+        idx = validate_indices(_parse_set(args.set), n, last=until)
+        prop = propose_keypoints(demo.t_s, demo.pose, demo.skin, settings=settings,
+                                 until=until)
         by_index: dict[int, list[str]] = {}
         for ev in prop.events:
             by_index.setdefault(ev.index, []).append(ev.reason)
@@ -183,11 +228,13 @@ def run_keypoints(args: argparse.Namespace) -> int:
         kps = []
         for i in idx:
             r = ("first sample" if i == 0 else "last sample" if i == n - 1 else
+                 prop.keypoints[-1].reason if i == last else
                  old.get(i) or "; ".join(by_index.get(i, [])) or "set by operator")
             kps.append(Keypoint(i, r))
         mode = "set"
     else:
-        prop = propose_keypoints(demo.t_s, demo.pose, demo.skin, k=args.k, settings=settings)
+        prop = propose_keypoints(demo.t_s, demo.pose, demo.skin, k=args.k, settings=settings,
+                                 until=until)
         kps = prop.keypoints
         mode = f"k={args.k}" if args.k is not None else \
             f"auto, within {args.tol_mm:g} mm / {args.tol_deg:g}°"
@@ -196,9 +243,10 @@ def run_keypoints(args: argparse.Namespace) -> int:
     axis = _thumb_axis(args.thumb_axis) if args.thumb_axis else (
         None if prev is not None else session.meta.get("thumb_axis"))
     tpl = make_template(kps, demo.pose, sugg, previous=prev, tol_mm=args.tol_mm,
-                        tol_deg=args.tol_deg, thumb_axis=axis)
+                        tol_deg=args.tol_deg, thumb_axis=axis, until=until)
     session.save_template(template_to_dict(tpl))
-    err_mm, err_deg = max_error(demo.t_s, demo.pose, indices)
+    # Over the keyframed part only: after B the replay is the recording itself.
+    err_mm, err_deg = max_error(demo.t_s[:last + 1], demo.pose[:last + 1], indices)
     bounds = session.meta.get("phase_boundaries") or {}
     score = None
     if bounds:
@@ -208,7 +256,8 @@ def run_keypoints(args: argparse.Namespace) -> int:
              "reason": kp.reason, "class": kp.class_name, "suggested_class": kp.suggested_class,
              "suggestion_reason": kp.suggestion_reason} for kp in tpl.keypoints]
     if args.json:
-        out = {"session": session.name, "mode": mode, "keypoints": rows, "indices": indices,
+        out = {"session": session.name, "mode": mode, "until": until,
+               "keypoints": rows, "indices": indices,
                "max_error_mm": round(err_mm, 3), "max_error_deg": round(err_deg, 3),
                "thumb_axis": list(tpl.thumb_axis)}
         if score is not None:
@@ -222,6 +271,9 @@ def run_keypoints(args: argparse.Namespace) -> int:
         return 0
     print(f"session {session.name}: {len(indices)} keypoints ({mode}); interpolation error "
           f"max {err_mm:.1f} mm, {err_deg:.1f}°")
+    if until is not None:
+        print(f"keyframed samples 0..{until} ({demo.t_s[until] - demo.t_s[0]:.2f} s); samples "
+              f"{until + 1}..{n - 1} replay as recorded")
     print(f"{'#':>3} {'sample':>6} {'t s':>7}  {'class':15} {'suggested':15} reason")
     for j, r in enumerate(rows):
         print(f"{j:3d} {r['index']:6d} {r['t_s']:7.2f}  {r['class']:15} "

@@ -42,7 +42,7 @@ noise scale, contact, sensor events), ``motion`` (wrist speed, motion events), `
 
 from teachtool.keypoints.model import (
     DEFAULT_SETTINGS, Event, FIRST_REASON, Keypoint, LAST_REASON, Motion, Proposal,
-    ProposalSettings, SkinActivity,
+    ProposalSettings, SkinActivity, UNTIL_REASON,
 )
 from teachtool.keypoints.skin import sensor_events, skin_activity
 from teachtool.keypoints.motion import motion_events, wrist_motion
@@ -58,6 +58,7 @@ from teachtool.keypoints.editing import (
 
 __all__ = [
     "DEFAULT_SETTINGS", "Event", "FIRST_REASON", "Keypoint", "LAST_REASON", "Motion", "Proposal",
+    "UNTIL_REASON",
     "ProposalSettings", "SkinActivity", "sensor_events", "skin_activity", "motion_events",
     "wrist_motion", "angle_between", "continuous_rotvec", "interpolate", "interpolate_between",
     "quaternions", "slerp", "unwrap_rotvec", "interpolation_error", "max_error",

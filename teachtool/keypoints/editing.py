@@ -13,10 +13,16 @@ from teachtool.errors import UserError
 from teachtool.keypoints.model import Keypoint
 
 
-def validate_indices(indices: Sequence[int], n: int, require_ends: bool = True) -> list[int]:
+def validate_indices(indices: Sequence[int], n: int, require_ends: bool = True,
+                     last: int | None = None) -> list[int]:
     """Check a keypoint list against a demonstration of ``n`` samples: whole numbers, strictly
-    increasing (sorted, no duplicates), within 0..n-1, and (``require_ends``) starting at 0 and
-    ending at n-1. Returns it as a list of ints; raises UserError saying what is wrong."""
+    increasing (sorted, no duplicates), within 0..last (``last`` defaults to n-1; B with
+    ``--until B``: the samples after B replay as recorded), and (``require_ends``) starting at 0
+    and ending at ``last``. Returns it as a list of ints; raises UserError saying what is
+    wrong."""
+    end = n - 1 if last is None else int(last)
+    if not 0 < end <= n - 1:
+        raise UserError(f"the keyframed part must end within 1..{n - 1}, got {end}")
     out = []
     for pos_, v in enumerate(indices):
         try:
@@ -32,6 +38,9 @@ def validate_indices(indices: Sequence[int], n: int, require_ends: bool = True) 
         if v < 0 or v >= n:
             raise UserError(f"keypoint {pos_}: sample {v} is outside the demonstration "
                             f"(0..{n - 1})")
+        if v > end:
+            raise UserError(f"keypoint {pos_}: sample {v} is after the end of the keyframed part "
+                            f"(0..{end}; --until {end})")
     for pos_ in range(1, len(out)):
         if out[pos_] == out[pos_ - 1]:
             raise UserError(f"keypoint {pos_}: sample {out[pos_]} is listed twice")
@@ -41,38 +50,40 @@ def validate_indices(indices: Sequence[int], n: int, require_ends: bool = True) 
     if require_ends:
         if out[0] != 0:
             raise UserError(f"the first keypoint must be the first sample (0), got {out[0]}")
-        if out[-1] != n - 1:
-            raise UserError(f"the last keypoint must be the last sample ({n - 1}), got {out[-1]}")
+        if out[-1] != end:
+            what = "the last sample" if end == n - 1 else "the end of the keyframed part"
+            raise UserError(f"the last keypoint must be {what} ({end}), got {out[-1]}")
     return out
 
 
 def set_keypoints(indices: Sequence[int], n: int,
-                  previous: Sequence[Keypoint] = ()) -> list[Keypoint]:
-    """A whole new keypoint list (validated). Indices that were already keypoints keep their
-    reasons; new ones are 'set by operator'."""
-    idx = validate_indices(indices, n)
+                  previous: Sequence[Keypoint] = (), last: int | None = None) -> list[Keypoint]:
+    """A whole new keypoint list (validated; ``last``: see ``validate_indices``). Indices that
+    were already keypoints keep their reasons; new ones are 'set by operator'."""
+    idx = validate_indices(indices, n, last=last)
     old = {kp.index: kp.reason for kp in previous}
     return [Keypoint(i, old.get(i, "set by operator")) for i in idx]
 
 
 def add_keypoint(keypoints: Sequence[Keypoint], index: int, n: int,
-                 reason: str = "added by operator") -> list[Keypoint]:
-    """Insert a keypoint at sample ``index`` (kept in order). A sample that is already a keypoint
-    is an error."""
+                 reason: str = "added by operator", last: int | None = None) -> list[Keypoint]:
+    """Insert a keypoint at sample ``index`` (kept in order), within 0..last (``last``: see
+    ``validate_indices``). A sample that is already a keypoint is an error."""
     idx = [kp.index for kp in keypoints]
-    validate_indices(idx, n)
-    i = validate_indices([index], n, require_ends=False)[0]
+    validate_indices(idx, n, last=last)
+    i = validate_indices([index], n, require_ends=False, last=last)[0]
     if i in idx:
         raise UserError(f"sample {i} is already keypoint {idx.index(i)}")
     out = list(keypoints) + [Keypoint(i, reason)]
     return sorted(out, key=lambda kp: kp.index)
 
 
-def remove_keypoint(keypoints: Sequence[Keypoint], position: int, n: int) -> list[Keypoint]:
+def remove_keypoint(keypoints: Sequence[Keypoint], position: int, n: int,
+                    last: int | None = None) -> list[Keypoint]:
     """Remove the keypoint at ``position`` in the list (0-based). The first and last keypoints
     (first and last sample) cannot be removed."""
     idx = [kp.index for kp in keypoints]
-    validate_indices(idx, n)
+    validate_indices(idx, n, last=last)
     _check_position(position, len(idx))
     if position in (0, len(idx) - 1):
         which = "first" if position == 0 else "last"
@@ -82,11 +93,11 @@ def remove_keypoint(keypoints: Sequence[Keypoint], position: int, n: int) -> lis
 
 
 def nudge_keypoint(keypoints: Sequence[Keypoint], position: int, delta: int,
-                   n: int) -> list[Keypoint]:
+                   n: int, last: int | None = None) -> list[Keypoint]:
     """Move the keypoint at ``position`` by ``delta`` samples (the UI's ±1). It may not pass or
     land on a neighbour; the first and last keypoints stay where they are."""
     idx = [kp.index for kp in keypoints]
-    validate_indices(idx, n)
+    validate_indices(idx, n, last=last)
     _check_position(position, len(idx))
     if position in (0, len(idx) - 1):
         which = "first" if position == 0 else "last"

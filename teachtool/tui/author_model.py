@@ -43,6 +43,9 @@ class AuthorModel:
     thumb_axis: tuple | None = None
     classes_file: str | None = None
     class_table: dict | None = None  # name -> template.InteractionClass
+    #: B of --until B: keypoints cover 0..B and the replay plays the samples after B as
+    #: recorded; None: the whole demonstration.
+    until: int | None = None
     _act: object = None
     _motion: object = None
 
@@ -83,11 +86,17 @@ class AuthorModel:
         self.thumb_axis = tpl.thumb_axis
         self.classes_file = tpl.classes_file
         self.class_table = tpl.classes
+        self.until = tpl.until
         self.dirty = False
 
     @property
     def n(self) -> int:
         return len(self.t_s)
+
+    @property
+    def last(self) -> int:
+        """The last keyframed sample (B, or the demonstration's last sample)."""
+        return self.n - 1 if self.until is None else int(self.until)
 
     # --- template -----------------------------------------------------------------------------
 
@@ -101,7 +110,7 @@ class AuthorModel:
                for kp, c, s in zip(self.keypoints, self.classes, self.suggestions)]
         return Template(self.n, kps, self.tol_mm, self.tol_deg,
                         self.thumb_axis or DEFAULT_THUMB_AXIS, self.classes_file,
-                        self.class_table)
+                        self.class_table, self.until)
 
     def to_dict(self) -> dict:
         """The template as the session stores it (``template.toml``)."""
@@ -138,7 +147,7 @@ class AuthorModel:
         """Replace the keypoints by a proposal (k segments, or automatic when None). A new
         keypoint at a sample that was already a keypoint keeps the class it had (an operator's
         tag survives a re-proposal); the others take the suggested class."""
-        prop = kpmod.propose_keypoints(self.t_s, self.pose, self.skin, k=k)
+        prop = kpmod.propose_keypoints(self.t_s, self.pose, self.skin, k=k, until=self.until)
         old = {kp.index: c for kp, c in zip(self.keypoints, self.classes)}
         self.keypoints = list(prop.keypoints)
         self._resuggest(old)
@@ -178,7 +187,7 @@ class AuthorModel:
         """Add a keypoint at the cursor (class: its suggestion). Returns its position."""
         self._need_keypoints()
         keep = self._by_index()
-        self.keypoints = kpmod.add_keypoint(self.keypoints, self.cursor, self.n)
+        self.keypoints = kpmod.add_keypoint(self.keypoints, self.cursor, self.n, last=self.until)
         self._resuggest(keep)
         self.dirty = True
         return [kp.index for kp in self.keypoints].index(self.cursor)
@@ -189,7 +198,7 @@ class AuthorModel:
         pos = self.selected()
         keep = self._by_index()
         at = self.keypoints[pos].index
-        self.keypoints = kpmod.remove_keypoint(self.keypoints, pos, self.n)
+        self.keypoints = kpmod.remove_keypoint(self.keypoints, pos, self.n, last=self.until)
         self._resuggest(keep)
         self.dirty = True
         return at
@@ -201,12 +210,39 @@ class AuthorModel:
         pos = self.selected()
         keep = self._by_index()
         cls_ = self.classes[pos]
-        self.keypoints = kpmod.nudge_keypoint(self.keypoints, pos, delta, self.n)
+        self.keypoints = kpmod.nudge_keypoint(self.keypoints, pos, delta, self.n,
+                                              last=self.until)
         keep[self.keypoints[pos].index] = cls_
         self._resuggest(keep)
         self.cursor = self.keypoints[pos].index
         self.dirty = True
         return self.cursor
+
+    def set_until(self) -> int | None:
+        """Make the cursor the end of the keyframed part (B): keypoints after it are dropped
+        and the cursor sample becomes the last keypoint; the samples after it will replay as
+        recorded. At the demonstration's last sample: the whole demonstration again. Returns
+        the new B (None: whole)."""
+        self._need_keypoints()
+        b = int(self.cursor)
+        if b < 1:
+            raise UserError("the keyframed part must end after the first sample: move the "
+                            "cursor right")
+        keep = self._by_index()
+        old_last = self.keypoints[-1].index
+        kept = [kp for kp in self.keypoints if kp.index < b]
+        if b == self.n - 1:
+            reason = kpmod.LAST_REASON
+        else:
+            reason = (f"{kpmod.UNTIL_REASON} (until {b}): later samples replay as recorded")
+        # The old end stays a keypoint when B moves later (it was a boundary the operator had).
+        if old_last < b and old_last not in [kp.index for kp in kept]:
+            kept.append(kpmod.Keypoint(old_last, "end of the keyframed part before"))
+        self.keypoints = kept + [kpmod.Keypoint(b, reason)]
+        self.until = None if b == self.n - 1 else b
+        self._resuggest(keep)
+        self.dirty = True
+        return self.until
 
     def tag(self, cls_name: str) -> int:
         """Give the selected keypoint an interaction class (validated). Returns its position."""
@@ -224,14 +260,16 @@ class AuthorModel:
         """(max position error mm, max rotation error degrees) of interpolating the keypoints."""
         if len(self.keypoints) < 2:
             return (float("nan"), float("nan"))
-        return kpmod.max_error(self.t_s, self.pose, [kp.index for kp in self.keypoints])
+        b = self.last + 1  # after B the replay is the recording itself
+        return kpmod.max_error(self.t_s[:b], self.pose[:b], [kp.index for kp in self.keypoints])
 
     def segment_errors_mm(self) -> list[float]:
         """Per keypoint: the largest position error (mm) on the segment ending at it."""
         if len(self.keypoints) < 2:
             return [float("nan")] * len(self.keypoints)
         idx = [kp.index for kp in self.keypoints]
-        pe, _ = kpmod.interpolation_error(self.t_s, self.pose, idx)
+        b = self.last + 1
+        pe, _ = kpmod.interpolation_error(self.t_s[:b], self.pose[:b], idx)
         out = [0.0]
         for a, b in zip(idx[:-1], idx[1:]):
             out.append(float(pe[a - idx[0]:b - idx[0] + 1].max() * 1000.0))

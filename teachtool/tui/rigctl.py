@@ -18,6 +18,8 @@ from typing import Callable
 
 import numpy as np
 
+from teachtool.tui.heat_scale import HEAT_FULL_SCALE, HeatScale
+
 log = logging.getLogger("teachtool.tui")
 
 #: Frames averaged to set the resting level of each channel after connecting (or on "zero").
@@ -47,6 +49,7 @@ class LiveState:
     dropped: int = 0  # skin frames dropped since connect
     bad: int = 0
     history: list[float] = field(default_factory=list)  # aggregate activity, one per sample
+    heat_scale: float = HEAT_FULL_SCALE  # heatmap full colour, ADC counts (follows the data)
     error: str | None = None
 
     @property
@@ -87,6 +90,7 @@ class RigController:
         self._state = LiveState()
         self._baseline_acc: list[np.ndarray] = []
         self._history: deque[float] = deque(maxlen=HISTORY_LEN)
+        self._heat = HeatScale()
         self._rec_thread: threading.Thread | None = None
         self._rec_stop = threading.Event()
         self._rec_result: dict | None = None
@@ -129,6 +133,7 @@ class RigController:
             self._state = LiveState(status="connected", rig_kind=str(getattr(rig, "kind", "rig")))
             self._baseline_acc = []
             self._history.clear()
+            self._heat = HeatScale()
         return self._state.rig_kind
 
     def disconnect(self) -> None:
@@ -193,6 +198,7 @@ class RigController:
         with self._lock:
             self._baseline_acc = []
             self._state.baseline = None
+            self._heat = HeatScale()
 
     # --- recording -------------------------------------------------------------------------------
 
@@ -224,6 +230,7 @@ class RigController:
             self._state.elapsed_s = 0.0
             self._state.session_name = getattr(session, "name", None)
             self._history.clear()
+            self._heat = HeatScale()
             self._rec_base = []
         t = threading.Thread(target=self._record_thread, args=(session, self._rec_stop,
                                                                scripted_seed),
@@ -268,6 +275,7 @@ class RigController:
                 self._rec_base.append(skin)
                 self._state.baseline = np.mean(self._rec_base, axis=0)
             self._history.append(aggregate_activity(skin, self._state.baseline))
+            self._heat.update(skin - self._state.baseline)
 
     def _record_thread(self, session, stop: threading.Event, scripted_seed: int | None) -> None:
         from teachtool.record import record_demo
@@ -339,12 +347,15 @@ class RigController:
             if rig is not None and not self.recording and fresh:
                 # Between recordings the sparkline still follows the skin, at the poll rate.
                 self._history.append(aggregate_activity(counts, st.baseline))
+                if st.baseline is not None:
+                    self._heat.update(counts - st.baseline)
             out = LiveState(
                 status=st.status, rig_kind=st.rig_kind, free_drive=fd,
                 demo_playing=st.demo_playing and self.recording,
                 recording=self.recording, session_name=st.session_name, pose=pose,
                 counts=counts, baseline=st.baseline, elapsed_s=st.elapsed_s,
                 samples=st.samples, history=list(self._history), error=err or st.error,
+                heat_scale=self._heat.value,
             )
             if counters is not None:
                 out.received, out.dropped, out.bad = counters.received, counters.dropped, \

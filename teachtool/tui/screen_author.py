@@ -1,5 +1,6 @@
 """The Author screen: the demonstration on a timeline (sensor activity, wrist speed) with its
-keypoints; propose, add, remove, nudge and tag them; preview the template adapted to another
+keypoints; propose, add, remove, nudge and tag them; end the keyframed part at the cursor (b: B
+of --until, the rest replays as recorded); preview the template adapted to another
 object; save it to the session.
 
 State lives in ``author_model.AuthorModel``; this module maps keys to it and draws it.
@@ -44,6 +45,7 @@ class AuthorScreen(TeachtoolScreen):
         Binding("x,delete", "remove", "Remove"),
         Binding("comma,less_than_sign", "nudge(-1)", "Nudge −1", show=False),
         Binding("full_stop,greater_than_sign", "nudge(1)", "Nudge +1", show=False),
+        Binding("b", "until", "End keyframes here (B)", show=False),
         Binding("t", "tag", "Tag"),
         Binding("v", "preview", "Preview"),
         Binding("s,ctrl+s", "save", "Save"),
@@ -132,6 +134,9 @@ class AuthorScreen(TeachtoolScreen):
         t = Text(no_wrap=True, overflow="ellipsis")
         t.append(f"{sess.name}", style="bold")
         t.append(f"  {m.n} samples  {len(m.keypoints)} keypoints")
+        if m.until is not None:
+            # B of --until: said only when set, so the whole-demonstration view is unchanged.
+            t.append(f"  keyframed 0..{m.until}, then as recorded", style="cyan")
         if m.keypoints:
             t.append(f"  interp. error ≤ {emm:.1f} mm / {edeg:.1f}°")
             untagged = sum(1 for c in m.classes if not c)
@@ -237,6 +242,13 @@ class AuthorScreen(TeachtoolScreen):
 
     def action_nudge(self, delta: int) -> None:
         self._edit("nudge", lambda m: None if m.nudge(delta) is not None else None)
+
+    def action_until(self) -> None:
+        def fn(m):
+            b = m.set_until()
+            return ("keyframes cover the whole demonstration" if b is None else
+                    f"keyframes end at sample {b}; samples {b + 1}..{m.n - 1} replay as recorded")
+        self._edit("end of the keyframed part", fn)
 
     def action_tag(self) -> None:
         m = self._model()

@@ -117,9 +117,9 @@ class TeachScreen(TeachtoolScreen):
         # skipped repaint is time it keeps for sampling on schedule.
         self._update("status", self._status_text(live), "#teach-status")
         delta = live.delta
-        key = None if delta is None else np.round(delta).tobytes()
+        key = None if delta is None else (np.round(delta).tobytes(), round(live.heat_scale))
         if self._changed("heat", key):
-            self.query_one(SkinHeatmap).show(delta)
+            self.query_one(SkinHeatmap).show(delta, live.heat_scale)
         self._update("pose", pose_text(live.pose), "#teach-pose")
         dm, dr = STEPS[self._step]
         self._update("step", Text(f"step {dm * 1000:g} mm / {math.degrees(dr):g}°",

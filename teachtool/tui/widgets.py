@@ -13,6 +13,7 @@ from textual.reactive import reactive
 from textual.widget import Widget
 from textual.widgets import Static
 
+from teachtool.tui.heat_scale import HEAT_FULL_SCALE
 from teachtool.types import CHANNEL_GROUPS
 
 #: Screens in the switcher, in order: (key, mode name, title); the same as
@@ -143,63 +144,23 @@ class ActivityPlot(Static):
         return activity_plot(self._history, max(self.size.width, 1), max(self.size.height, 1))
 
 
-#: Departure from rest (ADC counts) drawn at full colour before any data has arrived, and the
-#: scale ``fixed`` heatmaps keep.
-HEAT_FULL_SCALE = 150.0
-
-
-class HeatScale:
-    """A heatmap full scale (ADC counts) that follows the data: never below ``noise_units``
-    times the skin's own noise (the robust spread of frame-to-frame changes of the departures,
-    median over channels, over the last ``window`` frames), so resting noise stays dark on a
-    noisy skin as on a quiet one, and otherwise the largest departure of the last ``window``
-    frames, so a light touch on a quiet skin shows as clearly as a firm press. Before
-    ``min_frames`` frames it is ``initial``."""
-
-    def __init__(self, initial: float = HEAT_FULL_SCALE, noise_units: float = 12.0,
-                 window: int = 100, min_frames: int = 5) -> None:
-        self.initial = float(initial)
-        self.noise_units = float(noise_units)
-        self.window = int(window)
-        self.min_frames = int(min_frames)
-        self._frames: list[np.ndarray] = []
-        self.value = self.initial
-
-    def update(self, delta: np.ndarray | None) -> float:
-        if delta is None:
-            return self.value
-        d = np.asarray(delta, float)
-        if not np.all(np.isfinite(d)):
-            return self.value
-        if self._frames and np.array_equal(d, self._frames[-1]):
-            return self.value  # a repeated frame carries no new noise sample
-        self._frames.append(d)
-        del self._frames[:-self.window]
-        if len(self._frames) < self.min_frames:
-            return self.value
-        f = np.vstack(self._frames)
-        ch = np.diff(f, axis=0)
-        noise = float(np.median(1.4826 * np.median(np.abs(ch), axis=0) / np.sqrt(2.0)))
-        peak = float(np.abs(f).max())
-        self.value = max(self.noise_units * max(noise, 1.0), peak)
-        return self.value
 
 
 class SkinHeatmap(Static):
     """The 32 channels grouped by finger, coloured by departure from their resting level.
-    The full-colour scale follows the data (``HeatScale``) unless ``full_scale`` is given."""
+    ``show`` takes the full-colour scale (counts) with each frame: the controller's
+    ``heat_scale.HeatScale``, which follows the data sample by sample."""
 
-    def __init__(self, full_scale: float | None = None, **kw) -> None:
+    def __init__(self, full_scale: float = HEAT_FULL_SCALE, **kw) -> None:
         super().__init__("", **kw)
-        self._scale = None if full_scale is not None else HeatScale()
-        self.full_scale = float(full_scale) if full_scale is not None else HEAT_FULL_SCALE
+        self.full_scale = float(full_scale)
 
     def on_mount(self) -> None:
         self.update(heat_rows(None, self.full_scale))
 
-    def show(self, delta: np.ndarray | None) -> None:
-        if self._scale is not None:
-            self.full_scale = self._scale.update(delta)
+    def show(self, delta: np.ndarray | None, full_scale: float | None = None) -> None:
+        if full_scale is not None and full_scale > 0:
+            self.full_scale = float(full_scale)
         self.update(heat_rows(delta, self.full_scale))
 
 

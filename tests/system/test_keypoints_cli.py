@@ -113,6 +113,12 @@ def test_tag_by_position_and_sample_and_keep_on_reproposal(tmp_path, capsys):
     (["keypoints", "syn", "--set", "3,50,249"], "first keypoint must be"),
     (["keypoints", "syn", "--set", "0,a,249"], "not a sample index"),
     (["keypoints", "syn", "--k", "0"], "k must be"),
+    (["keypoints", "syn", "--until", "300"], "--until '300': sample 300 is outside 1..249"),
+    (["keypoints", "syn", "--until", "abc"], "expected a sample index (e.g. 108) or seconds"),
+    (["keypoints", "syn", "--until", "99s"], "outside the demonstration"),
+    (["keypoints", "syn", "--until", "100", "--set", "0,50,120"], "after the end of the keyframed"),
+    (["keypoints", "syn", "--until", "100", "--set", "0,50,90"], "the end of the keyframed part (100)"),
+    (["keypoints", "syn", "--until", "100", "--compare", "50,150"], "outside the keypoint range 0..100"),
     (["keypoints", "syn", "--compare", "10,x"], "--compare: item 1 ('x') is not a sample index"),
     (["keypoints", "syn", "--compare", "10,400"], "outside the keypoint range 0..249"),
     (["keypoints", "syn", "--compare", "10,10"], "listed twice"),
@@ -167,6 +173,47 @@ def test_bad_compare_leaves_the_template(tmp_path, capsys):
                       "--sessions-dir", sd)
     assert rc == 2 and "--compare" in err
     assert (s.path / "template.toml").read_text() == before
+
+
+def test_until_modes_and_template(tmp_path, capsys):
+    s, d = _make_session(tmp_path)
+    sd = str(tmp_path)
+    sec = float(d.t_s[150] - d.t_s[0])
+    for mode in (["--k", "5"], ["--auto"], ["--set", "0,40,90,150"]):
+        rc, out, err = _run(capsys, "keypoints", "syn", *mode, "--until", f"{sec:.2f}s",
+                            "--json", "--sessions-dir", sd)
+        assert rc == 0, err
+        obj = json.loads(out)
+        assert obj["until"] == 150 and obj["indices"][0] == 0 and obj["indices"][-1] == 150
+        saved = tomllib.loads((s.path / "template.toml").read_text())
+        assert saved["until"] == 150 and saved["keypoints"][-1]["index"] == 150
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "5", "--until", "150",
+                      "--sessions-dir", sd)
+    assert rc == 0 and "keyframed samples 0..150" in out and "151..249 replay as recorded" in out
+    # Without --until the whole demonstration again: the template forgets B.
+    rc, out, _ = _run(capsys, "keypoints", "syn", "--k", "5", "--json", "--sessions-dir", sd)
+    assert json.loads(out)["until"] is None
+    assert "until" not in tomllib.loads((s.path / "template.toml").read_text())
+
+
+@pytest.mark.parametrize("stem,until,b,picks", [
+    ("test_1650898122", "126", 126, "33,62,71,97,108,113"),
+    ("test_1629809747", "5.5s", 55, "17,25,31,39,52"),
+])
+def test_real_recordings_every_mode_with_until(tmp_path, capsys, stem, until, b, picks):
+    path = REAL / f"{stem}_data.csv"
+    if not path.exists():
+        pytest.skip(f"real recording {path} not present (it ships only with the project's data)")
+    sd = str(tmp_path)
+    assert _run(capsys, "import-legacy", str(path), "--session", "r", "--sessions-dir", sd)[0] == 0
+    for mode in (["--k", "7"], ["--auto"], ["--set", f"0,20,40,{b}"]):
+        rc, out, err = _run(capsys, "keypoints", "r", *mode, "--until", until, "--compare",
+                            picks, "--json", "--sessions-dir", sd)
+        assert rc == 0, err
+        obj = json.loads(out)
+        assert obj["until"] == b and obj["indices"][-1] == b and obj["compare"]["of"] >= 4
+        if mode[0] != "--set":
+            assert obj["max_error_mm"] >= 0 and all(k["reason"] for k in obj["keypoints"])
 
 
 def test_tag_without_template(tmp_path, capsys):

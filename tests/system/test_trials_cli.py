@@ -66,6 +66,39 @@ def test_trials_label_report_chain(base_session, tmp_path, capsys):
                for p in a.values()) == 4
 
 
+def test_until_keyframes_then_replays_the_recording_on_the_twin(base_session, tmp_path, capsys):
+    # keypoints --until 12s -> trials on the twin: up to B the keypoints are interpolated, after
+    # B the commanded poses are the demonstration's own, the perturbation tapered over 1 s.
+    import numpy as np
+
+    root = clone(base_session, tmp_path)
+    k = run_json(capsys, ["--sessions-dir", str(root), "keypoints", "s", "--k", "5", "--until",
+                          "12s", "--json"])
+    b = k["until"]
+    assert k["indices"][-1] == b and len(k["indices"]) == 6
+    assert "end of the keyframed part" in k["keypoints"][-1]["reason"]
+    run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "1", "--seed", "3",
+                      "--workers", "1", "--json"])
+    s = Session.open(root / "s")
+    demo = s.load_demo()
+    assert s.load_template()["until"] == b
+    t = s.load_trial(0)
+    n = len(demo)
+    assert len(t.recording) == n  # one trial sample per demo sample: the time base is kept
+    cmd = np.c_[[t.recording.extra[c] for c in ("cmd_x", "cmd_y", "cmd_z")]].T
+    p = t.meta["perturbation"]
+    shift = np.array([p["dx_m"], p["dy_m"]])
+    after = demo.t_s[b + 1:] - demo.t_s[b]
+    gain = np.clip(1.0 - after / 1.0, 0.0, 1.0)
+    np.testing.assert_allclose(cmd[b + 1:, :2], demo.pose[b + 1:, :2] + gain[:, None] * shift,
+                               atol=1e-9)
+    np.testing.assert_allclose(cmd[b + 1:, 2], demo.pose[b + 1:, 2], atol=1e-9)
+    # Up to B: through the keypoints with the full shift.
+    for i in k["indices"]:
+        np.testing.assert_allclose(cmd[i, :2], demo.pose[i, :2] + shift, atol=1e-9)
+    assert t.meta["label"] in ("S1", "F1", "F2", "F3", "F4")
+
+
 def test_trials_refuses_bad_arguments(base_session, tmp_path, capsys):
     root = clone(base_session, tmp_path)
     assert main(["--sessions-dir", str(root), "trials", "s", "--n", "2", "--recover"]) == 2

@@ -141,7 +141,7 @@ def _rest_frames(rng, n, noise_counts):
 
 
 def test_heat_scale_follows_the_skins_noise_and_its_peaks():
-    from teachtool.tui.widgets import HEAT_FULL_SCALE, HeatScale
+    from teachtool.tui.heat_scale import HEAT_FULL_SCALE, HeatScale
 
     rng = np.random.default_rng(4)
     quiet, noisy = HeatScale(), HeatScale()
@@ -166,7 +166,7 @@ def test_heat_scale_follows_the_skins_noise_and_its_peaks():
 
 
 def test_heat_scale_ignores_missing_and_repeated_frames():
-    from teachtool.tui.widgets import HeatScale
+    from teachtool.tui.heat_scale import HeatScale
 
     sc = HeatScale()
     f = np.full(32, 3.0)

@@ -350,3 +350,50 @@ def test_free_drive_toggle_and_quit_while_recording_asks(tmp_path):
         assert len(Session.open(path).load_demo()) == meta["samples"] > 10
 
     asyncio.run(run())
+
+
+def test_author_sets_the_end_of_the_keyframed_part(tmp_path):
+    # b on the Author screen makes the cursor B (--until): shown in the info line, saved in
+    # the template, kept on reopening; b at the last sample goes back to the whole demo.
+    from teachtool.synthetic_demo import synthetic_demo
+    from teachtool.types import Sample
+
+    d = synthetic_demo(200, seed=2)
+    root = tmp_path / "sessions"
+    s = Session.create(root, "syn", {"rig": "synthetic", "object": "sphere:60:34",
+                                     "source": "test"})
+    with s.demo_writer() as w:
+        for i in range(200):
+            w.append(Sample(n=i, t_s=float(d.t_s[i] - d.t_s[0]), pose=d.pose[i], skin=d.skin[i]))
+
+    async def run():
+        app = make_app(settings(tmp_path, session=str(s.path)))
+        async with app.run_test(size=(120, 40)) as pilot:
+            await pilot.press("3")
+            await pilot.pause()
+            m = app.screen.model
+            await pilot.press("p")
+            await pilot.pause()
+            await pilot.press("enter")  # k = 7
+            await pilot.pause()
+            m.cursor = 130
+            await pilot.press("b")
+            await pilot.pause()
+            assert m.until == 130 and m.keypoints[-1].index == 130
+            info = str(app.screen.query_one("#author-info").render())
+            assert "keyframed 0..130, then as recorded" in info
+            await pilot.press("s")
+            await pilot.pause()
+        assert Session.open(s.path).load_template()["until"] == 130
+        app2 = make_app(settings(tmp_path, session=str(s.path)))
+        async with app2.run_test(size=(120, 40)) as pilot:
+            await pilot.press("3")
+            await pilot.pause()
+            m2 = app2.screen.model
+            assert m2.until == 130
+            await pilot.press("G")  # cursor to the end
+            await pilot.press("b")
+            await pilot.pause()
+            assert m2.until is None and m2.keypoints[-1].index == 199
+
+    asyncio.run(run())
