@@ -34,6 +34,9 @@ LEGACY_HEADER = ["n", "t", "x", "y", "z", "rx", "ry", "rz", "fx", "fy", "fz", "t
 #: Field count of a row without / with skin values.
 SHORT_FIELDS = 14
 FULL_FIELDS = 14 + N_CHANNELS
+#: Replays recorded with live prediction carry two more values after the skin (or after the
+#: zeros of a row without skin): the prediction Z and the chosen class (-1 undecided).
+PREDICTION_FIELDS = 2
 #: Name under which an imported trajectory file is kept inside the session.
 LEGACY_TRAJ_FILE = "legacy_traj.json"
 
@@ -46,12 +49,17 @@ class LegacyData:
     recording: Recording
     short_lines: list[int] = field(default_factory=list)
     ft_nonzero: int = 0
+    #: (N, 2) recorded prediction Z and chosen class per row (NaN where the file has none).
+    prediction: np.ndarray | None = None
 
 
-def read_legacy_csv(path) -> LegacyData:
+def read_legacy_csv(path, prediction_columns: bool = False) -> LegacyData:
     """Read and validate a legacy ``_data.csv``. FileFormatError(path, line, column) for a wrong
     header, a field count other than 14 or 46, a non-number, skin counts outside 0..65535 or n/t
-    not increasing. A torn last line (no line end, wrong field count) is dropped with a warning."""
+    not increasing. A torn last line (no line end, wrong field count) is dropped with a warning.
+
+    ``prediction_columns``: a replay file, whose rows may also carry the two live-prediction
+    values (16 or 48 fields; the header may name them after ``skin``), kept in ``prediction``."""
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -67,7 +75,7 @@ def read_legacy_csv(path) -> LegacyData:
     last = lines[-1].rstrip("\r")
     if last.strip():
         nf = len(last.split(","))
-        if nf not in (SHORT_FIELDS, FULL_FIELDS) or not _row_parses(last):
+        if nf not in _field_counts(prediction_columns) or not _row_parses(last):
             warnings.append(f"{path}:{len(lines)}: last line is incomplete (torn write); "
                             "dropped it")
             lines[-1] = ""
@@ -79,6 +87,8 @@ def read_legacy_csv(path) -> LegacyData:
         raise FileFormatError(path, "empty file (expected the legacy header "
                               f"{','.join(LEGACY_HEADER)})", line=1)
     header = [h.strip() for h in lines[0].rstrip("\r").split(",")]
+    if prediction_columns and len(header) == len(LEGACY_HEADER) + PREDICTION_FIELDS:
+        header = header[:len(LEGACY_HEADER)]  # the two prediction columns may be named
     if header != LEGACY_HEADER:
         raise FileFormatError(path, f"header is {','.join(header)!r}, expected the legacy header "
                               f"{','.join(LEGACY_HEADER)!r}", line=1)
@@ -89,6 +99,7 @@ def read_legacy_csv(path) -> LegacyData:
     skin = np.full((rows, N_CHANNELS), np.nan)
     short: list[int] = []
     ft_nonzero = 0
+    pred = np.full((rows, PREDICTION_FIELDS), np.nan)
     names = LEGACY_HEADER[:14] + [f"skin[{j}]" for j in range(N_CHANNELS)]
     for i in range(rows):
         lineno = i + 2
@@ -96,9 +107,23 @@ def read_legacy_csv(path) -> LegacyData:
         if not line.strip():
             raise FileFormatError(path, "empty line", line=lineno)
         parts = line.split(",")
-        if len(parts) not in (SHORT_FIELDS, FULL_FIELDS):
+        if len(parts) not in _field_counts(prediction_columns):
+            more = (f", or {SHORT_FIELDS + PREDICTION_FIELDS} / {FULL_FIELDS + PREDICTION_FIELDS} "
+                    "with the two prediction values") if prediction_columns else ""
             raise FileFormatError(path, f"{len(parts)} fields, expected {SHORT_FIELDS} (no skin) "
-                                  f"or {FULL_FIELDS} (with 32 skin values)", line=lineno)
+                                  f"or {FULL_FIELDS} (with 32 skin values){more}", line=lineno)
+        if len(parts) in (SHORT_FIELDS + PREDICTION_FIELDS, FULL_FIELDS + PREDICTION_FIELDS):
+            tail = parts[-PREDICTION_FIELDS:]
+            parts = parts[:-PREDICTION_FIELDS]
+            for j, (tok, nm) in enumerate(zip(tail, ("prediction Z", "class"))):
+                try:
+                    pred[i, j] = float(tok)
+                except ValueError:
+                    raise FileFormatError(path, f"not a number: {tok!r}", line=lineno,
+                                          column=nm) from None
+                if not math.isfinite(pred[i, j]):
+                    raise FileFormatError(path, f"not a finite number: {tok!r}", line=lineno,
+                                          column=nm)
         vals = []
         for j, p in enumerate(parts):
             try:
@@ -141,7 +166,13 @@ def read_legacy_csv(path) -> LegacyData:
     if ft_nonzero:
         warnings.append(f"{path}: {ft_nonzero} row(s) carry non-zero force/torque values; "
                         "they are not imported")
-    return LegacyData(Recording(n, t, pose, skin, {}, warnings), short, ft_nonzero)
+    return LegacyData(Recording(n, t, pose, skin, {}, warnings), short, ft_nonzero,
+                      pred if prediction_columns else None)
+
+
+def _field_counts(prediction_columns: bool) -> tuple[int, ...]:
+    base = (SHORT_FIELDS, FULL_FIELDS)
+    return base + tuple(f + PREDICTION_FIELDS for f in base) if prediction_columns else base
 
 
 def _row_parses(line: str) -> bool:

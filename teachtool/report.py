@@ -33,9 +33,13 @@ class TrialRow:
     recovered: bool  # recovery fired
     r_m: float
     theta_rad: float
+    #: none | shift | noise | kpnoise (imported lab trials say which; a twin trial's
+    #: perturbation is a shift, of size 0 when unperturbed).
+    kind: str = "shift"
+    session: str = ""
 
 
-def rows_from_trials(trials) -> list[TrialRow]:
+def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
     """Trial objects (``session.trials()``) to report rows; trials without a label are kept with
     label None (reported as unlabelled)."""
     out = []
@@ -46,12 +50,35 @@ def rows_from_trials(trials) -> list[TrialRow]:
         d = m.get("decision", {}) or {}
         rec = m.get("recovery", {}) or {}
         p = m.get("perturbation", {}) or {}
+        kind = m.get("perturbation_kind") or ("shift" if p else "none")
         out.append(TrialRow(
             index=t.index, label=m.get("label"), arm=m.get("mode", "open-loop"),
             decision=int(d.get("value", -1)), decision_t_s=d.get("t_s"),
             recovered=bool(rec.get("fired", False)),
             r_m=float(p.get("r_m", 0.0)), theta_rad=float(p.get("theta_rad", 0.0)),
+            kind=str(kind), session=session,
         ))
+    return out
+
+
+def _code_order(codes) -> list[str]:
+    return sorted(codes, key=lambda c: (c == "unlabelled", not c.startswith("S"), c))
+
+
+def outcome_counts(rows: list[TrialRow]) -> dict[str, int]:
+    """Trials per outcome code (unlabelled ones as 'unlabelled')."""
+    c: dict[str, int] = {}
+    for r in rows:
+        k = r.label or "unlabelled"
+        c[k] = c.get(k, 0) + 1
+    return {k: c[k] for k in _code_order(c)}
+
+
+def outcome_by_perturbation_kind(rows: list[TrialRow]) -> dict[str, dict[str, int]]:
+    """Outcome counts per perturbation kind (none, shift, noise, kpnoise)."""
+    out: dict[str, dict[str, int]] = {}
+    for kind in sorted({r.kind for r in rows}, key=lambda k: (k != "none", k)):
+        out[kind] = outcome_counts([r for r in rows if r.kind == kind])
     return out
 
 
@@ -201,8 +228,8 @@ def outcome_by_perturbation(rows: list[TrialRow], n_sectors: int = 8,
               "successes": 0} for k in range(len(r_edges_m) - 1)]
     grid = [[[0, 0] for _ in range(n_sectors)] for _ in rings]
     for r in rows:
-        if not r.label:
-            continue
+        if not r.label or r.kind in ("noise", "kpnoise"):
+            continue  # noise has no single direction: counted by kind, not on the map
         k = int((r.theta_rad + math.pi) / (2 * math.pi) * n_sectors) % n_sectors
         j = min(int(np.searchsorted(r_edges_m, r.r_m, side="right") - 1), len(rings) - 1)
         ok = is_success(r.label)
@@ -236,19 +263,32 @@ def prediction_accuracy(rows: list[TrialRow]) -> dict:
 
 
 def build_report(session) -> dict:
-    """The whole report for a session, as a JSON-able dict. ``skipped`` says which trials were
-    left out and why (unreadable, aborted, still running), so nothing is dropped silently."""
-    trials = session.trials()
-    rows = rows_from_trials(trials)
-    skipped = [str(w) for w in session.warnings if "skipped" in str(w)]
-    for t in trials:
-        st = t.meta.get("status", "done")
-        if st != "done":
-            why = t.meta.get("abort_reason")
-            skipped.append(f"trial {t.index} skipped: status {st!r}"
-                           + (f" ({why})" if why else ""))
+    """The whole report for a session (or a list of sessions, reported together: real and twin
+    trials side by side), as a JSON-able dict. ``skipped`` says which trials were left out and
+    why (unreadable, aborted, still running), so nothing is dropped silently."""
+    sessions = list(session) if isinstance(session, (list, tuple)) else [session]
+    rows: list[TrialRow] = []
+    skipped: list[str] = []
+    many = len(sessions) > 1
+    for s in sessions:
+        trials = s.trials()
+        rows += rows_from_trials(trials, s.name)
+        pre = f"{s.name}: " if many else ""
+        skipped += [pre + str(w) for w in s.warnings if "skipped" in str(w)]
+        for t in trials:
+            st = t.meta.get("status", "done")
+            if st != "done":
+                why = t.meta.get("abort_reason")
+                skipped.append(f"{pre}trial {t.index} skipped: status {st!r}"
+                               + (f" ({why})" if why else ""))
+    names = [s.name for s in sessions]
     return {
-        "session": session.name,
+        "session": "+".join(names),
+        "sessions": {s.name: {"rig": s.meta.get("rig"), "trials": sum(r.session == s.name
+                                                                      for r in rows)}
+                     for s in sessions},
+        "outcome_counts": outcome_counts(rows),
+        "outcome_by_perturbation_kind": outcome_by_perturbation_kind(rows),
         "skipped": skipped,
         "trials": len(rows),
         "labelled": sum(1 for r in rows if r.label),
@@ -276,6 +316,22 @@ def render_text(rep: dict) -> str:
     if sk:
         lines.append(f"  {len(sk)} left out: " + "; ".join(sk[:5])
                      + (f"; and {len(sk) - 5} more (see --json)" if len(sk) > 5 else ""))
+    oc = rep.get("outcome_counts") or {}
+    if oc:
+        lines.append("Outcomes by code: " + ", ".join(f"{k} {v}" for k, v in oc.items()))
+    sess = rep.get("sessions") or {}
+    if len(sess) > 1:
+        lines.append("Sessions: " + ", ".join(f"{k} ({v['rig']}, {v['trials']} trials)"
+                                              for k, v in sess.items()))
+    kinds = rep.get("outcome_by_perturbation_kind") or {}
+    if kinds and set(kinds) != {"shift"}:
+        codes = _code_order({c for v in kinds.values() for c in v})
+        w = {c: max(7, len(c) + 1) for c in codes}
+        lines.append(f"  {'by perturbation kind':<25}" + "".join(f"{c:>{w[c]}}" for c in codes)
+                     + f"{'total':>7}")
+        for kind, c in kinds.items():
+            lines.append(f"  {kind:<25}" + "".join(f"{c.get(x, 0):>{w[x]}}" for x in codes)
+                         + f"{sum(c.values()):>7}")
     lines.append("")
     obp = rep["outcome_by_prediction"]
     labs = sorted({lab for a in obp.values() for p in a.values() for lab in p},
@@ -365,6 +421,12 @@ def render_text(rep: dict) -> str:
             lines.append(f"  {ring['from_mm']:4.1f}-{ring['to_mm']:3.1f} mm  " + cells)
         cells = "".join(f"{_pct(s['success_rate']):>8}" for s in pol["sectors"])
         lines.append(f"  {'all':<14}" + cells)
+        lines.append("Outcomes by perturbation direction θ (counts by code)")
+        for sct in pol["sectors"]:
+            if sct["n"]:
+                lines.append(f"  {sct['from_deg']:+5.0f}° to {sct['to_deg']:+5.0f}°: " + ", ".join(
+                    f"{k} {v}" for k, v in ((k, sct["labels"][k])
+                                            for k in _code_order(sct["labels"]))))
     return "\n".join(lines)
 
 

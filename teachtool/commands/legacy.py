@@ -26,6 +26,31 @@ def register(subparsers) -> None:
     p.set_defaults(func=run_import)
 
     p = subparsers.add_parser(
+        "import-legacy-experiment",
+        help="import an original-lab experiment folder (demo, replays, log) as a session",
+        description="Import a lab experiment folder as a new session with trials: the "
+                    "demonstration STEM_data.csv / STEM_traj.json becomes demo.csv; each replay "
+                    "STEM_traj_kp[_shift|_noise|_kpnoise]_replay<N>_data.csv a trial with its "
+                    "samples, its commanded trajectory (STEM_traj_kp..._replay<N>.json, where "
+                    "present), its perturbation kind from the name, its recorded prediction and "
+                    "decision (the two columns after the skin, where present) and its outcome "
+                    "from the log's code column (0 S1, 1 F1 rolling, 2 F2 grip, 3 F3 shift, "
+                    "4 F4 miss; source operator). Log rows without a data file, data files "
+                    "without a log row and unreadable replays are reported, not fatal; kp<j> "
+                    "columns of the log become the session's template.")
+    add_common(p)
+    p.add_argument("folder", metavar="DIR", help="the experiment folder")
+    p.add_argument("--demo", required=True, metavar="STEM",
+                   help="stem of the demonstration (STEM_data.csv in DIR)")
+    p.add_argument("--log", required=True, metavar="LOG.csv",
+                   help="the log CSV (replay,code,description,xshift,yshift,...)")
+    p.add_argument("--session", required=True, metavar="NAME", help="name of the new session")
+    p.add_argument("--object", default=None, metavar="SPEC",
+                   help="object used in that experiment (default: assume sphere:60:34)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=run_import_experiment)
+
+    p = subparsers.add_parser(
         "export-legacy", help="export a session's demonstration in the original lab's layout",
         description="Write <stem>_data.csv and <stem>_traj.json for a session's demonstration.")
     add_common(p)
@@ -62,6 +87,47 @@ def run_import(args: argparse.Namespace) -> int:
     else:
         print(f"imported {r.samples} samples into {r.session.path}"
               + (f"; {len(r.short_lines)} rows had no skin values" if r.short_lines else ""))
+    return 0
+
+
+def run_import_experiment(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from teachtool.legacy_experiment import import_experiment
+    from teachtool.session import validate_name
+    from teachtool.types import ObjectSpec
+
+    validate_name(args.session)
+    obj = None
+    if args.object:
+        try:
+            obj = ObjectSpec.parse(args.object).spec
+        except ValueError as e:
+            raise UserError(str(e))
+    log = Path(args.log)
+    if not log.is_absolute() and not log.exists() and (Path(args.folder) / log).exists():
+        log = Path(args.folder) / log  # a log named relative to the experiment folder
+    root = config.sessions_dir(getattr(args, "sessions_dir", None))
+    r = import_experiment(root, args.session, args.folder, args.demo, log, object_spec=obj)
+    for w in r.warnings:
+        print(f"teachtool: warning: {w}", file=sys.stderr)
+    counts: dict[str, int] = {}
+    kinds: dict[str, int] = {}
+    for t in r.trials:
+        counts[t["label"] or "unlabelled"] = counts.get(t["label"] or "unlabelled", 0) + 1
+        kinds[t["kind"]] = kinds.get(t["kind"], 0) + 1
+    out = {"session": r.session.name, "path": str(r.session.path), "trials": len(r.trials),
+           "labels": dict(sorted(counts.items())), "perturbation_kinds": dict(sorted(kinds.items())),
+           "with_prediction": sum(1 for t in r.trials if t["prediction"]),
+           "template": r.template_indices, "replays": r.trials, "warnings": r.warnings}
+    if args.json:
+        emit_json(out)
+    else:
+        print(f"imported {len(r.trials)} replays into {r.session.path}: "
+              + ", ".join(f"{k} {v}" for k, v in out["labels"].items())
+              + "; perturbations " + ", ".join(f"{k} {v}" for k, v in out["perturbation_kinds"].items())
+              + (f"; template from the log: {r.template_indices}" if r.template_indices else "")
+              + (f"; {len(r.warnings)} warning(s) above" if r.warnings else ""))
     return 0
 
 

@@ -62,7 +62,9 @@ def register(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     q.add_argument("model", metavar="MODEL", help="model .pt path or name in the models folder")
-    q.add_argument("session", metavar="SESSION", help="session name or path")
+    q.add_argument("session", metavar="SESSION", nargs="+",
+                   help="session names or paths (several: their trials evaluated together, "
+                        "with a line per session)")
     q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     add_common(q)
     q.set_defaults(func=cmd_eval)
@@ -146,6 +148,8 @@ def cmd_train(args) -> int:
 
         pred, card = train_model(trials, cfg, seed=args.seed, progress_cb=on_epoch,
                                  sources=sources)
+    # The card says where the trials came from: twin and real trials behave differently.
+    card["training"]["sessions"] = _session_kinds(args.sessions, args, trials)
     save_model(pred, out)
     cpath = write_card(card, card_path(out))
     tr = card["training"]
@@ -154,6 +158,7 @@ def cmd_train(args) -> int:
         "model": str(out),
         "card": str(cpath),
         "sessions": sources,
+        "session_kinds": {d["name"]: d["kind"] for d in card["training"]["sessions"]},
         "n_train": tr["n_train"],
         "n_held_out": tr["n_held_out"],
         "train_labels": tr["train_labels"],
@@ -170,6 +175,8 @@ def cmd_train(args) -> int:
         emit_json(summary)
     else:
         print(f"wrote {out} and {cpath}")
+        print("sessions: " + ", ".join(f"{d['name']} ({d['kind']}, {d['trials']} trials)"
+                                       for d in card["training"]["sessions"]))
         print(f"trained on {tr['n_train']} trials {tr['train_labels']} in "
               f"{tr['train_time_s']:.0f} s; held out {tr['n_held_out']} {tr['held_out_labels']}")
         if held:
@@ -179,7 +186,8 @@ def cmd_train(args) -> int:
 
 def cmd_eval(args) -> int:
     mp = resolve_model(args.model, getattr(args, "models_dir", None))
-    trials, sources, warnings = _load_trials([args.session], args)
+    names = list(args.session)
+    trials, sources, warnings = _load_trials(names, args)
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
 
@@ -190,17 +198,62 @@ def cmd_eval(args) -> int:
     pred = load_model(mp)
     seqs, skipped = as_sequences(trials, pred.config.n_skin_channels)
     if not seqs:
-        raise UserError(f"session {sources[0]!r} has no labelled, finished trials to evaluate")
+        raise UserError(f"session {'+'.join(sources)!r} has no labelled, finished trials to "
+                        "evaluate")
     check_rate(seqs, pred.config.rate_hz)
     rep = evaluate(pred, seqs)
-    rep = {"model": str(mp), "session": sources[0], "n_skipped": len(skipped), **rep}
+    rep = {"model": str(mp), "session": "+".join(sources), "sessions": sources,
+           "n_skipped": len(skipped), **rep}
+    if len(sources) > 1:
+        # Each session alone too, so real and twin trials can be compared.
+        per = {}
+        for name in sources:
+            sq, _ = as_sequences([t for t in trials if _session_of(t) == name],
+                                 pred.config.n_skin_channels)
+            if sq:
+                per[name] = evaluate(pred, sq)
+        rep["by_session"] = per
     if args.json:
         emit_json(rep)
     else:
-        print(f"{mp} on {sources[0]}: {rep['n_trials']} trials "
+        print(f"{mp} on {rep['session']}: {rep['n_trials']} trials "
               f"({len(skipped)} unlabelled or unfinished skipped)")
         print(_length_table(rep))
+        for name, r in rep.get("by_session", {}).items():
+            print(f"{name}: {r['n_trials']} trials")
+            print(_length_table({k: v for k, v in r.items() if k != "by_label"}))
     return 0
+
+
+def session_kind(rig: str | None) -> str:
+    """'twin' for sessions recorded on the MuJoCo twin, 'synthetic' for made-up data, 'real'
+    for the rest (a UR5 with the skin, or the original lab's files imported)."""
+    if rig == "twin":
+        return "twin"
+    if rig in ("synthetic", "emulator"):
+        return str(rig)
+    return "real"
+
+
+def _session_kinds(names, args, trials) -> list[dict]:
+    from teachtool.session import Session
+
+    out, seen = [], set()
+    for name in names:
+        path = resolve_session(name, getattr(args, "sessions_dir", None))
+        if path.resolve() in seen:
+            continue
+        seen.add(path.resolve())
+        s = Session.open(path)
+        rig = s.meta.get("rig")
+        out.append({"name": s.name, "rig": str(rig), "kind": session_kind(rig),
+                    "trials": sum(1 for t in trials if _session_of(t) == s.name)})
+    return out
+
+
+def _session_of(trial) -> str:
+    """The session a loaded trial belongs to (its folder is SESSION/trials/N)."""
+    return trial.path.parent.parent.name if getattr(trial, "path", None) else ""
 
 
 def _fmt(v) -> str:

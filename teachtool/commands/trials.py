@@ -81,7 +81,8 @@ def register(sub) -> None:
                                    "rates with a χ² test, decision times by prediction and "
                                    "outcome, recovery rate by decision time, and outcome against "
                                    "perturbation direction and size.")
-    r.add_argument("session", metavar="SESSION")
+    r.add_argument("session", metavar="SESSION", nargs="+",
+                   help="one or more sessions, reported together (e.g. real and twin trials)")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)
@@ -234,11 +235,21 @@ def _ranges(idx) -> str:
 def cmd_report(args) -> int:
     from teachtool.report import build_report, render_text, write_plots
 
-    session = _open(args)
-    rep = build_report(session)
+    from teachtool.config import resolve_session
+    from teachtool.session import Session
+
+    sessions, seen = [], set()
+    for name in args.session:
+        path = resolve_session(name, getattr(args, "sessions_dir", None))
+        if path.resolve() in seen:
+            raise UserError(f"session {name!r} is listed twice")
+        seen.add(path.resolve())
+        sessions.append(Session.open(path))
+    rep = build_report(sessions if len(sessions) > 1 else sessions[0])
     if rep["trials"] == 0:
-        raise UserError(f"{session.path}: no finished trials to report (run 'teachtool trials "
-                        f"{session.name} --n 20' first)")
+        s0 = sessions[0]
+        raise UserError(f"{s0.path}: no finished trials to report (run 'teachtool trials "
+                        f"{s0.name} --n 20' first)")
     if args.plot:
         rep["plots"] = write_plots(rep, args.plot)
     if args.json:
