@@ -14,7 +14,6 @@ is what the committed picks were made from.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 

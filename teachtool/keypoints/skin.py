@@ -8,7 +8,7 @@ import math
 from typing import Iterable
 
 import numpy as np
-from scipy import ndimage, signal
+from scipy import signal
 
 from teachtool.keypoints.hysteresis import hysteresis_runs
 from teachtool.keypoints.model import DEFAULT_SETTINGS, Event, ProposalSettings, SkinActivity
