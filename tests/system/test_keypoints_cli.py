@@ -112,7 +112,8 @@ def test_tag_by_position_and_sample_and_keep_on_reproposal(tmp_path, capsys):
     (["keypoints", "syn", "--set", "0,50,300"], "outside the demonstration"),
     (["keypoints", "syn", "--set", "3,50,249"], "first keypoint must be"),
     (["keypoints", "syn", "--set", "0,a,249"], "not a sample index"),
-    (["keypoints", "syn", "--k", "0"], "k must be"),
+    (["keypoints", "syn", "--k", "0"], "--k: must be a whole number in [1, 1000] (got 0)"),
+    (["keypoints", "syn", "--tol-mm", "0"], "--tol-mm: must be a finite number in (0, 1000] mm"),
     (["keypoints", "syn", "--until", "300"], "--until '300': sample 300 is outside 1..249"),
     (["keypoints", "syn", "--until", "abc"], "expected a sample index (e.g. 108) or seconds"),
     (["keypoints", "syn", "--until", "99s"], "outside the demonstration"),
@@ -122,7 +123,6 @@ def test_tag_by_position_and_sample_and_keep_on_reproposal(tmp_path, capsys):
     (["keypoints", "syn", "--compare", "10,x"], "--compare: item 1 ('x') is not a sample index"),
     (["keypoints", "syn", "--compare", "10,400"], "outside the keypoint range 0..249"),
     (["keypoints", "syn", "--compare", "10,10"], "listed twice"),
-    (["keypoints", "syn", "--tol-mm", "0"], "must be positive"),
     (["keypoints", "nosuch"], "no such session"),
 ])
 def test_user_errors_exit_2_with_one_line(tmp_path, capsys, argv, match):
