@@ -13,6 +13,7 @@ from textual.reactive import reactive
 from textual.widget import Widget
 from textual.widgets import Static
 
+from teachtool.tui.heat_scale import HEAT_FULL_SCALE
 from teachtool.types import CHANNEL_GROUPS
 
 #: Screens in the switcher, in order: (key, mode name, title); the same as
@@ -143,14 +144,12 @@ class ActivityPlot(Static):
         return activity_plot(self._history, max(self.size.width, 1), max(self.size.height, 1))
 
 
-#: Departure from rest (ADC counts) drawn at full colour. Fixed rather than auto-scaled: an
-#: auto-scale makes resting noise look like touch, and the numbers on the right give the size.
-HEAT_FULL_SCALE = 150.0
 
 
 class SkinHeatmap(Static):
-    """The 32 channels grouped by finger, coloured by departure from their resting level
-    (``full_scale`` counts is full colour)."""
+    """The 32 channels grouped by finger, coloured by departure from their resting level.
+    ``show`` takes the full-colour scale (counts) with each frame: the controller's
+    ``heat_scale.HeatScale``, which follows the data sample by sample."""
 
     def __init__(self, full_scale: float = HEAT_FULL_SCALE, **kw) -> None:
         super().__init__("", **kw)
@@ -159,7 +158,9 @@ class SkinHeatmap(Static):
     def on_mount(self) -> None:
         self.update(heat_rows(None, self.full_scale))
 
-    def show(self, delta: np.ndarray | None) -> None:
+    def show(self, delta: np.ndarray | None, full_scale: float | None = None) -> None:
+        if full_scale is not None and full_scale > 0:
+            self.full_scale = float(full_scale)
         self.update(heat_rows(delta, self.full_scale))
 
 
