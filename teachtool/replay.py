@@ -195,12 +195,18 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
 
 
 def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.0),
-                             lift_height_m: float | None = None) -> dict:
+                             lift_height_m: float | None = None, on_twin: bool = False) -> dict:
     """Everything ``make_plan`` needs, from a session with a template, as picklable data (so
     worker processes can receive it): the parsed ``Template`` (parsed once, not per trial), the
     demo's sample times, the adapted keypoint poses. ``target`` (ObjectSpec) adapts the
-    template to another object (T = R + Δ); None replays it for the taught object."""
+    template to another object (T = R + Δ); None replays it for the taught object.
+
+    ``on_twin``: the plan is for the twin's arm. A session with a twin registration
+    (``teachtool register-twin``, session.toml ``[twin_registration]``) then has its demo poses
+    mapped into the twin's world first, so adaptation, the plan and every safety check see the
+    registered poses; a real arm (``on_twin`` False) always gets the recorded poses."""
     from teachtool.template import adapt, template_from_dict
+    from teachtool.twin_registration import from_meta
     from teachtool.types import ObjectSpec
 
     tdict = session.load_template()
@@ -211,7 +217,9 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
     tpl = template_from_dict(tdict, n_samples=len(demo))
     taught = ObjectSpec.parse(session.meta.get("object", "sphere:60:34"))
     target = target or taught
-    kp_poses = adapt(tpl, demo.pose, taught, target, object_offset_m=object_offset_m,
+    reg = from_meta(session.meta, session.path / "session.toml") if on_twin else None
+    demo_pose = np.asarray(demo.pose, dtype=float) if reg is None else reg.apply(demo.pose)
+    kp_poses = adapt(tpl, demo_pose, taught, target, object_offset_m=object_offset_m,
                      lift_height_m=lift_height_m)
     out = {
         "template": tpl,
@@ -221,10 +229,11 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
         "taper_s": 1.0,
         "taught_object": taught.spec,
         "target_object": target.spec,
+        "registration": None if reg is None else reg.to_meta(),
     }
     if tpl.until is not None:
         # The samples after B are replayed as recorded: the plan needs the demo's poses there.
-        out["demo_pose"] = np.asarray(demo.pose, dtype=float).tolist()
+        out["demo_pose"] = demo_pose.tolist()
     return out
 
 

@@ -1,5 +1,6 @@
 """``teachtool import-legacy`` and ``teachtool export-legacy``: the original lab's
-``_data.csv`` / ``_traj.json`` files to and from sessions."""
+``_data.csv`` / ``_traj.json`` files to and from sessions; ``teachtool register-twin``: the
+assumed frame registration that lets the twin replay a real recording."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import argparse
 import sys
 
 from teachtool import config
+from teachtool.commands.argtypes import int_range
 from teachtool.commands.common import add_common, emit_json
 from teachtool.errors import UserError
 from teachtool.files import check_writable
@@ -61,6 +63,26 @@ def register(subparsers) -> None:
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.set_defaults(func=run_export)
+
+    p = subparsers.add_parser(
+        "register-twin",
+        help="register a real recording's base frame onto the twin's world (an assumption)",
+        description="Estimate the rigid transform from the recording's robot base frame to the "
+                    "twin's world by ASSUMING that the hand at one sample (--at, e.g. a keypoint "
+                    "tagged as a contact; default: the sample of peak summed skin activity) is "
+                    "at the twin's nominal contact pose for the session's object: a rotation about the vertical and a translation, plus a "
+                    "fixed change of tool-frame convention. It stands in for the real cell's "
+                    "object position, which the lab's files do not record. Stored in "
+                    "session.toml [twin_registration]; every replay of the session on the twin "
+                    "applies it before the safety checks; a real arm never does.")
+    add_common(p)
+    p.add_argument("session", metavar="SESSION", help="session name or folder")
+    p.add_argument("--at", type=int_range(0, 10_000_000, "sample"), default=None,
+                   metavar="SAMPLE", help="demo.csv sample to register at (default: see above)")
+    p.add_argument("--force", action="store_true",
+                   help="replace the session's existing registration")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.set_defaults(func=run_register_twin)
 
 
 def run_import(args: argparse.Namespace) -> int:
@@ -144,4 +166,53 @@ def run_export(args: argparse.Namespace) -> int:
         emit_json({"session": s.name, "data_csv": str(data_p), "traj_json": str(traj_p)})
     else:
         print(f"wrote {data_p} and {traj_p}")
+    return 0
+
+
+def run_register_twin(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from teachtool import twin_registration as tr
+    from teachtool.rig.twin.demo import DEFAULT_PLAN, PHASES  # numpy/scipy only, no MuJoCo
+    from teachtool.session import Session
+    from teachtool.types import ObjectSpec
+
+    session = Session.open(config.resolve_session(args.session,
+                                                  getattr(args, "sessions_dir", None)))
+    check_writable(session.path, "session folder")
+    with session.locked():  # from reading session.toml to writing it back
+        if session.meta.get(tr.META_KEY) is not None and not args.force:
+            old = tr.from_meta(session.meta, session.path / "session.toml")
+            raise UserError(f"session {session.name!r} is already registered (at sample "
+                            f"{old.at_sample}, {old.how}); add --force to replace it")
+        demo = session.load_demo()
+        if args.at is not None:
+            at, how = int(args.at), "--at given by the user"
+        else:
+            at, how = tr.contact_sample(demo.skin)
+        obj = ObjectSpec.parse(session.meta.get("object") or "sphere:60:34")
+        twin_pose = DEFAULT_PLAN.keypoint_poses(obj)[PHASES.index("contact")]
+        reg = tr.estimate(demo.pose, at, twin_pose, how)
+        session.meta[tr.META_KEY] = reg.to_meta()
+        session.save_meta()
+    moved = reg.apply(demo.pose)
+    ok = np.all(np.isfinite(moved), axis=1)
+    lo, hi = moved[ok, :3].min(axis=0), moved[ok, :3].max(axis=0)
+    tool_deg = float(np.degrees(np.arccos(np.clip((np.trace(reg.tool_rotation) - 1) / 2,
+                                                  -1, 1))))
+    out = {"session": session.name, "at_sample": at, "how": how,
+           "yaw_deg": float(np.degrees(reg.yaw_rad)), "tool_rotation_deg": tool_deg,
+           "world_from_base": reg.to_meta()["world_from_base"],
+           "twin_contact_pose": [float(v) for v in twin_pose],
+           "twin_min_m": lo.tolist(), "twin_max_m": hi.tolist()}
+    if args.json:
+        emit_json(out)
+    else:
+        print(f"registered {session.name} onto the twin at sample {at} ({how}): base yaw "
+              f"{out['yaw_deg']:.1f}°, translation "
+              f"({', '.join(f'{v:.3f}' for v in reg.world_from_base[:3, 3])}) m, tool frame "
+              f"turned {tool_deg:.1f}°; the demo spans x {lo[0]:.3f}..{hi[0]:.3f}, "
+              f"y {lo[1]:.3f}..{hi[1]:.3f}, z {lo[2]:.3f}..{hi[2]:.3f} m in the twin's world")
+        print("this is an assumption standing in for the real cell's measured object position; "
+              "replays of this session on the twin apply it, a real arm does not")
     return 0

@@ -204,7 +204,9 @@ def cmd_trials(args) -> int:
         target = ObjectSpec.parse(args.object) if args.object else None
     except ValueError as e:
         raise UserError(f"--object: {e}") from None
-    plan_inputs = plan_inputs_from_session(session, target)
+    # The twin's arm replays a registered real recording in the twin's world (register-twin).
+    on_twin = (args.arm or args.rig or "twin").partition(":")[0].strip().lower() == "twin"
+    plan_inputs = plan_inputs_from_session(session, target, on_twin=on_twin)
     model_path = None
     if args.predict:
         mp = resolve_model(args.predict, getattr(args, "models_dir", None))
@@ -252,7 +254,12 @@ def cmd_trials(args) -> int:
         try:
             check_trial(limits, cfg, spec, make_plan(cfg.plan_inputs, spec.perturbation))
         except SafetyLimitError as e:
-            raise UserError(str(e)) from None
+            hint = ""
+            if on_twin and plan_inputs.get("registration") is None \
+                    and session.meta.get("rig") == "legacy":
+                hint = (f" (a real recording in its robot's base frame: 'teachtool "
+                        f"register-twin {session.name}' maps it into the twin's world)")
+            raise UserError(f"{e}{hint}") from None
     from teachtool import batches
 
     warnings: list[str] = []
