@@ -286,6 +286,12 @@ def cmd_trials(args) -> int:
             f"(perturbation and twin variation) of existing trials "
             f"{batches.ranges(i for _, i in rep)} (--seed {args.seed} again?); use another "
             "--seed for new draws, or --resume to continue an interrupted batch")
+    if on_twin and plan_inputs.get("registration") is None \
+            and session.meta.get("rig") == "legacy":
+        warnings.append(f"session {session.name!r} is an imported recording with no twin "
+                        "registration: its poses are replayed in the twin's world as recorded "
+                        f"(a real robot's base frame?); see 'teachtool register-twin "
+                        f"{session.name}'")
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
     if resume is None:

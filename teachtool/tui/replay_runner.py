@@ -242,7 +242,10 @@ class ReplayRunner:
             check_writable(self.session.path, "session folder")
             pi = self._plan_inputs
             if pi is None:
-                pi = plan_inputs_from_session(self.session, ObjectSpec.parse(st.object_spec))
+                # A registered real recording is replayed in the twin's world on the twin only.
+                on_twin = str(self._rig_spec or "twin").partition(":")[0].lower() == "twin"
+                pi = plan_inputs_from_session(self.session, ObjectSpec.parse(st.object_spec),
+                                              on_twin=on_twin)
             self._kp_classes = [kp.class_name for kp in pi["template"].keypoints]
             cfg = BatchConfig(plan_inputs=pi, rig=self._rig_spec, object_spec=st.object_spec,
                               model_path=st.model_path,
