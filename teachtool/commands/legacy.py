@@ -194,8 +194,14 @@ def run_register_twin(args: argparse.Namespace) -> int:
         obj = ObjectSpec.parse(session.meta.get("object") or "sphere:60:34")
         twin_pose = DEFAULT_PLAN.keypoint_poses(obj)[PHASES.index("contact")]
         reg = tr.estimate(demo.pose, at, twin_pose, how)
+        replaced = session.meta.get(tr.META_KEY) is not None
         session.meta[tr.META_KEY] = reg.to_meta()
         session.save_meta()
+    if replaced and session.trial_indices():
+        # Their commanded poses (cmd_* columns) were planned with the registration replaced.
+        print(f"teachtool: warning: session {session.name!r} already has trials "
+              f"{session.trial_indices()[0]}..{session.trial_indices()[-1]}, replayed with the "
+              "registration now replaced", file=sys.stderr)
     moved = reg.apply(demo.pose)
     ok = np.all(np.isfinite(moved), axis=1)
     lo, hi = moved[ok, :3].min(axis=0), moved[ok, :3].max(axis=0)

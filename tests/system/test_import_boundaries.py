@@ -21,6 +21,7 @@ CORE = [
     "teachtool.predict.decision", "teachtool.predict.dataset", "teachtool.predict.config",
     "teachtool.predict.card", "teachtool.predict.catalog", "teachtool.files",
     "teachtool.rig.safety", "teachtool.rig.twin.skin_model", "teachtool.rig.operator",
+    "teachtool.twin_registration",
 ]
 FORBIDDEN = ["textual", "torch", "mujoco", "rtde_control", "rtde_receive", "serial"]
 #: What each check runs: import the module (or build the CLI's parser), print what it pulled in.

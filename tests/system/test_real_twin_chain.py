@@ -100,6 +100,14 @@ def test_registered_real_recording_replays_on_the_twin(imported, tmp_path, capsy
         assert np.allclose(cmd[kps, 0] - dx, mapped[kps, 0], atol=1e-9)
         assert np.allclose(cmd[kps, 1] - dy, mapped[kps, 1], atol=1e-9)
 
+    # replacing the registration of a session with trials says so
+    rc, out, err = run(capsys, root, "register-twin", "real", "--at", "40", "--force")
+    assert rc == 0 and "already has trials 0..1" in err
+    s = Session.open(root / "real")
+    assert s.meta["twin_registration"]["at_sample"] == 40
+    assert s.meta["twin_registration"]["how"] == "--at given by the user"
+    reg = tr.from_meta(s.meta, s.path / "session.toml")
+    mapped = reg.apply(demo.pose)
     # the real arm's plan keeps the recorded base-frame poses
     from teachtool.replay import plan_inputs_from_session
 
