@@ -318,10 +318,12 @@ def _commands(root, legacy):
         "keypoints-set": ["keypoints", "s1", "--set", "0,40,119"],
         "import-legacy": ["import-legacy", str(legacy), "--session", "imp"],
         "report-plot": ["report", "s1", "--plot", str(root / "plots")],
+        "register-twin": ["register-twin", "s1"],
     }
 
 
-CLI = ["tag", "label", "keypoints", "keypoints-set", "import-legacy", "report-plot"]
+CLI = ["tag", "label", "keypoints", "keypoints-set", "import-legacy", "report-plot",
+       "register-twin"]
 #: Bytes the disk takes after the probe's page before it is full: none (the first write of the
 #: command fails), and for commands that write several files or many rows, a part of them (the
 #: disk fills mid-way).
