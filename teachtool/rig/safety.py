@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Callable
 
 import numpy as np
@@ -176,15 +176,29 @@ class SafetyLimits:
 DEFAULT_LIMITS = SafetyLimits()
 
 
+#: The box the twin's simulated wrist can reach around its scene (m, per axis (lo, hi)); the
+#: scene's object sits at the origin. Smaller than a UR5's default workspace: a plan that leaves
+#: it is refused before the twin moves, like any other limit.
+TWIN_WORKSPACE_M = ((-0.40, 0.40), (-0.40, 0.40), (0.0, 0.45))
+
+
 def limits_for(arm_spec: str | None, extra: dict | None) -> SafetyLimits:
     """The limits of the arm kind ``arm_spec`` names (``twin``, ``ur5:HOST``) from the backend
     options ``extra`` (``RigOptions.extra``: ``{"ur5": {"limits": ...}, "twin": {...}}``). The
-    twin and a UR5 share the same defaults, so what runs on the twin would run on the arm."""
+    twin and a UR5 share the same defaults, so what runs on the twin would run on the arm; the
+    twin's workspace is further cut to the box its scene covers (``TWIN_WORKSPACE_M``), so a
+    plan outside it is refused before the first command rather than mid-trial."""
     kind = (arm_spec or "twin").partition(":")[0].strip().lower()
     lim = (extra or {}).get(kind, {}).get("limits")
     if isinstance(lim, dict):
         lim = SafetyLimits.from_dict(lim, source=f"{kind} limits")
-    return lim or SafetyLimits()
+    lim = lim or SafetyLimits()
+    if kind == "twin":
+        lo = tuple(max(a, b[0]) for a, b in zip(lim.workspace_min_m, TWIN_WORKSPACE_M))
+        hi = tuple(min(a, b[1]) for a, b in zip(lim.workspace_max_m, TWIN_WORKSPACE_M))
+        if all(a < b for a, b in zip(lo, hi)):
+            lim = replace(lim, workspace_min_m=lo, workspace_max_m=hi)
+    return lim
 
 
 def rotation_angle_between(rv_a: np.ndarray, rv_b: np.ndarray) -> float:

@@ -54,11 +54,12 @@ def test_registered_real_recording_replays_on_the_twin(imported, tmp_path, capsy
     rc, out, err = run(capsys, root, "keypoints", "real", "--k", "5", "--until", str(B_LEGAL),
                        "--json")
     assert rc == 0, err
-    # unregistered: the real base frame is outside the twin's box
+    # unregistered: the real base frame is outside the twin's box, refused before any motion
     rc, out, err = run(capsys, root, "trials", "real", "--n", "1")
-    assert rc == 3, err
-    assert "outside the twin workspace" in err and "register-twin real" in err
-    assert len(err.strip().splitlines()) <= 3 and "Traceback" not in err
+    assert rc == 2, err
+    assert "refused before any motion" in err and "register-twin real" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (root / "real" / "trials").exists() or not any((root / "real" / "trials").iterdir())
 
     rc, out, err = run(capsys, root, "register-twin", "real", "--json")
     assert rc == 0, err

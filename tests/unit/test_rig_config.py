@@ -31,8 +31,16 @@ def test_twin_limits_come_from_the_rig_config_too(tmp_path):
     p = tmp_path / "rig.toml"
     p.write_text("[twin.safety]\nmax_perturbation_m = 0.003\n")
     assert limits_for("twin", RigOptions(rig_config=str(p))).max_perturbation_m == 0.003
-    # without a file the twin applies the same defaults as a UR5
-    assert limits_for("twin", RigOptions()) == limits_for("ur5:x", RigOptions()) == DEFAULT_LIMITS
+    # without a file the twin applies the same defaults as a UR5, its workspace cut to the box
+    # its scene covers (a plan outside it is refused before motion, not mid-trial)
+    from dataclasses import replace
+
+    from teachtool.rig.safety import TWIN_WORKSPACE_M
+
+    assert limits_for("ur5:x", RigOptions()) == DEFAULT_LIMITS
+    assert limits_for("twin", RigOptions()) == replace(
+        DEFAULT_LIMITS, workspace_min_m=(-0.40, -0.40, 0.05), workspace_max_m=(0.40, 0.40, 0.45))
+    assert TWIN_WORKSPACE_M[2] == (0.0, 0.45)
 
 
 def test_trials_refuse_a_radius_beyond_the_limit_before_any_trial(tmp_path, capsys):

@@ -27,7 +27,7 @@ from teachtool.rig.base import (
     Arm, Clock, FrameQueue, NotConnectedError, Rig, RigError, RigOptions, SafetyLimitError, Skin,
     WallClock,
 )
-from teachtool.rig.safety import CheckedMoves, SafetyLimits, limits_for
+from teachtool.rig.safety import TWIN_WORKSPACE_M, CheckedMoves, SafetyLimits, limits_for
 from teachtool.rig.twin.demo import ScriptedDemo, scripted_demo
 from teachtool.rig.twin.judge import judge_log
 from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE, HandParams, SceneParams
@@ -35,7 +35,7 @@ from teachtool.rig.twin.sim import TwinSim, pose_to_joints
 from teachtool.types import DEFAULT_OBJECT, N_CHANNELS, ObjectSpec, PoseReading, SkinFrame
 
 #: Workspace the twin's arm accepts (m, base frame): a command outside is refused.
-WORKSPACE_M = ((-0.40, 0.40), (-0.40, 0.40), (0.0, 0.45))
+WORKSPACE_M = TWIN_WORKSPACE_M
 
 
 class _TwinCore:
