@@ -8,11 +8,12 @@ Core module: numpy/scipy only; must not import torch, MuJoCo or Textual.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 from scipy import ndimage
 
+from teachtool.interaction_classes import InteractionClass, builtin_classes
 from teachtool.keypoints import FIRST_REASON, LAST_REASON, Motion, SkinActivity
 from teachtool.types import CHANNEL_GROUPS
 
@@ -71,7 +72,9 @@ def _runs(mask: np.ndarray, bridge: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, motion: Motion,
-                    settings: SuggestionSettings = DEFAULT_SUGGESTION) -> list[tuple[str, str]]:
+                    settings: SuggestionSettings = DEFAULT_SUGGESTION,
+                    classes: Mapping[str, InteractionClass] | None = None
+                    ) -> list[tuple[str, str]]:
     """A (class, reason) suggestion for each keypoint, from the contact state at the keypoint
     (finger groups of ``types.CHANNEL_GROUPS`` in contact) and the wrist motion that *arrives* at
     it (the whole segment from the previous keypoint, at most ``settings.arrive_s``): a keypoint's class
@@ -92,7 +95,17 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
       carry, else approach;
     - in contact: arrived turning -> reorient; rising -> lift; moving over 10 mm above the
       grasp's lowest point -> carry; otherwise the newest group in contact decides: thumb ->
-      thumb_contact, index/middle/palm -> finger_contact."""
+      thumb_contact, index/middle/palm -> finger_contact.
+
+    Each reason ends with what the suggested class will follow when the template is adapted to
+    another object (``InteractionClass.effect`` of ``classes``, default the built-in ones), so
+    the operator sees which geometric quantity the keypoint is tied to before accepting it."""
+    table = classes if classes is not None else builtin_classes()
+    return [(c, f"{r}; adapts: {table[c].effect()}" if c in table else r)
+            for c, r in _suggest(t_s, pose, indices, activity, motion, settings)]
+
+
+def _suggest(t_s, pose, indices, activity, motion, settings) -> list[tuple[str, str]]:
     st = settings
     window_s, merge_samples, arrive_s = st.window_s, st.merge_samples, st.arrive_s
     t = np.asarray(t_s, dtype=float)

@@ -368,7 +368,12 @@ def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None)
         "object": cfg.object_spec,
         "mode": spec.group,  # the stored name of the group (schema 1)
         "rig": cfg.rig if not (cfg.arm or cfg.skin) else f"{cfg.arm}+{cfg.skin}",
+        # Whether the template was adapted to the object (T = R + Δ) or replayed as taught
+        # (--no-adapt), and for which taught object: the report groups trials by it.
+        "adapted": bool(cfg.plan_inputs.get("adapted", True)),
     }
+    if cfg.plan_inputs.get("taught_object"):
+        meta["taught_object"] = cfg.plan_inputs["taught_object"]
     if cfg.model_path:
         meta["model"] = os.path.basename(cfg.model_path)
         rec = asdict(cfg.recovery)

@@ -18,6 +18,17 @@ here a class is data, a handful of coefficients (all default 0):
   R' = R · exp(dr · w) (post-multiplied: about the hand's own axes).
 - ``rot_thumb_per_m``: rad per metre of dr about the thumb axis.
 - ``lift_gain``: Δz += lift_gain · lift height (m, the extra height asked for; none = as taught).
+- ``surface_point`` (2,) or absent: the point of the object the keypoint keeps its pose relative
+  to, in the object's half extents from its centre, (s_a away from the thumb, s_z up): Δp +=
+  how far that point moves when the object's size changes as it rests in the recess
+  (``teachtool.object_geometry``): Δp = Δz_c·ẑ + s_a·Δw·a + s_z·Δh2·ẑ, with z_c the centre's rest
+  height (a sphere on the recess ring: z_c = z_p + t + sqrt((r + t)² − ρ²)), w the half width
+  along a, the horizontal direction from the thumb to the fingertips, h2 the half height (m).
+  For a sphere (sin θ, cos θ) is the point at polar angle θ from its top: (0, 1) the top,
+  (−1, 0) the flank facing the thumb.
+- ``holds``: the hand holds the object as it was holding it at the keypoint before: this
+  keypoint starts from that keypoint's Δ for the object's size (position and rotation; not its
+  offset and lift terms), then adds its own terms.
 
 Built-in classes are in ``teachtool/data/classes.toml``; user classes come from a TOML file of the
 same format (``--classes FILE``), may start from a built-in (``like = "thumb_contact"``) and are
@@ -45,6 +56,8 @@ ALIASES = {"none": "free"}
 
 _VEC_FIELDS = ("offset_gain", "dr_tool", "dr_base", "rot_tool_per_m")
 _NUM_FIELDS = ("dr_thumb", "rot_thumb_per_m", "lift_gain")
+_PAIR_FIELDS = ("surface_point",)
+_BOOL_FIELDS = ("holds",)
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
@@ -62,16 +75,23 @@ class InteractionClass:
     rot_tool_per_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rot_thumb_per_m: float = 0.0
     lift_gain: float = 0.0
+    surface_point: tuple[float, float] | None = None
+    holds: bool = False
     #: Where it was defined: "built-in" or "FILE:LINE".
     source: str = "built-in"
 
     def effect(self) -> str:
         """What the class does, in words (for ``teachtool classes``)."""
         parts = []
+        if self.holds:
+            parts.append("keeps the grip of the keypoint before (its Δ)")
         g = self.offset_gain
         if any(g):
             parts.append("follows the object's position" if g == (1.0, 1.0, 1.0)
                          else f"follows the object's offset x{g[0]:g}, y{g[1]:g}, z{g[2]:g}")
+        if self.surface_point is not None:
+            parts.append(f"keeps to {surface_point_words(self.surface_point)} as its size "
+                         "changes (centre height in the recess, half width, half height)")
         if self.dr_thumb:
             sign = "toward" if self.dr_thumb > 0 else "away from"
             mag = abs(self.dr_thumb)
@@ -177,6 +197,18 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                     raise FileFormatError(path, f"class {name!r}: {key} must be a list of 3 "
                                           f"numbers, got {val!r}", line=kline, column=key)
                 kw[key] = tuple(float(v) for v in val)
+            elif key in _PAIR_FIELDS:
+                if (not isinstance(val, list) or len(val) != 2
+                        or not all(_is_num(v) for v in val)):
+                    raise FileFormatError(path, f"class {name!r}: {key} must be a list of 2 "
+                                          f"numbers (away from the thumb, up; in half extents), "
+                                          f"got {val!r}", line=kline, column=key)
+                kw[key] = (float(val[0]), float(val[1]))
+            elif key in _BOOL_FIELDS:
+                if not isinstance(val, bool):
+                    raise FileFormatError(path, f"class {name!r}: {key} must be true or false, "
+                                          f"got {val!r}", line=kline, column=key)
+                kw[key] = val
             elif key in _NUM_FIELDS:
                 if not _is_num(val):
                     raise FileFormatError(path, f"class {name!r}: {key} must be a number, got "
@@ -184,6 +216,22 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                 kw[key] = float(val)
         out[name] = InteractionClass(name=name, source=f"{path}:{line}" if line else path, **kw)
     return out
+
+
+def surface_point_words(point) -> str:
+    """A surface point (s_a, s_z) in words, e.g. "the point 20° beyond the top (0.34, 0.94)"."""
+    s_a, s_z = float(point[0]), float(point[1])
+    ang = math.degrees(math.atan2(s_a, s_z))
+    if abs(ang) < 0.5:
+        where = "the object's top"
+    elif abs(abs(ang) - 90) < 0.5 and s_a < 0:
+        where = "the object's flank facing the thumb"
+    elif abs(abs(ang) - 90) < 0.5:
+        where = "the object's far flank"
+    else:
+        where = (f"the point {abs(ang):.0f}° from the top "
+                 f"{'away from' if s_a > 0 else 'towards'} the thumb")
+    return f"{where} ({s_a:g}, {s_z:g})"
 
 
 def _is_num(v) -> bool:

@@ -184,11 +184,14 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
 
 
 def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.0),
-                             lift_height_m: float | None = None) -> dict:
+                             lift_height_m: float | None = None, adapt_to_target: bool = True
+                             ) -> dict:
     """Everything ``make_plan`` needs, from a session with a template, as picklable data (so
     worker processes can receive it): the parsed ``Template`` (parsed once, not per trial), the
     demo's sample times, the adapted keypoint poses. ``target`` (ObjectSpec) adapts the
-    template to another object (T = R + Δ); None replays it for the taught object."""
+    template to another object (T = R + Δ); None replays it for the taught object.
+    ``adapt_to_target`` False replays the taught keypoints R unchanged whatever the target
+    (the control that measures what adaptation adds); ``adapted`` in the result says which."""
     from teachtool.template import adapt, template_from_dict
     from teachtool.types import ObjectSpec
 
@@ -200,8 +203,11 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
     tpl = template_from_dict(tdict, n_samples=len(demo))
     taught = ObjectSpec.parse(session.meta.get("object", "sphere:60:34"))
     target = target or taught
-    kp_poses = adapt(tpl, demo.pose, taught, target, object_offset_m=object_offset_m,
-                     lift_height_m=lift_height_m)
+    if adapt_to_target:
+        kp_poses = adapt(tpl, demo.pose, taught, target, object_offset_m=object_offset_m,
+                         lift_height_m=lift_height_m)
+    else:
+        kp_poses = np.asarray(demo.pose, dtype=float)[tpl.indices]
     return {
         "template": tpl,
         "t_s": [float(v) for v in demo.t_s],
@@ -210,6 +216,7 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
         "taper_s": 1.0,
         "taught_object": taught.spec,
         "target_object": target.spec,
+        "adapted": bool(adapt_to_target),
     }
 
 

@@ -33,6 +33,10 @@ class TrialRow:
     recovered: bool  # recovery fired
     r_m: float
     theta_rad: float
+    #: The object the trial ran on, and whether the template was adapted to it (``--no-adapt``
+    #: trials: False; trials before the flag existed were adapted).
+    object: str = ""
+    adapted: bool = True
 
 
 def rows_from_trials(trials) -> list[TrialRow]:
@@ -51,6 +55,7 @@ def rows_from_trials(trials) -> list[TrialRow]:
             decision=int(d.get("value", -1)), decision_t_s=d.get("t_s"),
             recovered=bool(rec.get("fired", False)),
             r_m=float(p.get("r_m", 0.0)), theta_rad=float(p.get("theta_rad", 0.0)),
+            object=str(m.get("object", "")), adapted=bool(m.get("adapted", True)),
         ))
     return out
 
@@ -134,6 +139,77 @@ def success_rates(rows: list[TrialRow]) -> dict:
         if i and i["n"]:
             out["gated_vs_blind"] = _two_by_two(blind, i)
     return out
+
+
+def outcome_counts(rows: list[TrialRow]) -> dict:
+    """{n, successes, success_rate, counts {label: n}} of the labelled rows."""
+    rs = [r for r in rows if r.label]
+    counts: dict = {}
+    for r in rs:
+        counts[r.label] = counts.get(r.label, 0) + 1
+    s = sum(is_success(r.label) for r in rs)
+    return {"n": len(rs), "successes": s, "failures": len(rs) - s,
+            "success_rate": s / len(rs) if rs else None,
+            "counts": dict(sorted(counts.items(), key=lambda kv: (not kv[0].startswith("S"),
+                                                                  kv[0])))}
+
+
+def by_object_and_adaptation(rows: list[TrialRow]) -> dict:
+    """Outcomes per (object, adapted or as taught) group, keyed "OBJECT adapted" / "OBJECT as
+    taught" (the --no-adapt control beside the adapted template)."""
+    out: dict = {}
+    for key in sorted({(r.object, r.adapted) for r in rows}):
+        name = f"{key[0] or 'object?'} {'adapted' if key[1] else 'as taught'}"
+        out[name] = outcome_counts([r for r in rows if (r.object, r.adapted) == key])
+    return out
+
+
+def compare_groups(a: list[TrialRow], b: list[TrialRow], name_a: str = "A",
+                   name_b: str = "B") -> dict:
+    """Two groups of trials side by side: outcome counts and success rate of each, and the χ²
+    (2×2) of B against A with its one-sided p for "B better than A" and the relative change."""
+    ga, gb = outcome_counts(a), outcome_counts(b)
+    return {"names": [name_a, name_b], "groups": {name_a: ga, name_b: gb},
+            "b_vs_a": _two_by_two(ga, gb)}
+
+
+def build_comparison(session_a, session_b) -> dict:
+    """Two sessions side by side (e.g. adapted and ``--no-adapt`` batches on copies of one
+    session): each one's outcomes and object/adaptation groups, and B against A."""
+    rows_a = rows_from_trials(session_a.trials())
+    rows_b = rows_from_trials(session_b.trials())
+    name_a, name_b = session_a.name, session_b.name
+    if name_a == name_b:  # two folders of the same name: tell them apart by their paths
+        name_a, name_b = str(session_a.path), str(session_b.path)
+    out = compare_groups(rows_a, rows_b, name_a, name_b)
+    out["by_object_and_adaptation"] = {name_a: by_object_and_adaptation(rows_a),
+                                       name_b: by_object_and_adaptation(rows_b)}
+    return out
+
+
+def render_comparison(cmp: dict) -> str:
+    """A comparison (``compare_groups`` / ``build_comparison``) as a side-by-side text table."""
+    na, nb = cmp["names"]
+    ga, gb = cmp["groups"][na], cmp["groups"][nb]
+    labs = sorted(set(ga["counts"]) | set(gb["counts"]), key=lambda c: (not c.startswith("S"), c))
+    w = max(len(na), len(nb), 8) + 2
+    lines = [f"  {'':<{w}}{'n':>5}" + "".join(f"{lab:>7}" for lab in labs) + f"{'success':>10}"]
+    for name, g in ((na, ga), (nb, gb)):
+        lines.append(f"  {name:<{w}}{g['n']:>5}" + "".join(f"{g['counts'].get(lab, 0):>7}"
+                                                          for lab in labs)
+                     + f"{_pct(g['success_rate']):>10}")
+    c = cmp["b_vs_a"]
+    imp = c.get("relative_improvement")
+    txt = (f"χ² = {c['chi2']:.2f}, p (one-sided, {nb} better) = {c['p_one_sided']:.2g}"
+           if c["chi2"] is not None else "χ² undefined")
+    lines.append(f"  {nb} against {na}: "
+                 f"{'—' if imp is None else f'{100 * imp:+.0f} %'} relative, {txt}")
+    for name, groups in (cmp.get("by_object_and_adaptation") or {}).items():
+        if len(groups) > 1:
+            lines.append(f"  {name} by object: " + "; ".join(
+                f"{k} {g['successes']}/{g['n']} ({_pct(g['success_rate'])})"
+                for k, g in groups.items()))
+    return "\n".join(lines)
 
 
 def decision_times(rows: list[TrialRow], bin_s: float = 0.5) -> dict:
@@ -259,6 +335,7 @@ def build_report(session) -> dict:
         "recovery_by_decision_time": recovery_by_decision_time(rows),
         "earliest_failure_decisions": earliest_failure_decisions(rows),
         "outcome_by_perturbation": outcome_by_perturbation(rows),
+        "by_object_and_adaptation": by_object_and_adaptation(rows),
     }
 
 
@@ -322,6 +399,13 @@ def render_text(rep: dict) -> str:
                if c["chi2"] is not None else "χ² undefined")
         lines.append(f"  {name}: {'—' if imp is None else f'{100 * imp:+.0f} %'}, {txt}")
     lines.append("")
+    groups = rep.get("by_object_and_adaptation") or {}
+    if len(groups) > 1:
+        lines.append("Success by object and adaptation (--no-adapt: as taught)")
+        for k, g in groups.items():
+            lines.append(f"  {k:<34}{g['successes']:>4} / {g['n']:<4} {_pct(g['success_rate']):>8}"
+                         "   " + ", ".join(f"{lab} {n}" for lab, n in g["counts"].items()))
+        lines.append("")
     pa = rep["prediction_accuracy"]
     if any(v["decided"] for v in pa.values()):
         lines.append("Prediction true-positive rates (decided trials)")

@@ -22,6 +22,9 @@ from teachtool.interaction_classes import (  # noqa: F401 - re-exported for call
     ALIASES, InteractionClass, _is_num, builtin_classes, load_classes, resolve_class,
 )
 from teachtool.keypoints import Keypoint, unwrap_rotvec, validate_indices
+from teachtool.object_geometry import (
+    DEFAULT_REST, RestGeometry, away_from_thumb, surface_point_delta,
+)
 from teachtool.types import ObjectSpec
 
 #: Version of the template storage dict.
@@ -260,13 +263,14 @@ def template_from_dict(d: Mapping, demo_pose: np.ndarray | None = None,
 
 
 def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 0.0),
-          lift_height_m: float | None = None) -> np.ndarray:
+          lift_height_m: float | None = None, support: RestGeometry = DEFAULT_REST) -> np.ndarray:
     """Keypoint poses T = R + Δ (K, 6) for ``target`` where the demo used ``taught``:
     ``adapt(template, taught, target, object_offset_m=..., lift_height_m=...)``.
 
     dr = target.radius_m - taught.radius_m; ``object_offset_m`` (3,) is where the target sits
     relative to the taught object (base frame, m); ``lift_height_m`` is an extra lift height for
-    classes with a lift gain (None: as taught). See the module docstring for each coefficient.
+    classes with a lift gain (None: as taught); ``support`` the recess the objects rest in (for
+    classes with a ``surface_point``). See ``interaction_classes`` for each coefficient.
 
     Also accepted: ``adapt(template, demo_pose, taught, target, ...)`` with the demonstration's
     poses (N, 6) as the source of R (the replay module calls it so)."""
@@ -298,15 +302,26 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
     dr = float(target.radius_m - taught.radius_m)
     thumb = np.asarray(template.thumb_axis, dtype=float)
     out = R0.copy()
+    prev_dp, prev_w = np.zeros(3), np.zeros(3)
     for j, kp in enumerate(template.keypoints):
         c = resolve_class(kp.class_name, template.classes)
         rot = Rotation.from_rotvec(R0[j, 3:])
-        dp = np.asarray(c.offset_gain) * off
+        # A holding keypoint keeps the grip of the one before: the object sits in the hand
+        # where it sat there, so the hand keeps that keypoint's change for the object's size
+        # (the object's position is each class's own offset_gain, not inherited twice).
+        dp = prev_dp.copy() if c.holds else np.zeros(3)
+        w = prev_w.copy() if c.holds else np.zeros(3)
         dp = dp + dr * (c.dr_thumb * rot.apply(thumb) + rot.apply(np.asarray(c.dr_tool))
                         + np.asarray(c.dr_base))
+        if c.surface_point is not None:
+            dp = dp + surface_point_delta(taught, target, c.surface_point,
+                                          away_from_thumb(R0[j, 3:], thumb), support)
+        prev_dp = dp.copy()
+        dp = dp + np.asarray(c.offset_gain) * off
         dp[2] += c.lift_gain * lift
         out[j, :3] = R0[j, :3] + dp
-        w = dr * (np.asarray(c.rot_tool_per_m) + c.rot_thumb_per_m * thumb)
+        w = w + dr * (np.asarray(c.rot_tool_per_m) + c.rot_thumb_per_m * thumb)
+        prev_w = w
         if np.any(w):
             new = (rot * Rotation.from_rotvec(w)).as_rotvec()
             # Keep the same branch of the rotation vector as the taught pose (near 180 degrees

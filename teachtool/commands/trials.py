@@ -58,6 +58,10 @@ def register(sub) -> None:
                    help="ramp-in steps, samples (default 4)")
     p.add_argument("--warmup", type=int, default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
+    p.add_argument("--no-adapt", action="store_true",
+                   help="replay the taught keypoints unchanged, whatever --object (the control "
+                        "that shows what adaptation T = R + Δ adds); each trial records "
+                        "adapted = false")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     add_rig_options(p)
     add_common(p)
@@ -82,6 +86,9 @@ def register(sub) -> None:
                                    "outcome, recovery rate by decision time, and outcome against "
                                    "perturbation direction and size.")
     r.add_argument("session", metavar="SESSION")
+    r.add_argument("other", metavar="OTHER", nargs="?", default=None,
+                   help="a second session: report the two side by side (outcomes, success "
+                        "rates, χ² of OTHER against SESSION), e.g. adapted against --no-adapt")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)
@@ -135,7 +142,8 @@ def cmd_trials(args) -> int:
     check_operator(args.arm or args.rig, args.skin or args.rig, args.operator)
     session = _open(args)
     target = ObjectSpec.parse(args.object) if args.object else None
-    plan_inputs = plan_inputs_from_session(session, target)
+    plan_inputs = plan_inputs_from_session(session, target,
+                                           adapt_to_target=not getattr(args, "no_adapt", False))
     model_path = None
     if args.predict:
         mp = resolve_model(args.predict, getattr(args, "models_dir", None))
@@ -195,12 +203,16 @@ def cmd_trials(args) -> int:
     out["seed"] = args.seed
     out["perturb_mm"] = args.perturb_mm
     out["object"] = cfg.object_spec
+    out["adapted"] = plan_inputs["adapted"]
     if args.json:
         emit_json(out)
     else:
         print(f"{summary.n_done} trials in {session.path}/trials "
               f"({out['seconds_per_trial'] or 0:.2f} s/trial)"
               + (" — interrupted, finished trials kept" if summary.interrupted else ""))
+        print(f"  object {cfg.object_spec}, template "
+              + ("adapted to it (T = R + Δ)" if plan_inputs["adapted"]
+                 else f"replayed as taught on {plan_inputs['taught_object']} (--no-adapt)"))
         for code, c in out["counts"].items():
             print(f"  {code:<11}{c:>5}  {100 * c / max(summary.n_done, 1):5.1f} %")
         if out["success_rate"] is not None:
@@ -235,6 +247,8 @@ def cmd_report(args) -> int:
     from teachtool.report import build_report, render_text, write_plots
 
     session = _open(args)
+    if args.other is not None:
+        return _report_two(args, session)
     rep = build_report(session)
     if rep["trials"] == 0:
         raise UserError(f"{session.path}: no finished trials to report (run 'teachtool trials "
@@ -247,4 +261,25 @@ def cmd_report(args) -> int:
         print(render_text(rep))
         for p in rep.get("plots", []):
             print(f"wrote {p}")
+    return 0
+
+
+def _report_two(args, session) -> int:
+    """``report A B``: two sessions side by side."""
+    from teachtool.config import resolve_session
+    from teachtool.report import build_comparison, render_comparison
+    from teachtool.session import Session
+
+    if args.plot:
+        raise UserError("--plot works on one session; run 'teachtool report SESSION --plot DIR' "
+                        "for each")
+    other = Session.open(resolve_session(args.other, getattr(args, "sessions_dir", None)))
+    cmp = build_comparison(session, other)
+    for name, g in cmp["groups"].items():
+        if g["n"] == 0:
+            raise UserError(f"{name}: no finished, labelled trials to compare")
+    if args.json:
+        emit_json(cmp)
+    else:
+        print(render_comparison(cmp))
     return 0

@@ -125,7 +125,7 @@ class AuthorModel:
         from teachtool.class_suggestions import suggest_classes
 
         return list(suggest_classes(self.t_s, self.pose, [kp.index for kp in self.keypoints],
-                                    self._act, self._motion))
+                                    self._act, self._motion, classes=self.class_table))
 
     def _resuggest(self, keep: dict[int, str]) -> None:
         """Suggestions for the current keypoints; a keypoint keeps the class in ``keep`` (sample

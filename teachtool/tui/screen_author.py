@@ -344,14 +344,28 @@ def selected_text(m, sel: int | None, errs: list[float]) -> Text:
 
 
 def preview_text(m, poses: np.ndarray, taught: str, target: str, off_m) -> Text:
-    """The adapted keypoints next to the taught ones: Δ position per keypoint, mm."""
-    t = Text(no_wrap=True)
+    """The adapted keypoints T beside the taught ones R: position of each (mm, base frame), and
+    Δ = T − R per keypoint (mm, and the rotation between them in degrees)."""
+    from scipy.spatial.transform import Rotation
+
+    t = Text(no_wrap=True, overflow="ellipsis")
     t.append(f"{taught} → {target}, moved ({off_m[0] * 1000:g}, {off_m[1] * 1000:g}) mm\n",
              style="bold")
-    t.append(" #  class           Δx mm  Δy mm  Δz mm  Δrot °\n", style="dim")
+    t.append("# class      taught x, y, z mm    adapted x, y, z mm       Δx    Δy    Δz   Δ°\n",
+             style="dim")
     for j, (kp, cls) in enumerate(zip(m.keypoints, m.classes)):
-        d = poses[j] - m.pose[kp.index]
-        t.append(f"{j:2d}  {(cls or '-')[:14]:<14} {d[0] * 1000:6.1f} {d[1] * 1000:6.1f} "
-                 f"{d[2] * 1000:6.1f} {math.degrees(float(np.linalg.norm(d[3:]))):6.1f}\n")
+        r = m.pose[kp.index]
+        a = poses[j]
+        d = (a[:3] - r[:3]) * 1000.0
+        # The angle of the rotation from the taught to the adapted orientation (not the
+        # difference of rotation vectors, which is no angle away from zero).
+        ang = math.degrees((Rotation.from_rotvec(r[3:]).inv()
+                            * Rotation.from_rotvec(a[3:])).magnitude())
+        moved = bool(np.any(np.abs(d) >= 0.05) or ang >= 0.05)
+        t.append(f"{j} {(cls or '-')[:10]:<10}"
+                 + "".join(f"{v * 1000:7.1f}" for v in r[:3]) + " "
+                 + "".join(f"{v * 1000:7.1f}" for v in a[:3]) + " ")
+        t.append("".join(f"{v:6.1f}" for v in d) + f"{ang:5.1f}\n",
+                 style="bold" if moved else "dim")
     t.rstrip()
     return t

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import shutil
 
+import numpy as np
 import pytest
 
 from teachtool.cli import main
@@ -149,3 +150,56 @@ def test_a_closed_pipe_is_not_a_traceback(tmp_path):
     err = p.stderr.read().decode()
     assert p.wait(timeout=60) == 0, err
     assert "Traceback" not in err
+
+
+def _sample_copy(tmp_path):
+    """A fresh copy of the shipped session without trials."""
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[2] / "sessions" / "sample"
+    root = tmp_path / "sessions"
+    shutil.copytree(src, root / "s", ignore=shutil.ignore_patterns("trials"))
+    return root
+
+
+def test_no_adapt_replays_exactly_the_taught_keypoints(tmp_path, capsys):
+    """--no-adapt on another object: every keypoint sample commands the taught keypoint pose,
+    and each trial records adapted = false; without it the keypoints move."""
+    root = _sample_copy(tmp_path)
+    s = Session.open(root / "s")
+    demo = s.load_demo()
+    idx = [kp["index"] for kp in s.load_template()["keypoints"]]
+    taught = np.asarray(demo.pose)[idx]
+    out = run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--object", "sphere:50",
+                            "--no-adapt", "--n", "1", "--perturb-mm", "0", "--workers", "1",
+                            "--json"])
+    assert out["adapted"] is False and out["object"].startswith("sphere:50")
+    t = Session.open(root / "s").load_trial(0)
+    assert t.meta["adapted"] is False and t.meta["taught_object"] == "sphere:60:34"
+    cmd = np.column_stack([t.recording.extra[c] for c in
+                           ("cmd_x", "cmd_y", "cmd_z", "cmd_rx", "cmd_ry", "cmd_rz")])
+    k = np.asarray(idx) - idx[0]
+    np.testing.assert_allclose(cmd[k], taught, rtol=0, atol=1e-12)
+    out = run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--object", "sphere:50",
+                            "--n", "1", "--perturb-mm", "0", "--workers", "1", "--json"])
+    assert out["adapted"] is True
+    t = Session.open(root / "s").load_trial(1)
+    assert t.meta["adapted"] is True
+    cmd = np.column_stack([t.recording.extra[c] for c in
+                           ("cmd_x", "cmd_y", "cmd_z", "cmd_rx", "cmd_ry", "cmd_rz")])
+    assert np.abs(cmd[k[1:4], :3] - taught[1:4, :3]).max() > 0.003  # the grasp moved
+    # The report groups the two; report A B puts two sessions side by side.
+    rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json"])
+    assert set(rep["by_object_and_adaptation"]) == {"sphere:50:34 adapted",
+                                                    "sphere:50:34 as taught"}
+    shutil.copytree(root / "s", root / "t")
+    cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "t", "--json"])
+    assert cmp_["names"] == ["s", "t"] and cmp_["groups"]["s"]["n"] == 2
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "report", "s", "t"]) == 0
+    text = capsys.readouterr().out
+    assert "t against s" in text and "success" in text
+    # A second session without trials: a one-line usage error, not a traceback.
+    shutil.copytree(root / "s", root / "u", ignore=shutil.ignore_patterns("trials"))
+    assert main(["--sessions-dir", str(root), "report", "s", "u"]) == 2
+    assert main(["--sessions-dir", str(root), "report", "s", "nosuch"]) == 2

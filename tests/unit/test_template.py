@@ -53,12 +53,25 @@ def test_builtin_classes_are_documented():
         resolve_class("grab", cl)
 
 
-def test_sphere_70_moves_contacts_along_the_thumb_axis():
+def _old_style_classes():
+    """Classes written with the per-dr coefficients (as user class files may be)."""
+    from teachtool.interaction_classes import InteractionClass
+
+    cl = builtin_classes()
+    cl["toward_thumb"] = InteractionClass("toward_thumb", offset_gain=(1.0, 1.0, 1.0),
+                                          dr_thumb=1.0)
+    cl["away_thumb"] = InteractionClass("away_thumb", offset_gain=(1.0, 1.0, 1.0),
+                                        dr_thumb=-1.0)
+    cl["turn"] = InteractionClass("turn", rot_tool_per_m=(5.0, 0.0, 0.0))
+    return cl
+
+
+def test_dr_thumb_moves_contacts_along_the_thumb_axis():
     # Two different tool orientations: the thumb direction turns with the hand.
     rvs = [[math.pi - 0.1, 0, 0], [0, 0, 0.7], [0.3, -0.2, 0.1], [0, 0, 0], [1.0, 0, 0],
            [0, 0, 0]]
-    tpl = _template(["approach", "thumb_contact", "finger_contact", "lift", "release", "free"],
-                    rvs)
+    tpl = _template(["free", "toward_thumb", "away_thumb", "carry", "release", "free"], rvs)
+    tpl.classes = _old_style_classes()
     R = tpl.poses
     T = adapt(tpl, S60, S70)
     d = T - R
@@ -78,9 +91,14 @@ def test_sphere_70_moves_contacts_along_the_thumb_axis():
 
 
 def test_thumb_axis_of_the_template_is_used():
-    tpl = _template(["free", "thumb_contact", "free"], [[0, 0, 0]] * 3, thumb_axis=(1.0, 0, 0))
+    tpl = _template(["free", "toward_thumb", "free"], [[0, 0, 0]] * 3, thumb_axis=(1.0, 0, 0))
+    tpl.classes = _old_style_classes()
     d = adapt(tpl, S60, S70) - tpl.poses
     np.testing.assert_allclose(d[1, :3], [0.005, 0, 0], atol=1e-12)
+    # A surface point's "away from the thumb" turns with the thumb axis too.
+    tpl = _template(["free", "thumb_contact", "free"], [[0, 0, 0]] * 3, thumb_axis=(0, 1.0, 0))
+    d = adapt(tpl, S60, S70) - tpl.poses
+    np.testing.assert_allclose(d[1, :2], [0, 0.005], atol=1e-12)  # the flank at +y: +5 mm
 
 
 def test_offset_and_lift_follow_the_classes():
@@ -96,15 +114,15 @@ def test_offset_and_lift_follow_the_classes():
         adapt(tpl, S60, S60, object_offset_m=(1, 2))
 
 
-def test_reorient_rotates_in_proportion_to_dr():
+def test_rot_tool_per_m_rotates_in_proportion_to_dr():
     rv0 = [0.2, -0.4, 1.1]
-    tpl = _template(["free", "reorient", "free"], [rv0] * 3)
+    tpl = _template(["free", "turn", "free"], [rv0] * 3)
+    tpl.classes = _old_style_classes()
     T = adapt(tpl, S60, S70)
     r0 = Rotation.from_rotvec(tpl.poses[1, 3:])
     r1 = Rotation.from_rotvec(T[1, 3:])
     rel = (r0.inv() * r1).as_rotvec()  # in the tool frame
-    w = builtin_classes()["reorient"].rot_tool_per_m
-    np.testing.assert_allclose(rel, 0.005 * np.asarray(w), atol=1e-12)
+    np.testing.assert_allclose(rel, 0.005 * np.array([5.0, 0, 0]), atol=1e-12)
     np.testing.assert_allclose(T[1, :3], tpl.poses[1, :3], atol=1e-12)
     T2 = adapt(tpl, S60, ObjectSpec.parse("sphere:80"))
     ang1 = (r0.inv() * r1).magnitude()
@@ -146,7 +164,7 @@ def test_user_classes_from_toml(tmp_path):
         'offset_gain = [1.0, 1.0, 0.0]\n'
     )
     cl = load_classes(f)
-    assert cl["wrap"].dr_thumb == 1.0 and cl["wrap"].dr_base == (0.0, 0.0, 1.0)
+    assert cl["wrap"].surface_point == (-1.0, 0.0) and cl["wrap"].dr_base == (0.0, 0.0, 1.0)
     assert cl["wrap"].offset_gain == (1.0, 1.0, 1.0)
     assert cl["wrap"].source == f"{f}:1"
     assert cl["approach"].offset_gain == (1.0, 1.0, 0.0)  # a user file may override a built-in
@@ -154,7 +172,9 @@ def test_user_classes_from_toml(tmp_path):
     tpl = _template(["free", "wrap", "free"], [[0, 0, 0]] * 3)
     tpl.classes = cl
     d = adapt(tpl, S60, S70) - tpl.poses
-    np.testing.assert_allclose(d[1, :3], [0, 0.005, 0.005], atol=1e-12)
+    # like thumb_contact (the flank facing the thumb, at +y here, moves +5 mm in y, and the
+    # centre's rest height +5.0755 mm) plus its own dr_base (+5 mm up).
+    np.testing.assert_allclose(d[1, :3], [0, 0.005, 0.0050755355 + 0.005], atol=1e-9)
 
 
 @pytest.mark.parametrize("text,match,line", [

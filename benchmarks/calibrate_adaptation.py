@@ -1,0 +1,138 @@
+"""Calibrate the finger-contact surface point of the built-in interaction classes on the twin.
+
+The shipped template (``sessions/sample``, taught on the 60 mm sphere) is replayed on spheres of
+other sizes with its grasp keypoints (approach, contact, close, lift: the keypoints 1..4 of the
+template) moved by a wrist shift dx along the direction away from the thumb (+x on the twin),
+and the hand kept at the height above the object's centre it had when taught (the surface
+point's s_z = 0: Δz = Δz_c, the change of the centre's rest height in the recess). For each
+size the success rate is measured for each dx, with the paper's 5 mm perturbation and the twin's
+posture variation, the same trial seeds for every cell. The best dx per size, against the radius
+change dr, is fitted through the origin as dx = s_a · dr: s_a is the finger contact's surface
+point (``surface_point = [s_a, 0]`` in ``teachtool/data/classes.toml``).
+
+Usage (2 workers; ~0.5 s per trial per free core):
+  nice -n 10 python benchmarks/calibrate_adaptation.py --sizes 40,45,50,55,65,70,75 \\
+      --dx-mm=-8,-6,-4,-2,0,2,4,6,8,10 --n 10
+
+Skin model off (outcomes do not depend on it), as in ``tune_twin.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+_STATE: dict = {}
+
+
+def _load():
+    if "tpl" not in _STATE:
+        from teachtool.session import Session
+        from teachtool.template import template_from_dict
+
+        s = Session.open(ROOT / "sessions" / "sample")
+        demo = s.load_demo()
+        tpl = template_from_dict(s.load_template(), n_samples=len(demo))
+        _STATE.update(tpl=tpl, t_s=list(demo.t_s), R0=np.asarray(demo.pose)[tpl.indices],
+                      taught=s.meta.get("object", "sphere:60:34"))
+    return _STATE
+
+
+def _rig(spec: str):
+    key = ("rig", spec)
+    if key not in _STATE:
+        from teachtool.rig.base import RigOptions
+        from teachtool.rig.twin.rig import make_twin_rig
+        from teachtool.types import ObjectSpec
+
+        class _NoSkin:
+            def reset(self, seed): ...
+
+            def step(self, f, b, t):
+                return np.zeros(32, dtype=np.int64)
+
+        rig = make_twin_rig(RigOptions(object=ObjectSpec.parse(spec)), skin_model=_NoSkin())
+        rig.connect()
+        _STATE[key] = rig
+    return _STATE[key]
+
+
+def _trial(job):
+    from teachtool.object_geometry import rest_centre_z
+    from teachtool.replay import make_plan, run_trial
+    from teachtool.types import ObjectSpec
+
+    spec, dx_mm, ts = job
+    st = _load()
+    obj, taught = ObjectSpec.parse(spec), ObjectSpec.parse(st["taught"])
+    kp = st["R0"].copy()
+    kp[1:5, 0] += dx_mm / 1000.0
+    kp[1:5, 2] += rest_centre_z(obj) - rest_centre_z(taught)
+    plan = make_plan({"template": st["tpl"], "t_s": st["t_s"], "keypoint_poses": kp.tolist(),
+                      "rate_hz": 10.0, "taper_s": 1.0}, ts.perturbation)
+    return spec, dx_mm, run_trial(_rig(spec), plan, seed=ts.seed).meta.get("label")
+
+
+def main(argv=None) -> int:
+    from machine import machine
+
+    from teachtool.experiment import trial_specs
+    from teachtool.types import ObjectSpec
+
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", default="40,45,50,55,65,70,75", help="sphere diameters, mm")
+    ap.add_argument("--dx-mm", default="-8,-6,-4,-2,0,2,4,6,8,10", help="wrist shifts, mm")
+    ap.add_argument("--n", type=int, default=10, help="trials per cell")
+    ap.add_argument("--seed", type=int, default=11, help="batch seed (same trials per cell)")
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args(argv)
+    sizes = [float(v) for v in a.sizes.split(",")]
+    dxs = [float(v) for v in a.dx_mm.split(",")]
+    specs = trial_specs(a.n, a.seed, 0.005, "open-loop")
+    objs = [ObjectSpec.parse(f"sphere:{d:g}:34").spec for d in sizes]
+    jobs = [(o, dx, s) for o in objs for dx in dxs for s in specs]
+    t0 = time.perf_counter()
+    with mp.get_context("fork").Pool(a.workers) as pool:
+        res = pool.map(_trial, jobs, chunksize=2)
+    wall = time.perf_counter() - t0
+    print(f"{time.strftime('%Y-%m-%d')}, {machine()}; {len(jobs)} trials in {wall:.0f} s wall; "
+          f"{a.n} trials per cell, seed {a.seed}, perturbation r <= 5 mm")
+    print()
+    print("| sphere | dr mm | " + " | ".join(f"dx {dx:+g}" for dx in dxs) + " | best dx mm |")
+    print("| --- | --- | " + " | ".join("---" for _ in dxs) + " | --- |")
+    taught_r = ObjectSpec.parse(_load()["taught"]).radius_m
+    pts = []
+    for o, d in zip(objs, sizes):
+        succ = [sum(1 for (oo, x, lab) in res if oo == o and x == dx and lab == "S1")
+                for dx in dxs]
+        best = max(succ)
+        # The middle of the best cells (a plateau of equal rates is centred, not its edge).
+        best_dx = float(np.mean([dx for dx, s in zip(dxs, succ) if s == best]))
+        dr_mm = (ObjectSpec.parse(o).radius_m - taught_r) * 1000
+        pts.append((dr_mm, best_dx, best))
+        print(f"| {d:g} mm | {dr_mm:+.1f} | " + " | ".join(f"{s}/{a.n}" for s in succ)
+              + f" | {best_dx:+.1f} |")
+    dr = np.array([p[0] for p in pts])
+    bx = np.array([p[1] for p in pts])
+    w = np.array([max(p[2], 0.5) for p in pts])  # a size no dx grasps says little: less weight
+    s_a = float((w * dr * bx).sum() / (w * dr * dr).sum())
+    print()
+    print(f"fit through the origin, weighted by the best success: dx = {s_a:+.2f} · dr "
+          f"(surface_point s_a = {s_a:+.2f}); smaller spheres (dr < 0) alone: "
+          f"{float((dr[dr < 0] * bx[dr < 0]).sum() / (dr[dr < 0] ** 2).sum()):+.2f}, larger: "
+          f"{float((dr[dr > 0] * bx[dr > 0]).sum() / (dr[dr > 0] ** 2).sum()):+.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
