@@ -122,15 +122,31 @@ def main(argv=None) -> int:
         pts.append((dr_mm, best_dx, best))
         print(f"| {d:g} mm | {dr_mm:+.1f} | " + " | ".join(f"{s}/{a.n}" for s in succ)
               + f" | {best_dx:+.1f} |")
-    dr = np.array([p[0] for p in pts])
-    bx = np.array([p[1] for p in pts])
-    w = np.array([max(p[2], 0.5) for p in pts])  # a size no dx grasps says little: less weight
-    s_a = float((w * dr * bx).sum() / (w * dr * dr).sum())
+    # The surface point s_a (dx = s_a · dr) that grasps best over the sizes on each side of
+    # the taught one, the success at dx read off the table by linear interpolation.
+    table = {o: [sum(1 for (oo, x, lab) in res if oo == o and x == dx and lab == "S1")
+                 for dx in dxs] for o in objs}
+    cands = np.round(np.arange(-1.5, 1.51, 0.25), 2)
     print()
-    print(f"fit through the origin, weighted by the best success: dx = {s_a:+.2f} · dr "
-          f"(surface_point s_a = {s_a:+.2f}); smaller spheres (dr < 0) alone: "
-          f"{float((dr[dr < 0] * bx[dr < 0]).sum() / (dr[dr < 0] ** 2).sum()):+.2f}, larger: "
-          f"{float((dr[dr > 0] * bx[dr > 0]).sum() / (dr[dr > 0] ** 2).sum()):+.2f}")
+    print("| s_a | " + " | ".join(f"{d:g} mm" for d in sizes) + " | smaller | larger |")
+    print("| --- | " + " | ".join("---" for _ in sizes) + " | --- | --- |")
+    best = {"smaller": (-1, None), "larger": (-1, None)}
+    for sa in cands:
+        got = []
+        for (dr_mm, _, _), o in zip(pts, objs):
+            x = sa * dr_mm
+            got.append(float(np.interp(x, dxs, table[o])) if dxs[0] <= x <= dxs[-1] else 0.0)
+        sm = sum(g for g, p in zip(got, pts) if p[0] < 0)
+        lg = sum(g for g, p in zip(got, pts) if p[0] > 0)
+        for side, v in (("smaller", sm), ("larger", lg)):
+            if v > best[side][0]:
+                best[side] = (v, sa)
+        print(f"| {sa:+.2f} | " + " | ".join(f"{g:.1f}" for g in got) + f" | {sm:.1f} | "
+              f"{lg:.1f} |")
+    print()
+    print(f"best s_a: smaller spheres {best['smaller'][1]:+.2f} ({best['smaller'][0]:.1f} "
+          f"successes), larger {best['larger'][1]:+.2f} ({best['larger'][0]:.1f}); "
+          f"out of {a.n} per size (interpolated between the dx cells)")
     return 0
 
 

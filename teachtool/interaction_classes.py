@@ -26,6 +26,10 @@ here a class is data, a handful of coefficients (all default 0):
   along a, the horizontal direction from the thumb to the fingertips, h2 the half height (m).
   For a sphere (sin θ, cos θ) is the point at polar angle θ from its top: (0, 1) the top,
   (−1, 0) the flank facing the thumb.
+- ``surface_point_smaller`` (2,) or absent: the point followed instead when the object is
+  smaller than the taught one (its half width along a shrinks): a grasp between the thumb and
+  the fingers is limited by the side that loses the object, the fingers' side when it grows and
+  the thumb's when it shrinks.
 - ``holds``: the hand holds the object as it was holding it at the keypoint before: this
   keypoint starts from that keypoint's Δ for the object's size (position and rotation; not its
   offset and lift terms), then adds its own terms.
@@ -56,7 +60,7 @@ ALIASES = {"none": "free"}
 
 _VEC_FIELDS = ("offset_gain", "dr_tool", "dr_base", "rot_tool_per_m")
 _NUM_FIELDS = ("dr_thumb", "rot_thumb_per_m", "lift_gain")
-_PAIR_FIELDS = ("surface_point",)
+_PAIR_FIELDS = ("surface_point", "surface_point_smaller")
 _BOOL_FIELDS = ("holds",)
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -76,6 +80,7 @@ class InteractionClass:
     rot_thumb_per_m: float = 0.0
     lift_gain: float = 0.0
     surface_point: tuple[float, float] | None = None
+    surface_point_smaller: tuple[float, float] | None = None
     holds: bool = False
     #: Where it was defined: "built-in" or "FILE:LINE".
     source: str = "built-in"
@@ -90,8 +95,14 @@ class InteractionClass:
             parts.append("follows the object's position" if g == (1.0, 1.0, 1.0)
                          else f"follows the object's offset x{g[0]:g}, y{g[1]:g}, z{g[2]:g}")
         if self.surface_point is not None:
-            parts.append(f"keeps to {surface_point_words(self.surface_point)} as its size "
-                         "changes (centre height in the recess, half width, half height)")
+            if self.surface_point_smaller is not None:
+                parts.append(f"keeps to {surface_point_words(self.surface_point)} when the "
+                             f"object is larger, to "
+                             f"{surface_point_words(self.surface_point_smaller)} when smaller "
+                             "(centre height in the recess, half width, half height)")
+            else:
+                parts.append(f"keeps to {surface_point_words(self.surface_point)} as its size "
+                             "changes (centre height in the recess, half width, half height)")
         if self.dr_thumb:
             sign = "toward" if self.dr_thumb > 0 else "away from"
             mag = abs(self.dr_thumb)
@@ -214,6 +225,10 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                     raise FileFormatError(path, f"class {name!r}: {key} must be a number, got "
                                           f"{val!r}", line=kline, column=key)
                 kw[key] = float(val)
+        if "surface_point" in tab and "surface_point_smaller" not in tab:
+            # A class that names its own point follows it both ways, not the point a smaller
+            # object took in the class it is like.
+            kw["surface_point_smaller"] = None
         out[name] = InteractionClass(name=name, source=f"{path}:{line}" if line else path, **kw)
     return out
 

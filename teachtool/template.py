@@ -23,7 +23,7 @@ from teachtool.interaction_classes import (  # noqa: F401 - re-exported for call
 )
 from teachtool.keypoints import Keypoint, unwrap_rotvec, validate_indices
 from teachtool.object_geometry import (
-    DEFAULT_REST, RestGeometry, away_from_thumb, surface_point_delta,
+    DEFAULT_REST, RestGeometry, away_from_thumb, half_width_m, surface_point_delta,
 )
 from teachtool.types import ObjectSpec
 
@@ -314,8 +314,12 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
         dp = dp + dr * (c.dr_thumb * rot.apply(thumb) + rot.apply(np.asarray(c.dr_tool))
                         + np.asarray(c.dr_base))
         if c.surface_point is not None:
-            dp = dp + surface_point_delta(taught, target, c.surface_point,
-                                          away_from_thumb(R0[j, 3:], thumb), support)
+            a = away_from_thumb(R0[j, 3:], thumb)
+            point = c.surface_point
+            if (c.surface_point_smaller is not None
+                    and half_width_m(target, a) < half_width_m(taught, a)):
+                point = c.surface_point_smaller
+            dp = dp + surface_point_delta(taught, target, point, a, support)
         prev_dp = dp.copy()
         dp = dp + np.asarray(c.offset_gain) * off
         dp[2] += c.lift_gain * lift

@@ -72,3 +72,83 @@ def _twin_template(classes):
                                                                 0, 0, 0]))
            for i, c in enumerate(classes)]
     return Template(len(classes) * 10, kps, thumb_axis=(-1.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("text,match,line", [
+    ("[classes.grip]\nsurface_point = [1.0]\n", "surface_point must be a list of 2 numbers", 2),
+    ("[classes.grip]\n\nsurface_point = \"top\"\n", "surface_point must be a list of 2", 3),
+    ("[classes.grip]\nholds = 1\n", "holds must be true or false", 2),
+])
+def test_bad_geometry_fields_name_the_line(tmp_path, text, match, line):
+    f = tmp_path / "c.toml"
+    f.write_text(text)
+    with pytest.raises(FileFormatError, match=match) as e:
+        load_classes(f)
+    assert e.value.line == line and str(f) in str(e.value)
+
+
+def test_user_class_with_a_surface_point_and_holds(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('[classes.top_press]\nlike = "finger_contact"\nsurface_point = [0.0, 1.0]\n\n'
+                 '[classes.hold_up]\nholds = true\nlift_gain = 1.0\n')
+    cl = load_classes(f)
+    assert cl["top_press"].offset_gain == (1.0, 1.0, 1.0)  # from finger_contact
+    tpl = _twin_template(["free", "top_press", "hold_up", "free"])
+    tpl.classes = cl
+    d = adapt(tpl, S60, S50, lift_height_m=0.01) - tpl.poses
+    top = ZC[50] - ZC[60] - 0.005  # the top comes down by the centre's drop and by dr
+    np.testing.assert_allclose(d[1], [0, 0, top, 0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(d[2], [0, 0, top + 0.01, 0, 0, 0], atol=1e-9)  # holds it, lifts
+    np.testing.assert_allclose(d[[0, 3]], 0, atol=1e-12)
+    assert "top" in cl["top_press"].effect() and "grip" in cl["hold_up"].effect()
+
+
+# Hand-computed Δ (m) of each built-in class, hand palm down (a = +x), thumb along tool -x:
+# sphere 70 (dr = +5 mm, larger: the finger classes follow the far flank (1, 0)):
+#   Δz_c = 0.0475168880 - 0.0424413525 = +0.0050755355
+# sphere 50 (dr = -5 mm, smaller: the finger classes follow the flank facing the thumb (-1, 0)):
+#   Δz_c = 0.0373374738 - 0.0424413525 = -0.0051038787
+# box 50x40x50 (half width along x 25 mm, 5 mm less; smaller): Δz_c = 0.038 - 0.0424413525
+FINGER_70 = [0.005, 0.0, 0.0050755355]
+THUMB_70 = [-0.005, 0.0, 0.0050755355]
+FINGER_50 = [0.005, 0.0, -0.0051038787]
+THUMB_50 = [0.005, 0.0, -0.0051038787]
+FINGER_BOX = [0.005, 0.0, -0.0044413525]
+
+
+@pytest.mark.parametrize("target,finger,thumb", [
+    (S70, FINGER_70, THUMB_70), (S50, FINGER_50, THUMB_50), (BOX, FINGER_BOX, FINGER_BOX),
+])
+def test_builtin_classes_against_hand_computed_values(target, finger, thumb):
+    names = ["free", "approach", "finger_contact", "thumb_contact", "reorient", "lift",
+             "carry", "release", "free"]
+    tpl = _twin_template(names)
+    lift = 0.02
+    d = adapt(tpl, S60, target, lift_height_m=lift) - tpl.poses
+    want = {"approach": finger, "finger_contact": finger, "thumb_contact": thumb,
+            "reorient": finger}
+    for j, n in enumerate(names):
+        if n in want:
+            np.testing.assert_allclose(d[j, :3], want[n], atol=1e-9, err_msg=n)
+    # lift holds the grip of the keypoint before it (reorient) and rises by the lift height
+    np.testing.assert_allclose(d[5, :3], np.asarray(finger) + [0, 0, lift], atol=1e-9)
+    np.testing.assert_allclose(d[6, :3], [0, 0, lift], atol=1e-12)  # carry: a fixed place
+    np.testing.assert_allclose(d[[0, 7, 8]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(d[:, 3:], 0.0, atol=1e-12)  # no class turns the hand
+    # The taught object: nothing moves.
+    np.testing.assert_allclose(adapt(tpl, S60, S60), tpl.poses, atol=1e-12)
+
+
+def test_suggestion_reasons_say_what_the_class_follows():
+    from teachtool.class_suggestions import suggest_classes
+    from teachtool.keypoints import propose_keypoints
+    from teachtool.synthetic_demo import synthetic_demo
+
+    d = synthetic_demo(200, seed=3)
+    pr = propose_keypoints(d.t_s, d.pose, d.skin, k=7)
+    sug = suggest_classes(d.t_s, d.pose, pr.indices, pr.activity, pr.motion)
+    cl = builtin_classes()
+    for c, why in sug:
+        assert why.endswith("adapts: " + cl[c].effect()), (c, why)
+    assert any("flank" in why for c, why in sug if c in ("approach", "finger_contact",
+                                                           "thumb_contact"))
