@@ -67,6 +67,11 @@ class AuthorModel:
             m._take(tpl)
         else:
             m.class_table = load_classes(None)
+            # A new template's thumb direction is the rig's, as recorded with the demo (the
+            # keypoints command does the same); without one, the template's default.
+            axis = session.meta.get("thumb_axis")
+            if isinstance(axis, list) and len(axis) == 3:
+                m.thumb_axis = tuple(float(v) for v in axis)
         return m
 
     def _analyse(self) -> None:

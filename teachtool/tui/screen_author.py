@@ -349,10 +349,10 @@ def preview_text(m, poses: np.ndarray, taught: str, target: str, off_m) -> Text:
     from scipy.spatial.transform import Rotation
 
     t = Text(no_wrap=True, overflow="ellipsis")
-    t.append(f"{taught} → {target}, moved ({off_m[0] * 1000:g}, {off_m[1] * 1000:g}) mm\n",
-             style="bold")
-    t.append("# class      taught x, y, z mm    adapted x, y, z mm       Δx    Δy    Δz   Δ°\n",
-             style="dim")
+    t.append(f"{taught} → {target}, moved ({off_m[0] * 1000:g}, {off_m[1] * 1000:g}) mm; "
+             "R taught, T = R + Δ (mm)\n", style="bold")
+    t.append(f"{'#':<2}{'class':<10}{'R x':>7}{'y':>6}{'z':>6} {'T x':>7}{'y':>6}{'z':>6} "
+             f"{'Δx':>6}{'Δy':>6}{'Δz':>6}{'Δ°':>5}\n", style="dim")
     for j, (kp, cls) in enumerate(zip(m.keypoints, m.classes)):
         r = m.pose[kp.index]
         a = poses[j]
@@ -362,9 +362,11 @@ def preview_text(m, poses: np.ndarray, taught: str, target: str, off_m) -> Text:
         ang = math.degrees((Rotation.from_rotvec(r[3:]).inv()
                             * Rotation.from_rotvec(a[3:])).magnitude())
         moved = bool(np.any(np.abs(d) >= 0.05) or ang >= 0.05)
+        # x is the widest (about -120 mm on the twin); y and z get one column less so a row
+        # fits an 80-column terminal.
         t.append(f"{j} {(cls or '-')[:10]:<10}"
-                 + "".join(f"{v * 1000:7.1f}" for v in r[:3]) + " "
-                 + "".join(f"{v * 1000:7.1f}" for v in a[:3]) + " ")
+                 + "".join(f"{v[0] * 1000:7.1f}{v[1] * 1000:6.1f}{v[2] * 1000:6.1f} "
+                           for v in (r, a)))
         t.append("".join(f"{v:6.1f}" for v in d) + f"{ang:5.1f}\n",
                  style="bold" if moved else "dim")
     t.rstrip()
