@@ -14,6 +14,12 @@ Usage (2 workers; ~0.5 s per trial per free core):
   nice -n 10 python benchmarks/calibrate_adaptation.py --sizes 40,45,50,55,65,70,75 \\
       --dx-mm=-8,-6,-4,-2,0,2,4,6,8,10 --n 10
 
+  nice -n 10 python benchmarks/calibrate_adaptation.py --band --sizes 45 \
+      --dx-mm=-4,-2,0,2,4,6,8,10,12 --dz-mm=-8,0,8
+(``--band``: the twin's posture variation off and no perturbation, one trial per cell, the
+outcome code of each: where the grasp's bands lie for a size, and whether the wrist height
+matters; ``--dz-mm`` moves the grasp keypoints up or down from the centre-height rule.)
+
 Skin model off (outcomes do not depend on it), as in ``tune_twin.py``.
 """
 
@@ -50,6 +56,9 @@ def _load():
 def _rig(spec: str):
     key = ("rig", spec)
     if key not in _STATE:
+        import dataclasses
+
+        from teachtool.rig.twin.scene import DEFAULT_HAND
         from teachtool.rig.base import RigOptions
         from teachtool.rig.twin.rig import make_twin_rig
         from teachtool.types import ObjectSpec
@@ -60,7 +69,10 @@ def _rig(spec: str):
             def step(self, f, b, t):
                 return np.zeros(32, dtype=np.int64)
 
-        rig = make_twin_rig(RigOptions(object=ObjectSpec.parse(spec)), skin_model=_NoSkin())
+        hand = (dataclasses.replace(DEFAULT_HAND, rest_jitter_rad=0.0) if _STATE.get("band")
+                else DEFAULT_HAND)
+        rig = make_twin_rig(RigOptions(object=ObjectSpec.parse(spec)), skin_model=_NoSkin(),
+                            hand=hand)
         rig.connect()
         _STATE[key] = rig
     return _STATE[key]
@@ -71,15 +83,41 @@ def _trial(job):
     from teachtool.replay import make_plan, run_trial
     from teachtool.types import ObjectSpec
 
-    spec, dx_mm, ts = job
+    spec, dx_mm, ts, dz_mm = job
     st = _load()
     obj, taught = ObjectSpec.parse(spec), ObjectSpec.parse(st["taught"])
     kp = st["R0"].copy()
     kp[1:5, 0] += dx_mm / 1000.0
-    kp[1:5, 2] += rest_centre_z(obj) - rest_centre_z(taught)
+    kp[1:5, 2] += rest_centre_z(obj) - rest_centre_z(taught) + dz_mm / 1000.0
     plan = make_plan({"template": st["tpl"], "t_s": st["t_s"], "keypoint_poses": kp.tolist(),
                       "rate_hz": 10.0, "taper_s": 1.0}, ts.perturbation)
-    return spec, dx_mm, run_trial(_rig(spec), plan, seed=ts.seed).meta.get("label")
+    return spec, dx_mm, dz_mm, run_trial(_rig(spec), plan, seed=ts.seed).meta.get("label")
+
+
+def band(a) -> int:
+    """One deterministic trial per (size, dz, dx) cell: the outcome code of each."""
+    from machine import machine
+
+    from teachtool.experiment import TrialSpec
+    from teachtool.types import ObjectSpec, Perturbation
+
+    _STATE["band"] = True
+    dxs = [float(v) for v in a.dx_mm.split(",")]
+    dzs = [float(v) for v in a.dz_mm.split(",")]
+    objs = [ObjectSpec.parse(f"sphere:{float(d):g}:34").spec for d in a.sizes.split(",")]
+    spec = TrialSpec(0, 0, Perturbation(), "open-loop")
+    jobs = [(o, dx, spec, dz) for o in objs for dz in dzs for dx in dxs]
+    with mp.get_context("fork").Pool(a.workers) as pool:
+        res = pool.map(_trial, jobs, chunksize=2)
+    print(f"{time.strftime('%Y-%m-%d')}, {machine()}; posture variation off, no perturbation")
+    print()
+    print("| sphere | dz mm | " + " | ".join(f"dx {dx:+g}" for dx in dxs) + " |")
+    print("| --- | --- | " + " | ".join("---" for _ in dxs) + " |")
+    for o in objs:
+        for dz in dzs:
+            print(f"| {o} | {dz:+g} | " + " | ".join(
+                lab or "?" for (oo, x, z, lab) in res if oo == o and z == dz) + " |")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -95,12 +133,17 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=10, help="trials per cell")
     ap.add_argument("--seed", type=int, default=11, help="batch seed (same trials per cell)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--band", action="store_true",
+                    help="posture variation off, no perturbation, one trial per cell: codes")
+    ap.add_argument("--dz-mm", default="0", help="with --band: heights from the centre rule")
     a = ap.parse_args(argv)
+    if a.band:
+        return band(a)
     sizes = [float(v) for v in a.sizes.split(",")]
     dxs = [float(v) for v in a.dx_mm.split(",")]
     specs = trial_specs(a.n, a.seed, 0.005, "open-loop")
     objs = [ObjectSpec.parse(f"sphere:{d:g}:34").spec for d in sizes]
-    jobs = [(o, dx, s) for o in objs for dx in dxs for s in specs]
+    jobs = [(o, dx, s, 0.0) for o in objs for dx in dxs for s in specs]
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(a.workers) as pool:
         res = pool.map(_trial, jobs, chunksize=2)
@@ -113,7 +156,7 @@ def main(argv=None) -> int:
     taught_r = ObjectSpec.parse(_load()["taught"]).radius_m
     pts = []
     for o, d in zip(objs, sizes):
-        succ = [sum(1 for (oo, x, lab) in res if oo == o and x == dx and lab == "S1")
+        succ = [sum(1 for (oo, x, _, lab) in res if oo == o and x == dx and lab == "S1")
                 for dx in dxs]
         best = max(succ)
         # The middle of the best cells (a plateau of equal rates is centred, not its edge).
@@ -124,7 +167,7 @@ def main(argv=None) -> int:
               + f" | {best_dx:+.1f} |")
     # The surface point s_a (dx = s_a · dr) that grasps best over the sizes on each side of
     # the taught one, the success at dx read off the table by linear interpolation.
-    table = {o: [sum(1 for (oo, x, lab) in res if oo == o and x == dx and lab == "S1")
+    table = {o: [sum(1 for (oo, x, _, lab) in res if oo == o and x == dx and lab == "S1")
                  for dx in dxs] for o in objs}
     cands = np.round(np.arange(-1.5, 1.51, 0.25), 2)
     print()
