@@ -30,6 +30,10 @@ here a class is data, a handful of coefficients (all default 0):
   smaller than the taught one (its half width along a shrinks): a grasp between the thumb and
   the fingers is limited by the side that loses the object, the fingers' side when it grows and
   the thumb's when it shrinks.
+- ``flat_round_points`` [[s_a, s_z], [s_a, s_z]] or absent: when the object changes between a
+  flat-topped one (box, upright cylinder) and a round one (sphere), the first point (on the
+  flat-topped object) and the second (on the round one) correspond, and Δp is the move from the
+  taught object's point to the target's (instead of ``surface_point``).
 - ``holds``: the hand holds the object as it was holding it at the keypoint before: this
   keypoint starts from that keypoint's Δ for the object's size (position and rotation; not its
   offset and lift terms), then adds its own terms.
@@ -81,6 +85,7 @@ class InteractionClass:
     lift_gain: float = 0.0
     surface_point: tuple[float, float] | None = None
     surface_point_smaller: tuple[float, float] | None = None
+    flat_round_points: tuple[tuple[float, float], tuple[float, float]] | None = None
     holds: bool = False
     #: Where it was defined: "built-in" or "FILE:LINE".
     source: str = "built-in"
@@ -95,14 +100,19 @@ class InteractionClass:
             parts.append("follows the object's position" if g == (1.0, 1.0, 1.0)
                          else f"follows the object's offset x{g[0]:g}, y{g[1]:g}, z{g[2]:g}")
         if self.surface_point is not None:
+            sp = self.surface_point
+            # Which geometric quantities the point's move is made of (object_geometry).
+            qty = "centre rest height" + (", half width" if sp[0] else "") + \
+                (", half height" if sp[1] else "")
             if self.surface_point_smaller is not None:
-                parts.append(f"keeps to {surface_point_words(self.surface_point)} when the "
-                             f"object is larger, to "
-                             f"{surface_point_words(self.surface_point_smaller)} when smaller "
-                             "(centre height in the recess, half width, half height)")
+                parts.append(f"keeps to the {_short(sp)} of a larger object, the "
+                             f"{_short(self.surface_point_smaller)} of a smaller one ({qty})")
             else:
-                parts.append(f"keeps to {surface_point_words(self.surface_point)} as its size "
-                             "changes (centre height in the recess, half width, half height)")
+                parts.append(f"keeps to the {_short(sp)} as the size changes ({qty})")
+        if self.flat_round_points is not None:
+            f, r = self.flat_round_points
+            parts.append(f"round ↔ flat-topped object: the {_short(r)} ↔ the "
+                         f"{_short(f, flat=True)}")
         if self.dr_thumb:
             sign = "toward" if self.dr_thumb > 0 else "away from"
             mag = abs(self.dr_thumb)
@@ -215,6 +225,14 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                                           f"numbers (away from the thumb, up; in half extents), "
                                           f"got {val!r}", line=kline, column=key)
                 kw[key] = (float(val[0]), float(val[1]))
+            elif key == "flat_round_points":
+                if (not isinstance(val, list) or len(val) != 2
+                        or not all(isinstance(p, list) and len(p) == 2
+                                   and all(_is_num(v) for v in p) for p in val)):
+                    raise FileFormatError(path, f"class {name!r}: {key} must be two points "
+                                          f"[[s_a, s_z] on a flat-topped object, [s_a, s_z] on a "
+                                          f"round one], got {val!r}", line=kline, column=key)
+                kw[key] = tuple((float(p[0]), float(p[1])) for p in val)
             elif key in _BOOL_FIELDS:
                 if not isinstance(val, bool):
                     raise FileFormatError(path, f"class {name!r}: {key} must be true or false, "
@@ -225,17 +243,29 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                     raise FileFormatError(path, f"class {name!r}: {key} must be a number, got "
                                           f"{val!r}", line=kline, column=key)
                 kw[key] = float(val)
-        if "surface_point" in tab and "surface_point_smaller" not in tab:
-            # A class that names its own point follows it both ways, not the point a smaller
-            # object took in the class it is like.
-            kw["surface_point_smaller"] = None
+        if "surface_point" in tab:
+            # A class that names its own point follows it both ways and across shapes, not the
+            # points of the class it is like (unless it names those too).
+            if "surface_point_smaller" not in tab:
+                kw["surface_point_smaller"] = None
+            if "flat_round_points" not in tab:
+                kw["flat_round_points"] = None
         out[name] = InteractionClass(name=name, source=f"{path}:{line}" if line else path, **kw)
     return out
 
 
-def surface_point_words(point) -> str:
-    """A surface point (s_a, s_z) in words, e.g. "the point 20° beyond the top (0.34, 0.94)"."""
+def _short(point, flat: bool = False) -> str:
+    """``surface_point_words`` without "the object's" (it reads after "the")."""
+    return surface_point_words(point, flat).replace("the object's ", "").replace("its ", "")
+
+
+def surface_point_words(point, flat: bool = False) -> str:
+    """A surface point (s_a, s_z) in words, e.g. "the point 20° from the top away from the thumb
+    (0.34, 0.94)"; ``flat``: of a flat-topped object (box, cylinder), whose top has edges."""
     s_a, s_z = float(point[0]), float(point[1])
+    if flat and s_z == 1.0 and abs(s_a) == 1.0:
+        return (f"its top edge {'away from' if s_a > 0 else 'towards'} the thumb "
+                f"({s_a:g}, {s_z:g})")
     ang = math.degrees(math.atan2(s_a, s_z))
     if abs(ang) < 0.5:
         where = "the object's top"

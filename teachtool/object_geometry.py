@@ -103,6 +103,11 @@ def surface_point_m(obj: ObjectSpec, point, direction,
     return c + s_a * half_width_m(obj, a) * a + np.array([0.0, 0.0, s_z * half_height_m(obj)])
 
 
+def is_flat_topped(obj: ObjectSpec) -> bool:
+    """A box or an upright cylinder: a flat top with edges (a sphere is round)."""
+    return obj.shape in ("box", "cylinder")
+
+
 def surface_point_delta(taught: ObjectSpec, target: ObjectSpec, point, direction,
                         rest: RestGeometry = DEFAULT_REST) -> np.ndarray:
     """Δp (3,) (m, base frame): how far the surface point ``point`` moves from ``taught`` to

@@ -23,7 +23,8 @@ from teachtool.interaction_classes import (  # noqa: F401 - re-exported for call
 )
 from teachtool.keypoints import Keypoint, unwrap_rotvec, validate_indices
 from teachtool.object_geometry import (
-    DEFAULT_REST, RestGeometry, away_from_thumb, half_width_m, surface_point_delta,
+    DEFAULT_REST, RestGeometry, away_from_thumb, half_width_m, is_flat_topped,
+    surface_point_delta, surface_point_m,
 )
 from teachtool.types import ObjectSpec
 
@@ -313,8 +314,16 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
         w = prev_w.copy() if c.holds else np.zeros(3)
         dp = dp + dr * (c.dr_thumb * rot.apply(thumb) + rot.apply(np.asarray(c.dr_tool))
                         + np.asarray(c.dr_base))
-        if c.surface_point is not None:
-            a = away_from_thumb(R0[j, 3:], thumb)
+        a = away_from_thumb(R0[j, 3:], thumb)
+        if (c.flat_round_points is not None
+                and is_flat_topped(taught) != is_flat_topped(target)):
+            # Another kind of object: the corresponding points, each on its own object.
+            p_flat, p_round = c.flat_round_points
+            p_taught, p_target = ((p_flat, p_round) if is_flat_topped(taught)
+                                  else (p_round, p_flat))
+            dp = dp + (surface_point_m(target, p_target, a, support)
+                       - surface_point_m(taught, p_taught, a, support))
+        elif c.surface_point is not None:
             point = c.surface_point
             if (c.surface_point_smaller is not None
                     and half_width_m(target, a) < half_width_m(taught, a)):

@@ -15,6 +15,7 @@ CORE = [
     "teachtool.types", "teachtool.config", "teachtool.errors", "teachtool.session",
     "teachtool.record", "teachtool.keypoints", "teachtool.template",
     "teachtool.interaction_classes", "teachtool.class_suggestions", "teachtool.synthetic_demo",
+    "teachtool.object_geometry",
     "teachtool.replay",
     "teachtool.experiment", "teachtool.recovery", "teachtool.live", "teachtool.report",
     "teachtool.legacy", "teachtool.cli", "teachtool.rig.base", "teachtool.rig.factory",

@@ -192,6 +192,10 @@ def test_no_adapt_replays_exactly_the_taught_keypoints(tmp_path, capsys):
     rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json"])
     assert set(rep["by_object_and_adaptation"]) == {"sphere:50:34 adapted",
                                                     "sphere:50:34 as taught"}
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "report", "s"]) == 0
+    text = capsys.readouterr().out
+    assert "Success by object and adaptation" in text and "sphere:50:34 as taught" in text
     shutil.copytree(root / "s", root / "t")
     cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "t", "--json"])
     assert cmp_["names"] == ["s", "t"] and cmp_["groups"]["s"]["n"] == 2

@@ -78,6 +78,7 @@ def _twin_template(classes):
     ("[classes.grip]\nsurface_point = [1.0]\n", "surface_point must be a list of 2 numbers", 2),
     ("[classes.grip]\n\nsurface_point = \"top\"\n", "surface_point must be a list of 2", 3),
     ("[classes.grip]\nholds = 1\n", "holds must be true or false", 2),
+    ("[classes.grip]\nflat_round_points = [[1.0, 1.0]]\n", "flat_round_points must be two", 2),
 ])
 def test_bad_geometry_fields_name_the_line(tmp_path, text, match, line):
     f = tmp_path / "c.toml"
@@ -108,16 +109,20 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 #   Δz_c = 0.0475168880 - 0.0424413525 = +0.0050755355
 # sphere 50 (dr = -5 mm, smaller: the finger classes follow the flank facing the thumb (-1, 0)):
 #   Δz_c = 0.0373374738 - 0.0424413525 = -0.0051038787
-# box 50x40x50 (half width along x 25 mm, 5 mm less; smaller): Δz_c = 0.038 - 0.0424413525
+# box 50x40x50 (flat-topped; half width along x 25 mm, 5 mm less; smaller):
+#   the finger classes go from the sphere's top (0, 0.0724413525) to the box's top edge away
+#   from the thumb (0.025, 0.038 + 0.025): Δ = (+0.025, 0, -0.0094413525);
+#   thumb_contact (flank facing the thumb): (+0.005, 0, 0.038 - 0.0424413525)
 FINGER_70 = [0.005, 0.0, 0.0050755355]
 THUMB_70 = [-0.005, 0.0, 0.0050755355]
 FINGER_50 = [0.005, 0.0, -0.0051038787]
 THUMB_50 = [0.005, 0.0, -0.0051038787]
-FINGER_BOX = [0.005, 0.0, -0.0044413525]
+FINGER_BOX = [0.025, 0.0, -0.0094413525]
+THUMB_BOX = [0.005, 0.0, -0.0044413525]
 
 
 @pytest.mark.parametrize("target,finger,thumb", [
-    (S70, FINGER_70, THUMB_70), (S50, FINGER_50, THUMB_50), (BOX, FINGER_BOX, FINGER_BOX),
+    (S70, FINGER_70, THUMB_70), (S50, FINGER_50, THUMB_50), (BOX, FINGER_BOX, THUMB_BOX),
 ])
 def test_builtin_classes_against_hand_computed_values(target, finger, thumb):
     names = ["free", "approach", "finger_contact", "thumb_contact", "reorient", "lift",
