@@ -350,3 +350,26 @@ def test_free_drive_toggle_and_quit_while_recording_asks(tmp_path):
         assert len(Session.open(path).load_demo()) == meta["samples"] > 10
 
     asyncio.run(run())
+
+
+def test_author_preview_shows_taught_adapted_and_delta():
+    """The preview (v on Author): per keypoint the taught pose R, the adapted T and Δ in mm and
+    degrees, every row within 80 columns."""
+    from pathlib import Path
+
+    from teachtool.tui.author_model import AuthorModel
+    from teachtool.tui.screen_author import preview_text
+    from teachtool.types import ObjectSpec
+
+    sample = Path(__file__).resolve().parents[2] / "sessions" / "sample"
+    m = AuthorModel.from_session(Session.open(sample))
+    taught, target = ObjectSpec.parse("sphere:60:34"), ObjectSpec.parse("sphere:50:34")
+    poses = m.adapted(taught, target)
+    lines = preview_text(m, poses, taught.spec, target.spec, (0.0, 0.0)).plain.splitlines()
+    assert len(lines) == 2 + len(m.keypoints) and all(len(ln) <= 80 for ln in lines)
+    row = lines[2 + 2].split()  # keypoint 2, finger_contact
+    assert row[1].startswith("finger_con")
+    r_x, t_x = float(row[2]), float(row[5])
+    assert t_x - r_x == pytest.approx(5.0, abs=0.11)  # a smaller sphere: the thumb-side flank
+    assert [float(v) for v in row[8:12]] == pytest.approx([5.0, 0.0, -5.1, 0.0], abs=0.06)
+    assert lines[2 + 6].split()[8:12] == ["0.0", "0.0", "0.0", "0.0"]  # release: fixed place
