@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--objects", default=None, help="comma-separated specs (default: all)")
     ap.add_argument("--keep", default=None, metavar="DIR",
-                    help="keep the sessions in DIR (for 'teachtool report A B')")
+                    help="keep the sessions in DIR (for 'teachtool report A --compare B')")
     a = ap.parse_args(argv)
     objs = a.objects.split(",") if a.objects else SPHERES + SHAPES
     tmp = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="sweep_adaptation_"))

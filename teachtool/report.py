@@ -141,7 +141,7 @@ def success_rates(rows: list[TrialRow]) -> dict:
     return out
 
 
-def outcome_counts(rows: list[TrialRow]) -> dict:
+def group_outcomes(rows: list[TrialRow]) -> dict:
     """{n, successes, success_rate, counts {label: n}} of the labelled rows."""
     rs = [r for r in rows if r.label]
     counts: dict = {}
@@ -160,7 +160,7 @@ def by_object_and_adaptation(rows: list[TrialRow]) -> dict:
     out: dict = {}
     for key in sorted({(r.object, r.adapted) for r in rows}):
         name = f"{key[0] or 'object?'} {'adapted' if key[1] else 'as taught'}"
-        out[name] = outcome_counts([r for r in rows if (r.object, r.adapted) == key])
+        out[name] = group_outcomes([r for r in rows if (r.object, r.adapted) == key])
     return out
 
 
@@ -168,7 +168,7 @@ def compare_groups(a: list[TrialRow], b: list[TrialRow], name_a: str = "A",
                    name_b: str = "B") -> dict:
     """Two groups of trials side by side: outcome counts and success rate of each, and the χ²
     (2×2) of B against A with its one-sided p for "B better than A" and the relative change."""
-    ga, gb = outcome_counts(a), outcome_counts(b)
+    ga, gb = group_outcomes(a), group_outcomes(b)
     return {"names": [name_a, name_b], "groups": {name_a: ga, name_b: gb},
             "b_vs_a": _two_by_two(ga, gb)}
 

@@ -86,9 +86,9 @@ def register(sub) -> None:
                                    "outcome, recovery rate by decision time, and outcome against "
                                    "perturbation direction and size.")
     r.add_argument("session", metavar="SESSION")
-    r.add_argument("other", metavar="OTHER", nargs="?", default=None,
-                   help="a second session: report the two side by side (outcomes, success "
-                        "rates, χ² of OTHER against SESSION), e.g. adapted against --no-adapt")
+    r.add_argument("--compare", metavar="OTHER", default=None,
+                   help="a second session: the two side by side (outcomes, success rates, χ² "
+                        "of OTHER against SESSION), e.g. adapted against --no-adapt")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)
@@ -247,7 +247,7 @@ def cmd_report(args) -> int:
     from teachtool.report import build_report, render_text, write_plots
 
     session = _open(args)
-    if args.other is not None:
+    if args.compare is not None:
         return _report_two(args, session)
     rep = build_report(session)
     if rep["trials"] == 0:
@@ -265,7 +265,7 @@ def cmd_report(args) -> int:
 
 
 def _report_two(args, session) -> int:
-    """``report A B``: two sessions side by side."""
+    """``report A --compare B``: two sessions side by side."""
     from teachtool.config import resolve_session
     from teachtool.report import build_comparison, render_comparison
     from teachtool.session import Session
@@ -273,7 +273,7 @@ def _report_two(args, session) -> int:
     if args.plot:
         raise UserError("--plot works on one session; run 'teachtool report SESSION --plot DIR' "
                         "for each")
-    other = Session.open(resolve_session(args.other, getattr(args, "sessions_dir", None)))
+    other = Session.open(resolve_session(args.compare, getattr(args, "sessions_dir", None)))
     cmp = build_comparison(session, other)
     for name, g in cmp["groups"].items():
         if g["n"] == 0:

@@ -188,7 +188,7 @@ def test_no_adapt_replays_exactly_the_taught_keypoints(tmp_path, capsys):
     cmd = np.column_stack([t.recording.extra[c] for c in
                            ("cmd_x", "cmd_y", "cmd_z", "cmd_rx", "cmd_ry", "cmd_rz")])
     assert np.abs(cmd[k[1:4], :3] - taught[1:4, :3]).max() > 0.003  # the grasp moved
-    # The report groups the two; report A B puts two sessions side by side.
+    # The report groups the two; report A --compare B puts two sessions side by side.
     rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json"])
     assert set(rep["by_object_and_adaptation"]) == {"sphere:50:34 adapted",
                                                     "sphere:50:34 as taught"}
@@ -197,13 +197,13 @@ def test_no_adapt_replays_exactly_the_taught_keypoints(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "Success by object and adaptation" in text and "sphere:50:34 as taught" in text
     shutil.copytree(root / "s", root / "t")
-    cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "t", "--json"])
+    cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--compare", "t", "--json"])
     assert cmp_["names"] == ["s", "t"] and cmp_["groups"]["s"]["n"] == 2
     capsys.readouterr()
-    assert main(["--sessions-dir", str(root), "report", "s", "t"]) == 0
+    assert main(["--sessions-dir", str(root), "report", "s", "--compare", "t"]) == 0
     text = capsys.readouterr().out
     assert "t against s" in text and "success" in text
     # A second session without trials: a one-line usage error, not a traceback.
     shutil.copytree(root / "s", root / "u", ignore=shutil.ignore_patterns("trials"))
-    assert main(["--sessions-dir", str(root), "report", "s", "u"]) == 2
-    assert main(["--sessions-dir", str(root), "report", "s", "nosuch"]) == 2
+    assert main(["--sessions-dir", str(root), "report", "s", "--compare", "u"]) == 2
+    assert main(["--sessions-dir", str(root), "report", "s", "--compare", "nosuch"]) == 2
