@@ -1,8 +1,9 @@
 """Command-line entry point: ``teachtool [COMMAND] ...``; no command opens the terminal UI.
 
 Each command lives in ``teachtool/commands/<name>.py`` with ``register(subparsers)`` adding its
-parser and setting ``func``. ``--json`` commands print exactly one JSON object on stdout; progress
-and logs go to stderr.
+parser and setting ``func``; every numeric option takes its type from ``commands/argtypes.py``.
+``--json`` commands print exactly one JSON object on stdout; progress and logs go to stderr.
+Exit codes: 2 for a usage mistake, 3 for a rig fault (``teachtool/errors.py``).
 """
 
 from __future__ import annotations
@@ -12,8 +13,9 @@ import importlib
 import sys
 
 from teachtool import __version__
+from teachtool.commands.argtypes import Parser, document_ranges
 from teachtool.commands.common import add_common, add_rig_options, emit_json  # noqa: F401
-from teachtool.errors import UserError
+from teachtool.errors import UserError, os_error_text
 
 #: Command modules, in the order ``--help`` lists them.
 COMMAND_MODULES = (
@@ -30,7 +32,7 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="teachtool",
         description=(
             "Teach, author, replay and learn grasps with a passive sensorised hand on a UR5 "
@@ -45,12 +47,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(f"teachtool.commands.{name}").register(sub)
+    document_ranges(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:
+        # A usage mistake (one line on stderr, exit 2) or --help/--version (exit 0): returned,
+        # not raised, so an in-process caller gets the code like any other outcome.
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
     if not getattr(args, "func", None):
         if args.command is None:
             from teachtool.commands.ui import run_ui
@@ -79,5 +87,22 @@ def main(argv: list[str] | None = None) -> int:
         if isinstance(e, RigError):
             print(f"teachtool: rig error: {e}", file=sys.stderr)
             return 3
+        if isinstance(e, OSError):
+            # The net under the writers (which raise StorageError naming their file): a disk
+            # full, read-only or forbidden is the user's to fix, said on one line.
+            print(f"teachtool: error: {os_error_line(e)}", file=sys.stderr)
+            return 2
         raise
     return int(rc or 0)
+
+
+def os_error_line(e: OSError) -> str:
+    """One line for an OSError no writer named: the path(s) it carries and the errno's
+    meaning; a chained cause's path when the error itself has none."""
+    names = [n for n in (getattr(e, "filename", None), getattr(e, "filename2", None)) if n]
+    cause = e.__cause__ or e.__context__
+    while not names and isinstance(cause, OSError):
+        names = [n for n in (cause.filename, cause.filename2) if n]
+        cause = cause.__cause__ or cause.__context__
+    where = " -> ".join(str(n) for n in names) or "(file not named)"
+    return f"{where}: {os_error_text(e)}"

@@ -24,6 +24,7 @@ from teachtool.recovery import RecoveryConfig
 from teachtool.replay import (
     REPLAY_COLUMNS, ReplayPlan, StopRequested, TrialData, make_plan, run_trial,
 )
+from teachtool.session.trials import abort_reason
 from teachtool.types import ObjectSpec, Perturbation, is_success
 
 #: Batch modes. open-loop: no predictor. predict: predictor runs, never intervenes.
@@ -98,6 +99,9 @@ class BatchConfig:
     #: Blind control group: trajectory time (s) at which the recovery is applied regardless of
     #: the prediction (the decision filter's first possible decision, 7.0 s, by default).
     blind_at_s: float = 7.0
+    #: The batch record (``teachtool.batches``) the trials belong to, kept in each trial.toml
+    #: as ``batch`` (None: not recorded, e.g. the UI's batches).
+    batch: int | None = None
 
 
 # --------------------------------------------------------------------------- the trial loop
@@ -269,7 +273,7 @@ class TrialRunner:
                 summary.interrupted = True
                 break
             hook = self.hook(spec.group)
-            w = session.new_trial(trial_meta(spec, self.cfg), extra_columns=cols)
+            w = session.new_trial(trial_meta(spec, self.cfg, plan=plan), extra_columns=cols)
             if ev.trial_started:
                 ev.trial_started(k, spec, plan, hook, w)
             try:
@@ -288,11 +292,11 @@ class TrialRunner:
                 summary.interrupted = True
                 break
             except BaseException as e:
-                w.abort(f"{type(e).__name__}: {e}")
+                w.abort(abort_reason(e))
                 if ev.trial_ended:
                     ev.trial_ended(k, spec, w, None, "aborted")
                 raise
-            w.finish(trial_meta(spec, self.cfg, data))
+            w.finish(trial_meta(spec, self.cfg, data, plan=plan))
             if ev.trial_ended:
                 ev.trial_ended(k, spec, w, data, "done")
             summary.add(spec.group, data.meta.get("label"))
@@ -317,20 +321,43 @@ class TrialRunner:
 
 def check_trial(limits, cfg: BatchConfig, spec: TrialSpec, plan: ReplayPlan) -> None:
     """Every check of ``limits`` for one trial, before it moves: the perturbation, the recovery
-    shift an intervention may add, and the planned poses against the workspace, speed and
-    acceleration limits (a real arm only sees absolute poses, so the replay checks what it
-    adds). Raises ``SafetyLimitError`` naming the limit and the trial."""
+    shift an intervention may add, and the whole planned stream (``safety.check_plan``, the
+    checker ``move_waypoints`` uses too): sample times that increase, every step's duration
+    within [min_step_s, max_servo_step_s], and the poses against the workspace, speed and
+    acceleration limits, both as planned and with every recovery shift a live decision could
+    add (``recovery_envelope``: an intervention or blind trial's shift is not known before it
+    runs, its envelope is). A real arm only sees absolute poses, so the replay checks what it
+    adds. Raises ``SafetyLimitError`` naming the trial, the sample (and its demo.csv row) and
+    the limit.
+
+    A gap in the demonstration's ``t`` longer than ``max_servo_step_s`` is refused here, not
+    split: the plan keeps the demonstration's sample times so sample i is the same phase of the
+    grasp in every trial (the predictor was trained on 10 Hz samples); a demonstration that
+    lost samples should be recorded again (or the limit raised in the rig config)."""
+    from teachtool.recovery import recovery_envelope
     from teachtool.rig.base import SafetyLimitError
-    from teachtool.rig.safety import MotionGuard
+    from teachtool.rig.safety import check_plan, check_times
 
     try:
         limits.check_perturbation(spec.perturbation.r_m)
+        offsets = None
         if cfg.model_path and spec.group in ("intervention", "blind"):
             limits.check_recovery_shift(cfg.recovery.full_shift_m)
-        guard = MotionGuard(limits)
-        guard.reset(limits.check_pose(plan.poses[0]))
-        for i in range(1, len(plan)):
-            guard.check(plan.poses[i], max(float(plan.times_s[i] - plan.times_s[i - 1]), 1e-3))
+            offsets = recovery_envelope(cfg.recovery, plan.release_sample, len(plan),
+                                        plan.rate_hz)[:, 1:]
+        name = (lambda i: plan.sample_name(i + 1))
+        durations = check_times(plan.times_s[1:], start_s=float(plan.times_s[0]), name=name)
+        try:
+            check_plan(limits, limits.check_pose(plan.poses[0]), plan.poses[1:], durations,
+                       name=name, offsets=offsets,
+                       offset_name=lambda d: f"with the recovery shift decided at sample {d}")
+        except SafetyLimitError as e:
+            if "max_servo_step_s" in str(e):
+                raise SafetyLimitError(
+                    f"{e}: the demonstration's t has a gap there (samples lost while "
+                    "recording); record it again, or raise max_servo_step_s in the rig "
+                    "config's [twin.safety] / [ur5.safety] table") from None
+            raise
     except SafetyLimitError as e:
         raise SafetyLimitError(f"trial {spec.number} refused before any motion: {e}") from None
 
@@ -358,10 +385,14 @@ def _worker_run(spec: TrialSpec):
 # --------------------------------------------------------------------------- parent side
 
 
-def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None) -> dict:
-    """The trial.toml contents for a spec (and its result when known)."""
+def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None,
+               plan: ReplayPlan | None = None) -> dict:
+    """The trial.toml contents for a spec (and its result when known). ``plan``: the trial's
+    plan, whose length is kept as ``planned_samples`` (a trial marked done with fewer rows is
+    cut short: ``trial_status.trial_problem``)."""
     meta = {
         "number_in_batch": spec.number,
+        **({} if cfg.batch is None else {"batch": int(cfg.batch)}),
         "seed": spec.seed,
         "perturbation": {"r_m": spec.perturbation.r_m, "theta_rad": spec.perturbation.theta_rad,
                          "dx_m": spec.perturbation.dx_m, "dy_m": spec.perturbation.dy_m},
@@ -374,6 +405,8 @@ def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None)
     }
     if cfg.plan_inputs.get("taught_object"):
         meta["taught_object"] = cfg.plan_inputs["taught_object"]
+    if plan is not None:
+        meta["planned_samples"] = len(plan)
     if cfg.model_path:
         meta["model"] = os.path.basename(cfg.model_path)
         rec = asdict(cfg.recovery)
@@ -396,11 +429,13 @@ def extra_columns(cfg: BatchConfig) -> tuple[str, ...]:
 
 def write_trial(session, spec: TrialSpec, cfg: BatchConfig, data: TrialData) -> int:
     """Write a finished trial produced in a worker; returns its index in the session."""
-    w = session.new_trial(trial_meta(spec, cfg), extra_columns=extra_columns(cfg))
     cols = extra_columns(cfg)
-    for sample, extra in zip(data.samples, data.extras):
-        w.append(sample, {c: extra.get(c, math.nan) for c in cols})
-    w.finish(trial_meta(spec, cfg, data))
+    plan = make_plan(cfg.plan_inputs, spec.perturbation)
+    # The writer's context aborts the trial (where the disk still allows) if a row fails.
+    with session.new_trial(trial_meta(spec, cfg, plan=plan), extra_columns=cols) as w:
+        for sample, extra in zip(data.samples, data.extras):
+            w.append(sample, {c: extra.get(c, math.nan) for c in cols})
+        w.finish(trial_meta(spec, cfg, data, plan=plan))
     return w.index
 
 

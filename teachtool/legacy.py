@@ -17,14 +17,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from teachtool.errors import FileFormatError, UserError
-from teachtool.files import fsync_dir
+from teachtool.files import atomic_file
 from teachtool.session import COUNT_MAX, COUNT_MIN, POSE_ABS_MAX, Recording, Session
 from teachtool.session.reader import line_ranges
 from teachtool.types import DEFAULT_OBJECT, N_CHANNELS
@@ -34,6 +33,9 @@ LEGACY_HEADER = ["n", "t", "x", "y", "z", "rx", "ry", "rz", "fx", "fy", "fz", "t
 #: Field count of a row without / with skin values.
 SHORT_FIELDS = 14
 FULL_FIELDS = 14 + N_CHANNELS
+#: Replays recorded with live prediction carry two more values after the skin (or after the
+#: zeros of a row without skin): the prediction Z and the chosen class (-1 undecided).
+PREDICTION_FIELDS = 2
 #: Name under which an imported trajectory file is kept inside the session.
 LEGACY_TRAJ_FILE = "legacy_traj.json"
 
@@ -46,12 +48,17 @@ class LegacyData:
     recording: Recording
     short_lines: list[int] = field(default_factory=list)
     ft_nonzero: int = 0
+    #: (N, 2) recorded prediction Z and chosen class per row (NaN where the file has none).
+    prediction: np.ndarray | None = None
 
 
-def read_legacy_csv(path) -> LegacyData:
+def read_legacy_csv(path, prediction_columns: bool = False) -> LegacyData:
     """Read and validate a legacy ``_data.csv``. FileFormatError(path, line, column) for a wrong
     header, a field count other than 14 or 46, a non-number, skin counts outside 0..65535 or n/t
-    not increasing. A torn last line (no line end, wrong field count) is dropped with a warning."""
+    not increasing. A torn last line (no line end, wrong field count) is dropped with a warning.
+
+    ``prediction_columns``: a replay file, whose rows may also carry the two live-prediction
+    values (16 or 48 fields; the header may name them after ``skin``), kept in ``prediction``."""
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -67,7 +74,7 @@ def read_legacy_csv(path) -> LegacyData:
     last = lines[-1].rstrip("\r")
     if last.strip():
         nf = len(last.split(","))
-        if nf not in (SHORT_FIELDS, FULL_FIELDS) or not _row_parses(last):
+        if nf not in _field_counts(prediction_columns) or not _row_parses(last):
             warnings.append(f"{path}:{len(lines)}: last line is incomplete (torn write); "
                             "dropped it")
             lines[-1] = ""
@@ -79,6 +86,8 @@ def read_legacy_csv(path) -> LegacyData:
         raise FileFormatError(path, "empty file (expected the legacy header "
                               f"{','.join(LEGACY_HEADER)})", line=1)
     header = [h.strip() for h in lines[0].rstrip("\r").split(",")]
+    if prediction_columns and len(header) == len(LEGACY_HEADER) + PREDICTION_FIELDS:
+        header = header[:len(LEGACY_HEADER)]  # the two prediction columns may be named
     if header != LEGACY_HEADER:
         raise FileFormatError(path, f"header is {','.join(header)!r}, expected the legacy header "
                               f"{','.join(LEGACY_HEADER)!r}", line=1)
@@ -89,6 +98,7 @@ def read_legacy_csv(path) -> LegacyData:
     skin = np.full((rows, N_CHANNELS), np.nan)
     short: list[int] = []
     ft_nonzero = 0
+    pred = np.full((rows, PREDICTION_FIELDS), np.nan)
     names = LEGACY_HEADER[:14] + [f"skin[{j}]" for j in range(N_CHANNELS)]
     for i in range(rows):
         lineno = i + 2
@@ -96,9 +106,23 @@ def read_legacy_csv(path) -> LegacyData:
         if not line.strip():
             raise FileFormatError(path, "empty line", line=lineno)
         parts = line.split(",")
-        if len(parts) not in (SHORT_FIELDS, FULL_FIELDS):
+        if len(parts) not in _field_counts(prediction_columns):
+            more = (f", or {SHORT_FIELDS + PREDICTION_FIELDS} / {FULL_FIELDS + PREDICTION_FIELDS} "
+                    "with the two prediction values") if prediction_columns else ""
             raise FileFormatError(path, f"{len(parts)} fields, expected {SHORT_FIELDS} (no skin) "
-                                  f"or {FULL_FIELDS} (with 32 skin values)", line=lineno)
+                                  f"or {FULL_FIELDS} (with 32 skin values){more}", line=lineno)
+        if len(parts) in (SHORT_FIELDS + PREDICTION_FIELDS, FULL_FIELDS + PREDICTION_FIELDS):
+            tail = parts[-PREDICTION_FIELDS:]
+            parts = parts[:-PREDICTION_FIELDS]
+            for j, (tok, nm) in enumerate(zip(tail, ("prediction Z", "class"))):
+                try:
+                    pred[i, j] = float(tok)
+                except ValueError:
+                    raise FileFormatError(path, f"not a number: {tok!r}", line=lineno,
+                                          column=nm) from None
+                if not math.isfinite(pred[i, j]):
+                    raise FileFormatError(path, f"not a finite number: {tok!r}", line=lineno,
+                                          column=nm)
         vals = []
         for j, p in enumerate(parts):
             try:
@@ -141,7 +165,13 @@ def read_legacy_csv(path) -> LegacyData:
     if ft_nonzero:
         warnings.append(f"{path}: {ft_nonzero} row(s) carry non-zero force/torque values; "
                         "they are not imported")
-    return LegacyData(Recording(n, t, pose, skin, {}, warnings), short, ft_nonzero)
+    return LegacyData(Recording(n, t, pose, skin, {}, warnings), short, ft_nonzero,
+                      pred if prediction_columns else None)
+
+
+def _field_counts(prediction_columns: bool) -> tuple[int, ...]:
+    base = (SHORT_FIELDS, FULL_FIELDS)
+    return base + tuple(f + PREDICTION_FIELDS for f in base) if prediction_columns else base
 
 
 def _row_parses(line: str) -> bool:
@@ -177,6 +207,24 @@ def read_legacy_traj(path) -> list:
     return data
 
 
+#: How many more trajectory entries than data rows a legacy pair may have: the lab's recorder
+#: wrote one or two more (78 for 76 rows, 250 for 248, in the real files), our export writes
+#: N + 1 (the start pose, then one per sample).
+TRAJ_EXTRA_ENTRIES = (0, 1, 2)
+
+
+def check_traj_length(traj_path, n_entries: int, data_path, n_rows: int) -> None:
+    """Refuse a ``_traj.json`` whose length does not go with its ``_data.csv``: N, N + 1 or
+    N + 2 entries for N rows are accepted (``TRAJ_EXTRA_ENTRIES``); anything else is a
+    trajectory from another recording, refused with both lengths."""
+    if n_entries - n_rows not in TRAJ_EXTRA_ENTRIES:
+        raise FileFormatError(
+            traj_path, f"{n_entries} trajectory entries for the {n_rows} data rows of "
+                       f"{Path(data_path).name}: expected {n_rows} to {n_rows + 2} (the lab's "
+                       "files have one or two more entries than rows); is it from another "
+                       "recording?")
+
+
 def _jnum(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -199,6 +247,8 @@ def import_legacy(root, name: str, data_csv, traj_json=None, *, object_spec: str
     data = read_legacy_csv(data_csv)
     traj = read_legacy_traj(traj_json) if traj_json is not None else None
     rec = data.recording
+    if traj is not None:
+        check_traj_length(traj_json, len(traj), data_csv, len(rec))
     dt = np.diff(rec.t_s)
     rate = float(round(1.0 / float(np.median(dt)), 1)) if dt.size else 10.0
     meta = {
@@ -219,23 +269,39 @@ def import_legacy(root, name: str, data_csv, traj_json=None, *, object_spec: str
     if traj is not None:
         meta["legacy_traj"] = LEGACY_TRAJ_FILE
     session = Session.create(root, name, meta)
-    with session.demo_writer() as w:
-        for s in rec.samples():
-            w.append(s)
-    if traj is not None:
-        _write_atomic(session.path / LEGACY_TRAJ_FILE, json.dumps(traj))
+    try:
+        with session.demo_writer() as w:
+            for s in rec.samples():
+                w.append(s)
+        if traj is not None:
+            _write_atomic(session.path / LEGACY_TRAJ_FILE, json.dumps(traj))
+    except BaseException:
+        # A disk that fills up during the import leaves no half session claiming to be
+        # complete; the legacy files it came from are untouched, so nothing is lost.
+        _remove_new_session(session.path)
+        raise
     return ImportResult(session, len(rec), data.short_lines,
                         len(traj) if traj is not None else None, list(rec.warnings))
 
 
+def _remove_new_session(path: Path) -> None:
+    from teachtool.session import DEMO_FILE, SESSION_FILE
+    from teachtool.session.lock import LOCK_FILE
+
+    for name in (DEMO_FILE, LEGACY_TRAJ_FILE, SESSION_FILE, LOCK_FILE):
+        try:
+            (path / name).unlink()
+        except OSError:
+            pass
+    try:
+        path.rmdir()
+    except OSError:
+        pass
+
+
 def _write_atomic(path: Path, text: str, newline: str = "\n") -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", encoding="utf-8", newline=newline) as f:
+    with atomic_file(path, newline=newline) as f:
         f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    fsync_dir(path.parent)
 
 
 def _lfmt(v: float) -> str:
@@ -277,6 +343,10 @@ def export_legacy(session: Session, out_dir, stem: str | None = None, *,
     it was; otherwise one is made from the samples. Refuses to overwrite unless asked."""
     out_dir = Path(out_dir)
     stem = stem or session.name
+    if out_dir.exists() and not out_dir.is_dir():
+        # Never written over, --force or not: --force is for the two files inside the folder.
+        raise UserError(f"{out_dir}: is a file, not a folder; refusing to touch it "
+                        "(give a folder for the _data.csv and _traj.json)")
     rec = session.load_demo()
     data_p = out_dir / f"{stem}_data.csv"
     traj_p = out_dir / f"{stem}_traj.json"

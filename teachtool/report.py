@@ -37,9 +37,13 @@ class TrialRow:
     #: trials: False; trials before the flag existed were adapted).
     object: str = ""
     adapted: bool = True
+    #: none | shift | noise | kpnoise (imported lab trials say which; a twin trial's
+    #: perturbation is a shift, of size 0 when unperturbed).
+    kind: str = "shift"
+    session: str = ""
 
 
-def rows_from_trials(trials) -> list[TrialRow]:
+def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
     """Trial objects (``session.trials()``) to report rows; trials without a label are kept with
     label None (reported as unlabelled)."""
     out = []
@@ -50,13 +54,36 @@ def rows_from_trials(trials) -> list[TrialRow]:
         d = m.get("decision", {}) or {}
         rec = m.get("recovery", {}) or {}
         p = m.get("perturbation", {}) or {}
+        kind = m.get("perturbation_kind") or ("shift" if p else "none")
         out.append(TrialRow(
             index=t.index, label=m.get("label"), arm=m.get("mode", "open-loop"),
             decision=int(d.get("value", -1)), decision_t_s=d.get("t_s"),
             recovered=bool(rec.get("fired", False)),
             r_m=float(p.get("r_m", 0.0)), theta_rad=float(p.get("theta_rad", 0.0)),
             object=str(m.get("object", "")), adapted=bool(m.get("adapted", True)),
+            kind=str(kind), session=session,
         ))
+    return out
+
+
+def _code_order(codes) -> list[str]:
+    return sorted(codes, key=lambda c: (c == "unlabelled", not c.startswith("S"), c))
+
+
+def outcome_counts(rows: list[TrialRow]) -> dict[str, int]:
+    """Trials per outcome code (unlabelled ones as 'unlabelled')."""
+    c: dict[str, int] = {}
+    for r in rows:
+        k = r.label or "unlabelled"
+        c[k] = c.get(k, 0) + 1
+    return {k: c[k] for k in _code_order(c)}
+
+
+def outcome_by_perturbation_kind(rows: list[TrialRow]) -> dict[str, dict[str, int]]:
+    """Outcome counts per perturbation kind (none, shift, noise, kpnoise)."""
+    out: dict[str, dict[str, int]] = {}
+    for kind in sorted({r.kind for r in rows}, key=lambda k: (k != "none", k)):
+        out[kind] = outcome_counts([r for r in rows if r.kind == kind])
     return out
 
 
@@ -176,8 +203,13 @@ def compare_groups(a: list[TrialRow], b: list[TrialRow], name_a: str = "A",
 def build_comparison(session_a, session_b) -> dict:
     """Two sessions side by side (e.g. adapted and ``--no-adapt`` batches on copies of one
     session): each one's outcomes and object/adaptation groups, and B against A."""
-    rows_a = rows_from_trials(session_a.trials())
-    rows_b = rows_from_trials(session_b.trials())
+    from teachtool.trial_status import trial_problem
+
+    def usable(s):  # as build_report: no aborted, running or cut-short trial is compared
+        return rows_from_trials([t for t in s.trials()
+                                 if not trial_problem(t.meta, len(t.recording))], s.name)
+
+    rows_a, rows_b = usable(session_a), usable(session_b)
     name_a, name_b = session_a.name, session_b.name
     if name_a == name_b:  # two folders of the same name: tell them apart by their paths
         name_a, name_b = str(session_a.path), str(session_b.path)
@@ -277,8 +309,8 @@ def outcome_by_perturbation(rows: list[TrialRow], n_sectors: int = 8,
               "successes": 0} for k in range(len(r_edges_m) - 1)]
     grid = [[[0, 0] for _ in range(n_sectors)] for _ in rings]
     for r in rows:
-        if not r.label:
-            continue
+        if not r.label or r.kind in ("noise", "kpnoise"):
+            continue  # noise has no single direction: counted by kind, not on the map
         k = int((r.theta_rad + math.pi) / (2 * math.pi) * n_sectors) % n_sectors
         j = min(int(np.searchsorted(r_edges_m, r.r_m, side="right") - 1), len(rings) - 1)
         ok = is_success(r.label)
@@ -312,19 +344,36 @@ def prediction_accuracy(rows: list[TrialRow]) -> dict:
 
 
 def build_report(session) -> dict:
-    """The whole report for a session, as a JSON-able dict. ``skipped`` says which trials were
-    left out and why (unreadable, aborted, still running), so nothing is dropped silently."""
-    trials = session.trials()
-    rows = rows_from_trials(trials)
-    skipped = [str(w) for w in session.warnings if "skipped" in str(w)]
-    for t in trials:
-        st = t.meta.get("status", "done")
-        if st != "done":
-            why = t.meta.get("abort_reason")
-            skipped.append(f"trial {t.index} skipped: status {st!r}"
-                           + (f" ({why})" if why else ""))
+    """The whole report for a session (or a list of sessions, reported together: real and twin
+    trials side by side), as a JSON-able dict. ``skipped`` says which trials were left out and
+    why (unreadable, aborted, still running, marked done but cut short:
+    ``trial_status.trial_problem``), so nothing is dropped silently."""
+    from teachtool.trial_status import trial_problem
+
+    sessions = list(session) if isinstance(session, (list, tuple)) else [session]
+    rows: list[TrialRow] = []
+    skipped: list[str] = []
+    many = len(sessions) > 1
+    for s in sessions:
+        trials = s.trials()
+        usable = []
+        pre = f"{s.name}: " if many else ""
+        skipped += [pre + str(w) for w in s.warnings if "skipped" in str(w)]
+        for t in trials:
+            why = trial_problem(t.meta, len(t.recording))
+            if why:
+                skipped.append(f"{pre}trial {t.index} skipped: {why}")
+            else:
+                usable.append(t)
+        rows += rows_from_trials(usable, s.name)
+    names = [s.name for s in sessions]
     return {
-        "session": session.name,
+        "session": "+".join(names),
+        "sessions": {s.name: {"rig": s.meta.get("rig"), "trials": sum(r.session == s.name
+                                                                      for r in rows)}
+                     for s in sessions},
+        "outcome_counts": outcome_counts(rows),
+        "outcome_by_perturbation_kind": outcome_by_perturbation_kind(rows),
         "skipped": skipped,
         "trials": len(rows),
         "labelled": sum(1 for r in rows if r.label),
@@ -353,6 +402,22 @@ def render_text(rep: dict) -> str:
     if sk:
         lines.append(f"  {len(sk)} left out: " + "; ".join(sk[:5])
                      + (f"; and {len(sk) - 5} more (see --json)" if len(sk) > 5 else ""))
+    oc = rep.get("outcome_counts") or {}
+    if oc:
+        lines.append("Outcomes by code: " + ", ".join(f"{k} {v}" for k, v in oc.items()))
+    sess = rep.get("sessions") or {}
+    if len(sess) > 1:
+        lines.append("Sessions: " + ", ".join(f"{k} ({v['rig']}, {v['trials']} trials)"
+                                              for k, v in sess.items()))
+    kinds = rep.get("outcome_by_perturbation_kind") or {}
+    if kinds and set(kinds) != {"shift"}:
+        codes = _code_order({c for v in kinds.values() for c in v})
+        w = {c: max(7, len(c) + 1) for c in codes}
+        lines.append(f"  {'by perturbation kind':<25}" + "".join(f"{c:>{w[c]}}" for c in codes)
+                     + f"{'total':>7}")
+        for kind, c in kinds.items():
+            lines.append(f"  {kind:<25}" + "".join(f"{c.get(x, 0):>{w[x]}}" for x in codes)
+                         + f"{sum(c.values()):>7}")
     lines.append("")
     obp = rep["outcome_by_prediction"]
     labs = sorted({lab for a in obp.values() for p in a.values() for lab in p},
@@ -449,7 +514,27 @@ def render_text(rep: dict) -> str:
             lines.append(f"  {ring['from_mm']:4.1f}-{ring['to_mm']:3.1f} mm  " + cells)
         cells = "".join(f"{_pct(s['success_rate']):>8}" for s in pol["sectors"])
         lines.append(f"  {'all':<14}" + cells)
+        lines.append("Outcomes by perturbation direction θ (counts by code)")
+        for sct in pol["sectors"]:
+            if sct["n"]:
+                lines.append(f"  {sct['from_deg']:+5.0f}° to {sct['to_deg']:+5.0f}°: " + ", ".join(
+                    f"{k} {v}" for k, v in ((k, sct["labels"][k])
+                                            for k in _code_order(sct["labels"]))))
     return "\n".join(lines)
+
+
+def _save_png(fig, path: str) -> None:
+    """Write a figure by write-then-rename (a full disk leaves the old file, or none, and no
+    temp file) and close it whatever happens."""
+    import matplotlib.pyplot as plt
+
+    from teachtool.files import atomic_file
+
+    try:
+        with atomic_file(path, "wb") as f:
+            fig.savefig(f, dpi=120, format="png")
+    finally:
+        plt.close(fig)
 
 
 def write_plots(rep: dict, out_dir) -> list[str]:
@@ -461,7 +546,9 @@ def write_plots(rep: dict, out_dir) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    os.makedirs(out_dir, exist_ok=True)
+    from teachtool.files import check_writable
+
+    check_writable(out_dir, "plot folder")
     paths = []
     sr = rep["success_rates"]["arms"]
     if sr:
@@ -472,8 +559,7 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         ax.set_title("Success by arm")
         p = os.path.join(out_dir, "success_rates.png")
         fig.tight_layout()
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
+        _save_png(fig, p)
         paths.append(p)
     dt = rep["decision_times"]
     if dt["counts"]:
@@ -489,8 +575,7 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         ax.legend(fontsize=6)
         p = os.path.join(out_dir, "decision_times.png")
         fig.tight_layout()
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
+        _save_png(fig, p)
         paths.append(p)
     pol = rep["outcome_by_perturbation"]
     if any(s["n"] for s in pol["sectors"]):
@@ -504,7 +589,6 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         ax.set_title("success rate (%) by perturbation direction")
         p = os.path.join(out_dir, "outcome_by_direction.png")
         fig.tight_layout()
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
+        _save_png(fig, p)
         paths.append(p)
     return paths

@@ -11,6 +11,8 @@
   instead of the MuJoCo twin to keep the UI and experiment tests fast.
 - Builders: a session with a demonstration and a template (``make_session``), a small trained
   model (``train_tiny_model``), scripted live hooks (``scripted_hooks``), legacy CSV rows.
+- A refusing disk (``FakeDisk``): writes fail with ENOSPC, EROFS or EACCES from the first byte or
+  after a budget of bytes, the way a full, read-only or forbidden file system fails them.
 - Paths: ``REPO``, and ``REAL_DATA``, the real recordings in ``../shared/data/sensing_hand``.
 """
 
@@ -24,6 +26,7 @@ import numpy as np
 
 from teachtool.legacy import LEGACY_HEADER
 from teachtool.rig.base import Arm, Clock, FrameQueue, Rig, Skin, WallClock
+from teachtool.rig.safety import CheckedMoves
 from teachtool.types import N_CHANNELS, PoseReading, Sample, SkinCounters, SkinFrame
 
 #: The repository, and the real recordings of the original rig beside it (may be absent).
@@ -54,7 +57,7 @@ class SimClock(Clock):
             cb(self.t)
 
 
-class FakeArm(Arm):
+class FakeArm(CheckedMoves, Arm):
     spec = "fake-arm"
 
     def __init__(self, clock: Clock) -> None:
@@ -267,6 +270,15 @@ class TrackingArm(Arm):
         self.sent.append(self.target.copy())
         return self.target
 
+    def move_waypoints(self, poses, times_s, clock):
+        """An ideal arm: one command and one tick per waypoint (the tests built on this rig
+        count ticks: tick 0 is the approach). The checked, split stream of the base class is
+        tested on its own (test_trial_runner)."""
+        t0 = clock.now()
+        for pose, t in zip(np.asarray(poses, float).reshape(-1, 6), np.ravel(times_s)):
+            self.servo(pose, float(t))
+            clock.sleep_until(t0 + float(t))
+
     def stop(self):
         self.target = self.pose.copy()
 
@@ -366,7 +378,7 @@ class RealtimeClock(WallClock):
         self._rig.step(self.now())
 
 
-class KinArm(Arm):
+class KinArm(CheckedMoves, Arm):
     spec = "fake-arm"
 
     def __init__(self) -> None:
@@ -527,9 +539,12 @@ def replay_factory(kind: str = "twin", realtime: bool = False, pace_s: float = 0
     return build
 
 
-def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34"):
+def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34", t_s=None,
+                 turn_rad: float = 0.0):
     """A session with a 12 s demonstration (reach, grasp, lift, release) and a 5-keypoint
-    template, written the way the recorder and the Author screen write them."""
+    template, written the way the recorder and the Author screen write them. ``t_s``: the
+    demonstration's sample times instead of every 0.1 s (e.g. with a gap); ``turn_rad``: a
+    wrist turn about the rotation vector's z over the demonstration (rad)."""
     from teachtool.keypoints import set_keypoints
     from teachtool.session import Session
     from teachtool.template import make_template, template_to_dict
@@ -538,9 +553,12 @@ def make_session(root, name: str = "s1", object_spec: str = "sphere:60:34"):
                                     "created": "2026-12-13T09:30:00+00:00"})
     t = np.arange(DEMO_N) / 10.0
     u = t / t[-1]
+    if t_s is not None:
+        t = np.asarray(t_s, dtype=float)
     pose = np.tile(HOME, (DEMO_N, 1))
     pose[:, 2] = 0.20 - 0.08 * np.clip(u / 0.4, 0, 1) + 0.06 * np.clip((u - 0.6) / 0.2, 0, 1)
     pose[:, 0] = 0.40 + 0.03 * np.clip((u - 0.8) / 0.2, 0, 1)
+    pose[:, 5] = turn_rad * u
     rng = np.random.default_rng(0)
     with s.demo_writer() as w:
         for i in range(DEMO_N):
@@ -618,3 +636,125 @@ def legacy_row(k, skin=True):
     if skin:
         f += [f"{6500 + j + k:.1f}" for j in range(32)]
     return ",".join(f)
+
+
+class _CountingFile:
+    """A real file whose writes draw on a ``FakeDisk``'s byte budget."""
+
+    def __init__(self, f, disk: "FakeDisk") -> None:
+        self._f = f
+        self._disk = disk
+
+    def write(self, data):
+        self._disk.spend(len(data))
+        return self._f.write(data)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._f.close()
+
+    def __iter__(self):
+        return iter(self._f)
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
+
+
+class FakeDisk:
+    """Make teachtool's writers meet a refusing file system (``install(monkeypatch)``).
+
+    ``err``: errno.ENOSPC (full: new files can be made, their bytes fail once ``budget`` bytes
+    are spent; 0 = already full), errno.EROFS or errno.EACCES (read-only / forbidden: creating
+    or opening any file for writing fails at once). Like a real file system the byte error
+    carries no file name (``write`` and ``fsync`` do not know it). Reads are untouched.
+    ``refused`` counts refusals, to show a test did hit the disk. Removing a writer's space
+    reserve (``files.SpaceReserve``) gives its bytes back; the probe's page is not given back,
+    as if another program took it at once (the disk filling between the probe and the write)."""
+
+    def __init__(self, err: int, budget: int = 0) -> None:
+        import errno as _errno
+        import os as _os
+
+        self.err = err
+        self.budget = budget
+        self.refused = 0
+        self.full = err == _errno.ENOSPC
+        self._strerror = _os.strerror(err)
+
+    def _refuse(self, path=None):
+        self.refused += 1
+        if path is None:
+            return OSError(self.err, self._strerror)
+        return OSError(self.err, self._strerror, str(path))
+
+    def spend(self, n: int) -> None:
+        if self.full:
+            if n > self.budget:
+                self.budget = 0
+                raise self._refuse()
+            self.budget -= n
+
+    def install(self, monkeypatch) -> "FakeDisk":
+        import builtins
+        import os as _os
+
+        import teachtool.files
+        import teachtool.session.writer
+
+        real_open, real_os_open, real_os_write = builtins.open, _os.open, _os.write
+        real_mkdir, real_os_close, real_unlink = _os.mkdir, _os.close, _os.unlink
+        writing = _os.O_WRONLY | _os.O_RDWR | _os.O_CREAT
+        disk = self
+
+        def fake_open(file, mode="r", *a, **kw):
+            if any(c in mode for c in "wxa+"):
+                if not disk.full:
+                    raise disk._refuse(file)
+                return _CountingFile(real_open(file, mode, *a, **kw), disk)
+            return real_open(file, mode, *a, **kw)
+
+        # descriptors of files opened for writing (not pipes) -> path; bytes written per path
+        # by os.write (a file removed gives its bytes back, like the space reserve's)
+        files_fds: dict[int, str] = {}
+        written: dict[str, int] = {}
+
+        def fake_os_open(path, flags, *a, **kw):
+            if flags & writing and not disk.full:
+                raise disk._refuse(path)
+            fd = real_os_open(path, flags, *a, **kw)
+            if flags & writing:
+                files_fds[fd] = _os.path.realpath(path)
+            return fd
+
+        def fake_os_close(fd):
+            files_fds.pop(fd, None)
+            return real_os_close(fd)
+
+        def fake_unlink(path, *a, **kw):
+            real_unlink(path, *a, **kw)
+            if disk.full and _os.path.basename(path).startswith(".teachtool-reserve"):
+                disk.budget += written.pop(_os.path.realpath(path), 0)
+
+        def fake_mkdir(path, *a, **kw):
+            if not disk.full:
+                if _os.path.isdir(path):
+                    raise FileExistsError(17, "File exists", str(path))
+                raise disk._refuse(path)
+            return real_mkdir(path, *a, **kw)
+
+        def fake_os_write(fd, data):
+            if fd in files_fds:
+                disk.spend(len(data))
+                written[files_fds[fd]] = written.get(files_fds[fd], 0) + len(data)
+            return real_os_write(fd, data)
+
+        for mod in (teachtool.files, teachtool.session.writer):
+            monkeypatch.setattr(mod, "open", fake_open, raising=False)
+        monkeypatch.setattr(_os, "open", fake_os_open)
+        monkeypatch.setattr(_os, "write", fake_os_write)
+        monkeypatch.setattr(_os, "mkdir", fake_mkdir)
+        monkeypatch.setattr(_os, "close", fake_os_close)
+        monkeypatch.setattr(_os, "unlink", fake_unlink)
+        return self

@@ -11,9 +11,12 @@ import argparse
 import sys
 from pathlib import Path
 
+from teachtool import ranges
+from teachtool.commands.argtypes import number
 from teachtool.commands.common import add_common, emit_json
 from teachtool.config import models_dir, resolve_model, resolve_session, sessions_dir
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(sub) -> None:
@@ -34,16 +37,16 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="PATH", default=None,
                    help="weights file to write (default: MODELS/<first session>.pt); the card "
                         "goes beside it as .toml")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=number(ranges.SEED), default=0,
                    help="seed of the split, initial weights, dropout and augmentation")
-    p.add_argument("--epochs", type=int, default=None,
+    p.add_argument("--epochs", type=number(ranges.EPOCHS), default=None,
                    help="passes over the augmented set (default: TrainConfig.epochs, 4)")
-    p.add_argument("--held-out", type=float, default=None, metavar="N",
+    p.add_argument("--held-out", type=number(ranges.HELD_OUT), default=None, metavar="N",
                    help="held-out trials: a count (>= 1) or a fraction (< 1); default about 6%% "
                         "(the paper kept 40 of 650)")
     p.add_argument("--mode-head", action="store_true",
                    help="also train a small head that classifies the outcome code")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--threads", type=number(ranges.THREADS), default=1,
                    help="torch CPU threads (0 = all cores; 1 is usually fastest on a shared "
                         "2-core machine)")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out file")
@@ -62,19 +65,25 @@ def register(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     q.add_argument("model", metavar="MODEL", help="model .pt path or name in the models folder")
-    q.add_argument("session", metavar="SESSION", help="session name or path")
+    q.add_argument("session", metavar="SESSION", nargs="+",
+                   help="session names or paths (several: their trials evaluated together, "
+                        "with a line per session)")
     q.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     add_common(q)
     q.set_defaults(func=cmd_eval)
 
 
-def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
+def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str], list[str]]:
+    """The trials of ``names`` (each session once), their session names, the warnings (a
+    session named twice, identical samples, unreadable files, a trial marked done but cut
+    short) and what will be left out and why (``skipped``: "SESSION trial N: reason")."""
     from teachtool.session import Session
+    from teachtool.trial_status import trial_problem
 
     import hashlib
 
     root = getattr(args, "sessions_dir", None)
-    trials, sources, warnings = [], [], []
+    trials, sources, warnings, skipped = [], [], [], []
     seen_paths: dict = {}
     seen_samples: dict = {}
     for name in names:
@@ -91,6 +100,13 @@ def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
         seen_paths[key] = name
         s = Session.open(path)
         for tr in s.trials():
+            why = trial_problem(tr.meta, len(tr.recording))
+            if why is None and not tr.meta.get("label"):
+                why = "unlabelled"
+            if why:
+                skipped.append(f"{s.name} trial {tr.index}: {why}")
+                if "cut short" in why:  # a done trial that is not: say so, not just count it
+                    warnings.append(f"{s.name}: trial {tr.index} skipped: {why}")
             skin = getattr(tr.recording, "skin", None)
             digest = (hashlib.sha1(skin.tobytes()).hexdigest() if skin is not None and len(skin)
                       else None)
@@ -101,18 +117,21 @@ def _load_trials(names: list[str], args) -> tuple[list, list[str], list[str]]:
                 seen_samples[digest] = f"{s.name} trial {tr.index}"
             trials.append(tr)
         warnings.extend(f"{s.name}: {w}" for w in s.warnings)
+        skipped.extend(f"{s.name}: {w}" for w in s.warnings if "skipped" in str(w))
         sources.append(s.name)
-    return trials, sources, warnings
+    return trials, sources, warnings, skipped
 
 
 def cmd_train(args) -> int:
-    trials, sources, warnings = _load_trials(args.sessions, args)
+    trials, sources, warnings, skipped = _load_trials(args.sessions, args)
     out = Path(args.out) if args.out else models_dir(getattr(args, "models_dir", None)) / \
         f"{sources[0]}.pt"
     if out.suffix != ".pt":
         raise UserError(f"--out {out}: the weights file must end in .pt")
     if out.exists() and not args.force:
         raise UserError(f"{out} exists; choose another --out or pass --force")
+    # Training takes minutes to hours: a full or read-only disk is said now, not at the end.
+    check_writable(out.parent, "models folder")
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
 
@@ -146,14 +165,25 @@ def cmd_train(args) -> int:
 
         pred, card = train_model(trials, cfg, seed=args.seed, progress_cb=on_epoch,
                                  sources=sources)
+    existed = out.exists()
+    # The card says where the trials came from: twin and real trials behave differently.
+    card["training"]["sessions"] = _session_kinds(args.sessions, args, trials)
     save_model(pred, out)
-    cpath = write_card(card, card_path(out))
+    try:
+        cpath = write_card(card, card_path(out))
+    except OSError:
+        if not existed:
+            # New weights without their card (normalisation, training data) are half a model:
+            # leave nothing rather than that. (With --force the old weights are gone already.)
+            out.unlink(missing_ok=True)
+        raise
     tr = card["training"]
     held = card.get("held_out")
     summary = {
         "model": str(out),
         "card": str(cpath),
         "sessions": sources,
+        "session_kinds": {d["name"]: d["kind"] for d in card["training"]["sessions"]},
         "n_train": tr["n_train"],
         "n_held_out": tr["n_held_out"],
         "train_labels": tr["train_labels"],
@@ -165,11 +195,15 @@ def cmd_train(args) -> int:
         "final_loss": tr["loss_curve"][-1],
         "held_out_lengths_s": held["lengths_s"] if held else [],
         "held_out_accuracy": held["accuracy"] if held else [],
+        "skipped": skipped,
+        "warnings": warnings,
     }
     if args.json:
         emit_json(summary)
     else:
         print(f"wrote {out} and {cpath}")
+        print("sessions: " + ", ".join(f"{d['name']} ({d['kind']}, {d['trials']} trials)"
+                                       for d in card["training"]["sessions"]))
         print(f"trained on {tr['n_train']} trials {tr['train_labels']} in "
               f"{tr['train_time_s']:.0f} s; held out {tr['n_held_out']} {tr['held_out_labels']}")
         if held:
@@ -179,7 +213,8 @@ def cmd_train(args) -> int:
 
 def cmd_eval(args) -> int:
     mp = resolve_model(args.model, getattr(args, "models_dir", None))
-    trials, sources, warnings = _load_trials([args.session], args)
+    names = list(args.session)
+    trials, sources, warnings, skipped_why = _load_trials(names, args)
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
 
@@ -190,17 +225,63 @@ def cmd_eval(args) -> int:
     pred = load_model(mp)
     seqs, skipped = as_sequences(trials, pred.config.n_skin_channels)
     if not seqs:
-        raise UserError(f"session {sources[0]!r} has no labelled, finished trials to evaluate")
+        raise UserError(f"session {'+'.join(sources)!r} has no labelled, finished trials to "
+                        "evaluate")
     check_rate(seqs, pred.config.rate_hz)
     rep = evaluate(pred, seqs)
-    rep = {"model": str(mp), "session": sources[0], "n_skipped": len(skipped), **rep}
+    rep = {"model": str(mp), "session": "+".join(sources), "sessions": sources,
+           "n_skipped": len(skipped), "skipped": skipped_why, "warnings": warnings,
+           **rep}
+    if len(sources) > 1:
+        # Each session alone too, so real and twin trials can be compared.
+        per = {}
+        for name in sources:
+            sq, _ = as_sequences([t for t in trials if _session_of(t) == name],
+                                 pred.config.n_skin_channels)
+            if sq:
+                per[name] = evaluate(pred, sq)
+        rep["by_session"] = per
     if args.json:
         emit_json(rep)
     else:
-        print(f"{mp} on {sources[0]}: {rep['n_trials']} trials "
+        print(f"{mp} on {rep['session']}: {rep['n_trials']} trials "
               f"({len(skipped)} unlabelled or unfinished skipped)")
         print(_length_table(rep))
+        for name, r in rep.get("by_session", {}).items():
+            print(f"{name}: {r['n_trials']} trials")
+            print(_length_table({k: v for k, v in r.items() if k != "by_label"}))
     return 0
+
+
+def session_kind(rig: str | None) -> str:
+    """'twin' for sessions recorded on the MuJoCo twin, 'synthetic' for made-up data, 'real'
+    for the rest (a UR5 with the skin, or the original lab's files imported)."""
+    if rig == "twin":
+        return "twin"
+    if rig in ("synthetic", "emulator"):
+        return str(rig)
+    return "real"
+
+
+def _session_kinds(names, args, trials) -> list[dict]:
+    from teachtool.session import Session
+
+    out, seen = [], set()
+    for name in names:
+        path = resolve_session(name, getattr(args, "sessions_dir", None))
+        if path.resolve() in seen:
+            continue
+        seen.add(path.resolve())
+        s = Session.open(path)
+        rig = s.meta.get("rig")
+        out.append({"name": s.name, "rig": str(rig), "kind": session_kind(rig),
+                    "trials": sum(1 for t in trials if _session_of(t) == s.name)})
+    return out
+
+
+def _session_of(trial) -> str:
+    """The session a loaded trial belongs to (its folder is SESSION/trials/N)."""
+    return trial.path.parent.parent.name if getattr(trial, "path", None) else ""
 
 
 def _fmt(v) -> str:

@@ -8,8 +8,11 @@ import argparse
 import sys
 import threading
 
+from teachtool import ranges
+from teachtool.commands.argtypes import number, numbers
 from teachtool.commands.common import add_common, add_rig_options, emit_json
 from teachtool.errors import UserError
+from teachtool.files import check_writable
 
 
 def register(sub) -> None:
@@ -30,14 +33,14 @@ def register(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("session", metavar="SESSION", help="session name or path (needs a template)")
-    p.add_argument("--n", type=int, default=10, help="number of trials")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--n", type=number(ranges.N_TRIALS), default=10, help="number of trials")
+    p.add_argument("--seed", type=number(ranges.SEED), default=0,
                    help="batch seed: trial k of a batch always gets the same perturbation and "
                         "twin variation")
-    p.add_argument("--perturb-mm", type=float, default=5.0,
+    p.add_argument("--perturb-mm", type=number(ranges.PERTURB_MM), default=5.0,
                    help="perturbation radius R in mm (0 = no perturbation; at most the rig's "
                         "max_perturbation_m limit, 10 mm by default)")
-    p.add_argument("--workers", type=int, default=2,
+    p.add_argument("--workers", type=number(ranges.WORKERS), default=2,
                    help="worker processes (twin, fast mode only)")
     p.add_argument("--predict", metavar="MODEL", default=None,
                    help="model (.pt path or name in the models folder) to run live")
@@ -48,24 +51,39 @@ def register(sub) -> None:
     p.add_argument("--alternate-blind", action="store_true",
                    help="baseline, intervention and blind control trials in turn (needs "
                         "--predict)")
-    p.add_argument("--blind-at", type=float, default=7.0, metavar="S",
+    p.add_argument("--blind-at", type=number(ranges.BLIND_AT_S), default=7.0, metavar="S",
                    help="trajectory time (s) at which the blind control group's recovery starts")
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
+                   type=numbers(ranges.RECOVER_STEP_MM, (2, 3), "DX,DY[,DZ]", "2,0"),
                    help="recovery shift per ramp step in mm, base frame (default 2,0: +8 mm "
                         "in x over 4 steps, the shift the twin's recovery oracle found to "
                         "rescue most index traps; BENCHMARKS.md, 'Twin outcomes')")
-    p.add_argument("--recover-steps", type=int, default=argparse.SUPPRESS,
+    p.add_argument("--recover-steps", type=number(ranges.RECOVER_STEPS), default=argparse.SUPPRESS,
                    help="ramp-in steps, samples (default 4)")
-    p.add_argument("--warmup", type=int, default=None, metavar="SAMPLES",
+    p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
     p.add_argument("--no-adapt", action="store_true",
                    help="replay the taught keypoints unchanged, whatever --object (the control "
                         "that shows what adaptation T = R + Δ adds); each trial records "
                         "adapted = false")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the session's last batch where it stopped: the options it "
+                        "was started with (recorded in SESSION/batches/), skipping the trials "
+                        "already done; trial k gets the same draw as in an uninterrupted run. "
+                        "Options given with --resume must match the recorded ones")
     p.add_argument("--json", action="store_true", help="print one JSON summary on stdout")
     add_rig_options(p)
     add_common(p)
     p.set_defaults(func=cmd_trials)
+    from teachtool.batches import RECORDED_OPTIONS
+
+    # What each recorded option is when not given, to tell a --resume clash from a default;
+    # and its argparse type, so a resumed batch's recorded numbers pass the same range checks
+    # as typed ones (teachtool.ranges).
+    p.set_defaults(trials_defaults={k: (None if p.get_default(k) == argparse.SUPPRESS
+                                        else p.get_default(k)) for k in RECORDED_OPTIONS},
+                   trials_types={a.dest: a.type for a in p._actions
+                                 if a.dest in RECORDED_OPTIONS and callable(a.type)})
 
     q = sub.add_parser("label", help="set an operator label on a trial",
                        description="Set the outcome of a trial by hand (real rigs: judged by eye "
@@ -73,7 +91,8 @@ def register(sub) -> None:
                                    "modes), or a lab-defined code starting with S or F. The "
                                    "previous label is kept in the trial's history.")
     q.add_argument("session", metavar="SESSION")
-    q.add_argument("trial", metavar="TRIAL", type=int, help="trial index (folder trials/<n>)")
+    q.add_argument("trial", metavar="TRIAL", type=number(ranges.TRIAL_INDEX),
+                   help="trial index (folder trials/<n>)")
     q.add_argument("code", metavar="CODE")
     q.add_argument("--json", action="store_true")
     add_common(q)
@@ -85,10 +104,11 @@ def register(sub) -> None:
                                    "rates with a χ² test, decision times by prediction and "
                                    "outcome, recovery rate by decision time, and outcome against "
                                    "perturbation direction and size.")
-    r.add_argument("session", metavar="SESSION")
+    r.add_argument("session", metavar="SESSION", nargs="+",
+                   help="one or more sessions, reported together (e.g. real and twin trials)")
     r.add_argument("--compare", metavar="OTHER", default=None,
-                   help="a second session: the two side by side (outcomes, success rates, χ² "
-                        "of OTHER against SESSION), e.g. adapted against --no-adapt")
+                   help="a second session: SESSION and OTHER side by side (outcomes, success "
+                        "rates, χ² of OTHER against SESSION), e.g. adapted against --no-adapt")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)
@@ -107,18 +127,64 @@ def recovery_from_args(args):
 
     cfg = RecoveryConfig()
     if getattr(args, "recover_step_mm", None):
-        try:
-            vals = [float(v) / 1000.0 for v in args.recover_step_mm.split(",")]
-        except ValueError:
-            raise UserError(f"--recover-step-mm {args.recover_step_mm!r}: expected DX,DY[,DZ] "
-                            "in mm, e.g. -5,1") from None
-        if len(vals) not in (2, 3):
-            raise UserError("--recover-step-mm takes 2 or 3 numbers (mm)")
+        # Parsed and range-checked by argparse (argtypes.numbers): 2 or 3 finite mm values.
+        vals = [v / 1000.0 for v in args.recover_step_mm]
         cfg.step_m = tuple(vals + [0.0] * (3 - len(vals)))
     if getattr(args, "recover_steps", None) is not None:
         cfg.steps = args.recover_steps
     cfg.validate()
     return cfg
+
+
+def _resolved_options(args) -> dict:
+    """The recorded options of a batch (``batches.RECORDED_OPTIONS``) as ``args`` has them,
+    with the model and the rig config as absolute paths (a resume may run from elsewhere)."""
+    import os
+
+    from teachtool.batches import RECORDED_OPTIONS
+    from teachtool.config import resolve_model
+
+    out = {k: getattr(args, k, None) for k in RECORDED_OPTIONS}
+    if out["predict"]:
+        out["predict"] = str(resolve_model(out["predict"], getattr(args, "models_dir", None))
+                             .resolve())
+    if out["rig_config"]:
+        out["rig_config"] = os.path.abspath(out["rig_config"])
+    return out
+
+
+def _resume_options(args, session) -> tuple[int, dict]:
+    """For ``--resume``: the session's last batch (id, record) with its recorded options put
+    into ``args``. An option given on the command line that differs from the recorded one is a
+    usage mistake (the batch would no longer be the one that was started)."""
+    from teachtool.batches import latest_batch
+
+    from teachtool.batches import batch_path
+    from teachtool.errors import FileFormatError
+
+    bid, rec = latest_batch(session)
+    recorded = rec["options"]
+    for key, typ in getattr(args, "trials_types", {}).items():
+        if key in recorded:
+            v = recorded[key]
+            text = ",".join(repr(x) for x in v) if isinstance(v, list) else repr(v)
+            try:
+                typ(text)
+            except argparse.ArgumentTypeError as e:
+                raise FileFormatError(batch_path(session, bid), f"options.{key}: {e}",
+                                      column=f"options.{key}") from None
+    defaults = getattr(args, "trials_defaults", {})
+    given = _resolved_options(args)
+    for key, default in defaults.items():
+        val = getattr(args, key, None)
+        if val is not None and val != default and given[key] != recorded.get(key, default):
+            flag = "--" + key.replace("_", "-")
+            raise UserError(f"--resume continues batch {bid} as it was started "
+                            f"({flag} {recorded.get(key, default)!r}); {flag} {val!r} differs "
+                            "(leave it out, or start a new batch without --resume)")
+    for key, default in defaults.items():
+        setattr(args, key, recorded.get(key, default))
+    return bid, rec
 
 
 def cmd_trials(args) -> int:
@@ -127,21 +193,24 @@ def cmd_trials(args) -> int:
     from teachtool.replay import plan_inputs_from_session
     from teachtool.types import ObjectSpec
 
-    if args.n < 1:
-        raise UserError("--n must be at least 1")
-    if not args.perturb_mm >= 0:
-        raise UserError("--perturb-mm must be 0 or more")
+    resume = None
+    if getattr(args, "resume", False):
+        resume = _resume_options(args, _open(args))
+    # --n, --perturb-mm, --blind-at, ... were range-checked by argparse (teachtool.ranges);
+    # a resumed batch's recorded values are checked again in _resume_options.
     if (args.recover or args.alternate or args.alternate_blind) and not args.predict:
         raise UserError("--recover, --alternate and --alternate-blind need --predict MODEL")
     if args.alternate and args.alternate_blind:
         raise UserError("choose one of --alternate and --alternate-blind")
-    if not (0.0 <= args.blind_at <= 60.0):
-        raise UserError(f"--blind-at must be between 0 and 60 s, got {args.blind_at}")
-    from teachtool.rig.factory import check_operator
+    from teachtool.rig.factory import check_rig_specs
 
-    check_operator(args.arm or args.rig, args.skin or args.rig, args.operator)
+    check_rig_specs(args.rig, args.arm, args.skin, args.operator)
     session = _open(args)
-    target = ObjectSpec.parse(args.object) if args.object else None
+    check_writable(session.path, "session folder")  # before any trial moves the arm
+    try:
+        target = ObjectSpec.parse(args.object) if args.object else None
+    except ValueError as e:
+        raise UserError(f"--object: {e}") from None
     plan_inputs = plan_inputs_from_session(session, target,
                                            adapt_to_target=not getattr(args, "no_adapt", False))
     model_path = None
@@ -181,6 +250,48 @@ def cmd_trials(args) -> int:
         except SafetyLimitError as e:
             raise UserError(f"recovery shift: {e}") from None
     specs = trial_specs(args.n, args.seed, args.perturb_mm / 1000.0, mode)
+    # Every trial's whole plan against the limits, before the rig is even built: a refused
+    # trial is a problem of the input (demonstration, template, options, limits), one line,
+    # exit 2, nothing moved. The trial loop checks again before each trial moves.
+    from teachtool.experiment import check_trial
+    from teachtool.replay import make_plan
+
+    for spec in specs:
+        try:
+            check_trial(limits, cfg, spec, make_plan(cfg.plan_inputs, spec.perturbation))
+        except SafetyLimitError as e:
+            raise UserError(str(e)) from None
+    from teachtool import batches
+
+    warnings: list[str] = []
+    n_already = 0
+    if resume is not None:
+        batch_id = resume[0]
+        done = batches.done_numbers(session, batch_id)
+        n_already = sum(1 for sp in specs if sp.number in done)
+        specs = [sp for sp in specs if sp.number not in done]
+        if not specs:
+            msg = (f"batch {batch_id} is complete: its {args.n} trials are done "
+                   f"(trials {batches.ranges(done.values())}); nothing to resume")
+            if args.json:
+                emit_json({"session": session.name, "batch": batch_id, "resumed": True,
+                           "trials": 0, "already_done": n_already, "warnings": []})
+            else:
+                print(msg)
+            return 0
+    rep = batches.repeated_draws(session, specs,
+                                 exclude_batch=resume[0] if resume is not None else None)
+    if rep:
+        warnings.append(
+            f"trials {batches.ranges(k for k, _ in rep)} of this batch repeat the draws "
+            f"(perturbation and twin variation) of existing trials "
+            f"{batches.ranges(i for _, i in rep)} (--seed {args.seed} again?); use another "
+            "--seed for new draws, or --resume to continue an interrupted batch")
+    for w in warnings:
+        print(f"teachtool: warning: {w}", file=sys.stderr)
+    if resume is None:
+        batch_id = batches.new_batch(session, _resolved_options(args))
+    cfg.batch = batch_id
     stop = threading.Event()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
         TimeRemainingColumn
@@ -196,9 +307,24 @@ def cmd_trials(args) -> int:
             prog.update(task, completed=done, last=f"last: trial {info['trial']} "
                                                     f"{info['label'] or '?'}")
 
-        summary = run_batch(session, cfg, specs, workers=max(1, args.workers),
-                            progress=progress, stop_event=stop)
+        summary = None
+        try:
+            summary = run_batch(session, cfg, specs, workers=max(1, args.workers),
+                                progress=progress, stop_event=stop)
+        finally:
+            # Best effort: a batch left "running" (the process died) is resumed the same way.
+            done_all = (summary is not None and not summary.interrupted
+                        and summary.n_done == len(specs))
+            try:
+                batches.set_batch_status(session, batch_id,
+                                         "done" if done_all else "interrupted")
+            except (OSError, UserError):
+                pass
     out = summary.to_json()
+    out["batch"] = batch_id
+    out["resumed"] = resume is not None
+    out["already_done"] = n_already
+    out["warnings"] = warnings
     out["mode"] = mode
     out["seed"] = args.seed
     out["perturb_mm"] = args.perturb_mm
@@ -207,6 +333,8 @@ def cmd_trials(args) -> int:
     if args.json:
         emit_json(out)
     else:
+        if resume is not None:
+            print(f"resumed batch {batch_id}: {n_already} of its {args.n} trials were done")
         print(f"{summary.n_done} trials in {session.path}/trials "
               f"({out['seconds_per_trial'] or 0:.2f} s/trial)"
               + (" — interrupted, finished trials kept" if summary.interrupted else ""))
@@ -225,6 +353,7 @@ def cmd_trials(args) -> int:
 
 def cmd_label(args) -> int:
     session = _open(args)
+    check_writable(session.path, "session folder")
     if args.trial not in session.trial_indices():
         raise UserError(f"{session.path}: no trial {args.trial} "
                         f"(trials: {_ranges(session.trial_indices())})")
@@ -246,13 +375,25 @@ def _ranges(idx) -> str:
 def cmd_report(args) -> int:
     from teachtool.report import build_report, render_text, write_plots
 
-    session = _open(args)
+    from teachtool.config import resolve_session
+    from teachtool.session import Session
+
+    sessions, seen = [], set()
+    for name in args.session:
+        path = resolve_session(name, getattr(args, "sessions_dir", None))
+        if path.resolve() in seen:
+            raise UserError(f"session {name!r} is listed twice")
+        seen.add(path.resolve())
+        sessions.append(Session.open(path))
     if args.compare is not None:
-        return _report_two(args, session)
-    rep = build_report(session)
+        if len(sessions) > 1:
+            raise UserError("--compare puts one SESSION beside OTHER: give one SESSION")
+        return _report_two(args, sessions[0])
+    rep = build_report(sessions if len(sessions) > 1 else sessions[0])
     if rep["trials"] == 0:
-        raise UserError(f"{session.path}: no finished trials to report (run 'teachtool trials "
-                        f"{session.name} --n 20' first)")
+        s0 = sessions[0]
+        raise UserError(f"{s0.path}: no finished trials to report (run 'teachtool trials "
+                        f"{s0.name} --n 20' first)")
     if args.plot:
         rep["plots"] = write_plots(rep, args.plot)
     if args.json:

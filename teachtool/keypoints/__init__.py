@@ -42,7 +42,7 @@ noise scale, contact, sensor events), ``motion`` (wrist speed, motion events), `
 
 from teachtool.keypoints.model import (
     DEFAULT_SETTINGS, Event, FIRST_REASON, Keypoint, LAST_REASON, Motion, Proposal,
-    ProposalSettings, SkinActivity,
+    ProposalSettings, SkinActivity, UNTIL_REASON,
 )
 from teachtool.keypoints.skin import sensor_events, skin_activity
 from teachtool.keypoints.motion import motion_events, wrist_motion
@@ -51,16 +51,17 @@ from teachtool.keypoints.rotations import (
     unwrap_rotvec,
 )
 from teachtool.keypoints.fit import interpolation_error, max_error
-from teachtool.keypoints.selection import propose_keypoints, score_keypoints
+from teachtool.keypoints.selection import compare_keypoints, propose_keypoints, score_keypoints
 from teachtool.keypoints.editing import (
     add_keypoint, nudge_keypoint, remove_keypoint, set_keypoints, validate_indices,
 )
 
 __all__ = [
     "DEFAULT_SETTINGS", "Event", "FIRST_REASON", "Keypoint", "LAST_REASON", "Motion", "Proposal",
+    "UNTIL_REASON",
     "ProposalSettings", "SkinActivity", "sensor_events", "skin_activity", "motion_events",
     "wrist_motion", "angle_between", "continuous_rotvec", "interpolate", "interpolate_between",
     "quaternions", "slerp", "unwrap_rotvec", "interpolation_error", "max_error",
-    "propose_keypoints", "score_keypoints", "add_keypoint", "nudge_keypoint", "remove_keypoint",
+    "compare_keypoints", "propose_keypoints", "score_keypoints", "add_keypoint", "nudge_keypoint", "remove_keypoint",
     "set_keypoints", "validate_indices",
 ]

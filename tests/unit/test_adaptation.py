@@ -37,7 +37,7 @@ def test_rest_height_of_spheres_and_flat_objects():
     assert rest_centre_z(BOX) == pytest.approx(0.038, abs=1e-12)
     assert rest_centre_z(ObjectSpec.parse("cylinder:50x60")) == pytest.approx(0.043, abs=1e-12)
     # A sphere that fits through the ring rests on the plate.
-    assert rest_centre_z(ObjectSpec.parse("sphere:6")) == pytest.approx(0.011, abs=1e-12)
+    assert rest_centre_z(ObjectSpec("sphere", (0.006,))) == pytest.approx(0.011, abs=1e-12)
 
 
 def test_rest_geometry_is_the_twin_scene():
