@@ -311,12 +311,17 @@ def run_classes(args: argparse.Namespace) -> int:
                      "source": c.source, "offset_gain": list(c.offset_gain),
                      "dr_thumb": c.dr_thumb, "dr_tool": list(c.dr_tool),
                      "dr_base": list(c.dr_base), "rot_tool_per_m": list(c.rot_tool_per_m),
-                     "rot_thumb_per_m": c.rot_thumb_per_m, "lift_gain": c.lift_gain})
+                     "rot_thumb_per_m": c.rot_thumb_per_m, "lift_gain": c.lift_gain,
+                     "surface_point": c.surface_point,
+                     "surface_point_smaller": c.surface_point_smaller,
+                     "flat_round_points": c.flat_round_points, "holds": c.holds})
     if args.json:
         emit_json({"classes": rows, "classes_file": args.classes})
         return 0
     print("dr = change of the object's radius (or half-width); the thumb direction is the "
-          "template's thumb_axis (tool frame, default +y)")
+          "template's thumb_axis (tool frame, default +y); surface points (s_a away from the "
+          "thumb, s_z up) in the object's half extents from its centre as it rests in the "
+          "recess")
     for r in rows:
         src = "" if r["source"] == "built-in" else f"  [{r['source']}]"
         print(f"{r['name']:15} {r['effect']}{src}")
