@@ -230,7 +230,7 @@ def test_classes_command_and_user_class_file(tmp_path, capsys):
               "release", "free"):
         assert n in names
     rc, out, _ = _run(capsys, "classes")
-    assert "thumb_contact" in out and "toward the thumb" in out
+    assert "thumb_contact" in out and "flank facing the thumb" in out
     f = tmp_path / "mine.toml"
     f.write_text('[classes.wrap]\nlike = "thumb_contact"\ndr_base = [0.0, 0.0, 1.0]\n')
     rc, out, _ = _run(capsys, "classes", "--classes", str(f))
