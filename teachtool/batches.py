@@ -27,14 +27,16 @@ BATCHES_DIR = "batches"
 #: that only change how it runs (``--workers``, ``--json``, ``--operator``) are not.
 RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate",
                     "alternate_blind", "blind_at", "recover_step_mm", "recover_steps", "warmup",
-                    "object", "rig", "arm", "skin", "temperature_c", "realtime", "rig_config")
+                    "object", "rig", "arm", "skin", "temperature_c", "realtime", "rig_config",
+                    "no_adapt")
 
 #: The type each recorded option must have in a record (a hand-edited record is refused with
 #: the field named, not used).
 _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover": bool,
           "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": list,
           "recover_steps": int, "warmup": int, "object": str, "rig": str, "arm": str,
-          "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str}
+          "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str,
+          "no_adapt": bool}
 
 
 def _type_ok(value, kind) -> bool:

@@ -195,7 +195,8 @@ def run_trial(rig, plan: ReplayPlan, *, seed: int, hook: ReplayHook | None = Non
 
 
 def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.0),
-                             lift_height_m: float | None = None, on_twin: bool = False) -> dict:
+                             lift_height_m: float | None = None, on_twin: bool = False,
+                             adapt_to_target: bool = True) -> dict:
     """Everything ``make_plan`` needs, from a session with a template, as picklable data (so
     worker processes can receive it): the parsed ``Template`` (parsed once, not per trial), the
     demo's sample times, the adapted keypoint poses. ``target`` (ObjectSpec) adapts the
@@ -204,7 +205,10 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
     ``on_twin``: the plan is for the twin's arm. A session with a twin registration
     (``teachtool register-twin``, session.toml ``[twin_registration]``) then has its demo poses
     mapped into the twin's world first, so adaptation, the plan and every safety check see the
-    registered poses; a real arm (``on_twin`` False) always gets the recorded poses."""
+    registered poses; a real arm (``on_twin`` False) always gets the recorded poses.
+
+    ``adapt_to_target`` False replays the taught keypoints R unchanged whatever the target
+    (the control that measures what adaptation adds); ``adapted`` in the result says which."""
     from teachtool.template import adapt, template_from_dict
     from teachtool.twin_registration import from_meta
     from teachtool.types import ObjectSpec
@@ -219,8 +223,11 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
     target = target or taught
     reg = from_meta(session.meta, session.path / "session.toml") if on_twin else None
     demo_pose = np.asarray(demo.pose, dtype=float) if reg is None else reg.apply(demo.pose)
-    kp_poses = adapt(tpl, demo_pose, taught, target, object_offset_m=object_offset_m,
-                     lift_height_m=lift_height_m)
+    if adapt_to_target:
+        kp_poses = adapt(tpl, demo_pose, taught, target, object_offset_m=object_offset_m,
+                         lift_height_m=lift_height_m)
+    else:
+        kp_poses = demo_pose[tpl.indices]
     out = {
         "template": tpl,
         "t_s": [float(v) for v in demo.t_s],
@@ -230,6 +237,7 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
         "taught_object": taught.spec,
         "target_object": target.spec,
         "registration": None if reg is None else reg.to_meta(),
+        "adapted": bool(adapt_to_target),
     }
     if tpl.until is not None:
         # The samples after B are replayed as recorded: the plan needs the demo's poses there.

@@ -62,6 +62,10 @@ def register(sub) -> None:
                    help="ramp-in steps, samples (default 4)")
     p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
+    p.add_argument("--no-adapt", action="store_true",
+                   help="replay the taught keypoints unchanged, whatever --object (the control "
+                        "that shows what adaptation T = R + Δ adds); each trial records "
+                        "adapted = false")
     p.add_argument("--resume", action="store_true",
                    help="continue the session's last batch where it stopped: the options it "
                         "was started with (recorded in SESSION/batches/), skipping the trials "
@@ -102,6 +106,9 @@ def register(sub) -> None:
                                    "perturbation direction and size.")
     r.add_argument("session", metavar="SESSION", nargs="+",
                    help="one or more sessions, reported together (e.g. real and twin trials)")
+    r.add_argument("--compare", metavar="OTHER", default=None,
+                   help="a second session: SESSION and OTHER side by side (outcomes, success "
+                        "rates, χ² of OTHER against SESSION), e.g. adapted against --no-adapt")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)
@@ -206,7 +213,8 @@ def cmd_trials(args) -> int:
         raise UserError(f"--object: {e}") from None
     # The twin's arm replays a registered real recording in the twin's world (register-twin).
     on_twin = (args.arm or args.rig or "twin").partition(":")[0].strip().lower() == "twin"
-    plan_inputs = plan_inputs_from_session(session, target, on_twin=on_twin)
+    plan_inputs = plan_inputs_from_session(session, target, on_twin=on_twin,
+                                           adapt_to_target=not getattr(args, "no_adapt", False))
     model_path = None
     if args.predict:
         mp = resolve_model(args.predict, getattr(args, "models_dir", None))
@@ -334,6 +342,7 @@ def cmd_trials(args) -> int:
     out["seed"] = args.seed
     out["perturb_mm"] = args.perturb_mm
     out["object"] = cfg.object_spec
+    out["adapted"] = plan_inputs["adapted"]
     if args.json:
         emit_json(out)
     else:
@@ -342,6 +351,9 @@ def cmd_trials(args) -> int:
         print(f"{summary.n_done} trials in {session.path}/trials "
               f"({out['seconds_per_trial'] or 0:.2f} s/trial)"
               + (" — interrupted, finished trials kept" if summary.interrupted else ""))
+        print(f"  object {cfg.object_spec}, template "
+              + ("adapted to it (T = R + Δ)" if plan_inputs["adapted"]
+                 else f"replayed as taught on {plan_inputs['taught_object']} (--no-adapt)"))
         for code, c in out["counts"].items():
             print(f"  {code:<11}{c:>5}  {100 * c / max(summary.n_done, 1):5.1f} %")
         if out["success_rate"] is not None:
@@ -386,6 +398,10 @@ def cmd_report(args) -> int:
             raise UserError(f"session {name!r} is listed twice")
         seen.add(path.resolve())
         sessions.append(Session.open(path))
+    if args.compare is not None:
+        if len(sessions) > 1:
+            raise UserError("--compare puts one SESSION beside OTHER: give one SESSION")
+        return _report_two(args, sessions[0])
     rep = build_report(sessions if len(sessions) > 1 else sessions[0])
     if rep["trials"] == 0:
         s0 = sessions[0]
@@ -399,4 +415,25 @@ def cmd_report(args) -> int:
         print(render_text(rep))
         for p in rep.get("plots", []):
             print(f"wrote {p}")
+    return 0
+
+
+def _report_two(args, session) -> int:
+    """``report A --compare B``: two sessions side by side."""
+    from teachtool.config import resolve_session
+    from teachtool.report import build_comparison, render_comparison
+    from teachtool.session import Session
+
+    if args.plot:
+        raise UserError("--plot works on one session; run 'teachtool report SESSION --plot DIR' "
+                        "for each")
+    other = Session.open(resolve_session(args.compare, getattr(args, "sessions_dir", None)))
+    cmp = build_comparison(session, other)
+    for name, g in cmp["groups"].items():
+        if g["n"] == 0:
+            raise UserError(f"{name}: no finished, labelled trials to compare")
+    if args.json:
+        emit_json(cmp)
+    else:
+        print(render_comparison(cmp))
     return 0

@@ -73,6 +73,11 @@ class AuthorModel:
             m._take(tpl)
         else:
             m.class_table = load_classes(None)
+            # A new template's thumb direction is the rig's, as recorded with the demo (the
+            # keypoints command does the same); without one, the template's default.
+            axis = session.meta.get("thumb_axis")
+            if isinstance(axis, list) and len(axis) == 3:
+                m.thumb_axis = tuple(float(v) for v in axis)
         return m
 
     def _analyse(self) -> None:
@@ -141,7 +146,7 @@ class AuthorModel:
         from teachtool.class_suggestions import suggest_classes
 
         return list(suggest_classes(self.t_s, self.pose, [kp.index for kp in self.keypoints],
-                                    self._act, self._motion))
+                                    self._act, self._motion, classes=self.class_table))
 
     def _resuggest(self, keep: dict[int, str]) -> None:
         """Suggestions for the current keypoints; a keypoint keeps the class in ``keep`` (sample

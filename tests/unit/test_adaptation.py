@@ -1,0 +1,159 @@
+"""Adaptation that follows the geometry (issue 15): where an object's surface points are as it
+rests in the recess, each built-in class's Δ against hand-computed values for two sphere sizes
+and a box, user class fields, and the --no-adapt control (exactly the taught keypoints)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from teachtool.errors import FileFormatError
+from teachtool.interaction_classes import builtin_classes, load_classes
+from teachtool.object_geometry import (
+    DEFAULT_REST, away_from_thumb, half_width_m, rest_centre_z, surface_point_delta,
+)
+from teachtool.template import Template, TemplateKeypoint, adapt
+from teachtool.types import ObjectSpec
+
+S50 = ObjectSpec.parse("sphere:50")
+S60 = ObjectSpec.parse("sphere:60")
+S70 = ObjectSpec.parse("sphere:70")
+BOX = ObjectSpec.parse("box:50x40x50")
+
+# Hand-computed (recess: plate top 8 mm, ring radius 6 mm, tube 2.5 mm):
+# z_c = 0.008 + 0.0025 + sqrt((r + 0.0025)^2 - 0.006^2)
+#   r = 0.030: sqrt(0.0325^2 - 0.006^2) = sqrt(0.00102025) = 0.0319413525 -> 0.0424413525
+#   r = 0.025: sqrt(0.0275^2 - 0.006^2) = sqrt(0.00072025) = 0.0268374738 -> 0.0373374738
+#   r = 0.035: sqrt(0.0375^2 - 0.006^2) = sqrt(0.00137025) = 0.0370168880 -> 0.0475168880
+# box 50 mm high on the capsule tops: 0.008 + 0.005 + 0.025 = 0.038
+ZC = {50: 0.0373374738, 60: 0.0424413525, 70: 0.0475168880}
+
+
+def test_rest_height_of_spheres_and_flat_objects():
+    for d, z in ZC.items():
+        assert rest_centre_z(ObjectSpec.parse(f"sphere:{d}")) == pytest.approx(z, abs=1e-9)
+    assert rest_centre_z(BOX) == pytest.approx(0.038, abs=1e-12)
+    assert rest_centre_z(ObjectSpec.parse("cylinder:50x60")) == pytest.approx(0.043, abs=1e-12)
+    # A sphere that fits through the ring rests on the plate.
+    assert rest_centre_z(ObjectSpec("sphere", (0.006,))) == pytest.approx(0.011, abs=1e-12)
+
+
+def test_rest_geometry_is_the_twin_scene():
+    from teachtool.rig.twin.scene import DEFAULT_SCENE, object_rest_z
+
+    assert DEFAULT_REST.plate_top_m == DEFAULT_SCENE.plate_top_m
+    assert DEFAULT_REST.ring_radius_m == DEFAULT_SCENE.recess_ring_radius_m
+    assert DEFAULT_REST.tube_radius_m == DEFAULT_SCENE.recess_tube_radius_m
+    for spec in ("sphere:40", "sphere:75", "box:50x50x50", "cylinder:50x60"):
+        o = ObjectSpec.parse(spec)
+        assert rest_centre_z(o) == pytest.approx(object_rest_z(o), abs=1e-12)
+
+
+def test_surface_points_move_with_the_size():
+    a = np.array([1.0, 0.0, 0.0])
+    top = surface_point_delta(S60, S50, (0.0, 1.0), a)
+    np.testing.assert_allclose(top, [0, 0, ZC[50] - ZC[60] - 0.005], atol=1e-9)
+    flank = surface_point_delta(S60, S70, (-1.0, 0.0), a)
+    np.testing.assert_allclose(flank, [-0.005, 0, ZC[70] - ZC[60]], atol=1e-9)
+    # A box's half width along a diagonal is its support function.
+    d = np.array([math.sqrt(0.5), math.sqrt(0.5), 0.0])
+    assert half_width_m(BOX, d) == pytest.approx(math.sqrt(0.5) * (0.025 + 0.020))
+    # The direction away from the thumb turns with the hand (thumb along tool -x).
+    np.testing.assert_allclose(away_from_thumb([0, 0, math.pi / 2], (-1, 0, 0)), [0, 1, 0],
+                               atol=1e-12)
+    np.testing.assert_allclose(away_from_thumb([0, 0, 0], (0, 0, 1)), [0, 0, 0])
+
+
+def _twin_template(classes):
+    """Keypoints at the identity rotation (palm down, fingers +x), thumb along tool -x (the twin)."""
+    kps = [TemplateKeypoint(i * 10, "test", c, c, "", np.array([-0.12, 0.0, 0.1 + 0.01 * i,
+                                                                0, 0, 0]))
+           for i, c in enumerate(classes)]
+    return Template(len(classes) * 10, kps, thumb_axis=(-1.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("text,match,line", [
+    ("[classes.grip]\nsurface_point = [1.0]\n", "surface_point must be a list of 2 numbers", 2),
+    ("[classes.grip]\n\nsurface_point = \"top\"\n", "surface_point must be a list of 2", 3),
+    ("[classes.grip]\nholds = 1\n", "holds must be true or false", 2),
+    ("[classes.grip]\nflat_round_points = [[1.0, 1.0]]\n", "flat_round_points must be two", 2),
+])
+def test_bad_geometry_fields_name_the_line(tmp_path, text, match, line):
+    f = tmp_path / "c.toml"
+    f.write_text(text)
+    with pytest.raises(FileFormatError, match=match) as e:
+        load_classes(f)
+    assert e.value.line == line and str(f) in str(e.value)
+
+
+def test_user_class_with_a_surface_point_and_holds(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('[classes.top_press]\nlike = "finger_contact"\nsurface_point = [0.0, 1.0]\n\n'
+                 '[classes.hold_up]\nholds = true\nlift_gain = 1.0\n')
+    cl = load_classes(f)
+    assert cl["top_press"].offset_gain == (1.0, 1.0, 1.0)  # from finger_contact
+    tpl = _twin_template(["free", "top_press", "hold_up", "free"])
+    tpl.classes = cl
+    d = adapt(tpl, S60, S50, lift_height_m=0.01) - tpl.poses
+    top = ZC[50] - ZC[60] - 0.005  # the top comes down by the centre's drop and by dr
+    np.testing.assert_allclose(d[1], [0, 0, top, 0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(d[2], [0, 0, top + 0.01, 0, 0, 0], atol=1e-9)  # holds it, lifts
+    np.testing.assert_allclose(d[[0, 3]], 0, atol=1e-12)
+    assert "top" in cl["top_press"].effect() and "grip" in cl["hold_up"].effect()
+
+
+# Hand-computed Δ (m) of each built-in class, hand palm down (a = +x), thumb along tool -x:
+# sphere 70 (dr = +5 mm, larger: the finger classes follow the far flank (1, 0)):
+#   Δz_c = 0.0475168880 - 0.0424413525 = +0.0050755355
+# sphere 50 (dr = -5 mm, smaller: the finger classes follow the flank facing the thumb (-1, 0)):
+#   Δz_c = 0.0373374738 - 0.0424413525 = -0.0051038787
+# box 50x40x50 (flat-topped; half width along x 25 mm, 5 mm less; smaller):
+#   the finger classes go from the sphere's top (0, 0.0724413525) to the box's top edge away
+#   from the thumb (0.025, 0.038 + 0.025): Δ = (+0.025, 0, -0.0094413525);
+#   thumb_contact (flank facing the thumb): (+0.005, 0, 0.038 - 0.0424413525)
+FINGER_70 = [0.005, 0.0, 0.0050755355]
+THUMB_70 = [-0.005, 0.0, 0.0050755355]
+FINGER_50 = [0.005, 0.0, -0.0051038787]
+THUMB_50 = [0.005, 0.0, -0.0051038787]
+FINGER_BOX = [0.025, 0.0, -0.0094413525]
+THUMB_BOX = [0.005, 0.0, -0.0044413525]
+
+
+@pytest.mark.parametrize("target,finger,thumb", [
+    (S70, FINGER_70, THUMB_70), (S50, FINGER_50, THUMB_50), (BOX, FINGER_BOX, THUMB_BOX),
+])
+def test_builtin_classes_against_hand_computed_values(target, finger, thumb):
+    names = ["free", "approach", "finger_contact", "thumb_contact", "reorient", "lift",
+             "carry", "release", "free"]
+    tpl = _twin_template(names)
+    lift = 0.02
+    d = adapt(tpl, S60, target, lift_height_m=lift) - tpl.poses
+    want = {"approach": finger, "finger_contact": finger, "thumb_contact": thumb,
+            "reorient": finger}
+    for j, n in enumerate(names):
+        if n in want:
+            np.testing.assert_allclose(d[j, :3], want[n], atol=1e-9, err_msg=n)
+    # lift holds the grip of the keypoint before it (reorient) and rises by the lift height
+    np.testing.assert_allclose(d[5, :3], np.asarray(finger) + [0, 0, lift], atol=1e-9)
+    np.testing.assert_allclose(d[6, :3], [0, 0, lift], atol=1e-12)  # carry: a fixed place
+    np.testing.assert_allclose(d[[0, 7, 8]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(d[:, 3:], 0.0, atol=1e-12)  # no class turns the hand
+    # The taught object: nothing moves.
+    np.testing.assert_allclose(adapt(tpl, S60, S60), tpl.poses, atol=1e-12)
+
+
+def test_suggestion_reasons_say_what_the_class_follows():
+    from teachtool.class_suggestions import suggest_classes
+    from teachtool.keypoints import propose_keypoints
+    from teachtool.synthetic_demo import synthetic_demo
+
+    d = synthetic_demo(200, seed=3)
+    pr = propose_keypoints(d.t_s, d.pose, d.skin, k=7)
+    sug = suggest_classes(d.t_s, d.pose, pr.indices, pr.activity, pr.motion)
+    cl = builtin_classes()
+    for c, why in sug:
+        assert why.endswith("adapts: " + cl[c].effect()), (c, why)
+    assert any("flank" in why for c, why in sug if c in ("approach", "finger_contact",
+                                                           "thumb_contact"))
