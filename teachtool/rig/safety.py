@@ -60,6 +60,11 @@ class SafetyLimits:
     #: towards the target for that long with nothing checking the path, so it is refused.
     #: ``move_waypoints`` splits longer segments into eased sub-steps itself.
     max_servo_step_s: float = 0.25
+    #: Longest time between two waypoints of a ``move_waypoints`` plan, seconds. Longer
+    #: segments are eased in 20 ms sub-steps, so a wrong time argument (a waypoint at 1e6 s)
+    #: would mean 5e7 commands, planned for minutes (and gigabytes) before the refusal or the
+    #: first motion; no move of the cell takes a minute between two waypoints.
+    max_segment_s: float = 60.0
 
     def __post_init__(self) -> None:
         for name in ("workspace_min_m", "workspace_max_m"):
@@ -346,6 +351,13 @@ def plan_waypoints(limits: SafetyLimits, start_pose, poses, times_s, *, split_s:
     every limit (``check_plan``). Raises ``SafetyLimitError`` before anything is sent."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 6)
     check_poses(limits, poses)
+    # Before the sub-steps are built: their number grows with the segment's length.
+    segs = check_times(times_s)
+    long = np.flatnonzero(segs > limits.max_segment_s)
+    if len(long):
+        i = int(long[0])
+        raise SafetyLimitError(f"waypoint {i}: max_segment_s limit: {float(segs[i]):.3f} s "
+                               f"after the previous waypoint exceeds {limits.max_segment_s:.1f} s")
     stream = waypoint_stream(start_pose, poses, times_s, split_s=split_s, substep_s=substep_s)
     check_plan(limits, start_pose, stream.poses, stream.durations_s, name=stream.name)
     return stream

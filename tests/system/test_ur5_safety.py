@@ -287,3 +287,22 @@ def test_the_recovery_envelope_is_checked_for_speed_too():
     with pytest.raises(SafetyLimitError, match=r"step 3 with shift 1: max_speed_m_s limit: "
                                                r"command needs 0\.320 m/s"):
         check_plan(lim, start, poses, durs, offsets=ramp, offset_name=lambda d: f"with shift {d}")
+
+
+def test_a_waypoint_a_million_seconds_away_is_refused_before_it_is_planned():
+    """``move_waypoints`` eases a long segment in 20 ms sub-steps: a waypoint at 1e6 s would be
+    5e7 commands, built for minutes before anything happened. ``max_segment_s`` refuses it
+    first, naming the waypoint; a segment at the bound is still eased and sent."""
+    ctrl = FakeController()
+    goal = np.array(HOME_POSE)
+    goal[2] += 0.01
+    with UR5Arm("192.0.2.10", interfaces=ctrl.interfaces(), poll_s=0.001,
+                limits=SafetyLimits(max_segment_s=2.0)) as arm:
+        with pytest.raises(SafetyLimitError, match=r"plan refused before any motion: waypoint 1: "
+                           r"max_segment_s limit: 1000000\.000 s after the previous waypoint "
+                           r"exceeds 2\.0 s"):
+            arm.move_waypoints(np.array([goal, goal]), np.array([0.5, 1e6 + 0.5]), WallClock())
+        assert ctrl.args_of("servoL") == []
+        arm.move_waypoints(goal[None, :], np.array([2.0]), WallClock())
+    assert len(ctrl.args_of("servoL")) == 100 and not ctrl.violations
+    assert SafetyLimits().max_segment_s == 60.0

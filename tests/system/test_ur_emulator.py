@@ -444,6 +444,95 @@ def test_limits_refuse_a_plan_before_any_motion(emu):
         assert not emu.call("state")["moving"]
 
 
+#: Every command of the control script that moves the arm (or would, refused in teach mode).
+MOTION_NAMES = {"MOVEJ", "MOVEJ_IK", "MOVEL", "MOVEL_FK", "SPEEDJ", "SPEEDL", "SERVOJ", "SERVOC",
+                "SERVOL", "FORCE_MODE"}
+
+
+def motion_commands(emu, mark):
+    """What the emulator received after event ``mark`` that moves the arm: run or refused."""
+    ev = emu.call("events", since=mark, kinds=["script_cmd", "cmd_refused"])
+    return [e["name"] for e in ev if e.get("name") in MOTION_NAMES]
+
+
+def _far(start):
+    p = offset(start)
+    p[1] += 0.6 if p[1] < 0 else -0.6
+    return p
+
+
+@pytest.mark.parametrize("case", ["speed", "backwards", "segment 1e6 s", "servo 1e6 s"])
+def test_a_refused_plan_sends_no_motion_command_to_the_controller(emu, case):
+    """Issue 12: a plan is checked whole before its first command, through the real client too.
+    (a) a 1 s eased approach over 0.6 m peaks at 0.94 m/s; (b) times that go backwards; (c) a
+    step of 1e6 s, as a waypoint that far away and as ``servo(pose, 1e6)``. Each is one clear
+    SafetyLimitError, and the controller records no motion command and does not move."""
+    with make_arm() as arm:
+        start = arm.latest_pose().pose
+        near = offset(start, dz=0.01)
+        mark = emu.call("state")["last_event"]
+        before = emu.call("stats")
+        if case == "speed":
+            with pytest.raises(SafetyLimitError, match=r"ur5:127\.0\.0\.1: plan refused before "
+                               r"any motion: waypoint 0, sub-step \d+ of 50 .*max_speed_m_s limit"):
+                arm.move_waypoints(_far(start)[None, :], np.array([1.0]), WallClock())
+        elif case == "backwards":
+            with pytest.raises(SafetyLimitError, match=r"plan refused before any motion: "
+                               r"waypoint 3: time goes backwards \(0\.200 s is not after "
+                               r"waypoint 2 at 0\.300 s"):
+                arm.move_waypoints(np.array([near, start, near, start]),
+                                   np.array([0.1, 0.2, 0.3, 0.2]), WallClock())
+        elif case == "segment 1e6 s":
+            with pytest.raises(SafetyLimitError, match=r"plan refused before any motion: "
+                               r"waypoint 0: max_segment_s limit: 1000000\.000 s"):
+                arm.move_waypoints(near[None, :], np.array([1e6]), WallClock())
+        else:
+            with pytest.raises(SafetyLimitError, match=r"max_servo_step_s limit: step duration "
+                               r"1000000\.000 s exceeds 0\.250 s"):
+                arm.servo(near, 1e6)
+        assert motion_commands(emu, mark) == []
+        after = emu.call("stats")
+        moved = {k: v for k, v in after.items()
+                 if k[:4] == "cmd." and k[4:] in MOTION_NAMES and v != before.get(k)}
+        assert moved == {}, (before, after)
+        st = emu.call("state")
+        assert not st["moving"]
+        np.testing.assert_allclose(st["pose"], start, atol=1e-9)
+        # the same arm still moves when asked for a plan inside the limits (the test can fail)
+        arm.move_waypoints(near[None, :], np.array([0.2]), WallClock())
+        assert motion_commands(emu, mark) == ["SERVOL"]
+
+
+def test_trials_refused_for_a_limit_exits_2_and_sends_nothing_to_the_controller(
+        emu, tmp_path, capsys):
+    """``teachtool trials --arm ur5:HOST`` with a plan beyond a limit of the arm's own
+    ``[ur5.safety]``: one line, exit 2, no trial written, and the controller never receives a
+    motion command (the batch is checked before the rig is built)."""
+    import re
+    import shutil
+
+    from teachtool.cli import main
+    from teachtool.session import Session
+
+    root = tmp_path / "sessions"
+    shutil.copytree(ROOT / "sessions" / "sample", root / "s")
+    start = np.asarray(Session.open(root / "s").load_demo().pose)[0]
+    emu.call("set_pose", pose=offset(start, dz=0.01).tolist())
+    cfg = tmp_path / "cell.toml"
+    cfg.write_text("[ur5.safety]\nmax_speed_m_s = 0.01\n")
+    mark = emu.call("state")["last_event"]
+    capsys.readouterr()
+    rc = main(["--sessions-dir", str(root), "trials", "s", "--arm", f"ur5:{HOST}", "--skin",
+               "twin", "--n", "2", "--seed", "1", "--rig-config", str(cfg)])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.startswith("teachtool: error: ") and err.count("\n") == 1, err
+    assert re.search(r"trial 0 refused before any motion: sample \d+ .*max_speed_m_s limit", err)
+    assert motion_commands(emu, mark) == []
+    assert not emu.call("state")["moving"]
+    assert Session.open(root / "s").trial_indices() == []
+
+
 def test_an_unreachable_target_fails_as_on_a_controller(emu):
     """Inside teachtool's workspace box but beyond a UR5's 0.85 m reach: the arm moves up to the
     edge, then the program stops with an inverse-kinematics error and the arm reports it."""
