@@ -92,7 +92,10 @@ def show_data(path) -> dict:
         except UserError as e:
             trials.append({"index": i, "error": str(e)})
     out["trials"] = trials
-    out["warnings"] = list(s.warnings)
+    # The session collects its readers' warnings too, so the demo's torn line is in both
+    # lists: report each warning once, under the demo when it is the demo's.
+    seen = set(demo.get("warnings", []))
+    out["warnings"] = [w for w in dict.fromkeys(s.warnings) if w not in seen]
     return out
 
 
