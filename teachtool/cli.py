@@ -59,15 +59,22 @@ def main(argv: list[str] | None = None) -> int:
         # A usage mistake (one line on stderr, exit 2) or --help/--version (exit 0): returned,
         # not raised, so an in-process caller gets the code like any other outcome.
         return e.code if isinstance(e.code, int) else (0 if e.code is None else 2)
-    if not getattr(args, "func", None):
-        if args.command is None:
-            from teachtool.commands.ui import run_ui
+    func = getattr(args, "func", None)
+    if not func:
+        if args.command is not None:
+            parser.print_help()
+            return 2
+        from teachtool.commands.ui import run_ui
 
-            return run_ui(args)
-        parser.print_help()
-        return 2
+        func = run_ui  # no command opens the UI: under the same error handling as a command
+    return run_command(func, args)
+
+
+def run_command(func, args: argparse.Namespace) -> int:
+    """``func(args)`` with the CLI's error handling: a user or disk error is one line and exit
+    2, a rig fault one line and exit 3, Ctrl-C exit 130; anything else is a bug (traceback)."""
     try:
-        rc = args.func(args)
+        rc = func(args)
     except UserError as e:
         print(f"teachtool: error: {e}", file=sys.stderr)
         return 2

@@ -73,15 +73,10 @@ def _temperature(args: argparse.Namespace) -> float:
 
 def run_ui(args: argparse.Namespace) -> int:
     """Open the UI; returns its exit code (0 on quit, 2 for a user error, 129 after a
-    hangup). Called by the CLI for ``teachtool`` with no command, outside its error handling, so
-    a user error is reported here."""
-    from teachtool.errors import UserError
-
-    try:
-        return _run(args)
-    except UserError as e:
-        print(f"teachtool: error: {e}", file=sys.stderr)
-        return 2
+    hangup). The CLI calls it under its error handling (``cli.run_command``) for ``teachtool ui``
+    and for ``teachtool`` with no command alike, so an error while the UI starts (a bad
+    setting, a disk error, a rig fault) is the same one line and exit code as a command's."""
+    return _run(args)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -92,8 +87,13 @@ def _run(args: argparse.Namespace) -> int:
         load_rig_config(settings.rig_config)  # a bad file fails here, before the UI opens
     log_file = getattr(args, "log", None)
     if log_file:
-        logging.basicConfig(filename=log_file, level=logging.INFO,
-                            format="%(asctime)s %(name)s %(levelname)s %(message)s")
+        # A handler of its own, not basicConfig: that is silently a no-op once the root logger
+        # has a handler, and the file would never be opened (nor a bad path reported).
+        handler = logging.FileHandler(log_file)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+        root = logging.getLogger()
+        root.addHandler(handler)
+        root.setLevel(min(root.level or logging.INFO, logging.INFO))
     if not sys.stdin.isatty() or not sys.stdout.isatty():
         from teachtool.errors import UserError
 
