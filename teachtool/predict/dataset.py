@@ -209,6 +209,23 @@ class Normaliser:
                    int(d["baseline_samples"]), float(d["input_clip"]))
 
 
+def check_held_out(held_out: float, labels: list[str]) -> None:
+    """Refuse a held-out share the trials cannot give, instead of shrinking it silently (a
+    ``--held-out 1000`` of 30 trials used to leave a handful to train on): each outcome code
+    keeps at least one training trial, and a count must be whole. Here, without torch, so the
+    UI's Train screen previews the split with the very refusal training would give."""
+    if held_out >= 1 and not float(held_out).is_integer():
+        raise UserError(f"held-out {held_out:g}: a count of trials must be a whole number (a "
+                        "fraction must be below 1)")
+    n, n_codes = len(labels), len(set(labels))
+    want = int(round(held_out * n)) if held_out < 1 else int(held_out)
+    most = n - n_codes
+    if want > most:
+        raise UserError(f"held-out {held_out:g} asks for {want} of the {n} usable trials; with "
+                        f"{n_codes} outcome codes at most {most} can be held out (each code "
+                        "keeps one training trial)")
+
+
 def split_held_out(labels: Sequence[str], held_out: float, seed: int
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Stratified, seeded split of trial indices into (train, held_out).

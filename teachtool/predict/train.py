@@ -30,7 +30,7 @@ from teachtool.errors import UserError
 from teachtool.predict.card import build_card
 from teachtool.predict.config import TrainConfig
 from teachtool.predict.dataset import (Augmenter, LabelledSequence, Normaliser, as_sequences,
-                                       check_rate, split_held_out)
+                                       check_held_out, check_rate, split_held_out)
 from teachtool.predict.evaluate import THRESHOLD, evaluate
 from teachtool.predict.model import FailureNet, Predictor
 
@@ -81,7 +81,7 @@ def train_model(trials: Iterable, config: TrainConfig | None = None, seed: int =
         raise UserError(f"need labelled successes and failures to train: got {len(seqs)} "
                         f"labelled trials with skin, {n_fail} failures")
 
-    _check_held_out(cfg.held_out, [s.label for s in seqs])
+    check_held_out(cfg.held_out, [s.label for s in seqs])
     train_idx, test_idx = split_held_out([s.label for s in seqs], cfg.held_out, seed)
     train = [seqs[i] for i in train_idx]
     test = [seqs[i] for i in test_idx]
@@ -162,22 +162,6 @@ def train_model(trials: Iterable, config: TrainConfig | None = None, seed: int =
     card = build_card(pred, cfg, seed, train, test, skipped, held, history, train_time_s,
                       sources or [])
     return pred, card
-
-
-def _check_held_out(held_out: float, labels: list[str]) -> None:
-    """Refuse a held-out share the trials cannot give, instead of shrinking it silently (a
-    ``--held-out 1000`` of 30 trials used to leave a handful to train on): each outcome code
-    keeps at least one training trial, and a count must be whole."""
-    if held_out >= 1 and not float(held_out).is_integer():
-        raise UserError(f"held-out {held_out:g}: a count of trials must be a whole number (a "
-                        "fraction must be below 1)")
-    n, n_codes = len(labels), len(set(labels))
-    want = int(round(held_out * n)) if held_out < 1 else int(held_out)
-    most = n - n_codes
-    if want > most:
-        raise UserError(f"held-out {held_out:g} asks for {want} of the {n} usable trials; with "
-                        f"{n_codes} outcome codes at most {most} can be held out (each code "
-                        "keeps one training trial)")
 
 
 def _held_out(pred: Predictor, inputs: list[np.ndarray], target: np.ndarray, at: int

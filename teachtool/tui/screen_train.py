@@ -151,8 +151,13 @@ class TrainScreen(TeachtoolScreen):
                      if s["counts"] else "")
             if s["unlabelled"]:
                 t.append(f"  {s['unlabelled']} unlabelled skipped", style="yellow")
-            t.append(f"\nheld out {s['n_held_out']}" + (" (" + ", ".join(
-                f"{k} {v}" for k, v in s["held_out"].items()) + ")" if s["held_out"] else ""))
+            if s.get("held_out_refused"):
+                # what `g` would answer: the same words, before anyone waits for it
+                t.append(f"\nrefused: {s['held_out_refused']}", style="bold red")
+            else:
+                t.append(f"\nheld out {s['n_held_out']}" + (" (" + ", ".join(
+                    f"{k} {v}" for k, v in s["held_out"].items()) + ")" if s["held_out"]
+                    else ""))
             t.append(f"  ·  {st.epochs} epochs, ×{st.augment_factor} augmentation, seed "
                      f"{st.seed}, {st.threads} threads", style="dim")
             box.update(t)
@@ -269,6 +274,10 @@ class TrainScreen(TeachtoolScreen):
         if self._summary is not None and self._summary["n"] < 4:
             self.notify(f"only {self._summary['n']} labelled trials: label more on Label (5)",
                         severity="warning")
+            return
+        if self._summary is not None and self._summary.get("held_out_refused"):
+            self.notify(f"training refused: {self._summary['held_out_refused']}; e changes the "
+                        "held-out share", severity="error", timeout=10)
             return
         self.job = job = TrainJob(paths, self.setup)
 

@@ -190,8 +190,10 @@ def cancel_all_training(timeout: float = 2.0) -> int:
 
 def dataset_summary(session_paths: list[Path], held_out: float, seed: int) -> dict:
     """What training would see, read from trial metadata only (no samples, no torch): labelled
-    trials per outcome code, per session, and the planned stratified held-out split."""
-    from teachtool.predict.dataset import split_held_out
+    trials per outcome code, per session, and the planned stratified held-out split; when
+    training would refuse that split, ``held_out_refused`` is its message (else None)."""
+    from teachtool.errors import UserError
+    from teachtool.predict.dataset import check_held_out, split_held_out
     from teachtool.session import Session
 
     labels: list[str] = []
@@ -217,13 +219,21 @@ def dataset_summary(session_paths: list[Path], held_out: float, seed: int) -> di
     for lab in labels:
         counts[lab] = counts.get(lab, 0) + 1
     held: dict[str, int] = {}
+    refused = None
     if labels:
-        _tr, te = split_held_out(labels, held_out, seed)
-        for k in te:
-            held[labels[int(k)]] = held.get(labels[int(k)], 0) + 1
+        try:
+            # The check training applies: the preview never shows a split it would refuse
+            # (split_held_out alone shrinks a share that is too large, silently).
+            check_held_out(held_out, labels)
+        except UserError as e:
+            refused = str(e)
+        else:
+            _tr, te = split_held_out(labels, held_out, seed)
+            for k in te:
+                held[labels[int(k)]] = held.get(labels[int(k)], 0) + 1
     return {"n": len(labels), "counts": dict(sorted(counts.items())), "held_out": held,
             "n_held_out": sum(held.values()), "per_session": per_session,
-            "unlabelled": unlabelled}
+            "unlabelled": unlabelled, "held_out_refused": refused}
 
 
 def accuracy_curve(card: dict | None) -> tuple[list[float], list[float]]:

@@ -353,6 +353,54 @@ def test_train_one_epoch_in_background_and_save(tmp_path):
     asyncio.run(run())
 
 
+def test_train_preview_refuses_a_held_out_share_as_training_does(tmp_path):
+    """The dataset preview used to shrink a held-out share the trials cannot give (10 of 12
+    with three outcome codes showed "held out 9"), while training refused it. Now the preview
+    says training's own words, g starts nothing, and a share that fits is previewed again."""
+    from teachtool.tui.train_job import TrainJob
+
+    async def run():
+        app = build_app(tmp_path)
+        run_batch_headless(Session.open(tmp_path / "sessions" / "s1"), n=12)
+        async with app.run_test(size=(120, 30)) as pilot:
+            await pilot.press("6")
+            await pilot.pause()
+            scr = app.screen
+            assert scr.MODE == "train" and scr._summary["n"] == 12
+            await pilot.press("e")
+            await pilot.pause()
+            app.screen.query_one("#f-held_out").value = "10"
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            preview = str(scr.query_one("#train-dataset").render())
+            why = scr._summary["held_out_refused"]
+            assert why == ("held-out 10 asks for 10 of the 12 usable trials; with 3 outcome "
+                           "codes at most 9 can be held out (each code keeps one training "
+                           "trial)"), why
+            assert f"refused: {why}" in " ".join(preview.split()), preview
+            assert "held out 9" not in preview
+            # training itself (the job the g key starts) refuses with the very same words
+            job = TrainJob(scr._picked_paths(), scr.setup)
+            live = job.run()
+            assert live.status == "failed" and live.error == why
+            app.clear_notifications()
+            await pilot.press("g")
+            await pilot.pause()
+            assert scr.job is None
+            assert any(f"training refused: {why}" in str(n.message)
+                       for n in app._notifications)
+            await pilot.press("e")
+            await pilot.pause()
+            app.screen.query_one("#f-held_out").value = "9"
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            assert scr._summary["held_out_refused"] is None
+            assert scr._summary["n_held_out"] == 9
+            assert "held out 9" in str(scr.query_one("#train-dataset").render())
+
+    asyncio.run(run())
+
+
 def test_train_cancel(tmp_path):
     async def run():
         app = build_app(tmp_path)
