@@ -208,7 +208,10 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
         raise UserError(f"{session.path}: no template yet — run 'teachtool keypoints "
                         f"{session.name} --k 7' (and 'teachtool tag ...') first")
     demo = session.load_demo()
-    tpl = template_from_dict(tdict, n_samples=len(demo))
+    # The file's path in messages, and a relative classes_file read beside it (as the
+    # keypoints command and the Author screen read it), not from the current folder.
+    tpl = template_from_dict(tdict, n_samples=len(demo), base_dir=session.path,
+                             source=str(session.template_path))
     taught = ObjectSpec.parse(session.meta.get("object", "sphere:60:34"))
     target = target or taught
     kp_poses = adapt(tpl, demo.pose, taught, target, object_offset_m=object_offset_m,

@@ -82,6 +82,17 @@ def show_data(path) -> dict:
             demo["incomplete"] = True
     out["demo"] = demo
     out["template"] = s.template_path.exists()
+    if out["template"]:
+        # "template yes" must not hide a template that replay would refuse (a hand-edited
+        # keypoint beyond the demonstration, an unknown class): read it as replay does.
+        from teachtool.template import template_from_dict
+
+        try:
+            template_from_dict(s.load_template() or {}, base_dir=s.path,
+                               source=str(s.template_path),
+                               n_samples=demo.get("samples") if demo["present"] else None)
+        except UserError as e:
+            out["template_problem"] = str(e)
     trials = []
     for i in s.trial_indices():
         try:
@@ -126,12 +137,15 @@ def run_show(args: argparse.Namespace) -> int:
     if "phase_boundaries" in d:
         pb = ", ".join(f"{k}@{v}" for k, v in d["phase_boundaries"].items())
         print(f"  phases           {pb}")
-    print(f"  template         {'yes' if d['template'] else 'no'}")
+    print(f"  template         {'yes' if d['template'] else 'no'}"
+          + ("  (NOT USABLE: see the warning)" if d.get("template_problem") else ""))
     if d["trials"]:
         labels = [t.get("label") for t in d["trials"] if t.get("label")]
         codes, counts = np.unique(labels, return_counts=True) if labels else ([], [])
         summ = ", ".join(f"{c}={n}" for c, n in zip(codes, counts)) or "none labelled"
         print(f"  trials           {len(d['trials'])} ({summ})")
-    for w in demo.get("warnings", []) + d["warnings"]:
+    problems = [f"template not usable: {d['template_problem']}"] \
+        if d.get("template_problem") else []
+    for w in demo.get("warnings", []) + d["warnings"] + problems:
         print(f"  warning: {w}")
     return 0

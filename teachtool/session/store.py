@@ -98,7 +98,8 @@ class Session:
         """Open a session folder, validating session.toml (FileFormatError naming the field)."""
         path = Path(path)
         if not path.is_dir():
-            raise UserError(f"{path}: no such session folder")
+            raise UserError(f"{path}: " + ("is a file, not a session folder" if path.exists()
+                                           else "no such session folder"))
         f = path / SESSION_FILE
         if not f.exists():
             raise FileFormatError(f, "missing: not a session folder (no session.toml)")
@@ -370,6 +371,10 @@ def list_sessions(root) -> list[dict]:
     """One summary per session folder under ``root`` (sorted by name). A broken session is
     listed with an ``error`` field instead of stopping the listing."""
     root = Path(root)
+    if root.exists() and not root.is_dir():
+        # not "no sessions": a mistyped --sessions-dir would look like an empty lab
+        raise UserError(f"{root}: is a file, not a sessions folder (--sessions-dir or "
+                        "TEACHTOOL_SESSIONS)")
     if not root.is_dir():
         return []
     out = []

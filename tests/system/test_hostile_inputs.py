@@ -85,3 +85,114 @@ def test_an_error_while_the_ui_starts_is_the_clis_one_line_and_code(monkeypatch,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert err.strip() == line, err
+
+
+# ---------------------------------------------------------------------- files that are not folders
+def test_a_session_that_is_a_file_says_so(sessions, capsys):
+    (sessions / "notes").write_text("not a session\n")
+    assert main(["--sessions-dir", str(sessions), "show", "notes"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"teachtool: error: {sessions / 'notes'}: is a file, not a session folder\n"
+
+
+def test_a_sessions_dir_that_is_a_file_is_an_error_not_an_empty_lab(tmp_path, capsys):
+    f = tmp_path / "sessions.txt"
+    f.write_text("x\n")
+    for argv in (["sessions"], ["sessions", "--json"]):
+        assert main(["--sessions-dir", str(f), *argv]) == 2
+        cap = capsys.readouterr()
+        assert cap.out == "" and cap.err == (f"teachtool: error: {f}: is a file, not a sessions "
+                                             "folder (--sessions-dir or TEACHTOOL_SESSIONS)\n")
+    (tmp_path / "empty").mkdir()
+    assert main(["--sessions-dir", str(tmp_path / "empty"), "sessions"]) == 0
+    assert "no sessions in" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------------- a hand-edited template
+def _edit_template(session: Path, old: str, new: str) -> None:
+    f = session / "template.toml"
+    text = f.read_text()
+    assert old in text
+    f.write_text(text.replace(old, new, 1))
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ("index = 49", "index = 5000", "keypoint 1: sample 5000 is outside the demonstration "
+                                   "(0..200)"),
+    ("index = 49", "index = 49.5", "keypoints[1].index must be a whole sample index, got 49.5"),
+    ('class = "approach"', 'class = "bogus"', "unknown interaction class 'bogus'"),
+])
+def test_a_broken_template_is_named_by_its_file_in_trials_and_flagged_by_show(
+        sessions, capsys, old, new, match):
+    """Trials named the template only as "template"; show said "template yes" for a template
+    replay refuses. Now both name the file, and nothing is run."""
+    _edit_template(sessions / "s", old, new)
+    path = sessions / "s" / "template.toml"
+    capsys.readouterr()
+    rc = main(["--sessions-dir", str(sessions), "trials", "s", "--n", "1", "--seed", "0",
+               "--workers", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1, err
+    assert err.startswith(f"teachtool: error: {path}: ") and match in err, err
+    assert not (sessions / "s" / "trials").exists() or not any((sessions / "s" / "trials")
+                                                              .iterdir())
+    assert main(["--sessions-dir", str(sessions), "show", "s"]) == 0
+    out = capsys.readouterr().out
+    assert "template         yes  (NOT USABLE: see the warning)" in out
+    assert f"warning: template not usable: {path}: " in out and match in out
+    assert main(["--sessions-dir", str(sessions), "show", "s", "--json"]) == 0
+    assert match in json.loads(capsys.readouterr().out)["template_problem"]
+
+
+def test_show_flags_no_problem_in_a_good_template(sessions, capsys):
+    assert main(["--sessions-dir", str(sessions), "show", "s", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["template"] is True and "template_problem" not in d
+
+
+# ---------------------------------------------------------------------- Ctrl-C during train
+def test_ctrl_c_during_train_keeps_the_old_model_and_leaves_no_temporary_file(
+        tmp_path, capsys, monkeypatch):
+    """Ctrl-C mid-training (here raised from the epoch callback, where a real one lands between
+    batches): exit 130, one line, the model that --force would replace untouched, no card and
+    no temporary file."""
+    pytest.importorskip("torch")
+    import numpy as np
+
+    import teachtool.predict.train as train_mod
+    from teachtool.predict.synthetic import synthetic_dataset
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    root = tmp_path / "sessions"
+    s = Session.create(root, "syn", {"rate_hz": 10.0, "rig": "synthetic"})
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    for i, q in enumerate(synthetic_dataset(8, seed=1)):
+        w = s.new_trial({"seed": i})
+        for k in range(q.skin.shape[0]):
+            w.append(Sample(k, float(q.t_s[k]), pose, q.skin[k]))
+        w.finish({"label": q.label, "label_source": "auto"})
+    models = tmp_path / "models"
+    models.mkdir()
+    old = models / "m.pt"
+    old.write_bytes(b"the previous model")
+    real = train_mod.train_model
+    epochs = []
+
+    def interrupted(*a, progress_cb=None, **kw):
+        def cb(rep):
+            progress_cb(rep)
+            epochs.append(rep.epoch)
+            raise KeyboardInterrupt
+
+        return real(*a, progress_cb=cb, **kw)
+
+    monkeypatch.setattr(train_mod, "train_model", interrupted)
+    rc = main(["--sessions-dir", str(root), "train", "syn", "--out", str(old), "--force",
+               "--epochs", "3", "--held-out", "2", "--threads", "1"])
+    err = capsys.readouterr().err
+    assert rc == 130, err
+    assert epochs == [1]  # training really ran, and stopped at the interrupt
+    assert err.splitlines()[-1] == "teachtool: interrupted" and "Traceback" not in err
+    assert old.read_bytes() == b"the previous model"
+    assert sorted(p.name for p in models.iterdir()) == ["m.pt"]
