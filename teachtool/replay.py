@@ -208,6 +208,10 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
         raise UserError(f"{session.path}: no template yet — run 'teachtool keypoints "
                         f"{session.name} --k 7' (and 'teachtool tag ...') first")
     demo = session.load_demo()
+    if len(demo) < 2:
+        # say so before the template's length check, which would blame the template
+        raise UserError(f"{session.demo_path}: the demonstration has {len(demo)} sample(s) "
+                        "(cut short or emptied?); a replay needs at least 2: record it again")
     # The file's path in messages, and a relative classes_file read beside it (as the
     # keypoints command and the Author screen read it), not from the current folder.
     tpl = template_from_dict(tdict, n_samples=len(demo), base_dir=session.path,

@@ -22,6 +22,20 @@ def _is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _object_spec_ok(text: str) -> bool:
+    """A parseable spec, or "" (a session made without one, e.g. synthetic data)."""
+    from teachtool.types import ObjectSpec
+
+    if text == "":
+        return True
+
+    try:
+        ObjectSpec.parse(text)
+    except (UserError, ValueError):
+        return False
+    return True
+
+
 #: session.toml fields: name -> (required, type check, description of the type)
 _SESSION_FIELDS: dict[str, tuple[bool, object, str]] = {
     "schema_version": (True, lambda v: isinstance(v, int) and not isinstance(v, bool),
@@ -32,7 +46,11 @@ _SESSION_FIELDS: dict[str, tuple[bool, object, str]] = {
     "channels": (True, lambda v: isinstance(v, list) and len(v) == N_CHANNELS
                  and all(isinstance(c, str) for c in v), f"a list of {N_CHANNELS} strings"),
     "rig": (False, lambda v: isinstance(v, str), "a string"),
-    "object": (False, lambda v: isinstance(v, str), "a string (object spec)"),
+    # parsed here, at the edge: a hand-edited spec would otherwise fail later, in a replay,
+    # with a message that names neither this file nor the field
+    "object": (False, lambda v: isinstance(v, str) and _object_spec_ok(v),
+               "an object spec like sphere:60:34 (sphere:DIAMETER_MM[:MASS_G], "
+               "box:WxDxH_MM[:MASS_G] or cylinder:DIAMETERxH_MM[:MASS_G])"),
     "seed": (False, lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
     "notes": (False, lambda v: isinstance(v, str), "a string"),
     "source": (False, lambda v: isinstance(v, str), "a string"),

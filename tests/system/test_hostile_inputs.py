@@ -196,3 +196,37 @@ def test_ctrl_c_during_train_keeps_the_old_model_and_leaves_no_temporary_file(
     assert err.splitlines()[-1] == "teachtool: interrupted" and "Traceback" not in err
     assert old.read_bytes() == b"the previous model"
     assert sorted(p.name for p in models.iterdir()) == ["m.pt"]
+
+
+# ---------------------------------------------------------------------- a hand-edited session
+def test_a_bad_object_spec_in_session_toml_is_named_at_the_edge(sessions, capsys):
+    """session.toml's object was only checked to be a string: trials then failed with "bad
+    object spec" naming neither the file nor the field. Now the session reader refuses it."""
+    f = sessions / "s" / "session.toml"
+    f.write_text(f.read_text().replace('object = "sphere:60:34"', 'object = "sphere:abc"', 1))
+    for argv in (["trials", "s", "--n", "1", "--workers", "1"], ["show", "s"]):
+        assert main(["--sessions-dir", str(sessions), *argv]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+        assert err.startswith(f"teachtool: error: {f}:5: column 'object': field 'object' must "
+                              "be an object spec like sphere:60:34"), err
+        assert "got 'sphere:abc'" in err
+    assert main(["--sessions-dir", str(sessions), "sessions", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["sessions"]
+    assert "field 'object'" in rows[0]["error"]
+
+
+@pytest.mark.parametrize("keep", ["header", "a torn first row"])
+def test_an_emptied_demonstration_is_blamed_not_the_template(sessions, capsys, keep):
+    """demo.csv cut to its header (or to a torn first row) made trials say the template
+    "belongs to another recording"; now it says the demonstration has 0 samples."""
+    f = sessions / "s" / "demo.csv"
+    text = f.read_text()
+    f.write_text(text.splitlines(keepends=True)[0] if keep == "header" else text[:300])
+    rc = main(["--sessions-dir", str(sessions), "trials", "s", "--n", "1", "--workers", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.splitlines()[-1] == (f"teachtool: error: {f}: the demonstration has 0 sample(s) "
+                                    "(cut short or emptied?); a replay needs at least 2: record "
+                                    "it again"), err
+    assert "another recording" not in err
