@@ -4,6 +4,7 @@ labels, each refused with a message naming the file and field."""
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import re
 from pathlib import Path
 
@@ -150,5 +151,9 @@ def validate_trial_meta(path: Path, meta: dict, index: int) -> None:
         bad("label_source", "'auto' or 'operator'")
     pert = meta.get("perturbation")
     if pert is not None:
-        if not isinstance(pert, dict) or not all(_is_num(v) for v in pert.values()):
-            bad("perturbation", "a table of numbers {r_m, theta_rad, dx_m, dy_m}")
+        # finite too: a NaN radius lands in some ring of the report's table, silently
+        if not isinstance(pert, dict) or not all(_is_num(v) and math.isfinite(v)
+                                                 for v in pert.values()) \
+                or pert.get("r_m", 0.0) < 0:
+            bad("perturbation", "a table of finite numbers {r_m, theta_rad, dx_m, dy_m} with "
+                                "r_m >= 0")

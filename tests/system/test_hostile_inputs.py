@@ -230,3 +230,35 @@ def test_an_emptied_demonstration_is_blamed_not_the_template(sessions, capsys, k
                                     "(cut short or emptied?); a replay needs at least 2: record "
                                     "it again"), err
     assert "another recording" not in err
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-0.004"])
+def test_a_non_finite_or_negative_perturbation_in_trial_toml_is_left_out_with_its_reason(
+        tmp_path, capsys, value):
+    """A hand-edited trial.toml with r_m = nan was binned into a ring of the report's table as
+    if it were a real radius. Now the trial is left out, and the report says which and why."""
+    import numpy as np
+
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    root = tmp_path / "sessions"
+    s = Session.create(root, "p", {"rate_hz": 10.0, "rig": "synthetic"})
+    for i, lab in enumerate(("S1", "F1")):
+        w = s.new_trial({"seed": i, "perturbation": {"r_m": 0.004, "theta_rad": 0.5,
+                                                     "dx_m": 0.0035, "dy_m": 0.0019}})
+        for k in range(5):
+            w.append(Sample(k, 0.1 * k, np.array([0.4, 0.1, 0.2, 0, 3.1, 0]),
+                            np.full(32, 6500.0)))
+        w.finish({"label": lab, "label_source": "auto"})
+    f = s.path / "trials" / "0" / "trial.toml"
+    text = f.read_text()
+    assert "r_m = 0.004\n" in text
+    f.write_text(text.replace("r_m = 0.004\n", f"r_m = {value}\n", 1))
+    assert main(["--sessions-dir", str(root), "report", "p", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["trials"] == 1 and d["outcome_counts"] == {"F1": 1}, d
+    why = " ".join(str(v) for v in d["skipped"])
+    assert "trial.toml" in why and "field 'perturbation' must be a table of finite numbers" in why
+    assert main(["--sessions-dir", str(root), "report", "p"]) == 0
+    assert "1 left out: trial 0 skipped" in capsys.readouterr().out
