@@ -4,6 +4,7 @@ labels, each refused with a message naming the file and field."""
 from __future__ import annotations
 
 import datetime as _dt
+import math
 import re
 from pathlib import Path
 
@@ -22,6 +23,20 @@ def _is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _object_spec_ok(text: str) -> bool:
+    """A parseable spec, or "" (a session made without one, e.g. synthetic data)."""
+    from teachtool.types import ObjectSpec
+
+    if text == "":
+        return True
+
+    try:
+        ObjectSpec.parse(text)
+    except (UserError, ValueError):
+        return False
+    return True
+
+
 #: session.toml fields: name -> (required, type check, description of the type)
 _SESSION_FIELDS: dict[str, tuple[bool, object, str]] = {
     "schema_version": (True, lambda v: isinstance(v, int) and not isinstance(v, bool),
@@ -32,7 +47,11 @@ _SESSION_FIELDS: dict[str, tuple[bool, object, str]] = {
     "channels": (True, lambda v: isinstance(v, list) and len(v) == N_CHANNELS
                  and all(isinstance(c, str) for c in v), f"a list of {N_CHANNELS} strings"),
     "rig": (False, lambda v: isinstance(v, str), "a string"),
-    "object": (False, lambda v: isinstance(v, str), "a string (object spec)"),
+    # parsed here, at the edge: a hand-edited spec would otherwise fail later, in a replay,
+    # with a message that names neither this file nor the field
+    "object": (False, lambda v: isinstance(v, str) and _object_spec_ok(v),
+               "an object spec like sphere:60:34 (sphere:DIAMETER_MM[:MASS_G], "
+               "box:WxDxH_MM[:MASS_G] or cylinder:DIAMETERxH_MM[:MASS_G])"),
     "seed": (False, lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
     "notes": (False, lambda v: isinstance(v, str), "a string"),
     "source": (False, lambda v: isinstance(v, str), "a string"),
@@ -132,5 +151,9 @@ def validate_trial_meta(path: Path, meta: dict, index: int) -> None:
         bad("label_source", "'auto' or 'operator'")
     pert = meta.get("perturbation")
     if pert is not None:
-        if not isinstance(pert, dict) or not all(_is_num(v) for v in pert.values()):
-            bad("perturbation", "a table of numbers {r_m, theta_rad, dx_m, dy_m}")
+        # finite too: a NaN radius lands in some ring of the report's table, silently
+        if not isinstance(pert, dict) or not all(_is_num(v) and math.isfinite(v)
+                                                 for v in pert.values()) \
+                or pert.get("r_m", 0.0) < 0:
+            bad("perturbation", "a table of finite numbers {r_m, theta_rad, dx_m, dy_m} with "
+                                "r_m >= 0")
