@@ -48,6 +48,21 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
                         "port 29990 by default, resets the twin's scene and judges)")
 
 
+def object_option(text: str | None, default: str | None = None):
+    """``--object SPEC`` as an ``ObjectSpec`` (``default`` when not given; None when neither is),
+    or a usage error naming the option. One parser for every command that takes an object."""
+    from teachtool.errors import UserError
+    from teachtool.types import ObjectSpec
+
+    text = text or default
+    if not text:
+        return None
+    try:
+        return ObjectSpec.parse(text)
+    except ValueError as e:
+        raise UserError(f"--object: {e}") from None
+
+
 def emit_json(obj) -> None:
     """Print one JSON object on stdout (the only thing a --json command prints there). NaN and
     ±inf, which JSON has no words for (Python would print a bare NaN that other readers

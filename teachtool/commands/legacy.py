@@ -9,7 +9,7 @@ import sys
 
 from teachtool import config
 from teachtool.commands.argtypes import int_range
-from teachtool.commands.common import add_common, emit_json
+from teachtool.commands.common import add_common, emit_json, object_option
 from teachtool.errors import UserError
 from teachtool.files import check_writable
 
@@ -89,15 +89,10 @@ def register(subparsers) -> None:
 def run_import(args: argparse.Namespace) -> int:
     from teachtool.legacy import import_legacy
     from teachtool.session import validate_name
-    from teachtool.types import ObjectSpec
 
     validate_name(args.session)
-    obj = None
-    if args.object:
-        try:
-            obj = ObjectSpec.parse(args.object).spec
-        except ValueError as e:
-            raise UserError(f"--object: {e}") from None
+    obj = object_option(args.object)
+    obj = obj.spec if obj else None
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
     check_writable(root, "sessions folder")
     r = import_legacy(root, args.session, args.data_csv, args.traj, object_spec=obj)
@@ -120,15 +115,10 @@ def run_import_experiment(args: argparse.Namespace) -> int:
 
     from teachtool.legacy_experiment import import_experiment
     from teachtool.session import validate_name
-    from teachtool.types import ObjectSpec
 
     validate_name(args.session)
-    obj = None
-    if args.object:
-        try:
-            obj = ObjectSpec.parse(args.object).spec
-        except ValueError as e:
-            raise UserError(str(e))
+    obj = object_option(args.object)
+    obj = obj.spec if obj else None
     log = Path(args.log)
     if not log.is_absolute() and not log.exists() and (Path(args.folder) / log).exists():
         log = Path(args.folder) / log  # a log named relative to the experiment folder

@@ -17,7 +17,7 @@ import time
 
 from teachtool import config, ranges
 from teachtool.commands.argtypes import number
-from teachtool.commands.common import add_common, add_rig_options, emit_json
+from teachtool.commands.common import add_common, add_rig_options, emit_json, object_option
 from teachtool.errors import StorageError, UserError
 from teachtool.files import check_writable
 
@@ -105,14 +105,11 @@ def run(args: argparse.Namespace) -> int:
     from teachtool.record import record_demo
     from teachtool.rig.factory import RigOptions, check_rig_specs, make_rig
     from teachtool.session import Session, validate_name
-    from teachtool.types import DEFAULT_OBJECT, ObjectSpec
+    from teachtool.types import DEFAULT_OBJECT
 
     validate_name(args.session)  # the numbers were range-checked by argparse
     check_rig_specs(args.rig, args.arm, args.skin, getattr(args, "operator", None))
-    try:
-        obj = ObjectSpec.parse(args.object or DEFAULT_OBJECT.spec)
-    except ValueError as e:
-        raise UserError(f"--object: {e}") from None
+    obj = object_option(args.object, default=DEFAULT_OBJECT.spec)
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
     check_writable(root, "sessions folder")  # a full or read-only disk: say so before recording
     if (root / args.session).exists() and any((root / args.session).iterdir()):

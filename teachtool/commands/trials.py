@@ -10,7 +10,7 @@ import threading
 
 from teachtool import ranges
 from teachtool.commands.argtypes import number, numbers
-from teachtool.commands.common import add_common, add_rig_options, emit_json
+from teachtool.commands.common import add_common, add_rig_options, emit_json, object_option
 from teachtool.errors import UserError
 from teachtool.files import check_writable
 
@@ -191,7 +191,6 @@ def cmd_trials(args) -> int:
     from teachtool.config import resolve_model
     from teachtool.experiment import BatchConfig, run_batch, trial_specs
     from teachtool.replay import plan_inputs_from_session
-    from teachtool.types import ObjectSpec
 
     resume = None
     if getattr(args, "resume", False):
@@ -207,10 +206,7 @@ def cmd_trials(args) -> int:
     check_rig_specs(args.rig, args.arm, args.skin, args.operator)
     session = _open(args)
     check_writable(session.path, "session folder")  # before any trial moves the arm
-    try:
-        target = ObjectSpec.parse(args.object) if args.object else None
-    except ValueError as e:
-        raise UserError(f"--object: {e}") from None
+    target = object_option(args.object)
     # The twin's arm replays a registered real recording in the twin's world (register-twin).
     on_twin = (args.arm or args.rig or "twin").partition(":")[0].strip().lower() == "twin"
     plan_inputs = plan_inputs_from_session(session, target, on_twin=on_twin,

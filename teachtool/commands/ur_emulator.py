@@ -11,7 +11,7 @@ import threading
 
 from teachtool import ranges
 from teachtool.commands.argtypes import PoseType, number
-from teachtool.commands.common import add_common
+from teachtool.commands.common import add_common, object_option
 from teachtool.errors import UserError
 
 
@@ -64,13 +64,7 @@ def ur_emulator(args) -> int:
     pose = args.pose or HOME_POSE  # six finite numbers in range (argtypes.PoseType)
     if (args.demo or args.object) and not args.twin:
         raise UserError("--demo and --object need --twin")
-    if args.object:
-        from teachtool.types import ObjectSpec
-
-        try:  # before the servers open their ports
-            ObjectSpec.parse(args.object)
-        except ValueError as e:
-            raise UserError(f"--object: {e}") from None
+    object_option(args.object)  # before the servers open their ports
     rig = skin = None
     extra_ops: dict = {}
     arm_what = "UR5 kinematic arm"

@@ -157,7 +157,6 @@ def skin_activity(t_s, skin, settings: ProposalSettings = DEFAULT_SETTINGS) -> S
     st = settings
     t = np.asarray(t_s, dtype=float).reshape(-1)
     s = np.asarray(skin, dtype=float)
-    n = len(t)
     valid = np.all(np.isfinite(s), axis=1)
     base = np.full_like(s, np.nan)
     z = np.zeros_like(s)

@@ -2,7 +2,6 @@
 folders; the CLI stays torch-free until a predictor command runs."""
 
 import json
-import sys
 
 import numpy as np
 import pytest

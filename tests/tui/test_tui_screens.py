@@ -8,7 +8,6 @@ from __future__ import annotations
 import asyncio
 import datetime as dt
 
-import numpy as np
 import pytest
 
 from teachtool.session import Session
