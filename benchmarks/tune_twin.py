@@ -12,6 +12,12 @@ Usage (2 worker processes; keep N small on the shared box):
   nice -n 10 python benchmarks/tune_twin.py --n 60 [--radius-mm 5] [--start 0]
   nice -n 10 python benchmarks/tune_twin.py --n 60 --radius-mm 0
   nice -n 10 python benchmarks/tune_twin.py --oracle --n 120 --shift-mm -5,1 --decision-s 7.5
+  nice -n 10 python benchmarks/tune_twin.py --oracle --n 40 --shift-mm 8,0 --decision-s 7.0 \
+      --scene impratio=10 --hand rest_jitter_rad=0.01 --finger index.friction=0.8,0.005,0.0002
+
+What-if overrides (--hand, --finger, --scene, --plan) take a dataclass field of HandParams,
+FingerParams, SceneParams or DemoPlan and a value in that field's SI unit (its name says which),
+a number or a comma-separated tuple; the committed defaults are untouched.
 """
 
 from __future__ import annotations
@@ -59,10 +65,16 @@ def _rig():
     return _RIG
 
 
+#: Shape of the recovery shift: ramped in over RAMP_IN samples from the decision, held, and ramped
+#: out over 4 samples ending at the keypoint SHIFT_UNTIL (set by --ramp-in / --shift-until).
+RAMP_IN = 4
+SHIFT_UNTIL = "carry"
+
+
 def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
               demo_seed: int = 0, shift_m: tuple[float, float] | None = None) -> dict:
-    """One replay trial. ``recovery``: (shift_x_m, shift_y_m, decision_s) ramped in over 4
-    samples from decision_s and out over 4 samples ending at the 'carry' keypoint."""
+    """One replay trial. ``recovery``: (shift_x_m, shift_y_m, decision_s) ramped in over
+    RAMP_IN samples from decision_s and out over 4 samples ending at the SHIFT_UNTIL keypoint."""
     from teachtool.rig.twin.demo import DEFAULT_PLAN, keypoint_replay, scripted_demo
 
     rig = _rig()
@@ -75,10 +87,10 @@ def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
     if recovery is not None:
         sx, sy, t_dec = recovery
         i0 = int(round(t_dec * demo.rate_hz))
-        i_out = demo.phase_boundaries["carry"]
+        i_out = demo.phase_boundaries[SHIFT_UNTIL]
         ramp = np.zeros(len(times))
         for i in range(len(times)):
-            a = np.clip((i - i0 + 1) / 4.0, 0.0, 1.0)
+            a = np.clip((i - i0 + 1) / float(RAMP_IN), 0.0, 1.0)
             b = np.clip((i_out - i) / 4.0, 0.0, 1.0)
             ramp[i] = min(a, b)
         shift = np.outer(ramp, [sx, sy])
@@ -161,6 +173,80 @@ def _variant(thumb_base_mm: str | None, wrist_dx_mm: float) -> None:
                                                              for v in DEFAULT_PLAN.dx_m))
 
 
+def _parse_value(text: str, current):
+    """``text`` as the type of the field's current value: a float/int, or a comma-separated
+    tuple of them (same length as the current tuple), or a string. Raises ValueError."""
+    if isinstance(current, tuple):
+        parts = [p for p in text.split(",") if p.strip()]
+        if current and len(parts) != len(current):
+            raise ValueError(f"needs {len(current)} comma-separated values, got {len(parts)}")
+        kinds = [type(v) for v in current] or [float] * len(parts)
+        return tuple((int(p) if k is int else float(p)) for k, p in zip(kinds, parts))
+    if isinstance(current, bool):
+        raise ValueError("boolean fields are not supported")
+    if isinstance(current, int):
+        return int(text)
+    if current is None:  # an optional field (e.g. a finger's own friction): number or tuple
+        vals = tuple(float(p) for p in text.split(",") if p.strip())
+        return vals if "," in text else vals[0]
+    if isinstance(current, float):
+        return float(text)
+    return text
+
+
+def _override(obj, assignment: str, what: str):
+    """``obj`` (a frozen dataclass) with the field in ``KEY=VALUE`` replaced. Raises ValueError
+    with a one-line message naming the option and the field."""
+    import dataclasses
+
+    key, sep, text = assignment.partition("=")
+    key = key.strip()
+    names = [f.name for f in dataclasses.fields(obj)]
+    if not sep or key not in names:
+        raise ValueError(f"{what} {assignment!r}: expected KEY=VALUE with KEY one of "
+                         + ", ".join(n for n in names if n != "fingers"))
+    try:
+        value = _parse_value(text, getattr(obj, key))
+    except ValueError as e:
+        raise ValueError(f"{what} {key}: bad value {text!r} ({e})") from None
+    return dataclasses.replace(obj, **{key: value})
+
+
+def _apply_overrides(hand: list[str], finger: list[str], scene: list[str],
+                     plan: list[str]) -> None:
+    """Set the module's HAND / SCENE / PLAN from KEY=VALUE overrides (``finger``: NAME.KEY=VALUE)."""
+    import dataclasses
+
+    global HAND, SCENE, PLAN
+    from teachtool.rig.twin.demo import DEFAULT_PLAN
+    from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE
+
+    h = HAND or DEFAULT_HAND
+    for a in hand:
+        h = _override(h, a, "--hand")
+    for a in finger:
+        name, dot, rest = a.partition(".")
+        names = [f.name for f in h.fingers]
+        if not dot or name not in names:
+            raise ValueError(f"--finger {a!r}: expected NAME.KEY=VALUE with NAME one of "
+                             + ", ".join(names))
+        fingers = tuple(_override(f, rest, f"--finger {name}") if f.name == name else f
+                        for f in h.fingers)
+        h = dataclasses.replace(h, fingers=fingers)
+    if hand or finger:
+        HAND = h
+    s = SCENE or DEFAULT_SCENE
+    for a in scene:
+        s = _override(s, a, "--scene")
+    if scene:
+        SCENE = s
+    p = PLAN or DEFAULT_PLAN
+    for a in plan:
+        p = _override(p, a, "--plan")
+    if plan:
+        PLAN = p
+
+
 def _direction(theta: float) -> str:
     k = int(round(theta / (math.pi / 2))) % 4
     return DIRS[k]
@@ -229,9 +315,34 @@ def main(argv=None) -> int:
                          "38,-20): where the thumb meets the sphere")
     ap.add_argument("--wrist-dx-mm", type=float, default=0.0,
                     help="move the scripted demonstration's wrist path by this much in x (mm)")
+    ap.add_argument("--hand", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a HandParams field (SI units, tuples comma-separated)")
+    ap.add_argument("--finger", action="append", default=[], metavar="NAME.KEY=VALUE",
+                    help="override a FingerParams field of thumb, index or middle")
+    ap.add_argument("--scene", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a SceneParams field (e.g. impratio=10)")
+    ap.add_argument("--plan", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a DemoPlan field (e.g. dz_m with 8 values)")
+    ap.add_argument("--ramp-in", type=int, default=4, metavar="SAMPLES",
+                    help="oracle: ramp the recovery shift in over this many 10 Hz samples")
+    ap.add_argument("--shift-until", default="carry", metavar="KEYPOINT",
+                    help="oracle: the shift is ramped out over 4 samples ending at this keypoint "
+                         "(default carry; e.g. lift to take it away before the lift)")
     ap.add_argument("--verbose", action="store_true")
     a = ap.parse_args(argv)
+    from teachtool.rig.twin.demo import PHASES
+
+    global RAMP_IN, SHIFT_UNTIL
+    if a.ramp_in < 1:
+        ap.error(f"--ramp-in: must be at least 1 sample, got {a.ramp_in}")
+    if a.shift_until not in PHASES:
+        ap.error(f"--shift-until: {a.shift_until!r} is not a keypoint (one of {', '.join(PHASES)})")
+    RAMP_IN, SHIFT_UNTIL = a.ramp_in, a.shift_until
     _variant(a.thumb_base_mm, a.wrist_dx_mm)
+    try:
+        _apply_overrides(a.hand, a.finger, a.scene, a.plan)
+    except ValueError as e:
+        ap.error(str(e))
     if a.sweep_dx_mm:
         import dataclasses
 
