@@ -758,3 +758,30 @@ class FakeDisk:
         monkeypatch.setattr(_os, "close", fake_os_close)
         monkeypatch.setattr(_os, "unlink", fake_unlink)
         return self
+
+
+def sample_row(k: int) -> Sample:
+    """Sample k of a tiny made-up recording: a fixed pose, skin counts 6500 + k (10 Hz)."""
+    return Sample(k, round(0.1 * k, 6), np.array([0.4, 0.0, 0.2, 3.14, 0.0, 0.0]),
+                  np.full(32, 6500.0 + k))
+
+
+def trial_meta(seed: int, r_m: float = 0.003) -> dict:
+    """A trial.toml's metadata for an open-loop trial of ``seed`` shifted by ``r_m`` (m) at
+    1 rad (what the writers need; no physics behind it)."""
+    import math
+
+    return {"seed": seed, "perturbation": {"r_m": r_m, "theta_rad": 1.0 if r_m else 0.0,
+                                           "dx_m": round(r_m * math.cos(1.0), 4) if r_m else 0.0,
+                                           "dy_m": round(r_m * math.sin(1.0), 4) if r_m else 0.0},
+            "object": "sphere:60:34", "mode": "open-loop"}
+
+
+def clone_session(root, name: str, tmp_path):
+    """A copy of session ``name`` under ``root`` in a new sessions folder under ``tmp_path``
+    (module fixtures build a session once; each test works on its own copy)."""
+    import shutil
+
+    dst = tmp_path / "sessions"
+    shutil.copytree(root / name, dst / name)
+    return dst

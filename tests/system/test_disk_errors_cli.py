@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import errno
 import os
-import shutil
 
 import numpy as np
 import pytest
 
-from fakes import FakeDisk
+from fakes import FakeDisk, clone_session
 from teachtool.cli import main
 from teachtool.files import PROBE_BYTES
 from teachtool.session import Session, list_sessions
@@ -55,12 +54,6 @@ def base_session(tmp_path_factory):
     assert main(["--sessions-dir", str(root), "trials", "demo", "--n", "1", "--workers", "1",
                  "--json"]) == 0
     return root
-
-
-def _clone(base, tmp_path):
-    dst = tmp_path / "sessions"
-    shutil.copytree(base / "demo", dst / "demo")
-    return dst
 
 
 def _snapshot(root):
@@ -106,7 +99,7 @@ def test_trials_refused_before_the_first_trial(base_session, tmp_path, monkeypat
                                                code, workers):
     import teachtool.experiment
 
-    root = _clone(base_session, tmp_path)
+    root = clone_session(base_session, "demo", tmp_path)
     before = _snapshot(root)
     monkeypatch.setattr(teachtool.experiment, "run_batch", _must_not_run("the batch"))
     FakeDisk(code).install(monkeypatch)
@@ -121,7 +114,7 @@ def test_trials_refused_before_the_first_trial(base_session, tmp_path, monkeypat
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_trials_cut_by_a_full_disk(base_session, tmp_path, monkeypatch, capsys, workers):
-    root = _clone(base_session, tmp_path)
+    root = clone_session(base_session, "demo", tmp_path)
     before = _snapshot(root)
     disk = FakeDisk(errno.ENOSPC, budget=PROBE_BYTES + 20000).install(monkeypatch)
     rc = main(["--sessions-dir", str(root), "trials", "demo", "--n", "2",

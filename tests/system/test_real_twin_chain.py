@@ -12,12 +12,12 @@ motion, naming the limit; the real arm's plan keeps the recorded poses."""
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fakes import clone_session
 from teachtool.cli import main
 from teachtool.session import Session
 
@@ -43,14 +43,8 @@ def imported(tmp_path_factory):
     return root
 
 
-def clone(base, tmp_path):
-    dst = tmp_path / "sessions"
-    shutil.copytree(base / "real", dst / "real")
-    return dst
-
-
 def test_registered_real_recording_replays_on_the_twin(imported, tmp_path, capsys):
-    root = clone(imported, tmp_path)
+    root = clone_session(imported, "real", tmp_path)
     rc, out, err = run(capsys, root, "keypoints", "real", "--k", "5", "--until", str(B_LEGAL),
                        "--json")
     assert rc == 0, err
@@ -120,7 +114,7 @@ def test_registered_real_recording_replays_on_the_twin(imported, tmp_path, capsy
 
 
 def test_fast_turn_after_b_is_refused_before_any_motion(imported, tmp_path, capsys):
-    root = clone(imported, tmp_path)
+    root = clone_session(imported, "real", tmp_path)
     assert run(capsys, root, "register-twin", "real", "--at", "48")[0] == 0
     rc, out, err = run(capsys, root, "keypoints", "real", "--k", "5", "--until",
                        str(B_FIRST_LIFT))
@@ -133,7 +127,7 @@ def test_fast_turn_after_b_is_refused_before_any_motion(imported, tmp_path, caps
 
 
 def test_register_twin_usage_errors(imported, tmp_path, capsys):
-    root = clone(imported, tmp_path)
+    root = clone_session(imported, "real", tmp_path)
     rc, out, err = run(capsys, root, "register-twin", "real", "--at", "106")
     assert rc == 2 and "--at 106: the demonstration has samples 0..105" in err
     assert "twin_registration" not in Session.open(root / "real").meta
@@ -144,7 +138,7 @@ def test_register_twin_usage_errors(imported, tmp_path, capsys):
 
 
 def test_malformed_registration_in_session_toml_is_one_line(imported, tmp_path, capsys):
-    root = clone(imported, tmp_path)
+    root = clone_session(imported, "real", tmp_path)
     assert run(capsys, root, "register-twin", "real")[0] == 0
     assert run(capsys, root, "keypoints", "real", "--k", "5", "--until", str(B_LEGAL))[0] == 0
     f = root / "real" / "session.toml"

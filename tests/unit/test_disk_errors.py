@@ -12,36 +12,29 @@ import os
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
-from fakes import HDR, FakeDisk, legacy_row, make_fake_rig, make_session
+from fakes import HDR, FakeDisk, legacy_row, make_fake_rig, make_session, sample_row, trial_meta
 from teachtool.cli import main
 from teachtool.errors import StorageError
-from teachtool.files import PROBE_BYTES, atomic_file, check_writable, read_toml, write_toml_atomic
-from teachtool.session import Session, SampleWriter, list_sessions
-from teachtool.types import Sample
+from teachtool.files import (
+    PROBE_BYTES,
+    atomic_file,
+    check_writable,
+    read_toml,
+    write_toml_atomic,
+)
+from teachtool.session import SampleWriter, Session, list_sessions
 
 ERRNOS = [errno.ENOSPC, errno.EROFS, errno.EACCES]
-
-
-def _sample(k):
-    return Sample(k, round(0.1 * k, 6), np.array([0.4, 0.0, 0.2, 3.14, 0.0, 0.0]),
-                  np.full(32, 6500.0 + k))
-
-
-def _trial_meta(seed):
-    return {"seed": seed, "perturbation": {"r_m": 0.003, "theta_rad": 1.0, "dx_m": 0.0016,
-                                           "dy_m": 0.0025}, "object": "sphere:60:34",
-            "mode": "open-loop"}
 
 
 def _session_with_trials(root, n=4):
     s = make_session(root)
     for i in range(n):
-        with s.new_trial(_trial_meta(i)) as w:
+        with s.new_trial(trial_meta(i)) as w:
             for k in range(30):
-                w.append(_sample(k))
+                w.append(sample_row(k))
             w.finish({"label": "S1" if i % 2 else "F1", "label_source": "auto"})
     return s
 
@@ -125,7 +118,7 @@ def test_sample_writer_names_its_file_when_the_disk_fills(tmp_path, monkeypatch)
     w = SampleWriter(tmp_path / "d.csv")
     with pytest.raises(StorageError, match=r"d\.csv: cannot write: No space left on device"):
         for k in range(100):
-            w.append(_sample(k))
+            w.append(sample_row(k))
     w.close_quietly()
     monkeypatch.undo()
     rows = (tmp_path / "d.csv").read_text().splitlines()
@@ -144,9 +137,9 @@ def test_a_trial_the_disk_refuses_is_never_left_running(tmp_path, monkeypatch, b
     s = make_session(tmp_path)
     FakeDisk(errno.ENOSPC, budget=budget).install(monkeypatch)
     with pytest.raises(StorageError):
-        with s.new_trial(_trial_meta(1)) as w:
+        with s.new_trial(trial_meta(1)) as w:
             for k in range(500):
-                w.append(_sample(k))
+                w.append(sample_row(k))
             w.finish({"label": "S1"})
     monkeypatch.undo()
     on_disk, seen = _markers(tmp_path)
@@ -170,11 +163,11 @@ def test_the_abort_marker_fits_in_the_space_kept_for_it(tmp_path, monkeypatch):
     # the samples file fills the disk; the writer's space reserve, released, takes the marker
     disk = FakeDisk(errno.ENOSPC, budget=10**9).install(monkeypatch)
     with pytest.raises(StorageError):
-        with s.new_trial(_trial_meta(1)) as w:
+        with s.new_trial(trial_meta(1)) as w:
             for k in range(5):
-                w.append(_sample(k))
+                w.append(sample_row(k))
             disk.budget = 0
-            w.append(_sample(5))
+            w.append(sample_row(5))
     monkeypatch.undo()
     text = (s.trial_path(0) / "trial.toml").read_text()
     assert 'status = "aborted"' in text and "No space left on device (ENOSPC)" in text
@@ -199,11 +192,11 @@ def test_without_a_reserve_the_refused_marker_reads_as_aborted(tmp_path, monkeyp
     monkeypatch.setattr(teachtool.session.trials, "SpaceReserve", _NoReserve)
     disk = FakeDisk(errno.ENOSPC, budget=10**9).install(monkeypatch)
     with pytest.raises(StorageError):
-        with s.new_trial(_trial_meta(1)) as w:
+        with s.new_trial(trial_meta(1)) as w:
             for k in range(5):
-                w.append(_sample(k))
+                w.append(sample_row(k))
             disk.budget = 0
-            w.append(_sample(5))
+            w.append(sample_row(5))
     monkeypatch.undo()
     assert 'status = "running"' in (s.trial_path(0) / "trial.toml").read_text()
     meta = s.load_trial_meta(0)
@@ -272,10 +265,10 @@ def test_a_live_writer_is_running_and_a_killed_one_is_aborted(tmp_path):
     s = make_session(tmp_path)
     code = (f"import sys; sys.path.insert(0, {str(os.path.dirname(__file__) + '/..')!r})\n"
             "from teachtool.session import Session\n"
-            "from test_disk_errors import _sample, _trial_meta\n"
+            "from fakes import sample_row, trial_meta\n"
             f"s = Session.open({str(s.path)!r})\n"
-            "w = s.new_trial(_trial_meta(1))\n"
-            "w.append(_sample(0))\n"
+            "w = s.new_trial(trial_meta(1))\n"
+            "w.append(sample_row(0))\n"
             "print('written', flush=True)\n"
             "sys.stdin.read()\n")
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(

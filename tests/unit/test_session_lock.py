@@ -8,31 +8,18 @@ import sys
 import threading
 import time
 
-import numpy as np
 import pytest
 
-from fakes import make_session
+from fakes import make_session, sample_row, trial_meta
 from teachtool.cli import main
 from teachtool.files import read_toml
 from teachtool.session import Session
 from teachtool.session.lock import LOCK_FILE, session_lock
-from teachtool.types import Sample
 
 #: fork: the children start at once with everything imported (a spawned interpreter would take
 #: a second per round to import numpy and scipy, and the two would rarely overlap).
 CTX = mp.get_context("fork")
 ROUNDS = 10
-
-
-def _sample(k):
-    return Sample(k, round(0.1 * k, 6), np.array([0.4, 0.0, 0.2, 3.14, 0.0, 0.0]),
-                  np.full(32, 6500.0 + k))
-
-
-def _trial_meta(seed):
-    return {"seed": seed, "perturbation": {"r_m": 0.0, "theta_rad": 0.0, "dx_m": 0.0,
-                                           "dy_m": 0.0}, "object": "sphere:60:34",
-            "mode": "open-loop"}
 
 
 def _cli_after(barrier, argv):
@@ -63,8 +50,8 @@ def test_two_tags_at_once_lose_neither_change(tmp_path):
 
 def test_two_labels_at_once_lose_neither_change(tmp_path):
     s = make_session(tmp_path)
-    with s.new_trial(_trial_meta(0)) as w:
-        w.append(_sample(0))
+    with s.new_trial(trial_meta(0, r_m=0.0)) as w:
+        w.append(sample_row(0))
         w.finish({})
     base = ["--sessions-dir", str(tmp_path), "label", s.name, "0"]
     for r in range(ROUNDS):
@@ -80,8 +67,8 @@ def _make_trials(barrier, path, tag, n):
     s = Session.open(path)
     barrier.wait()
     for k in range(n):
-        with s.new_trial(_trial_meta(tag * 100 + k)) as w:
-            w.append(_sample(0))
+        with s.new_trial(trial_meta(tag * 100 + k, r_m=0.0)) as w:
+            w.append(sample_row(0))
             w.finish({})
 
 
