@@ -1,5 +1,5 @@
 """The experiment report, as the paper gives it: real outcome × prediction split by baseline and
-intervention (Table 5), success rate per arm with a χ² test, decision times by prediction and
+intervention (Table 5), success rate per group with a χ² test, decision times by prediction and
 outcome (Figure 7C), the recovery rate by how early failure was decided, and outcome against
 perturbation direction and size (the original's polar map).
 
@@ -27,7 +27,7 @@ class TrialRow:
 
     index: int
     label: str | None
-    arm: str
+    group: str
     decision: int  # 1 failure, 0 success, -1 none
     decision_t_s: float | None
     recovered: bool  # recovery fired
@@ -56,7 +56,7 @@ def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
         p = m.get("perturbation", {}) or {}
         kind = m.get("perturbation_kind") or ("shift" if p else "none")
         out.append(TrialRow(
-            index=t.index, label=m.get("label"), arm=m.get("mode", "open-loop"),
+            index=t.index, label=m.get("label"), group=m.get("mode", "open-loop"),
             decision=int(d.get("value", -1)), decision_t_s=d.get("t_s"),
             recovered=bool(rec.get("fired", False)),
             r_m=float(p.get("r_m", 0.0)), theta_rad=float(p.get("theta_rad", 0.0)),
@@ -94,10 +94,10 @@ def _labels(rows) -> list[str]:
 
 
 def outcome_by_prediction(rows: list[TrialRow]) -> dict:
-    """{arm: {prediction name: {label: count}}} (paper, Table 5)."""
+    """{group: {prediction name: {label: count}}} (paper, Table 5)."""
     table: dict = {}
     for r in rows:
-        a = table.setdefault(r.arm, {})
+        a = table.setdefault(r.group, {})
         p = a.setdefault(PRED_NAMES.get(r.decision, "undecided"), {})
         lab = r.label or "unlabelled"
         p[lab] = p.get(lab, 0) + 1
@@ -105,8 +105,8 @@ def outcome_by_prediction(rows: list[TrialRow]) -> dict:
 
 
 def _two_by_two(a: dict, b: dict) -> dict:
-    """χ² (2×2, no continuity correction) of arm ``b`` against arm ``a`` and the one-sided p for
-    "b better than a" (the paper's single-ended test)."""
+    """χ² (2×2, no continuity correction) of group ``b`` against group ``a`` and the one-sided p
+    for "b better than a" (the paper's single-ended test)."""
     from scipy.stats import chi2_contingency
 
     table = np.array([[a["successes"], a["failures"]], [b["successes"], b["failures"]]])
@@ -124,26 +124,27 @@ def _two_by_two(a: dict, b: dict) -> dict:
 
 
 def success_rates(rows: list[TrialRow]) -> dict:
-    """Success rate per arm with counts; intervention against baseline (χ², one-sided p, relative
-    improvement, and a per-mode χ²), and where a blind control group ran (the recovery at a
-    fixed time, no prediction), the blind group against baseline and the gated intervention
-    against the blind group (``blind_vs_baseline``, ``gated_vs_blind``)."""
+    """Success rate per group with counts; intervention against baseline (χ², one-sided p,
+    relative improvement, and a per-mode χ²), and where a blind control group ran (the recovery
+    at a fixed time, no prediction), the blind group against baseline and the gated
+    intervention against the blind group (``blind_vs_baseline``, ``gated_vs_blind``)."""
     from scipy.stats import chi2_contingency
 
-    out: dict = {"arms": {}}
-    for arm in sorted({r.arm for r in rows}):
-        rs = [r for r in rows if r.arm == arm and r.label]
+    out: dict = {"groups": {}}
+    for group in sorted({r.group for r in rows}):
+        rs = [r for r in rows if r.group == group and r.label]
         s = sum(is_success(r.label) for r in rs)
-        out["arms"][arm] = {"n": len(rs), "successes": s, "failures": len(rs) - s,
+        out["groups"][group] = {"n": len(rs), "successes": s, "failures": len(rs) - s,
                             "success_rate": s / len(rs) if rs else None}
-    b, i = out["arms"].get("baseline"), out["arms"].get("intervention")
-    blind = out["arms"].get("blind")
+    b, i = out["groups"].get("baseline"), out["groups"].get("intervention")
+    blind = out["groups"].get("blind")
     if b and i and b["n"] and i["n"]:
         out.update(_two_by_two(b, i))
         # Per-mode χ² over all labels (is the change confined to the targeted mode?)
-        labs = _labels([r for r in rows if r.arm in ("baseline", "intervention") and r.label])
-        mt = np.array([[sum(1 for r in rows if r.arm == arm and r.label == lab) for lab in labs]
-                       for arm in ("baseline", "intervention")])
+        labs = _labels([r for r in rows if r.group in ("baseline", "intervention") and r.label])
+        mt = np.array([[sum(1 for r in rows if r.group == group and r.label == lab)
+                        for lab in labs]
+                       for group in ("baseline", "intervention")])
         keep = mt.sum(axis=0) > 0
         mt = mt[:, keep]
         if mt.shape[1] >= 2:
@@ -245,7 +246,7 @@ def render_comparison(cmp: dict) -> str:
 
 
 def decision_times(rows: list[TrialRow], bin_s: float = 0.5) -> dict:
-    """Histogram of decision times by arm, prediction and real outcome (paper, Figure 7C)."""
+    """Histogram of decision times by group, prediction and real outcome (paper, Figure 7C)."""
     times = [r.decision_t_s for r in rows if r.decision_t_s is not None and r.decision >= 0]
     if not times:
         return {"bins_s": [], "counts": {}}
@@ -256,16 +257,16 @@ def decision_times(rows: list[TrialRow], bin_s: float = 0.5) -> dict:
     for r in rows:
         if r.decision_t_s is None or r.decision < 0:
             continue
-        key = f"{r.arm}/{PRED_NAMES[r.decision]}/{r.label or 'unlabelled'}"
+        key = f"{r.group}/{PRED_NAMES[r.decision]}/{r.label or 'unlabelled'}"
         h = counts.setdefault(key, [0] * (len(edges) - 1))
         k = min(int((r.decision_t_s - lo) // bin_s), len(edges) - 2)
         h[k] += 1
     mean_fail: dict = {}
-    for arm in sorted({r.arm for r in rows}):
-        ft = [r.decision_t_s for r in rows if r.arm == arm and r.decision == 1
+    for group in sorted({r.group for r in rows}):
+        ft = [r.decision_t_s for r in rows if r.group == group and r.decision == 1
               and r.decision_t_s is not None]
         if ft:
-            mean_fail[arm] = {"n": len(ft), "mean_s": float(np.mean(ft)),
+            mean_fail[group] = {"n": len(ft), "mean_s": float(np.mean(ft)),
                               "median_s": float(np.median(ft))}
     return {"bins_s": [float(e) for e in edges], "counts": dict(sorted(counts.items())),
             "failure_decision_time": mean_fail}
@@ -274,7 +275,7 @@ def decision_times(rows: list[TrialRow], bin_s: float = 0.5) -> dict:
 def earliest_failure_decisions(rows: list[TrialRow], n: int = 35) -> dict | None:
     """Of the ``n`` earliest failure decisions in the intervention group, how many ended in
     success (paper: at 7.8 s, 35 failures identified, 34 of them successful outcomes)."""
-    fails = sorted((r for r in rows if r.arm == "intervention" and r.decision == 1
+    fails = sorted((r for r in rows if r.group == "intervention" and r.decision == 1
                     and r.decision_t_s is not None and r.label), key=lambda r: r.decision_t_s)
     if not fails:
         return None
@@ -286,7 +287,7 @@ def earliest_failure_decisions(rows: list[TrialRow], n: int = 35) -> dict | None
 def recovery_by_decision_time(rows: list[TrialRow]) -> list[dict]:
     """For intervention trials where failure was decided: cumulatively, of the failures decided
     by time T, how many ended in success (the paper: 34 of the 35 earliest recovered)."""
-    fails = sorted((r for r in rows if r.arm == "intervention" and r.decision == 1
+    fails = sorted((r for r in rows if r.group == "intervention" and r.decision == 1
                     and r.decision_t_s is not None and r.label),
                    key=lambda r: r.decision_t_s)
     out = []
@@ -330,13 +331,13 @@ def prediction_accuracy(rows: list[TrialRow]) -> dict:
     """Of decided baseline/open trials, how often the decision matched the outcome (true positive
     rate of successes and of failures, paper: 36 % and 95 %)."""
     out = {}
-    for arm in sorted({r.arm for r in rows}):
-        rs = [r for r in rows if r.arm == arm and r.label and r.decision >= 0]
+    for group in sorted({r.group for r in rows}):
+        rs = [r for r in rows if r.group == group and r.label and r.decision >= 0]
         succ = [r for r in rs if is_success(r.label)]
         fail = [r for r in rs if not is_success(r.label)]
-        out[arm] = {
+        out[group] = {
             "decided": len(rs),
-            "undecided": sum(1 for r in rows if r.arm == arm and r.decision < 0),
+            "undecided": sum(1 for r in rows if r.group == group and r.decision < 0),
             "success_tpr": (sum(r.decision == 0 for r in succ) / len(succ)) if succ else None,
             "failure_tpr": (sum(r.decision == 1 for r in fail) / len(fail)) if fail else None,
         }
@@ -424,22 +425,22 @@ def render_text(rep: dict) -> str:
                   key=lambda c: (not c.startswith("S"), c))
     if obp:
         lines.append("Real outcome × prediction (paper, Table 5)")
-        head = f"  {'arm':<13}{'prediction':<20}" + "".join(f"{lab:>7}" for lab in labs) + \
+        head = f"  {'group':<13}{'prediction':<20}" + "".join(f"{lab:>7}" for lab in labs) + \
             f"{'total':>7}"
         lines.append(head)
-        for arm, preds in obp.items():
+        for group, preds in obp.items():
             for pname in ("success predicted", "failure predicted", "undecided"):
                 if pname not in preds:
                     continue
                 c = preds[pname]
-                lines.append(f"  {arm:<13}{pname:<20}" + "".join(f"{c.get(lab, 0):>7}"
+                lines.append(f"  {group:<13}{pname:<20}" + "".join(f"{c.get(lab, 0):>7}"
                                                                   for lab in labs)
                              + f"{sum(c.values()):>7}")
         lines.append("")
     sr = rep["success_rates"]
-    lines.append("Success rate by arm")
-    for arm, a in sr["arms"].items():
-        lines.append(f"  {arm:<13}{a['successes']:>4} / {a['n']:<4} {_pct(a['success_rate']):>8}")
+    lines.append("Success rate by group")
+    for group, a in sr["groups"].items():
+        lines.append(f"  {group:<13}{a['successes']:>4} / {a['n']:<4} {_pct(a['success_rate']):>8}")
     if "chi2" in sr:
         imp = sr.get("relative_improvement")
         lines.append(f"  relative improvement: {'—' if imp is None else f'{100 * imp:+.0f} %'}")
@@ -474,8 +475,8 @@ def render_text(rep: dict) -> str:
     pa = rep["prediction_accuracy"]
     if any(v["decided"] for v in pa.values()):
         lines.append("Prediction true-positive rates (decided trials)")
-        for arm, a in pa.items():
-            lines.append(f"  {arm:<13}success {_pct(a['success_tpr']):>8}   failure "
+        for group, a in pa.items():
+            lines.append(f"  {group:<13}success {_pct(a['success_tpr']):>8}   failure "
                          f"{_pct(a['failure_tpr']):>8}   decided {a['decided']}, undecided "
                          f"{a['undecided']}")
         lines.append("")
@@ -490,8 +491,8 @@ def render_text(rep: dict) -> str:
     mf = dt.get("failure_decision_time") or {}
     if mf:
         lines.append("Failure decisions, mean (median) time: " + ", ".join(
-            f"{arm} {m['mean_s']:.2f} s ({m['median_s']:.2f} s, n {m['n']})"
-            for arm, m in mf.items()))
+            f"{group} {m['mean_s']:.2f} s ({m['median_s']:.2f} s, n {m['n']})"
+            for group, m in mf.items()))
     ef = rep.get("earliest_failure_decisions")
     if ef:
         lines.append(f"The {ef['n']} earliest failure decisions of the intervention group (by "
@@ -500,7 +501,7 @@ def render_text(rep: dict) -> str:
         lines.append("")
     rec = rep["recovery_by_decision_time"]
     if rec:
-        lines.append("Recovery by how early failure was decided (intervention arm)")
+        lines.append("Recovery by how early failure was decided (intervention group)")
         for r in rec[:: max(1, len(rec) // 8)] + ([rec[-1]] if len(rec) > 8 else []):
             lines.append(f"  decided by {r['by_t_s']:5.1f} s: {r['succeeded']:>3} of "
                          f"{r['decided']:<3} succeeded ({_pct(r['rate'])})")
@@ -550,13 +551,13 @@ def write_plots(rep: dict, out_dir) -> list[str]:
 
     check_writable(out_dir, "plot folder")
     paths = []
-    sr = rep["success_rates"]["arms"]
+    sr = rep["success_rates"]["groups"]
     if sr:
         fig, ax = plt.subplots(figsize=(4, 3))
-        arms = list(sr)
-        ax.bar(arms, [100 * (sr[a]["success_rate"] or 0) for a in arms], color="#4a90d9")
+        groups = list(sr)
+        ax.bar(groups, [100 * (sr[a]["success_rate"] or 0) for a in groups], color="#4a90d9")
         ax.set_ylabel("success rate (%)")
-        ax.set_title("Success by arm")
+        ax.set_title("Success by group")
         p = os.path.join(out_dir, "success_rates.png")
         fig.tight_layout()
         _save_png(fig, p)

@@ -71,11 +71,11 @@ def prediction_text(live: ReplayLive) -> Text:
 
 
 def rates_text(lines: list[TrialLine]) -> Text:
-    """Running success rate per group (labelled trials); the screen calls the groups "arms"."""
+    """Running success rate per experiment group (labelled trials)."""
     t = Text(no_wrap=True, overflow="ellipsis")
     rates = group_rates(lines)
     if not rates:
-        t.append("success rate per arm: — (no finished trial yet)", style="dim")
+        t.append("success rate per group: — (no finished trial yet)", style="dim")
         return t
     for group in ("open-loop", "baseline", "intervention"):
         if group not in rates:

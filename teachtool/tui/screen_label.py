@@ -27,7 +27,7 @@ SPARE_KEYS = "abcfiwxyz"
 #: One word per built-in code for the key legend.
 SHORT = {"S1": "success", "F1": "trapped", "F2": "dropped", "F3": "missed", "F4": "other"}
 
-COLUMNS = ("#", "arm", "r mm", "θ°", "pred", "at s", "recov", "label", "by", "judge")
+COLUMNS = ("#", "group", "r mm", "θ°", "pred", "at s", "recov", "label", "by", "judge")
 
 
 @dataclass

@@ -39,36 +39,36 @@ def _labels(obp: dict) -> list[str]:
 
 
 def page_outcome(rep: dict):
-    """Real outcome × prediction per arm (Table 5), and the prediction true-positive rates."""
+    """Real outcome × prediction per group (Table 5), and the prediction true-positive rates."""
     obp = rep.get("outcome_by_prediction") or {}
     if not obp:
         return Text("No finished trials yet: run some on Replay (4).", style="dim")
     labs = _labels(obp)
     t = Table(expand=False, pad_edge=False)
-    t.add_column("arm", style="bold")
+    t.add_column("group", style="bold")
     t.add_column("prediction")
     for lab in labs:
         t.add_column(lab, justify="right",
                      style="green" if lab.startswith("S") else ("red" if lab.startswith("F")
                                                                  else "yellow"))
     t.add_column("total", justify="right", style="bold")
-    for arm, preds in obp.items():
+    for group, preds in obp.items():
         first = True
         for pname in ("success predicted", "failure predicted", "undecided"):
             if pname not in preds:
                 continue
             c = preds[pname]
-            t.add_row(arm if first else "", pname, *[str(c.get(lab, 0)) for lab in labs],
+            t.add_row(group if first else "", pname, *[str(c.get(lab, 0)) for lab in labs],
                       str(sum(c.values())))
             first = False
     parts = [_titled("Real outcome × prediction (paper, Table 5)", t)]
     pa = rep.get("prediction_accuracy") or {}
     if any(v.get("decided") for v in pa.values()):
         a = Table(pad_edge=False)
-        for c in ("arm", "success TPR", "failure TPR", "decided", "undecided"):
-            a.add_column(c, justify="left" if c == "arm" else "right")
-        for arm, v in pa.items():
-            a.add_row(arm, _pct(v.get("success_tpr")), _pct(v.get("failure_tpr")),
+        for c in ("group", "success TPR", "failure TPR", "decided", "undecided"):
+            a.add_column(c, justify="left" if c == "group" else "right")
+        for group, v in pa.items():
+            a.add_row(group, _pct(v.get("success_tpr")), _pct(v.get("failure_tpr")),
                       str(v.get("decided", 0)), str(v.get("undecided", 0)))
         parts += [Text(""), _titled("Prediction true-positive rates (decided trials)", a)]
     return Group(*parts)
@@ -86,18 +86,18 @@ def _bar(rate, width: int = 20) -> Text:
 
 
 def page_rates(rep: dict):
-    """Success rate per arm with bars, the χ² test, and recovery by decision time."""
+    """Success rate per group with bars, the χ² test, and recovery by decision time."""
     sr = rep.get("success_rates") or {}
-    arms = sr.get("arms") or {}
-    if not arms:
+    groups = sr.get("groups") or {}
+    if not groups:
         return Text("No labelled trials yet: label them on Label (5).", style="dim")
     t = Table(pad_edge=False)
-    for c in ("arm", "successes", "labelled", "rate", ""):
-        t.add_column(c, justify="left" if c in ("arm", "") else "right")
-    for arm, a in arms.items():
-        t.add_row(arm, str(a["successes"]), str(a["n"]), _pct(a["success_rate"]),
+    for c in ("group", "successes", "labelled", "rate", ""):
+        t.add_column(c, justify="left" if c in ("group", "") else "right")
+    for group, a in groups.items():
+        t.add_row(group, str(a["successes"]), str(a["n"]), _pct(a["success_rate"]),
                   _bar(a["success_rate"]))
-    parts = [_titled("Success rate by arm", t), Text("")]
+    parts = [_titled("Success rate by group", t), Text("")]
     lines = Text()
     if "chi2" in sr:
         imp = sr.get("relative_improvement")
@@ -115,7 +115,7 @@ def page_rates(rep: dict):
             lines.append(f"outcome modes {'/'.join(m['labels'])}: χ² = {m['chi2']:.2f} "
                          f"(dof {m['dof']}), p = {m['p']:.3g}\n")
     else:
-        lines.append("χ² needs both a baseline and an intervention arm (mode alternate).\n",
+        lines.append("χ² needs both a baseline and an intervention group (mode alternate).\n",
                      style="dim")
     parts.append(lines)
     rec = rep.get("recovery_by_decision_time") or []
@@ -133,12 +133,12 @@ def page_rates(rep: dict):
 
 
 def page_times(rep: dict, width: int = 76):
-    """Histogram of decision times, stacked by arm / prediction / outcome (Figure 7C)."""
+    """Histogram of decision times, stacked by group / prediction / outcome (Figure 7C)."""
     dt = rep.get("decision_times") or {}
     if not dt.get("counts"):
         return Text("No decisions yet: run trials with a model (mode predict, recover or "
                     "alternate).", style="dim")
-    head = Text("Decision times (paper, Figure 7C): trials per bin, by arm/prediction/outcome\n",
+    head = Text("Decision times (paper, Figure 7C): trials per bin, by group/prediction/outcome\n",
                 style="bold")
     return Group(head, histogram_text(dt["bins_s"], dt["counts"], height=8, width=width))
 

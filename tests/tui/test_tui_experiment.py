@@ -558,8 +558,8 @@ def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_mode
             res = app.screen
             await wait_for(pilot, lambda: res.report is not None)
             assert res.report["trials"] == 5 and res.report["labelled"] == 5
-            arms = res.report["success_rates"]["arms"]
-            assert arms["intervention"]["n"] == 5
+            groups = res.report["success_rates"]["groups"]
+            assert groups["intervention"]["n"] == 5
 
     asyncio.run(run())
 

@@ -4,6 +4,7 @@ small kinematic fake rig (no physics) so they are tested apart from the twin."""
 from __future__ import annotations
 
 import math
+import re
 import threading
 
 import numpy as np
@@ -146,8 +147,8 @@ def _rows():
 def test_report_statistics_match_hand_counts():
     rows = _rows()
     sr = success_rates(rows)
-    assert sr["arms"]["baseline"]["success_rate"] == pytest.approx(0.2)
-    assert sr["arms"]["intervention"]["success_rate"] == pytest.approx(0.7)
+    assert sr["groups"]["baseline"]["success_rate"] == pytest.approx(0.2)
+    assert sr["groups"]["intervention"]["success_rate"] == pytest.approx(0.7)
     # 2x2 chi-square by hand: [[2, 8], [7, 3]], expected [[4.5, 5.5], [4.5, 5.5]]
     exp = np.array([[4.5, 5.5], [4.5, 5.5]])
     obs = np.array([[2, 8], [7, 3]])
@@ -168,13 +169,16 @@ def test_report_statistics_match_hand_counts():
                         "prediction_accuracy": {}, "decision_times": {"counts": {}},
                         "recovery_by_decision_time": rec, "outcome_by_perturbation": pol})
     assert "χ²" in text and "Table 5" in text
+    # The experiment groups are "groups" (an "arm" here is the robot).
+    assert "Success rate by group" in text and "  group        prediction" in text
+    assert not re.search(r"\barms?\b", text)
 
 
 def test_batch_summary_counts_by_group():
     s = BatchSummary("x", 4)
-    for arm, lab in (("baseline", "S1"), ("baseline", "F1"), ("intervention", "S1"),
-                     ("intervention", "S1")):
-        s.add(arm, lab)
+    for group, lab in (("baseline", "S1"), ("baseline", "F1"), ("intervention", "S1"),
+                       ("intervention", "S1")):
+        s.add(group, lab)
     j = s.to_json()
     assert j["success_rate"] == 0.75
     assert j["by_group"]["intervention"]["success_rate"] == 1.0
@@ -195,7 +199,7 @@ def test_report_blind_group_and_earliest_failure_decisions():
     for k in range(20):  # blind: 16 successes
         rows.append(TrialRow(200 + k, "S1" if k < 16 else "F4", "blind", 0, 9.0, True, 0.0, 0.0))
     sr = success_rates(rows)
-    assert sr["arms"]["blind"]["successes"] == 16
+    assert sr["groups"]["blind"]["successes"] == 16
     assert sr["blind_vs_baseline"]["p_one_sided"] < 0.001
     assert sr["gated_vs_blind"]["relative_improvement"] == pytest.approx(10 / 16 - 1)
     assert sr["gated_vs_blind"]["p_one_sided"] > 0.5  # gated is worse than blind here
