@@ -194,16 +194,19 @@ def by_object_and_adaptation(rows: list[TrialRow]) -> dict:
 
 def compare_groups(a: list[TrialRow], b: list[TrialRow], name_a: str = "A",
                    name_b: str = "B") -> dict:
-    """Two groups of trials side by side: outcome counts and success rate of each, and the χ²
-    (2×2) of B against A with its one-sided p for "B better than A" and the relative change."""
+    """Two groups of trials side by side: outcome counts and success rate of each, and A against
+    B (``a_vs_b``, as ``report A --compare B`` reads): the χ² (2×2) with its one-sided p for "A
+    better than B", the relative change (A − B) / B and the ratio A / B of the success rates."""
     ga, gb = group_outcomes(a), group_outcomes(b)
-    return {"names": [name_a, name_b], "groups": {name_a: ga, name_b: gb},
-            "b_vs_a": _two_by_two(ga, gb)}
+    c = _two_by_two(gb, ga)  # _two_by_two(x, y) tests y against x
+    c["success_ratio"] = (ga["success_rate"] / gb["success_rate"]
+                          if ga["success_rate"] is not None and gb["success_rate"] else None)
+    return {"names": [name_a, name_b], "groups": {name_a: ga, name_b: gb}, "a_vs_b": c}
 
 
 def build_comparison(session_a, session_b) -> dict:
     """Two sessions side by side (e.g. adapted and ``--no-adapt`` batches on copies of one
-    session): each one's outcomes and object/adaptation groups, and B against A."""
+    session): each one's outcomes and object/adaptation groups, and A against B."""
     from teachtool.trial_status import trial_problem
 
     def usable(s):  # as build_report: no aborted, running or cut-short trial is compared
@@ -231,12 +234,13 @@ def render_comparison(cmp: dict) -> str:
         lines.append(f"  {name:<{w}}{g['n']:>5}" + "".join(f"{g['counts'].get(lab, 0):>7}"
                                                           for lab in labs)
                      + f"{_pct(g['success_rate']):>10}")
-    c = cmp["b_vs_a"]
-    imp = c.get("relative_improvement")
-    txt = (f"χ² = {c['chi2']:.2f}, p (one-sided, {nb} better) = {c['p_one_sided']:.2g}"
+    c = cmp["a_vs_b"]
+    imp, ratio = c.get("relative_improvement"), c.get("success_ratio")
+    txt = (f"χ² = {c['chi2']:.2f}, p (one-sided, {na} better) = {c['p_one_sided']:.2g}"
            if c["chi2"] is not None else "χ² undefined")
-    lines.append(f"  {nb} against {na}: "
-                 f"{'—' if imp is None else f'{100 * imp:+.0f} %'} relative, {txt}")
+    lines.append(f"  {na} against {nb}: "
+                 f"{'—' if imp is None else f'{100 * imp:+.0f} %'} relative "
+                 f"({na} / {nb} = {'—' if ratio is None else f'{ratio:.2f}'}), {txt}")
     for name, groups in (cmp.get("by_object_and_adaptation") or {}).items():
         if len(groups) > 1:
             lines.append(f"  {name} by object: " + "; ".join(

@@ -108,7 +108,8 @@ def register(sub) -> None:
                    help="one or more sessions, reported together (e.g. real and twin trials)")
     r.add_argument("--compare", metavar="OTHER", default=None,
                    help="a second session: SESSION and OTHER side by side (outcomes, success "
-                        "rates, χ² of OTHER against SESSION), e.g. adapted against --no-adapt")
+                        "rates, SESSION against OTHER: the relative change, the ratio "
+                        "SESSION/OTHER and the χ²), e.g. adapted against --no-adapt")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)
@@ -415,7 +416,7 @@ def cmd_report(args) -> int:
 
 
 def _report_two(args, session) -> int:
-    """``report A --compare B``: two sessions side by side."""
+    """``report A --compare B``: two sessions side by side, A against B."""
     from teachtool.config import resolve_session
     from teachtool.report import build_comparison, render_comparison
     from teachtool.session import Session

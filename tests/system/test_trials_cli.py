@@ -236,7 +236,7 @@ def test_no_adapt_replays_exactly_the_taught_keypoints(tmp_path, capsys):
     capsys.readouterr()
     assert main(["--sessions-dir", str(root), "report", "s", "--compare", "t"]) == 0
     text = capsys.readouterr().out
-    assert "t against s" in text and "success" in text
+    assert "s against t" in text and "s / t = " in text and "success" in text
     # A second session without trials: a one-line usage error, not a traceback.
     shutil.copytree(root / "s", root / "u", ignore=shutil.ignore_patterns("trials"))
     assert main(["--sessions-dir", str(root), "report", "s", "--compare", "u"]) == 2

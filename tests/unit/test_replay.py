@@ -329,3 +329,22 @@ def test_json_output_is_always_valid_json(capsys):
     assert "NaN" not in out and "Infinity" not in out
     assert json.loads(out) == {"a": None, "b": [1.0, None], "c": [None, 2.0], "d": None,
                                "e": "text", "f": 3}
+
+
+def test_compare_reads_as_the_command_a_against_b():
+    """``report A --compare B`` reports A against B: the relative change (A − B) / B, the ratio
+    A / B and the one-sided p for "A better", in the JSON and in the text."""
+    from teachtool.report import compare_groups, render_comparison
+
+    a = [TrialRow(k, "S1" if k < 8 else "F1", "open-loop", -1, None, False, 0.0, 0.0)
+         for k in range(10)]
+    b = [TrialRow(k, "S1" if k < 4 else "F3", "open-loop", -1, None, False, 0.0, 0.0)
+         for k in range(10)]
+    cmp_ = compare_groups(a, b, "adapted", "taught")
+    c = cmp_["a_vs_b"]
+    assert c["success_ratio"] == pytest.approx(2.0)
+    assert c["relative_improvement"] == pytest.approx(1.0)
+    assert c["p_one_sided"] < 0.05  # adapted is the better one
+    text = render_comparison(cmp_)
+    assert "adapted against taught: +100 % relative (adapted / taught = 2.00)" in text
+    assert "p (one-sided, adapted better)" in text and "taught against adapted" not in text
