@@ -87,9 +87,11 @@ def register(sub) -> None:
 
     q = sub.add_parser("label", help="set an operator label on a trial",
                        description="Set the outcome of a trial by hand (real rigs: judged by eye "
-                                   "or from video). CODE is S1 (success) or F1..F4 (failure "
-                                   "modes), or a lab-defined code starting with S or F. The "
-                                   "previous label is kept in the trial's history.")
+                                   "or from video). CODE is S1 (success), F1..F4 (failure "
+                                   "modes), X (none of these), or a lab's own code listed in "
+                                   "the session.toml [outcomes] table (F5 = \"meaning\"); any "
+                                   "other code is refused. The previous label is kept in the "
+                                   "trial's history.")
     q.add_argument("session", metavar="SESSION")
     q.add_argument("trial", metavar="TRIAL", type=number(ranges.TRIAL_INDEX),
                    help="trial index (folder trials/<n>)")
@@ -362,17 +364,20 @@ def cmd_trials(args) -> int:
 
 
 def cmd_label(args) -> int:
+    from teachtool.session import check_outcome_code
+
     session = _open(args)
+    code = check_outcome_code(args.code, session.meta)  # the session's codes, as the Label screen
     check_writable(session.path, "session folder")
     if args.trial not in session.trial_indices():
         raise UserError(f"{session.path}: no trial {args.trial} "
                         f"(trials: {_ranges(session.trial_indices())})")
-    session.set_trial_label(args.trial, args.code.upper(), source="operator")
+    session.set_trial_label(args.trial, code, source="operator")
     if args.json:
-        emit_json({"session": session.name, "trial": args.trial, "label": args.code.upper(),
+        emit_json({"session": session.name, "trial": args.trial, "label": code,
                    "label_source": "operator"})
     else:
-        print(f"trial {args.trial}: {args.code.upper()} (operator)")
+        print(f"trial {args.trial}: {code} (operator)")
     return 0
 
 

@@ -17,7 +17,8 @@ from teachtool.session.recording import (
 from teachtool.session.lock import LOCK_FILE, session_lock, stale_note, writer_alive, writer_info
 from teachtool.session.trials import Trial, TrialWriter, read_as_stale
 from teachtool.session.validation import (
-    convert_labels, now_iso, validate_trial_meta, validate_label, validate_name, validate_session_meta,
+    check_outcome_code, convert_labels, now_iso, validate_name, validate_session_meta,
+    validate_trial_meta,
 )
 from teachtool.session.writer import SampleWriter
 from teachtool.types import CHANNEL_MAP
@@ -267,9 +268,10 @@ class Session:
         return out
 
     def set_trial_label(self, index: int, code: str, source: str = "operator") -> None:
-        """Label trial ``index`` with an outcome code (S.. / F..). The previous label, if any,
+        """Label trial ``index`` with an outcome code: one of ``outcome_codes`` (the built-ins
+        and the session's ``[outcomes]`` table), else UserError. The previous label, if any,
         is kept in ``label_history``."""
-        code = validate_label(code)
+        code = check_outcome_code(code, self.meta)
         if source not in ("auto", "operator"):
             raise UserError(f"bad label source {source!r}: 'auto' or 'operator'")
         with self.locked():

@@ -111,6 +111,35 @@ def validate_label(code: str) -> str:
     return c
 
 
+def outcome_codes(session_meta: dict | None) -> dict[str, str]:
+    """The outcome codes a trial of this session may be labelled with, code -> meaning: the
+    built-ins (``types.BUILTIN_OUTCOMES``: S1, F1..F4, X), then the lab's own codes from the
+    session's ``[outcomes]`` table (``F5 = "slipped out sideways"``; a code must still read
+    S/F + number or X). The one list the ``label`` command and the Label screen both use."""
+    from teachtool.types import BUILTIN_OUTCOMES
+
+    out = {c: o.meaning for c, o in BUILTIN_OUTCOMES.items()}
+    table = (session_meta or {}).get("outcomes")
+    if isinstance(table, dict):
+        for c, meaning in sorted(table.items(), key=lambda kv: str(kv[0]).upper()):
+            c = str(c).strip().upper()
+            if _LABEL_RE.match(c) and c not in out:
+                out[c] = str(meaning)
+    return out
+
+
+def check_outcome_code(code: str, session_meta: dict | None) -> str:
+    """``code`` (case-insensitive) as stored, if it is one of ``outcome_codes(session_meta)``;
+    otherwise UserError naming the allowed codes. Reading a trial.toml stays as lenient as
+    ``validate_label`` (old and imported trials may hold other codes); setting a label is not."""
+    c = str(code).strip().upper()
+    codes = outcome_codes(session_meta)
+    if c not in codes:
+        raise UserError(f"unknown outcome code {code!r}: use one of {', '.join(codes)} "
+                        "(a lab's own codes go in session.toml's [outcomes] table)")
+    return c
+
+
 def convert_labels(meta: dict, from_schema: int, to_schema: int) -> dict:
     """A copy of trial metadata with its label and label history read as ``to_schema`` labels
     (``types.label_for_schema``: F3 and F4 swap across schema 2); ``meta`` itself is

@@ -38,21 +38,16 @@ class OutcomeKey:
 
 
 def outcome_keys(session) -> list[OutcomeKey]:
-    """The codes the operator can set and their keys: the built-ins, then lab-defined ones
-    from the session's ``outcomes`` table (code = meaning) and any other code already used by
-    its trials."""
+    """The codes the operator can set and their keys: the built-ins that have a key, then the
+    lab-defined ones from the session's ``outcomes`` table (code = meaning), as
+    ``outcome_codes(session.meta)`` gives them: the list ``set_trial_label`` checks."""
+    from teachtool.session import outcome_codes
     from teachtool.types import BUILTIN_OUTCOMES
 
-    out = [OutcomeKey(c, BUILTIN_KEYS[c], o.meaning) for c, o in BUILTIN_OUTCOMES.items()
-           if c in BUILTIN_KEYS]
-    extra: dict[str, str] = {}
-    if session is not None:
-        table = session.meta.get("outcomes")
-        if isinstance(table, dict):
-            for c, meaning in table.items():
-                extra[str(c).upper()] = str(meaning)
-    return out + [OutcomeKey(c, k, m) for (c, m), k in zip(sorted(extra.items()), SPARE_KEYS)
-                  if c not in BUILTIN_KEYS]
+    codes = outcome_codes(session.meta if session is not None else None)
+    out = [OutcomeKey(c, BUILTIN_KEYS[c], m) for c, m in codes.items() if c in BUILTIN_KEYS]
+    extra = [(c, m) for c, m in codes.items() if c not in BUILTIN_OUTCOMES]
+    return out + [OutcomeKey(c, k, m) for (c, m), k in zip(extra, SPARE_KEYS)]
 
 
 def _short(meaning: str) -> str:

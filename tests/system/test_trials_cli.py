@@ -61,6 +61,8 @@ def test_trials_label_report_chain(base_session, tmp_path, capsys):
     run_json(capsys, ["--sessions-dir", str(root), "label", "s", "1", "f4", "--json"])
     t1 = Session.open(root / "s").load_trial(1)
     assert t1.meta["label"] == "F4" and t1.meta["label_source"] == "operator"
+    assert main(["--sessions-dir", str(root), "label", "s", "1", "S7"]) == 2  # not a code
+    assert Session.open(root / "s").load_trial(1).meta["label"] == "F4"
     rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json"])
     assert rep["trials"] == 4 and rep["labelled"] == 4
     assert sum(sum(p.values()) for a in rep["outcome_by_prediction"].values()
@@ -123,6 +125,11 @@ def test_trials_refuses_bad_arguments(base_session, tmp_path, capsys):
     assert "DX,DY" in capsys.readouterr().err
     assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())
     assert main(["--sessions-dir", str(root), "label", "s", "9", "S1"]) == 2
+    capsys.readouterr()
+    # an outcome code the project does not define: one line naming the allowed ones
+    assert main(["--sessions-dir", str(root), "label", "s", "0", "F9"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "'F9'" in err and "S1, F1, F2, F3, F4, X" in err
     assert main(["--sessions-dir", str(root), "report", "s"]) == 2  # no trials yet
     # a session without a template
     assert main(["--sessions-dir", str(root), "record", "--rig", "twin", "--demo", "scripted",

@@ -95,6 +95,14 @@ def test_outcome_keys_builtin_and_lab_defined(tmp_path):
     assert [(k.code, k.key) for k in keys[:5]] == list(BUILTIN_KEYS.items())
     assert [(k.code, k.key) for k in keys[5:]] == [("F7", "a"), ("S2", "b")]
     assert len({k.key for k in keys}) == len(keys)
+    # One definition: every key the screen offers is a code set_trial_label accepts, and a
+    # table entry that is no outcome code gets no key.
+    from teachtool.session import outcome_codes
+
+    s.meta["outcomes"]["cheese"] = "not a code"
+    keys = outcome_keys(s)
+    assert "CHEESE" not in {k.code for k in keys}
+    assert {k.code for k in keys} <= set(outcome_codes(s.meta))
 
 
 def test_group_rates_counts_labelled_done_trials():

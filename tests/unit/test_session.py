@@ -347,12 +347,34 @@ def test_set_trial_label_keeps_history_and_validates(tmp_path):
     assert m["label"] == "F2" and m["label_source"] == "operator"
     assert [h["label"] for h in m["label_history"]] == ["F1", "S1"]
     assert m["label_history"][0]["label_source"] == "auto"
-    for bad in ("X1", "S", "success", "F1a"):
-        with pytest.raises(UserError, match="bad outcome label"):
+    for bad in ("X1", "S", "success", "F1a", "F9", "S2", "F0"):
+        with pytest.raises(UserError, match="unknown outcome code .*: use one of "
+                                            "S1, F1, F2, F3, F4, X "):
             s.set_trial_label(0, bad)
     with pytest.raises(UserError):
         s.set_trial_label(0, "S1", source="robot")
     assert s.load_trial(0).meta["label"] == "F2"
+
+
+def test_lab_defined_outcome_codes_come_from_the_session(tmp_path):
+    """A lab's own codes are the session's [outcomes] table; ones that do not read S/F + number
+    (or shadow a built-in) are not added."""
+    from teachtool.session import check_outcome_code, outcome_codes
+
+    s = _make(tmp_path)
+    s.meta["outcomes"] = {"f5": "slipped out sideways", "Q1": "not a code", "F1": "renamed"}
+    s.save_meta()
+    s = Session.open(s.path)
+    codes = outcome_codes(s.meta)
+    assert list(codes) == ["S1", "F1", "F2", "F3", "F4", "X", "F5"]
+    assert codes["F1"].startswith("rolling") and codes["F5"] == "slipped out sideways"
+    assert check_outcome_code(" f5 ", s.meta) == "F5"
+    with pytest.raises(UserError, match="use one of S1, F1, F2, F3, F4, X, F5 "):
+        check_outcome_code("F6", s.meta)
+    with s.new_trial(_trial_meta()) as tw:
+        tw.finish({"label": "F1", "label_source": "auto"})
+    s.set_trial_label(0, "F5")
+    assert s.load_trial(0).meta["label"] == "F5"
 
 
 def test_list_sessions_robust(tmp_path):
