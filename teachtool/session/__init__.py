@@ -53,6 +53,6 @@ __all__ = [
     "COUNT_MAX", "COUNT_MIN", "DEMO_COLUMNS", "DEMO_FILE", "FSYNC_INTERVAL_S", "POSE_ABS_MAX",
     "Recording", "SCHEMA_VERSION", "SESSION_FILE", "SampleWriter", "Session", "TEMPLATE_FILE",
     "TRIALS_DIR", "TRIAL_FILE", "TRIAL_SAMPLES", "Trial", "TrialWriter", "list_sessions",
-    "check_outcome_code", "outcome_codes", "read_samples_csv", "validate_label", "validate_name", "validate_session_meta",
-    "validate_trial_meta",
+    "check_outcome_code", "outcome_codes", "read_samples_csv", "validate_label", "validate_name",
+    "validate_session_meta", "validate_trial_meta",
 ]
