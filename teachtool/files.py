@@ -157,21 +157,96 @@ def check_writable(folder, what: str = "") -> Path:
 RESERVE_BYTES = 8192
 
 
+RESERVE_PREFIX = ".teachtool-reserve."
+
+
+def _pid_running(pid: int) -> bool:
+    """Whether a process with this PID exists on this machine (one we may not signal counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
+
+
+def _flock_held(path: Path) -> bool:
+    """Whether some process holds an flock on ``path`` (a live reserve holds one). False where
+    the file system has no flock or the file cannot be opened."""
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:
+        return False
+    else:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    finally:
+        os.close(fd)
+
+
+def remove_stale_reserves(folder) -> list[Path]:
+    """Remove the ``.teachtool-reserve.PID`` files in ``folder`` that a killed writer left:
+    its PID is not a running process here and no process holds the file's lock (another
+    machine's writer on a shared folder does). This process's own and every live process's
+    reserves are kept, and so is a file whose name does not end in a PID. Returns the paths
+    removed; best effort (a file that cannot be removed stays)."""
+    removed = []
+    try:
+        candidates = list(Path(folder).glob(RESERVE_PREFIX + "*"))
+    except OSError:
+        return removed
+    for p in candidates:
+        pid_text = p.name[len(RESERVE_PREFIX):]
+        if not pid_text.isdigit() or int(pid_text) in (0, os.getpid()):
+            continue
+        if _pid_running(int(pid_text)) or _flock_held(p):
+            continue
+        try:
+            p.unlink()
+        except OSError:
+            continue
+        removed.append(p)
+    return removed
+
+
 class SpaceReserve:
     """Room kept on the disk for a writer's last word. A writer that may be stopped by a full
     disk (a trial, a recording) makes one when it starts and ``release``s it just before its
     final metadata write, so that write finds free blocks even when the samples filled the
     disk, and the marker says "aborted" instead of staying "running". Best effort: where the
-    reserve itself cannot be made, there is none (the readers' stale-marker check remains)."""
+    reserve itself cannot be made, there is none (the readers' stale-marker check remains).
+
+    A killed writer leaves its reserve behind; making a reserve first removes such leftovers
+    in the same folder (``remove_stale_reserves``). A live reserve holds an flock on its file
+    until released, so a writer on another machine sharing the folder can tell it is live."""
 
     def __init__(self, folder) -> None:
-        self.path: Path | None = Path(folder) / f".teachtool-reserve.{os.getpid()}"
+        import fcntl
+
+        remove_stale_reserves(folder)
+        self.path: Path | None = Path(folder) / f"{RESERVE_PREFIX}{os.getpid()}"
+        self._fd: int | None = None
         try:
-            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o600)
             try:
                 os.write(fd, b"\0" * RESERVE_BYTES)
-            finally:
+            except OSError:
                 os.close(fd)
+                raise
+            self._fd = fd
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                pass  # no flock here: the PID in the name is what tells
         except OSError:
             self.release()
 
@@ -179,6 +254,18 @@ class SpaceReserve:
         if self.path is not None:
             _unlink_quietly(self.path)
             self.path = None
+        if self._fd is not None:
+            try:
+                os.close(self._fd)
+            except OSError:
+                pass
+            self._fd = None
+
+    def __del__(self) -> None:  # a writer that never got to its end: no descriptor leaks
+        fd, self._fd = getattr(self, "_fd", None), None
+        if fd is not None:
+            with contextlib.suppress(OSError, TypeError, AttributeError):  # also at exit
+                os.close(fd)
 
 
 _TOML_POS = re.compile(r"\(at line (\d+), column (\d+)\)")

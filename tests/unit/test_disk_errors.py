@@ -291,6 +291,51 @@ def test_a_live_writer_is_running_and_a_killed_one_is_aborted(tmp_path):
     assert read_toml(s.trial_path(0) / "trial.toml")["status"] == "aborted"
 
 
+def _dead_pid() -> int:
+    """The PID of a process that has just ended (reaped: no such process now)."""
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait(30)
+    return p.pid
+
+
+def test_a_new_reserve_removes_the_ones_killed_writers_left(tmp_path):
+    """A killed writer's .teachtool-reserve.PID stays behind; the next reserve made in that
+    folder removes it, but never a live process's reserve, one whose lock is held (a writer on
+    another machine sharing the folder), or a file whose name ends in no PID."""
+    import fcntl
+
+    from teachtool.files import RESERVE_BYTES, SpaceReserve
+
+    dead, dead2 = _dead_pid(), _dead_pid()
+    live = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()"],
+                            stdin=subprocess.PIPE)
+    try:
+        stale = tmp_path / f".teachtool-reserve.{dead}"
+        other_host = tmp_path / f".teachtool-reserve.{dead2}"
+        alive = tmp_path / f".teachtool-reserve.{live.pid}"
+        odd = tmp_path / ".teachtool-reserve.notapid"
+        for f in (stale, other_host, alive, odd):
+            f.write_bytes(b"\0" * RESERVE_BYTES)
+        with open(other_host, "rb") as held:
+            fcntl.flock(held, fcntl.LOCK_EX)
+            r = SpaceReserve(tmp_path)
+            assert not stale.exists()
+            assert other_host.exists() and alive.exists() and odd.exists()
+        mine = tmp_path / f".teachtool-reserve.{os.getpid()}"
+        assert r.path == mine and mine.stat().st_size == RESERVE_BYTES
+        # a live reserve holds its lock (what a writer on another machine goes by)
+        with open(mine, "rb") as f, pytest.raises(BlockingIOError):
+            fcntl.flock(f, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        r.release()
+        assert not mine.exists()
+        # the lock on the other machine's reserve is gone and its PID is dead here: removed
+        SpaceReserve(tmp_path).release()
+        assert not other_host.exists() and alive.exists() and odd.exists()
+    finally:
+        live.kill()
+        live.wait(30)
+
+
 # ----------------------------------------------------------------------------- the CLI
 
 
