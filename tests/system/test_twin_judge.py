@@ -175,3 +175,28 @@ def test_the_rules_partition_random_logs():
             assert (code == "F4") == (det["max_shift_m"] <= judge.EJECT_M)
         if code == "F1":
             assert det["trap_s"] >= judge.TRAP_S and "t_thumb_s" not in det
+
+
+def test_events_in_the_approach_say_so_not_a_negative_time():
+    """Trajectory time starts at the first replayed sample, after the 1 s approach to the start
+    pose: an event in the approach reads "during the approach" in the reason (the details keep
+    the negative number); events after it keep their times."""
+    t, pos, touch, force = _log()
+    _press(touch, force, "index", 60, 300, 1.5)  # trapped from 0.60 s in simulated time
+    pos[300:, 0] = 0.05  # ejected at 3.00 s
+    code, reason, det = judge.judge_log(_mk(t, pos, touch, force), t_origin_s=1.0)
+    assert code == "F1", reason
+    assert det["t_trap_s"] == pytest.approx(-0.4) and det["t_out_s"] == pytest.approx(2.0)
+    assert "trapped under the fingers during the approach" in reason
+    assert "ejected at 2.00 s" in reason and "-" not in reason
+    # pushed out during the approach, with the thumb holding it from before the first sample
+    t, pos, touch, force = _log()
+    _press(touch, force, "index", 0, 60, 1.5)
+    _press(touch, force, "thumb", 0, 60, 0.5)
+    pos[60:, 0] = 0.05
+    code, reason, _ = judge.judge_log(_mk(t, pos, touch, force), t_origin_s=1.0)
+    assert code == "F3", reason
+    assert reason == ("never lifted: pushed out of the recess during the approach by the index, "
+                      "the thumb held it during the approach")
+    # a time that rounds to zero is 0.00 s, never -0.00 s
+    assert judge._when(-0.004) == "at 0.00 s" and judge._when(-0.006) == "during the approach"

@@ -6,7 +6,8 @@ plate, dowel, thumb, index, middle, palm) whether it touches the object and the 
 No knowledge of the trajectory, the perturbation or the skin is used. Times in the reasons and
 details are **trajectory time** (seconds since the first replayed sample, the time base of every
 figure) when the caller gives ``t_origin_s`` (the simulated time of that sample); otherwise
-simulated seconds since the trial's reset.
+simulated seconds since the trial's reset. An event before the first sample (in the arm's
+approach to the start pose) reads "during the approach" in a reason, not a negative time.
 
 Definitions (heights relative to the object's rest height ``z0`` in the recess):
 
@@ -97,6 +98,15 @@ def first_run(mask: np.ndarray, need: int) -> int | None:
     return None
 
 
+def _when(t_s: float, prep: str = "at") -> str:
+    """A time for a reason: ``"at 3.20 s"`` (or ``"from 3.20 s"``), and ``"during the
+    approach"`` for a time before the first trajectory sample (the arm's move to the start pose
+    runs before it, so trajectory time is negative there). ``details`` keep the numbers."""
+    if t_s < -0.005:  # what would print as -0.01 s or less
+        return "during the approach"
+    return f"{prep} {max(t_s, 0.0):.2f} s"
+
+
 def judge_log(log, t_origin_s: float = 0.0) -> tuple[str, str, dict]:
     """(code, reason, details) for a trial's ``TrialLog``. See the module docstring.
 
@@ -133,12 +143,12 @@ def judge_log(log, t_origin_s: float = 0.0) -> tuple[str, str, dict]:
         if len(lost):
             t_drop = float(t[i_lift + int(lost[0])])
             details["t_drop_s"] = t_drop
-            return ("F2", f"lifted at {t_lift:.2f} s and dropped at {t_drop:.2f} s, before the "
+            return ("F2", f"lifted {_when(t_lift)} and dropped {_when(t_drop)}, before the "
                           "dowel", details)
         if i_dowel is not None:
-            return ("S1", f"lifted at {t_lift:.2f} s and held until the dowel knocked it out at "
-                          f"{t[i_dowel]:.2f} s", details)
-        return "X", f"lifted at {t_lift:.2f} s but never reached the dowel (still held)", details
+            return ("S1", f"lifted {_when(t_lift)} and held until the dowel knocked it out "
+                          f"{_when(t[i_dowel])}", details)
+        return "X", f"lifted {_when(t_lift)} but never reached the dowel (still held)", details
 
     out = np.nonzero(horiz > EJECT_M)[0]
     if not len(out):
@@ -158,12 +168,12 @@ def judge_log(log, t_origin_s: float = 0.0) -> tuple[str, str, dict]:
     if trap_s >= TRAP_S and i_thumb is None:
         i_trap = int(np.nonzero(trap)[0][0])
         details["t_trap_s"] = float(t[i_trap])
-        return ("F1", f"trapped under the fingers from {t[i_trap]:.2f} s ({trap_s:.2f} s "
-                      f"pressed against the table) and ejected at {t[i_out]:.2f} s with no "
+        return ("F1", f"trapped under the fingers {_when(t[i_trap], 'from')} ({trap_s:.2f} s "
+                      f"pressed against the table) and ejected {_when(t[i_out])} with no "
                       "stable thumb contact", details)
     if trap_s >= TRAP_S:
-        why = f"the thumb held it from {t[i_thumb]:.2f} s"
+        why = f"the thumb held it {_when(t[i_thumb], 'from')}"
     else:
         why = "without being trapped under the fingers"
-    return ("F3", f"never lifted: pushed out of the recess at {t[i_out]:.2f} s by the {who}, "
+    return ("F3", f"never lifted: pushed out of the recess {_when(t[i_out])} by the {who}, "
                   f"{why}", details)
