@@ -405,6 +405,11 @@ def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None,
     }
     if cfg.plan_inputs.get("taught_object"):
         meta["taught_object"] = cfg.plan_inputs["taught_object"]
+    if cfg.plan_inputs.get("registration"):
+        # The twin registration the plan was mapped through (register-twin; twin only), as
+        # session.toml held it when the trial ran, with its "assumed, not measured" note: a
+        # later register-twin --force changes the session's, not this trial's.
+        meta["twin_registration"] = dict(cfg.plan_inputs["registration"])
     if plan is not None:
         meta["planned_samples"] = len(plan)
     if cfg.model_path:

@@ -81,6 +81,9 @@ def test_registered_real_recording_replays_on_the_twin(imported, tmp_path, capsy
     for i in (0, 1):
         t = s.load_trial(i)
         assert t.meta["label"] in ("S1", "F1", "F2", "F3", "F4")
+        # each trial records the (assumed, not measured) registration it was replayed through
+        assert t.meta["twin_registration"]["at_sample"] == 48
+        assert "assumed, not measured" in t.meta["twin_registration"]["note"]
         cmd = np.column_stack([t.recording.extra[c] for c in
                                ("cmd_x", "cmd_y", "cmd_z", "cmd_rx", "cmd_ry", "cmd_rz")])
         assert len(cmd) == len(demo)
@@ -101,6 +104,7 @@ def test_registered_real_recording_replays_on_the_twin(imported, tmp_path, capsy
     s = Session.open(root / "real")
     assert s.meta["twin_registration"]["at_sample"] == 40
     assert s.meta["twin_registration"]["how"] == "--at given by the user"
+    assert s.load_trial(0).meta["twin_registration"]["at_sample"] == 48  # what trial 0 used
     reg = tr.from_meta(s.meta, s.path / "session.toml")
     mapped = reg.apply(demo.pose)
     # the real arm's plan keeps the recorded base-frame poses

@@ -177,3 +177,34 @@ def test_the_base_arm_checks_a_whole_move_before_its_first_command():
         with pytest.raises(SafetyLimitError, match=r"plan refused before any motion: " + match):
             arm.move_waypoints(poses, np.array(times), rig.clock)
         assert arm.servos == before
+
+
+def test_trials_on_the_twin_record_the_twin_registration_they_used(session):
+    """A registered session's trials on the twin keep, in trial.toml, the registration their
+    plan was mapped through, marked assumed-not-measured as in session.toml; a re-registration
+    later does not change them; a real arm's trials (no mapping) have none."""
+    from teachtool import twin_registration as tr
+    from teachtool.session import Session
+
+    demo = session.load_demo()
+    pose = np.asarray(demo.pose, dtype=float)
+    reg = tr.estimate(pose, 5, pose[5], "test: the demo's own pose, an identity")
+    session.meta[tr.META_KEY] = reg.to_meta()
+    session.save_meta()
+    session = Session.open(session.path)
+    for on_twin in (True, False):
+        cfg = BatchConfig(plan_inputs=plan_inputs_from_session(session, on_twin=on_twin))
+        runner = TrialRunner(cfg, rig_factory=lambda: ReplayFakeRig())
+        try:
+            assert runner.run(session, trial_specs(1, 0, 0.0, "open-loop")).n_done == 1
+        finally:
+            runner.close()
+    twin, real = (session.load_trial(i).meta for i in session.trial_indices())
+    assert twin["twin_registration"]["at_sample"] == 5
+    assert twin["twin_registration"]["how"].startswith("test:")
+    assert "assumed, not measured" in twin["twin_registration"]["note"]
+    assert twin["twin_registration"] == session.meta[tr.META_KEY]
+    assert "twin_registration" not in real
+    session.meta[tr.META_KEY] = tr.estimate(pose, 7, pose[7], "again").to_meta()
+    session.save_meta()
+    assert Session.open(session.path).load_trial(0).meta["twin_registration"]["at_sample"] == 5
