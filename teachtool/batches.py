@@ -1,6 +1,9 @@
-"""Batch records: the options a ``teachtool trials`` batch ran with, kept with the session
+"""Batch records: the options a batch ran with, kept with the session
 (``SESSION/batches/<id>.toml``) so an interrupted batch can be continued with the same draws
-(``--resume``); and the check that a new batch's draws repeat existing trials'.
+(``teachtool trials SESSION --resume``); and the check that a new batch's draws repeat existing
+trials'. A batch started by ``teachtool trials`` and one started from the UI's Replay screen are
+recorded the same way (``recorded``, ``remaining``, ``experiment.batch_specs``), so either can be
+resumed from the command line.
 
 Trial k of a batch with seed S always gets the same draw (``experiment.trial_specs``: its seed
 and perturbation come from (S, k)), so running a batch again with the same seed recreates
@@ -12,6 +15,7 @@ Core module: plain Python and the session files (no numpy, torch, Textual or MuJ
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 
@@ -28,7 +32,10 @@ BATCHES_DIR = "batches"
 RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate",
                     "alternate_blind", "blind_at", "recover_step_mm", "recover_steps", "warmup",
                     "object", "rig", "arm", "skin", "temperature_c", "realtime", "rig_config",
-                    "no_adapt")
+                    "no_adapt", "first_number")
+#: ``first_number`` is not a command-line option: the number of the batch's first trial (trial
+#: k's draw comes from (seed, k)). ``teachtool trials`` starts at 0 (left out of its records);
+#: the UI starts a batch after the session's existing trials, so that its draws are new ones.
 
 #: The type each recorded option must have in a record (a hand-edited record is refused with
 #: the field named, not used).
@@ -36,7 +43,11 @@ _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover":
           "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": list,
           "recover_steps": int, "warmup": int, "object": str, "rig": str, "arm": str,
           "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str,
-          "no_adapt": bool}
+          "no_adapt": bool, "first_number": int}
+
+#: The batch modes (``experiment.MODES``) as the ``teachtool trials`` flags that select them.
+_MODE_FLAGS = {"open-loop": {}, "predict": {}, "recover": {"recover": True},
+               "alternate": {"alternate": True}, "alternate-blind": {"alternate_blind": True}}
 
 
 def _type_ok(value, kind) -> bool:
@@ -98,6 +109,9 @@ def load_batch(session, batch_id: int) -> dict:
             raise FileFormatError(p, f"options.{key} is missing", column=f"options.{key}")
     for key, value in opts.items():
         kind = _TYPES.get(key)
+        if key == "first_number" and _type_ok(value, int) and value < 0:
+            raise FileFormatError(p, f"options.first_number must be ≥ 0, got {value}",
+                                  column="options.first_number")
         if kind is None:
             raise FileFormatError(p, f"unknown option {key!r} (known: "
                                      f"{', '.join(RECORDED_OPTIONS)})", column=f"options.{key}")
@@ -116,6 +130,65 @@ def set_batch_status(session, batch_id: int, status: str) -> None:
     rec["status"] = status
     rec["updated"] = now_iso()
     write_toml_atomic(batch_path(session, batch_id), rec)
+
+
+def mode_of(options: dict) -> str:
+    """The batch mode (``experiment.MODES``) that recorded options (or the command line's, as
+    a dict) select: no model is open loop; a model alone only predicts."""
+    if not options.get("predict"):
+        return "open-loop"
+    if options.get("alternate_blind"):
+        return "alternate-blind"
+    if options.get("alternate"):
+        return "alternate"
+    if options.get("recover"):
+        return "recover"
+    return "predict"
+
+
+def mode_options(mode: str, model_path: str | None) -> dict:
+    """The recorded options that select ``mode`` with the model ``model_path`` (the inverse of
+    ``mode_of``; open loop records no model)."""
+    if mode not in _MODE_FLAGS:
+        raise UserError(f"unknown mode {mode!r}: choose one of {', '.join(_MODE_FLAGS)}")
+    out = {"predict": None, "recover": False, "alternate": False, "alternate_blind": False}
+    if mode != "open-loop":
+        out["predict"] = str(Path(model_path).resolve()) if model_path else None
+        out.update(_MODE_FLAGS[mode])
+    return out
+
+
+def numbers(options: dict) -> range:
+    """The numbers in the batch of its trials (``first_number`` .. + ``n``)."""
+    first = int(options.get("first_number") or 0)
+    return range(first, first + int(options["n"]))
+
+
+@contextlib.contextmanager
+def recorded(session, options: dict, batch_id: int | None = None):
+    """Record a batch for the ``with`` block, which runs its trials; yields the batch id (to be
+    put in ``BatchConfig.batch``, so each trial.toml names it). ``batch_id`` None: a new record
+    with ``options`` (``new_batch``); else the batch being resumed. On leaving, however the
+    block ends, the record is marked "done" when every one of its trial numbers has a finished
+    trial on disk, else "interrupted" (best effort: a process that dies leaves it "running",
+    and ``--resume`` goes by the trials on disk either way)."""
+    bid = new_batch(session, options) if batch_id is None else int(batch_id)
+    try:
+        yield bid
+    finally:
+        try:
+            rec = load_batch(session, bid)
+            done = done_numbers(session, bid)
+            complete = all(k in done for k in numbers(rec["options"]))
+            set_batch_status(session, bid, "done" if complete else "interrupted")
+        except (OSError, UserError):
+            pass
+
+
+def remaining(session, batch_id: int, specs) -> tuple[list, dict[int, int]]:
+    """For a resumed batch: (the specs still to run, {number: trial index} of those done)."""
+    done = done_numbers(session, batch_id)
+    return [sp for sp in specs if sp.number not in done], done
 
 
 def latest_batch(session) -> tuple[int, dict]:

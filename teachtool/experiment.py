@@ -74,6 +74,17 @@ def trial_specs(n: int, seed: int, perturb_radius_m: float, mode: str,
     return out
 
 
+def batch_specs(options: dict) -> list[TrialSpec]:
+    """The specs of a batch from its recorded options (``teachtool.batches``: n, seed,
+    perturb_mm, the mode flags, first_number), the same for the CLI, the UI and a resume."""
+    from teachtool.batches import mode_of, numbers
+
+    nums = numbers(options)
+    return trial_specs(len(nums), int(options["seed"]),
+                       float(options.get("perturb_mm", 5.0)) / 1000.0, mode_of(options),
+                       first_number=nums.start)
+
+
 @dataclass
 class BatchConfig:
     """Everything a worker needs to run trials (picklable).
@@ -100,7 +111,7 @@ class BatchConfig:
     #: the prediction (the decision filter's first possible decision, 7.0 s, by default).
     blind_at_s: float = 7.0
     #: The batch record (``teachtool.batches``) the trials belong to, kept in each trial.toml
-    #: as ``batch`` (None: not recorded, e.g. the UI's batches).
+    #: as ``batch`` (None: not recorded, e.g. trials run directly by a test).
     batch: int | None = None
 
 

@@ -192,7 +192,7 @@ def _resume_options(args, session) -> tuple[int, dict]:
 
 def cmd_trials(args) -> int:
     from teachtool.config import resolve_model
-    from teachtool.experiment import BatchConfig, run_batch, trial_specs
+    from teachtool.experiment import BatchConfig, batch_specs, run_batch
     from teachtool.replay import plan_inputs_from_session
 
     resume = None
@@ -223,10 +223,10 @@ def cmd_trials(args) -> int:
 
         load_model(mp, expect_channels=32)  # refuse a bad model before any motion
         model_path = str(mp)
-    mode = "open-loop"
-    if args.predict:
-        mode = ("alternate-blind" if args.alternate_blind else "alternate" if args.alternate
-                else "recover" if args.recover else "predict")
+    from teachtool import batches
+
+    options = _resolved_options(args)  # what the batch record keeps (and --resume gave back)
+    mode = batches.mode_of(options)
     cfg = BatchConfig(plan_inputs=plan_inputs, rig=args.rig, arm=args.arm, skin=args.skin,
                       object_spec=plan_inputs["target_object"],
                       temperature_c=args.temperature_c, realtime=args.realtime,
@@ -250,7 +250,7 @@ def cmd_trials(args) -> int:
             limits.check_recovery_shift(cfg.recovery.full_shift_m)
         except SafetyLimitError as e:
             raise UserError(f"recovery shift: {e}") from None
-    specs = trial_specs(args.n, args.seed, args.perturb_mm / 1000.0, mode)
+    specs = batch_specs(options)
     # Every trial's whole plan against the limits, before the rig is even built: a refused
     # trial is a problem of the input (demonstration, template, options, limits), one line,
     # exit 2, nothing moved. The trial loop checks again before each trial moves.
@@ -267,20 +267,17 @@ def cmd_trials(args) -> int:
                 hint = (f" (a real recording in its robot's base frame: 'teachtool "
                         f"register-twin {session.name}' maps it into the twin's world)")
             raise UserError(f"{e}{hint}") from None
-    from teachtool import batches
-
     warnings: list[str] = []
     n_already = 0
     if resume is not None:
-        batch_id = resume[0]
-        done = batches.done_numbers(session, batch_id)
-        n_already = sum(1 for sp in specs if sp.number in done)
-        specs = [sp for sp in specs if sp.number not in done]
+        n_all = len(specs)
+        specs, done = batches.remaining(session, resume[0], specs)
+        n_already = n_all - len(specs)
         if not specs:
-            msg = (f"batch {batch_id} is complete: its {args.n} trials are done "
+            msg = (f"batch {resume[0]} is complete: its {args.n} trials are done "
                    f"(trials {batches.ranges(done.values())}); nothing to resume")
             if args.json:
-                emit_json({"session": session.name, "batch": batch_id, "resumed": True,
+                emit_json({"session": session.name, "batch": resume[0], "resumed": True,
                            "trials": 0, "already_done": n_already, "warnings": []})
             else:
                 print(msg)
@@ -301,9 +298,6 @@ def cmd_trials(args) -> int:
                         f"{session.name}'")
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
-    if resume is None:
-        batch_id = batches.new_batch(session, _resolved_options(args))
-    cfg.batch = batch_id
     stop = threading.Event()
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
         TimeRemainingColumn
@@ -319,19 +313,12 @@ def cmd_trials(args) -> int:
             prog.update(task, completed=done, last=f"last: trial {info['trial']} "
                                                     f"{info['label'] or '?'}")
 
-        summary = None
-        try:
+        # The same record as a batch started from the UI's Replay screen (batches.recorded).
+        with batches.recorded(session, options,
+                              resume[0] if resume is not None else None) as batch_id:
+            cfg.batch = batch_id
             summary = run_batch(session, cfg, specs, workers=max(1, args.workers),
                                 progress=progress, stop_event=stop)
-        finally:
-            # Best effort: a batch left "running" (the process died) is resumed the same way.
-            done_all = (summary is not None and not summary.interrupted
-                        and summary.n_done == len(specs))
-            try:
-                batches.set_batch_status(session, batch_id,
-                                         "done" if done_all else "interrupted")
-            except (OSError, UserError):
-                pass
     out = summary.to_json()
     out["batch"] = batch_id
     out["resumed"] = resume is not None

@@ -152,20 +152,30 @@ class ReplayRunner:
     ``session``: a ``teachtool.session.Session`` with a template. ``rig_factory(object_spec)``
     builds an unconnected rig (connected and disconnected here); or ``borrowed_rig``, an already
     connected rig owned by someone else (the Teach screen's real arm), which is stopped but not
-    disconnected at the end. ``rig_spec`` names the rig for trial metadata."""
+    disconnected at the end. ``rig_spec`` names the rig for trial metadata.
+
+    The batch is recorded like one of ``teachtool trials`` (``batches.recorded``: the options
+    in SESSION/batches/<id>.toml, the id in each trial.toml), so a stopped or interrupted one is
+    continued by ``teachtool trials SESSION --resume`` with the same draws."""
 
     #: Default of ``freeze_gc`` (the benchmark turns it off to show what it buys).
     FREEZE_GC = True
 
     def __init__(self, session, setup: ReplaySetup, rig_factory: Callable[[str], object] | None,
                  borrowed_rig=None, rig_spec: str = "twin", plan_inputs: dict | None = None,
-                 hook_factory: Callable | None = None, freeze_gc: bool | None = None) -> None:
+                 hook_factory: Callable | None = None, freeze_gc: bool | None = None,
+                 rig_record: dict | None = None) -> None:
         self.session = session
         self.setup = setup
         self._factory = rig_factory
         self._borrowed = borrowed_rig
         self._rig_spec = rig_spec
         self._plan_inputs = plan_inputs
+        #: The rig part of the batch record (``UiSettings.batch_rig_options``: rig, arm, skin,
+        #: temperature_c, realtime, rig_config); None: ``{"rig": rig_spec}``.
+        self._rig_record = rig_record
+        #: The batch record's id (``teachtool.batches``) once the batch has started.
+        self.batch_id: int | None = None
         #: ``hook_factory(cfg, group)`` -> live hook or None; default ``TrialRunner.make_hook``
         #: (the model file through ``StreamingPredictor``). Tests pass a scripted predictor.
         self._hook_factory = hook_factory
@@ -224,7 +234,8 @@ class ReplayRunner:
         the rig's limits before every trial moves); returns the summary dict. Never raises: an
         error (a refused limit included) ends the batch and is kept in ``live().error`` and the
         summary."""
-        from teachtool.experiment import BatchConfig, TrialEvents, TrialRunner, trial_specs
+        from teachtool import batches
+        from teachtool.experiment import BatchConfig, TrialEvents, TrialRunner, batch_specs
         from teachtool.recovery import RecoveryConfig
         from teachtool.replay import plan_inputs_from_session
         from teachtool.types import ObjectSpec
@@ -247,13 +258,17 @@ class ReplayRunner:
                 pi = plan_inputs_from_session(self.session, ObjectSpec.parse(st.object_spec),
                                               on_twin=on_twin)
             self._kp_classes = [kp.class_name for kp in pi["template"].keypoints]
+            # Open loop runs no model (as on the command line: no --predict), whatever model
+            # was picked before the mode was changed.
             cfg = BatchConfig(plan_inputs=pi, rig=self._rig_spec, object_spec=st.object_spec,
-                              model_path=st.model_path,
+                              model_path=st.model_path if st.mode != "open-loop" else None,
                               recovery=st.recovery or RecoveryConfig(),
                               warmup_samples=st.warmup_samples)
-            first = len(self.session.trial_indices())
-            specs = trial_specs(int(st.n_trials), int(st.seed), float(st.perturb_mm) / 1000.0,
-                                st.mode, first_number=first)
+            # The batch starts after the session's trials, so that its draws are new ones.
+            options = self.batch_options(first_number=len(self.session.trial_indices()),
+                                         adapted=bool(pi.get("adapted", True)),
+                                         blind_at_s=cfg.blind_at_s)
+            specs = batch_specs(options)
             borrowed = self._borrowed
             if borrowed is not None and borrowed.arm.free_drive_active:
                 borrowed.arm.stop_free_drive()
@@ -272,14 +287,21 @@ class ReplayRunner:
                 gc.collect()
                 gc.freeze()
                 frozen = True
+            # Every trial against the limits before the batch is recorded (as the CLI does): a
+            # refused batch leaves no record. runner.run checks again before each trial moves.
+            lim = runner.limits()
+            for spec in specs:
+                runner.check(spec, limits=lim)
             with self._changing():
                 self._state.rig_kind = str(getattr(runner.built_rig, "kind", self._rig_spec))
                 if self._state.status == "starting":
                     self._state.status = "running"
-            runner.run(self.session, specs, stop_event=self.stop_event, events=TrialEvents(
-                trial_started=self._trial_started, tick=self._on_tick,
-                trial_ended=self._trial_ended,
-                stop_note=lambda: f"stopped: {self._state.stop_reason or 'operator'}"))
+            with batches.recorded(self.session, options) as bid:
+                cfg.batch = self.batch_id = bid
+                runner.run(self.session, specs, stop_event=self.stop_event, events=TrialEvents(
+                    trial_started=self._trial_started, tick=self._on_tick,
+                    trial_ended=self._trial_ended,
+                    stop_note=lambda: f"stopped: {self._state.stop_reason or 'operator'}"))
         except _Stopped:
             pass
         except Exception as e:  # shown on the screen; the thread must end cleanly either way
@@ -293,6 +315,26 @@ class ReplayRunner:
             if frozen:
                 gc.unfreeze()
         return self._finish(err)
+
+    def batch_options(self, first_number: int = 0, adapted: bool = True,
+                      blind_at_s: float = 7.0) -> dict:
+        """The batch's record (``teachtool.batches.RECORDED_OPTIONS``, the names of the
+        ``teachtool trials`` options), from the setup and the rig: what ``--resume`` needs to
+        run the rest of the batch with the same draws."""
+        from teachtool import batches
+
+        st = self.setup
+        opts = {"n": int(st.n_trials), "seed": int(st.seed), "perturb_mm": float(st.perturb_mm),
+                **batches.mode_options(st.mode, st.model_path),
+                "blind_at": float(blind_at_s), "warmup": st.warmup_samples,
+                "object": str(st.object_spec), "no_adapt": not adapted,
+                "first_number": int(first_number)}
+        if st.recovery is not None:
+            opts["recover_step_mm"] = [float(v) * 1000.0 for v in st.recovery.step_m]
+            opts["recover_steps"] = int(st.recovery.steps)
+        opts.update(self._rig_record if self._rig_record is not None
+                    else {"rig": self._rig_spec})
+        return opts
 
     def _trial_started(self, k: int, spec, plan, hook, writer) -> None:
         warm = None

@@ -263,7 +263,8 @@ class ReplayScreen(TeachtoolScreen):
             default_replay_rig_factory(self.settings)
         self.runner = ReplayRunner(sess, st, factory, borrowed_rig=borrowed,
                                    rig_spec=self.settings.rig_label,
-                                   hook_factory=getattr(self.app, "replay_hook_factory", None))
+                                   hook_factory=getattr(self.app, "replay_hook_factory", None),
+                                   rig_record=self.settings.batch_rig_options())
         runner = self.runner
 
         def work() -> None:

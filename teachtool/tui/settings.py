@@ -79,6 +79,16 @@ class UiSettings:
                           realtime=self.realtime, rig_config=self.rig_config,
                           operator=self.operator)
 
+    def batch_rig_options(self) -> dict:
+        """The rig as a batch record keeps it (``teachtool.batches.RECORDED_OPTIONS``: the
+        ``teachtool trials`` rig options, the rig config as an absolute path), so that
+        ``teachtool trials SESSION --resume`` continues a Replay-screen batch on the same rig."""
+        import os
+
+        return {"rig": self.rig, "arm": self.arm, "skin": self.skin,
+                "temperature_c": float(self.temperature_c), "realtime": bool(self.realtime),
+                "rig_config": os.path.abspath(self.rig_config) if self.rig_config else None}
+
     def build_rig(self, object_spec: str | ObjectSpec | None = None):
         """The one rig factory of the UI: builds (not connects) the settings' rig."""
         from teachtool.rig.factory import make_rig
