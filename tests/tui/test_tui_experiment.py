@@ -11,6 +11,8 @@ from __future__ import annotations
 import asyncio
 import datetime as dt
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -736,3 +738,141 @@ def test_replay_screen_refuses_a_recovery_whose_envelope_leaves_the_limits(tmp_p
             assert Session.open(app.session.path).trial_indices() == []
 
     asyncio.run(run())
+
+
+# --------------------------------------------------------------------------- batch records
+
+
+def _hold_after_first_trial(monkeypatch):
+    """The replay thread waits, after its first trial, until a stop is asked for: the stop key
+    then lands between trials 1 and 2 however fast the twin runs (no race)."""
+    real = ReplayRunner._trial_ended
+
+    def ended(self, k, spec, writer, data, status):
+        real(self, k, spec, writer, data, status)
+        if k == 1:
+            self.stop_event.wait(30.0)
+
+    monkeypatch.setattr(ReplayRunner, "_trial_ended", ended)
+
+
+def _cli_record(argv):
+    """The options 'teachtool trials' would record for ``argv`` (None left out)."""
+    from teachtool.cli import build_parser
+    from teachtool.commands.trials import _resolved_options
+
+    args = build_parser().parse_args(["trials", *argv])
+    return {k: v for k, v in _resolved_options(args).items() if v is not None}
+
+
+@pytest.mark.slow
+def test_a_replay_screen_batch_is_recorded_and_resumed_by_the_cli(tmp_path, twin_sessions,
+                                                                   monkeypatch, capsys):
+    """On the MuJoCo twin (fast mode): a 3-trial batch started on the Replay screen and stopped
+    after its first trial is recorded as 'teachtool trials' records one (the same options, the
+    trials naming it), and 'teachtool trials SESSION --resume' runs its two other trials with
+    the draws an uninterrupted batch would have had."""
+    import json
+    import shutil
+    import tomllib
+
+    from teachtool.cli import main
+    from teachtool.experiment import trial_specs
+
+    root = tmp_path / "sessions"
+    shutil.copytree(twin_sessions, root)
+    _hold_after_first_trial(monkeypatch)
+
+    async def run():
+        st = UiSettings(sessions_dir=root, realtime=False, session="tw", now=lambda: FIXED_NOW,
+                        hangup_exit=False)
+        app = make_app(st)  # the default rig factory: the twin
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="3", radius="4", seed="7", warmup="")
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None
+                           and len(scr.runner.live().finished) >= 1, timeout_s=120)
+            await pilot.press("s")
+            await wait_for(pilot, lambda: scr.runner.summary is not None)
+            s = scr.runner.summary
+            assert s["stopped"] and s["done"] == 1 and s["aborted"] == 0 and not s["error"], s
+            assert scr.runner.batch_id == 0
+            return scr.setup.object_spec
+
+    obj = asyncio.run(run())
+    monkeypatch.undo()
+    sess = Session.open(root / "tw")
+    rec = tomllib.loads((sess.path / "batches" / "0.toml").read_text())
+    assert rec["id"] == 0 and rec["status"] == "interrupted"
+    assert set(rec) == {"id", "status", "started", "updated", "options"}
+    # what 'teachtool trials tw --n 3 --seed 7 --perturb-mm 4 --object OBJ' records, and where
+    # its trial numbers start (after the session's trials: none here)
+    want = _cli_record(["tw", "--n", "3", "--seed", "7", "--perturb-mm", "4", "--object", obj])
+    assert rec["options"] == {**want, "first_number": 0}
+    metas = [sess.load_trial_meta(i) for i in sess.trial_indices()]
+    assert [(m["batch"], m["number_in_batch"], m["status"]) for m in metas] == [(0, 0, "done")]
+
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "trials", "tw", "--resume", "--workers", "1",
+                 "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["batch"] == 0 and out["resumed"] and out["already_done"] == 1
+    assert out["trials"] == 2 and out["warnings"] == []
+    sess = Session.open(root / "tw")
+    metas = [sess.load_trial_meta(i) for i in sess.trial_indices()]
+    assert [(m["batch"], m["number_in_batch"]) for m in metas] == [(0, 0), (0, 1), (0, 2)]
+    spec = trial_specs(3, 7, 0.004, "open-loop")
+    assert [m["seed"] for m in metas] == [sp.seed for sp in spec]
+    assert [m["perturbation"]["r_m"] for m in metas] == \
+        pytest.approx([sp.perturbation.r_m for sp in spec])
+    assert all(m["object"] == obj and m["rig"] == "twin" for m in metas)
+    rec = tomllib.loads((sess.path / "batches" / "0.toml").read_text())
+    assert rec["status"] == "done"
+
+
+def test_a_replay_batch_after_existing_trials_resumes_with_its_own_numbers(tmp_path,
+                                                                           monkeypatch):
+    """A UI batch numbers its trials after the session's (new draws for the same seed); the
+    record keeps where it started, so the core's resume path (the one 'trials --resume' takes:
+    batch_specs, remaining, recorded) runs exactly its missing trials with their draws."""
+    from teachtool import batches
+    from teachtool.experiment import BatchConfig, TrialRunner, batch_specs, trial_specs
+    from teachtool.replay import plan_inputs_from_session
+
+    make_session(tmp_path / "sessions")
+    sess = Session.open(tmp_path / "sessions" / "s1")
+    run_batch_headless(sess, n=2)  # batch 0: trials 0-1
+    _hold_after_first_trial(monkeypatch)
+    r = ReplayRunner(Session.open(sess.path), ReplaySetup(n_trials=3, seed=5, perturb_mm=3.0),
+                     replay_factory())
+    t = threading.Thread(target=r.run)
+    t.start()
+    deadline = time.monotonic() + 30
+    while not r.live().finished and time.monotonic() < deadline:
+        time.sleep(0.01)
+    r.stop("operator")
+    t.join(30)
+    monkeypatch.undo()
+    assert r.summary["done"] == 1 and r.batch_id == 1
+    bid, rec = batches.latest_batch(sess)
+    assert bid == 1 and rec["status"] == "interrupted"
+    assert rec["options"]["first_number"] == 2 and rec["options"]["n"] == 3
+    specs, done = batches.remaining(sess, bid, batch_specs(rec["options"]))
+    assert done == {2: 2}
+    want = trial_specs(3, 5, 0.003, "open-loop", first_number=2)
+    assert [(sp.number, sp.seed) for sp in specs] == [(sp.number, sp.seed) for sp in want[1:]]
+    pi = plan_inputs_from_session(sess)
+    cfg = BatchConfig(plan_inputs=pi, object_spec=rec["options"]["object"])
+    runner = TrialRunner(cfg, rig_factory=lambda: replay_factory()(cfg.object_spec))
+    with batches.recorded(sess, rec["options"], bid) as b:
+        cfg.batch = b
+        runner.run(sess, specs)
+    runner.close()
+    assert batches.load_batch(sess, bid)["status"] == "done"
+    metas = [sess.load_trial_meta(i) for i in sess.trial_indices()]
+    assert [(m.get("batch"), m["number_in_batch"]) for m in metas] == \
+        [(0, 0), (0, 1), (1, 2), (1, 3), (1, 4)]
+    assert [m["seed"] for m in metas[2:]] == [sp.seed for sp in want]

@@ -7,7 +7,7 @@ import pytest
 
 from teachtool import batches
 from teachtool.errors import FileFormatError, UserError
-from teachtool.experiment import trial_specs
+from teachtool.experiment import batch_specs, trial_specs
 from teachtool.session import Session
 
 
@@ -48,3 +48,34 @@ def test_done_numbers_and_repeated_draws(tmp_path):
 def test_ranges():
     assert batches.ranges([5, 0, 1, 2, 7, 8]) == "0-2, 5, 7-8"
     assert batches.ranges([]) == ""
+
+
+def test_modes_round_trip_and_first_number(tmp_path):
+    from teachtool.experiment import MODES
+
+    for mode in MODES:
+        opts = batches.mode_options(mode, "m.pt")
+        assert batches.mode_of(opts) == mode
+        assert (opts["predict"] is None) == (mode == "open-loop")
+    s = Session.create(tmp_path, "s", {"rig": "twin"})
+    specs = batch_specs({"n": 2, "seed": 3, "perturb_mm": 4.0, "first_number": 5})
+    want = trial_specs(2, 3, 0.004, "open-loop", first_number=5)
+    assert [(sp.number, sp.seed) for sp in specs] == [(sp.number, sp.seed) for sp in want]
+    batches.batch_path(s, 0).parent.mkdir()
+    batches.batch_path(s, 0).write_text("id = 0\n[options]\nn = 2\nseed = 1\nfirst_number = -1\n")
+    with pytest.raises(FileFormatError, match=r"options.first_number must be ≥ 0"):
+        batches.load_batch(s, 0)
+
+
+def test_recorded_marks_the_batch_by_the_trials_on_disk(tmp_path):
+    s = Session.create(tmp_path, "s", {"rig": "twin"})
+    opts = {"n": 2, "seed": 3, "first_number": 4}
+    with batches.recorded(s, opts) as bid:
+        s.new_trial({"batch": bid, "number_in_batch": 4}).finish()
+    assert batches.load_batch(s, bid)["status"] == "interrupted"
+    with pytest.raises(RuntimeError):
+        with batches.recorded(s, opts, bid):
+            s.new_trial({"batch": bid, "number_in_batch": 5}).finish()
+            raise RuntimeError("after the last trial")
+    assert batches.load_batch(s, bid)["status"] == "done"
+    assert batches.remaining(s, bid, batch_specs(opts)) == ([], {4: 0, 5: 1})
