@@ -19,13 +19,15 @@ from textual.widgets import DataTable, Static
 from teachtool.tui.base import TeachtoolScreen
 from teachtool.tui.widgets_live import ZPlot
 
-#: Keys of the built-in outcome codes, mnemonic: s success, e ejected (trapped under the index
-#: finger), d dropped, m missed, o other.
-BUILTIN_KEYS: dict[str, str] = {"S1": "s", "F1": "e", "F2": "d", "F3": "m", "F4": "o"}
+#: Keys of the built-in outcome codes (every one of ``types.BUILTIN_OUTCOMES``), mnemonic:
+#: s success, e ejected (trapped under the index finger), d dropped, m missed, o other,
+#: x none of the rules (X).
+BUILTIN_KEYS: dict[str, str] = {"S1": "s", "F1": "e", "F2": "d", "F3": "m", "F4": "o", "X": "x"}
 #: Letters handed to lab-defined codes, in order (none of them used by the screen or the app).
-SPARE_KEYS = "abcfiwxyz"
+SPARE_KEYS = "abcfiwyzptvl"
 #: One word per built-in code for the key legend.
-SHORT = {"S1": "success", "F1": "trapped", "F2": "dropped", "F3": "missed", "F4": "other"}
+SHORT = {"S1": "success", "F1": "trapped", "F2": "dropped", "F3": "missed", "F4": "other",
+         "X": "none"}
 
 COLUMNS = ("#", "group", "r mm", "θ°", "pred", "at s", "recov", "label", "by", "judge")
 
@@ -38,16 +40,31 @@ class OutcomeKey:
 
 
 def outcome_keys(session) -> list[OutcomeKey]:
-    """The codes the operator can set and their keys: the built-ins that have a key, then the
-    lab-defined ones from the session's ``outcomes`` table (code = meaning), as
-    ``outcome_codes(session.meta)`` gives them: the list ``set_trial_label`` checks."""
+    """The codes the operator can set and their keys, in the order of
+    ``outcome_codes(session.meta)`` (the list ``set_trial_label`` checks): the built-ins with
+    their own keys, then the lab-defined ones from the session's ``outcomes`` table (code =
+    meaning) with the spare letters in turn. A code with no key left (more lab codes than
+    ``SPARE_KEYS``) is not listed; ``unkeyed_codes`` names it."""
     from teachtool.session import outcome_codes
-    from teachtool.types import BUILTIN_OUTCOMES
 
     codes = outcome_codes(session.meta if session is not None else None)
-    out = [OutcomeKey(c, BUILTIN_KEYS[c], m) for c, m in codes.items() if c in BUILTIN_KEYS]
-    extra = [(c, m) for c, m in codes.items() if c not in BUILTIN_OUTCOMES]
-    return out + [OutcomeKey(c, k, m) for (c, m), k in zip(extra, SPARE_KEYS)]
+    spare = iter(SPARE_KEYS)
+    out = []
+    for c, m in codes.items():
+        k = BUILTIN_KEYS.get(c) or next(spare, None)
+        if k is not None:
+            out.append(OutcomeKey(c, k, m))
+    return out
+
+
+def unkeyed_codes(session, keys: list[OutcomeKey]) -> list[str]:
+    """The session's outcome codes that ``keys`` gives no key (set them with 'teachtool
+    label')."""
+    from teachtool.session import outcome_codes
+
+    have = {k.code for k in keys}
+    return [c for c in outcome_codes(session.meta if session is not None else None)
+            if c not in have]
 
 
 def _short(meaning: str) -> str:
@@ -311,6 +328,9 @@ class LabelScreen(TeachtoolScreen):
         t.append(" undo  ")
         t.append(" n ", style="bold black on grey70")
         t.append(" next unlabelled")
+        rest = unkeyed_codes(self.session, self._keys)
+        if rest:
+            t.append(f"  no key: {', '.join(rest)} ('teachtool label')", style="dim")
         self.query_one("#label-keys", Static).update(t)
 
     def on_data_table_row_highlighted(self, _event) -> None:

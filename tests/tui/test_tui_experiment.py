@@ -305,6 +305,30 @@ def test_label_lab_defined_code(tmp_path):
     asyncio.run(run())
 
 
+def test_label_screen_offers_every_allowed_code_x_included(tmp_path):
+    """Every code ``outcome_codes`` allows has a key in the legend; x sets X ("none of the
+    rules"), as 'teachtool label SESSION TRIAL X' does."""
+    from teachtool.session import outcome_codes
+
+    async def run():
+        app = build_app(tmp_path)
+        sess = Session.open(tmp_path / "sessions" / "s1")
+        run_batch_headless(sess, n=1)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await pilot.press("5")
+            await pilot.pause()
+            keys = str(app.screen.query_one("#label-keys").render())
+            for code in outcome_codes(sess.meta):
+                assert f" {code} " in keys, (code, keys)
+            assert " x  X none" in keys
+            await pilot.press("x")
+            await pilot.pause()
+            m = Session.open(sess.path).load_trial_meta(0)
+            assert m["label"] == "X" and m["label_source"] == "operator"
+
+    asyncio.run(run())
+
+
 # --------------------------------------------------------------------------- train
 
 

@@ -10,7 +10,8 @@ import numpy as np
 from teachtool.session import Session
 from teachtool.tui.replay_render import trace_columns
 from teachtool.tui.replay_runner import TrialLine, group_rates
-from teachtool.tui.screen_label import BUILTIN_KEYS, judge_of, outcome_keys, trial_row
+from teachtool.tui.screen_label import (BUILTIN_KEYS, SPARE_KEYS, judge_of, outcome_keys,
+                                        trial_row, unkeyed_codes)
 from teachtool.tui.train_job import accuracy_curve, dataset_summary
 from teachtool.tui.widgets_live import (histogram_text, line_plot_text, polar_map_text,
                                         zplot_text)
@@ -92,13 +93,26 @@ def test_trial_row_and_judge():
 def test_outcome_keys_builtin_and_lab_defined(tmp_path):
     s = Session.create(tmp_path, "k", {"outcomes": {"F7": "hit the plate", "S2": "regrasp"}})
     keys = outcome_keys(Session.open(s.path))
-    assert [(k.code, k.key) for k in keys[:5]] == list(BUILTIN_KEYS.items())
-    assert [(k.code, k.key) for k in keys[5:]] == [("F7", "a"), ("S2", "b")]
+    assert [(k.code, k.key) for k in keys[:6]] == list(BUILTIN_KEYS.items())
+    assert [(k.code, k.key) for k in keys[6:]] == [("F7", "a"), ("S2", "b")]
     assert len({k.key for k in keys}) == len(keys)
+    # every allowed code has a key: the built-ins (X, "none of the rules", included) and the
+    # lab's own
+    from teachtool.session import outcome_codes
+    from teachtool.types import BUILTIN_OUTCOMES
+
+    assert [k.code for k in keys] == list(outcome_codes(s.meta))
+    assert set(BUILTIN_KEYS) == set(BUILTIN_OUTCOMES)
+    assert ("X", "x") in [(k.code, k.key) for k in keys]
+    assert unkeyed_codes(s, keys) == []
+    # more lab codes than spare letters: the ones left over are named, not dropped silently
+    many = Session.create(tmp_path, "many", {"outcomes": {f"F{5 + i}": f"mode {i}"
+                                                          for i in range(len(SPARE_KEYS) + 2)}})
+    mk = outcome_keys(many)
+    assert len(mk) == len(BUILTIN_KEYS) + len(SPARE_KEYS) and len({k.key for k in mk}) == len(mk)
+    assert len(unkeyed_codes(many, mk)) == 2
     # One definition: every key the screen offers is a code set_trial_label accepts, and a
     # table entry that is no outcome code gets no key.
-    from teachtool.session import outcome_codes
-
     s.meta["outcomes"]["cheese"] = "not a code"
     keys = outcome_keys(s)
     assert "CHEESE" not in {k.code for k in keys}
