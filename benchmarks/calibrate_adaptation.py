@@ -20,6 +20,22 @@ Usage (2 workers; ~0.5 s per trial per free core):
 outcome code of each: where the grasp's bands lie for a size, and whether the wrist height
 matters; ``--dz-mm`` moves the grasp keypoints up or down from the centre-height rule.)
 
+Turns (issue 15: does a wrist rotation grasp what no translation does?):
+  nice -n 10 python benchmarks/calibrate_adaptation.py --band --workers 1 \
+      --objects sphere:40:34,cylinder:50x50:34 --dx-mm=-4,0,4,8,12 \
+      --pitch-deg=-10,-5,0,5,10 --pivot wrist,object
+(``--objects``: object specs instead of ``--sizes`` (any shape); ``--pitch-deg`` about world y,
+positive tips the fingers down; ``--roll-deg`` about the tool x axis (the wrist-to-fingertips
+axis), positive raises the index side (+y) and lowers the middle finger (−y; the thumb is in
+the mid-plane); ``--yaw-deg`` about world z, positive turns the
+fingertips towards +y; degrees, every combination of the three lists. Each grasp keypoint (1-4)
+is first shifted (dx, centre-height rule, dz) and then turned about the pivot: ``wrist`` (the
+tool origin: the fingertips, ~0.12 m away, swing by ~2 mm per degree) or ``object`` (an axis
+through the object's rest centre: the hand keeps its pose relative to the object, the wrist
+swings). A turn is applied in the world frame, W = Rz(yaw)·Ry(pitch)·Rx_tool(roll):
+R' = W·R, p' = c + W·(p − c), c the pivot. The start, carry, release and end keypoints are not
+turned: the hand turns on the way to the approach and back during the carry.)
+
 Skin model off (outcomes do not depend on it), as in ``tune_twin.py``.
 """
 
@@ -78,20 +94,77 @@ def _rig(spec: str):
     return _STATE[key]
 
 
+#: No turn: (pitch, roll, yaw) degrees and the pivot.
+NO_TURN = (0.0, 0.0, 0.0, "wrist")
+
+
+def turn_keypoints(kp: np.ndarray, pitch_deg: float, roll_deg: float, yaw_deg: float,
+                   pivot_m=None) -> np.ndarray:
+    """The poses ``kp`` (n, 6: x, y, z m, rotation vector rad, base frame) turned by
+    W = Rz(yaw)·Ry(pitch)·Rx_tool(roll) (degrees; pitch about world y, positive tips the
+    fingers (+x) down; roll about each pose's own tool x axis; yaw about world z) about the
+    point ``pivot_m`` (3, m; None: each pose's own origin, the wrist): R' = W·R,
+    p' = c + W·(p − c)."""
+    from scipy.spatial.transform import Rotation
+
+    out = np.array(kp, dtype=float, copy=True)
+    world = (Rotation.from_euler("z", yaw_deg, degrees=True)
+             * Rotation.from_euler("y", pitch_deg, degrees=True))
+    for i, pose in enumerate(out):
+        R = Rotation.from_rotvec(pose[3:6])
+        W = world * R * Rotation.from_euler("x", roll_deg, degrees=True) * R.inv()
+        c = pose[:3] if pivot_m is None else np.asarray(pivot_m, dtype=float)
+        out[i, :3] = c + W.apply(pose[:3] - c)
+        out[i, 3:6] = (W * R).as_rotvec()
+    return out
+
+
 def _trial(job):
     from teachtool.object_geometry import rest_centre_z
     from teachtool.replay import make_plan, run_trial
     from teachtool.types import ObjectSpec
 
-    spec, dx_mm, ts, dz_mm = job
+    spec, dx_mm, ts, dz_mm = job[:4]
+    pitch, roll, yaw, pivot = job[4] if len(job) > 4 else NO_TURN
     st = _load()
     obj, taught = ObjectSpec.parse(spec), ObjectSpec.parse(st["taught"])
     kp = st["R0"].copy()
     kp[1:5, 0] += dx_mm / 1000.0
     kp[1:5, 2] += rest_centre_z(obj) - rest_centre_z(taught) + dz_mm / 1000.0
+    if (pitch, roll, yaw) != (0.0, 0.0, 0.0):
+        centre = None if pivot == "wrist" else (0.0, 0.0, rest_centre_z(obj))
+        kp[1:5] = turn_keypoints(kp[1:5], pitch, roll, yaw, centre)
     plan = make_plan({"template": st["tpl"], "t_s": st["t_s"], "keypoint_poses": kp.tolist(),
                       "rate_hz": 10.0, "taper_s": 1.0}, ts.perturbation)
-    return spec, dx_mm, dz_mm, run_trial(_rig(spec), plan, seed=ts.seed).meta.get("label")
+    label = run_trial(_rig(spec), plan, seed=ts.seed).meta.get("label")
+    return spec, dx_mm, dz_mm, (pitch, roll, yaw, pivot), label
+
+
+def _floats(text: str) -> list[float]:
+    return [float(v) for v in text.split(",")]
+
+
+def _turns(a) -> list[tuple]:
+    """Every (pitch, roll, yaw, pivot) asked for; a zero turn only once (its pivot is moot)."""
+    out = []
+    for pivot in a.pivot.split(","):
+        if pivot not in ("wrist", "object"):
+            raise SystemExit(f"--pivot: {pivot!r} is not wrist or object")
+        for p in _floats(a.pitch_deg):
+            for r in _floats(a.roll_deg):
+                for y in _floats(a.yaw_deg):
+                    t = (p, r, y, pivot if (p, r, y) != (0.0, 0.0, 0.0) else "-")
+                    if t not in out:
+                        out.append(t)
+    return out
+
+
+def _objects(a) -> list[str]:
+    from teachtool.types import ObjectSpec
+
+    if a.objects:
+        return [ObjectSpec.parse(o).spec for o in a.objects.split(",")]
+    return [ObjectSpec.parse(f"sphere:{float(d):g}:34").spec for d in a.sizes.split(",")]
 
 
 def band(a) -> int:
@@ -102,21 +175,29 @@ def band(a) -> int:
     from teachtool.types import ObjectSpec, Perturbation
 
     _STATE["band"] = True
-    dxs = [float(v) for v in a.dx_mm.split(",")]
-    dzs = [float(v) for v in a.dz_mm.split(",")]
-    objs = [ObjectSpec.parse(f"sphere:{float(d):g}:34").spec for d in a.sizes.split(",")]
+    dxs, dzs = _floats(a.dx_mm), _floats(a.dz_mm)
+    objs, turns = _objects(a), _turns(a)
     spec = TrialSpec(0, 0, Perturbation(), "open-loop")
-    jobs = [(o, dx, spec, dz) for o in objs for dz in dzs for dx in dxs]
+    jobs = [(o, dx, spec, dz, t) for o in objs for t in turns for dz in dzs for dx in dxs]
+    t0 = time.perf_counter()
     with mp.get_context("fork").Pool(a.workers) as pool:
         res = pool.map(_trial, jobs, chunksize=2)
-    print(f"{time.strftime('%Y-%m-%d')}, {machine()}; posture variation off, no perturbation")
+    wall = time.perf_counter() - t0
+    print(f"{time.strftime('%Y-%m-%d %H:%M')}, {machine()}; posture variation off, no "
+          f"perturbation; {len(jobs)} trials in {wall:.0f} s wall, {a.workers} worker(s)")
     print()
-    print("| sphere | dz mm | " + " | ".join(f"dx {dx:+g}" for dx in dxs) + " |")
-    print("| --- | --- | " + " | ".join("---" for _ in dxs) + " |")
+    turned = len(turns) > 1 or turns[0][:3] != (0.0, 0.0, 0.0)
+    head = "| object | pivot | pitch° | roll° | yaw° | dz mm | " if turned else "| object | dz mm | "
+    print(head + " | ".join(f"dx {dx:+g}" for dx in dxs) + " |")
+    print("|" + " --- |" * (head.count("|") - 1 + len(dxs)))
     for o in objs:
-        for dz in dzs:
-            print(f"| {o} | {dz:+g} | " + " | ".join(
-                lab or "?" for (oo, x, z, lab) in res if oo == o and z == dz) + " |")
+        for t in turns:
+            for dz in dzs:
+                cells = [lab or "?" for (oo, x, z, tt, lab) in res
+                         if oo == o and z == dz and tt == t]
+                lead = (f"| {o} | {t[3]} | {t[0]:+g} | {t[1]:+g} | {t[2]:+g} | {dz:+g} | "
+                        if turned else f"| {o} | {dz:+g} | ")
+                print(lead + " | ".join(cells) + " |")
     return 0
 
 
@@ -136,9 +217,19 @@ def main(argv=None) -> int:
     ap.add_argument("--band", action="store_true",
                     help="posture variation off, no perturbation, one trial per cell: codes")
     ap.add_argument("--dz-mm", default="0", help="with --band: heights from the centre rule")
+    ap.add_argument("--objects", default="",
+                    help="object specs (any shape), instead of --sizes, e.g. cylinder:50x50:34")
+    ap.add_argument("--pitch-deg", default="0",
+                    help="turns about world y, degrees; positive tips the fingers down")
+    ap.add_argument("--roll-deg", default="0", help="turns about the tool x axis, degrees")
+    ap.add_argument("--yaw-deg", default="0", help="turns about world z, degrees")
+    ap.add_argument("--pivot", default="wrist",
+                    help="wrist, object or both (wrist,object): the point the turn is about")
     a = ap.parse_args(argv)
     if a.band:
         return band(a)
+    if a.objects or _turns(a) != [(0.0, 0.0, 0.0, "-")]:
+        raise SystemExit("--objects and turns are for --band (or --cells)")
     sizes = [float(v) for v in a.sizes.split(",")]
     dxs = [float(v) for v in a.dx_mm.split(",")]
     specs = trial_specs(a.n, a.seed, 0.005, "open-loop")
@@ -156,7 +247,7 @@ def main(argv=None) -> int:
     taught_r = ObjectSpec.parse(_load()["taught"]).radius_m
     pts = []
     for o, d in zip(objs, sizes):
-        succ = [sum(1 for (oo, x, _, lab) in res if oo == o and x == dx and lab == "S1")
+        succ = [sum(1 for (oo, x, _, _t, lab) in res if oo == o and x == dx and lab == "S1")
                 for dx in dxs]
         best = max(succ)
         # The middle of the best cells (a plateau of equal rates is centred, not its edge).
@@ -167,7 +258,7 @@ def main(argv=None) -> int:
               + f" | {best_dx:+.1f} |")
     # The surface point s_a (dx = s_a · dr) that grasps best over the sizes on each side of
     # the taught one, the success at dx read off the table by linear interpolation.
-    table = {o: [sum(1 for (oo, x, _, lab) in res if oo == o and x == dx and lab == "S1")
+    table = {o: [sum(1 for (oo, x, _, _t, lab) in res if oo == o and x == dx and lab == "S1")
                  for dx in dxs] for o in objs}
     cands = np.round(np.arange(-1.5, 1.51, 0.25), 2)
     print()
