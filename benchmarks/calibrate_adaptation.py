@@ -14,15 +14,19 @@ Usage (2 workers; ~0.5 s per trial per free core):
   nice -n 10 python benchmarks/calibrate_adaptation.py --sizes 40,45,50,55,65,70,75 \\
       --dx-mm=-8,-6,-4,-2,0,2,4,6,8,10 --n 10
 
-  nice -n 10 python benchmarks/calibrate_adaptation.py --band --sizes 45 \
+  nice -n 10 python benchmarks/calibrate_adaptation.py --band --sizes 45 \\
       --dx-mm=-4,-2,0,2,4,6,8,10,12 --dz-mm=-8,0,8
+  nice -n 10 python benchmarks/calibrate_adaptation.py --cells --workers 1 --n 10 \\
+      --objects cylinder:50x50:34 --dx-mm=16,18,20,22 --pitch-deg=4,6,8
 (``--band``: the twin's posture variation off and no perturbation, one trial per cell, the
 outcome code of each: where the grasp's bands lie for a size, and whether the wrist height
-matters; ``--dz-mm`` moves the grasp keypoints up or down from the centre-height rule.)
+matters; ``--dz-mm`` moves the grasp keypoints up or down from the centre-height rule.
+``--cells``: the same grid measured, ``--n`` trials per cell with the 5 mm perturbation and the
+posture variation, seed ``--seed``: successes per cell.)
 
 Turns (issue 15: does a wrist rotation grasp what no translation does?):
-  nice -n 10 python benchmarks/calibrate_adaptation.py --band --workers 1 \
-      --objects sphere:40:34,cylinder:50x50:34 --dx-mm=-4,0,4,8,12 \
+  nice -n 10 python benchmarks/calibrate_adaptation.py --band --workers 1 \\
+      --objects sphere:40:34,cylinder:50x50:34 --dx-mm=-4,0,4,8,12 \\
       --pitch-deg=-10,-5,0,5,10 --pivot wrist,object
 (``--objects``: object specs instead of ``--sizes`` (any shape); ``--pitch-deg`` about world y,
 positive tips the fingers down; ``--roll-deg`` about the tool x axis (the wrist-to-fingertips
@@ -168,36 +172,56 @@ def _objects(a) -> list[str]:
 
 
 def band(a) -> int:
-    """One deterministic trial per (size, dz, dx) cell: the outcome code of each."""
+    """A grid of (object, turn, dz, dx) cells. ``--band``: one deterministic trial per cell
+    (posture variation off, no perturbation), the outcome code of each. ``--cells``: ``--n``
+    trials per cell with the 5 mm perturbation and the posture variation (seed ``--seed``, the
+    same trials in every cell), the successes of each and the outcome counts of the best."""
     from machine import machine
 
-    from teachtool.experiment import TrialSpec
-    from teachtool.types import ObjectSpec, Perturbation
+    from teachtool.experiment import TrialSpec, trial_specs
+    from teachtool.types import Perturbation
 
-    _STATE["band"] = True
+    _STATE["band"] = a.band
     dxs, dzs = _floats(a.dx_mm), _floats(a.dz_mm)
     objs, turns = _objects(a), _turns(a)
-    spec = TrialSpec(0, 0, Perturbation(), "open-loop")
-    jobs = [(o, dx, spec, dz, t) for o in objs for t in turns for dz in dzs for dx in dxs]
+    specs = ([TrialSpec(0, 0, Perturbation(), "open-loop")] if a.band
+             else trial_specs(a.n, a.seed, 0.005, "open-loop"))
+    jobs = [(o, dx, s, dz, t) for o in objs for t in turns for dz in dzs for dx in dxs
+            for s in specs]
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(a.workers) as pool:
         res = pool.map(_trial, jobs, chunksize=2)
     wall = time.perf_counter() - t0
-    print(f"{time.strftime('%Y-%m-%d %H:%M')}, {machine()}; posture variation off, no "
-          f"perturbation; {len(jobs)} trials in {wall:.0f} s wall, {a.workers} worker(s)")
+    how = ("posture variation off, no perturbation" if a.band else
+           f"{a.n} trials per cell, seed {a.seed}, perturbation r <= 5 mm, posture variation on")
+    print(f"{time.strftime('%Y-%m-%d %H:%M')}, {machine()}; {how}; {len(jobs)} trials in "
+          f"{wall:.0f} s wall, {a.workers} worker(s)")
     print()
     turned = len(turns) > 1 or turns[0][:3] != (0.0, 0.0, 0.0)
     head = "| object | pivot | pitch° | roll° | yaw° | dz mm | " if turned else "| object | dz mm | "
     print(head + " | ".join(f"dx {dx:+g}" for dx in dxs) + " |")
     print("|" + " --- |" * (head.count("|") - 1 + len(dxs)))
+    best = (-1, None, None)
     for o in objs:
         for t in turns:
             for dz in dzs:
-                cells = [lab or "?" for (oo, x, z, tt, lab) in res
-                         if oo == o and z == dz and tt == t]
+                cells = []
+                for dx in dxs:
+                    labs = [lab or "?" for (oo, x, z, tt, lab) in res
+                            if oo == o and z == dz and tt == t and x == dx]
+                    k = labs.count("S1")
+                    if k > best[0]:
+                        best = (k, (o, t, dz, dx), labs)
+                    cells.append(labs[0] if a.band else f"{k}/{len(labs)}")
                 lead = (f"| {o} | {t[3]} | {t[0]:+g} | {t[1]:+g} | {t[2]:+g} | {dz:+g} | "
                         if turned else f"| {o} | {dz:+g} | ")
                 print(lead + " | ".join(cells) + " |")
+    if not a.band and best[1] is not None:
+        k, (o, t, dz, dx), labs = best
+        counts = ", ".join(f"{c} {labs.count(c)}" for c in sorted(set(labs)))
+        print()
+        print(f"best cell: {o}, pivot {t[3]}, pitch {t[0]:+g}°, roll {t[1]:+g}°, yaw {t[2]:+g}°, "
+              f"dz {dz:+g} mm, dx {dx:+g} mm: {k}/{len(labs)} S1 ({counts})")
     return 0
 
 
@@ -216,7 +240,11 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--band", action="store_true",
                     help="posture variation off, no perturbation, one trial per cell: codes")
-    ap.add_argument("--dz-mm", default="0", help="with --band: heights from the centre rule")
+    ap.add_argument("--cells", action="store_true",
+                    help="the --band grid (objects, turns, dz, dx) with --n trials per cell, "
+                         "perturbation and posture variation on: successes per cell")
+    ap.add_argument("--dz-mm", default="0",
+                    help="with --band / --cells: heights from the centre rule")
     ap.add_argument("--objects", default="",
                     help="object specs (any shape), instead of --sizes, e.g. cylinder:50x50:34")
     ap.add_argument("--pitch-deg", default="0",
@@ -226,7 +254,7 @@ def main(argv=None) -> int:
     ap.add_argument("--pivot", default="wrist",
                     help="wrist, object or both (wrist,object): the point the turn is about")
     a = ap.parse_args(argv)
-    if a.band:
+    if a.band or a.cells:
         return band(a)
     if a.objects or _turns(a) != [(0.0, 0.0, 0.0, "-")]:
         raise SystemExit("--objects and turns are for --band (or --cells)")
