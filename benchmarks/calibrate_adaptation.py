@@ -21,6 +21,8 @@ Usage (2 workers; ~0.5 s per trial per free core):
 (``--band``: the twin's posture variation off and no perturbation, one trial per cell, the
 outcome code of each: where the grasp's bands lie for a size, and whether the wrist height
 matters; ``--dz-mm`` moves the grasp keypoints up or down from the centre-height rule.
+``--dy-mm`` shifts them sideways (base y; the index finger is on the hand's +y side, the thumb
+in its mid-plane, so −dy puts the object between the thumb and the index).
 ``--cells``: the same grid measured, ``--n`` trials per cell with the 5 mm perturbation and the
 posture variation, seed ``--seed``: successes per cell.)
 
@@ -130,10 +132,12 @@ def _trial(job):
 
     spec, dx_mm, ts, dz_mm = job[:4]
     pitch, roll, yaw, pivot = job[4] if len(job) > 4 else NO_TURN
+    dy_mm = job[5] if len(job) > 5 else 0.0
     st = _load()
     obj, taught = ObjectSpec.parse(spec), ObjectSpec.parse(st["taught"])
     kp = st["R0"].copy()
     kp[1:5, 0] += dx_mm / 1000.0
+    kp[1:5, 1] += dy_mm / 1000.0
     kp[1:5, 2] += rest_centre_z(obj) - rest_centre_z(taught) + dz_mm / 1000.0
     if (pitch, roll, yaw) != (0.0, 0.0, 0.0):
         centre = None if pivot == "wrist" else (0.0, 0.0, rest_centre_z(obj))
@@ -141,7 +145,7 @@ def _trial(job):
     plan = make_plan({"template": st["tpl"], "t_s": st["t_s"], "keypoint_poses": kp.tolist(),
                       "rate_hz": 10.0, "taper_s": 1.0}, ts.perturbation)
     label = run_trial(_rig(spec), plan, seed=ts.seed).meta.get("label")
-    return spec, dx_mm, dz_mm, (pitch, roll, yaw, pivot), label
+    return spec, dx_mm, dz_mm, (pitch, roll, yaw, pivot, dy_mm), label
 
 
 def _floats(text: str) -> list[float]:
@@ -149,7 +153,8 @@ def _floats(text: str) -> list[float]:
 
 
 def _turns(a) -> list[tuple]:
-    """Every (pitch, roll, yaw, pivot) asked for; a zero turn only once (its pivot is moot)."""
+    """Every (pitch, roll, yaw, pivot, dy) asked for; a zero turn only once per dy (its pivot
+    is moot)."""
     out = []
     for pivot in a.pivot.split(","):
         if pivot not in ("wrist", "object"):
@@ -157,9 +162,10 @@ def _turns(a) -> list[tuple]:
         for p in _floats(a.pitch_deg):
             for r in _floats(a.roll_deg):
                 for y in _floats(a.yaw_deg):
-                    t = (p, r, y, pivot if (p, r, y) != (0.0, 0.0, 0.0) else "-")
-                    if t not in out:
-                        out.append(t)
+                    for dy in _floats(a.dy_mm):
+                        t = (p, r, y, pivot if (p, r, y) != (0.0, 0.0, 0.0) else "-", dy)
+                        if t not in out:
+                            out.append(t)
     return out
 
 
@@ -186,7 +192,7 @@ def band(a) -> int:
     objs, turns = _objects(a), _turns(a)
     specs = ([TrialSpec(0, 0, Perturbation(), "open-loop")] if a.band
              else trial_specs(a.n, a.seed, 0.005, "open-loop"))
-    jobs = [(o, dx, s, dz, t) for o in objs for t in turns for dz in dzs for dx in dxs
+    jobs = [(o, dx, s, dz, t[:4], t[4]) for o in objs for t in turns for dz in dzs for dx in dxs
             for s in specs]
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(a.workers) as pool:
@@ -197,8 +203,9 @@ def band(a) -> int:
     print(f"{time.strftime('%Y-%m-%d %H:%M')}, {machine()}; {how}; {len(jobs)} trials in "
           f"{wall:.0f} s wall, {a.workers} worker(s)")
     print()
-    turned = len(turns) > 1 or turns[0][:3] != (0.0, 0.0, 0.0)
-    head = "| object | pivot | pitch° | roll° | yaw° | dz mm | " if turned else "| object | dz mm | "
+    turned = len(turns) > 1 or turns[0] != (0.0, 0.0, 0.0, "-", 0.0)
+    head = ("| object | pivot | pitch° | roll° | yaw° | dy mm | dz mm | " if turned
+            else "| object | dz mm | ")
     print(head + " | ".join(f"dx {dx:+g}" for dx in dxs) + " |")
     print("|" + " --- |" * (head.count("|") - 1 + len(dxs)))
     best = (-1, None, None)
@@ -213,15 +220,15 @@ def band(a) -> int:
                     if k > best[0]:
                         best = (k, (o, t, dz, dx), labs)
                     cells.append(labs[0] if a.band else f"{k}/{len(labs)}")
-                lead = (f"| {o} | {t[3]} | {t[0]:+g} | {t[1]:+g} | {t[2]:+g} | {dz:+g} | "
-                        if turned else f"| {o} | {dz:+g} | ")
+                lead = (f"| {o} | {t[3]} | {t[0]:+g} | {t[1]:+g} | {t[2]:+g} | {t[4]:+g} | "
+                        f"{dz:+g} | " if turned else f"| {o} | {dz:+g} | ")
                 print(lead + " | ".join(cells) + " |")
     if not a.band and best[1] is not None:
         k, (o, t, dz, dx), labs = best
         counts = ", ".join(f"{c} {labs.count(c)}" for c in sorted(set(labs)))
         print()
         print(f"best cell: {o}, pivot {t[3]}, pitch {t[0]:+g}°, roll {t[1]:+g}°, yaw {t[2]:+g}°, "
-              f"dz {dz:+g} mm, dx {dx:+g} mm: {k}/{len(labs)} S1 ({counts})")
+              f"dy {t[4]:+g} mm, dz {dz:+g} mm, dx {dx:+g} mm: {k}/{len(labs)} S1 ({counts})")
     return 0
 
 
@@ -251,12 +258,15 @@ def main(argv=None) -> int:
                     help="turns about world y, degrees; positive tips the fingers down")
     ap.add_argument("--roll-deg", default="0", help="turns about the tool x axis, degrees")
     ap.add_argument("--yaw-deg", default="0", help="turns about world z, degrees")
+    ap.add_argument("--dy-mm", default="0",
+                    help="with --band / --cells: sideways wrist shifts (base y), mm; "
+                         "negative puts the object nearer the index")
     ap.add_argument("--pivot", default="wrist",
                     help="wrist, object or both (wrist,object): the point the turn is about")
     a = ap.parse_args(argv)
     if a.band or a.cells:
         return band(a)
-    if a.objects or _turns(a) != [(0.0, 0.0, 0.0, "-")]:
+    if a.objects or _turns(a) != [(0.0, 0.0, 0.0, "-", 0.0)]:
         raise SystemExit("--objects and turns are for --band (or --cells)")
     sizes = [float(v) for v in a.sizes.split(",")]
     dxs = [float(v) for v in a.dx_mm.split(",")]
