@@ -211,6 +211,29 @@ def test_servo_sends_servoL_in_metres_and_returns_what_was_sent():
         assert not ctrl.violations
 
 
+def test_back_to_back_servo_steps_wait_a_controller_cycle_so_none_is_overwritten_unread():
+    """A stream that fell behind sends its late steps back to back; the controller reads the
+    command registers once a cycle, so each servoL must wait out min_command_gap_s after the
+    last (the emulator showed the second of two quick servoLs replacing the first unread)."""
+    arm, ctrl = make_arm(min_command_gap_s=0.008)
+    with arm:
+        t_sent = []
+        p = np.array(HOME_POSE, dtype=float)
+        for k in range(1, 6):
+            arm.servo(_step(p, dx=0.0002 * k), 0.02)
+            t_sent.append(time.monotonic())
+        gaps = np.diff(t_sent)
+        assert (gaps >= 0.0075).all(), gaps
+        assert len(ctrl.args_of("servoL")) == 5
+        arm.stop()
+        assert not ctrl.violations
+
+
+def test_min_command_gap_out_of_range_is_refused():
+    with pytest.raises(ValueError, match="min_command_gap_s"):
+        make_arm(min_command_gap_s=0.5)
+
+
 @pytest.mark.parametrize("target_fn,dur,limit", [
     (lambda: _step(HOME_POSE, dz=-0.25), 5.0, "workspace limit: z"),
     (lambda: _step(HOME_POSE, dx=0.06), 0.1, "max_speed_m_s"),

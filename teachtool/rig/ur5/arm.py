@@ -73,6 +73,12 @@ class UR5Arm(DeviceLoop, Arm):
     max_step_s: ``move_waypoints`` sends a segment up to this long as one ``servoL`` step and
     splits longer ones into eased sub-steps of ``substep_s``.
     use_io: also build ``RTDEIOInterface`` (digital outputs).
+    min_command_gap_s: the least time between two ``servoL`` sends (default 8 ms, one cycle of a
+    CB3's 125 Hz controller, four of an e-Series'). The controller reads the command registers
+    once a cycle, so a servoL sent within a cycle of the last one replaces it unread: a stream
+    that fell behind (a slow first step, a busy host) and sent its late steps back to back would
+    lose setpoints, and the controller would then take two checked steps as one, at twice the
+    speed the guard allowed. A late step waits out the gap instead.
     interfaces: ``RTDEInterfaces`` to use instead of ur_rtde. clock: the rig clock for pose
     timestamps (default: a new ``WallClock``).
     """
@@ -83,7 +89,7 @@ class UR5Arm(DeviceLoop, Arm):
                  lookahead_time_s: float = 0.1, gain: float = 300.0,
                  stop_accel_m_s2: float = 2.0, connect_timeout_s: float = 2.0,
                  poll_s: float = 0.001, use_io: bool = True, max_step_s: float = 0.25,
-                 substep_s: float = 0.02,
+                 substep_s: float = 0.02, min_command_gap_s: float = 0.008,
                  interfaces: RTDEInterfaces | None = None, clock: Clock | None = None) -> None:
         self.host = host
         self.spec = f"ur5:{host}"
@@ -105,6 +111,9 @@ class UR5Arm(DeviceLoop, Arm):
         self.poll_s = float(poll_s)
         self.max_step_s = float(max_step_s)
         self.substep_s = float(substep_s)
+        if not 0.0 <= min_command_gap_s <= 0.05:
+            raise ValueError(f"min_command_gap_s must be in [0, 0.05] s, got {min_command_gap_s}")
+        self.min_command_gap_s = float(min_command_gap_s)
         self.use_io = use_io
         self._interfaces = interfaces
         self._clock = clock or WallClock()
@@ -266,6 +275,11 @@ class UR5Arm(DeviceLoop, Arm):
         self._check_fault()
         if self._free_drive:
             raise RigError(f"{self.spec}: free drive is on; end it before commanding motion")
+        last = self._last_servo_sent
+        if last is not None and self._servoing:
+            if self._clock.now() - last < self.min_command_gap_s:
+                # See min_command_gap_s: the controller must have read the last servoL.
+                self._clock.sleep_until(last + self.min_command_gap_s)
         now = self._clock.now()
         with self._ctl_lock:
             idle = (not self._servoing or self._last_servo_t is None
