@@ -55,7 +55,9 @@ def test_two_labels_at_once_lose_neither_change(tmp_path):
         w.finish({})
     base = ["--sessions-dir", str(tmp_path), "label", s.name, "0"]
     for r in range(ROUNDS):
-        a, b = f"S{r + 10}", f"F{r + 10}"
+        # Two codes the session defines, never the ones the round before left: every write is
+        # a change that the history must keep.
+        a, b = ("S1", "F1") if r % 2 == 0 else ("F2", "F3")
         _both(base + [a], base + [b])
         meta = Session.open(s.path).load_trial_meta(0)
         seen = [h["label"] for h in meta.get("label_history", [])] + [meta["label"]]
