@@ -92,31 +92,13 @@ def main(argv=None) -> int:
                             _contacts_n(m, d))
 
     sim.advance_to = advance_and_look
-    from teachtool.rig.twin.demo import DEFAULT_PLAN, keypoint_replay, scripted_demo
-
-    demo = scripted_demo(0, sim.obj, plan=T.PLAN or DEFAULT_PLAN)
-    r, th = T.perturbation(a.seed, 0.005)
-    times, poses = keypoint_replay(demo, (r * math.cos(th), r * math.sin(th)))
-    shift = np.zeros((len(times), 2))
+    rec = None
     if a.shift_mm:
         sx, sy = (float(v) / 1000 for v in a.shift_mm.split(","))
-        i0, i_out = int(round(a.decision_s * demo.rate_hz)), demo.phase_boundaries["carry"]
-        for i in range(len(times)):
-            ramp = min(np.clip((i - i0 + 1) / 4.0, 0, 1), np.clip((i_out - i) / 4.0, 0, 1))
-            shift[i] = ramp * np.array([sx, sy])
-    rig.prepare_trial(a.seed, start_pose=poses[0])
-    arm, clock = rig.arm, rig.clock
-    arm.move_waypoints(poses[:1], np.array([1.0]), clock)
-    t0 = clock.now()
-    start["t"] = sim.t_s
-    for i in range(1, len(times)):
-        p = poses[i].copy()
-        p[:2] += shift[i]
-        arm.servo(p, times[i] - times[i - 1])
-        clock.sleep_until(t0 + times[i])
-    code, reason, _ = rig.judge(trajectory_start_s=t0)
-    print(f"seed {a.seed}: perturbation {r * 1000:.1f} mm at {math.degrees(th):.0f}° -> {code}: "
-          f"{reason}")
+        rec = (sx, sy, a.decision_s)
+    res = T.run_trial(a.seed, 0.005, rec, on_start=lambda t_s: start.update(t=t_s))
+    print(f"seed {a.seed}: perturbation {res['r_mm']:.1f} mm at {math.degrees(res['theta']):.0f}°"
+          f" -> {res['code']}: {res['reason']}")
     print("| t (s) | sphere x, y, z | wrist x, z | thumb tip x, z | index tip x, y, z | "
           "contact forces on the sphere (N) |")
     print("| --- | --- | --- | --- | --- | --- |")

@@ -72,9 +72,11 @@ SHIFT_UNTIL = "carry"
 
 
 def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
-              demo_seed: int = 0, shift_m: tuple[float, float] | None = None) -> dict:
+              demo_seed: int = 0, shift_m: tuple[float, float] | None = None,
+              on_start=None) -> dict:
     """One replay trial. ``recovery``: (shift_x_m, shift_y_m, decision_s) ramped in over
-    RAMP_IN samples from decision_s and out over 4 samples ending at the SHIFT_UNTIL keypoint."""
+    RAMP_IN samples from decision_s and out over 4 samples ending at the SHIFT_UNTIL keypoint.
+    ``on_start(sim_t_s)``: called with the simulated time of the first replayed sample."""
     from teachtool.rig.twin.demo import DEFAULT_PLAN, keypoint_replay, scripted_demo
 
     rig = _rig()
@@ -98,6 +100,8 @@ def run_trial(seed: int, radius_m: float = 0.005, recovery: tuple | None = None,
     arm, clock = rig.arm, rig.clock
     arm.move_waypoints(poses[:1], np.array([1.0]), clock)  # the approach, as run_trial's
     t0 = clock.now()
+    if on_start is not None:
+        on_start(rig.sim.t_s)
     for i in range(1, len(times)):
         p = poses[i].copy()
         p[:2] += shift[i]
