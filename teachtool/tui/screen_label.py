@@ -19,14 +19,15 @@ from textual.widgets import DataTable, Static
 from teachtool.tui.base import TeachtoolScreen
 from teachtool.tui.widgets_live import ZPlot
 
-#: Keys of the built-in outcome codes (every one of ``types.BUILTIN_OUTCOMES``), mnemonic:
-#: s success, e ejected (trapped under the index finger), d dropped, m missed, o other,
-#: x none of the rules (X).
-BUILTIN_KEYS: dict[str, str] = {"S1": "s", "F1": "e", "F2": "d", "F3": "m", "F4": "o", "X": "x"}
+#: Keys of the built-in outcome codes (every one of ``types.BUILTIN_OUTCOMES``, with the
+#: meanings of session schema 2: F3 shift, F4 miss), mnemonic: s success, e ejected (trapped
+#: under the index finger), d dropped, p pushed out of the recess, m missed, x none of the
+#: rules (X).
+BUILTIN_KEYS: dict[str, str] = {"S1": "s", "F1": "e", "F2": "d", "F3": "p", "F4": "m", "X": "x"}
 #: Letters handed to lab-defined codes, in order (none of them used by the screen or the app).
-SPARE_KEYS = "abcfiwyzptvl"
-#: One word per built-in code for the key legend.
-SHORT = {"S1": "success", "F1": "trapped", "F2": "dropped", "F3": "missed", "F4": "other",
+SPARE_KEYS = "abcfiwyzotvl"
+#: A few words per built-in code for the key legend.
+SHORT = {"S1": "success", "F1": "trapped", "F2": "dropped", "F3": "pushed out", "F4": "missed",
          "X": "none"}
 
 COLUMNS = ("#", "group", "r mm", "θ°", "pred", "at s", "recov", "label", "by", "judge")

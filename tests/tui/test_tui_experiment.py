@@ -548,7 +548,7 @@ def test_twin_flow_replay_label_train_results(tmp_path, twin_sessions, tiny_mode
                     any(c.startswith("F") for c in labels)
 
             t, code, key = next((t, c, k) for t in range(5)
-                                for c, k in (("F3", "m"), ("S1", "s"), ("F2", "d"))
+                                for c, k in (("F4", "m"), ("S1", "s"), ("F2", "d"))
                                 if c != judge[t] and both(judge[:t] + [c] + judge[t + 1:]))
             final = judge[:t] + [code] + judge[t + 1:]
             await pilot.press("5")

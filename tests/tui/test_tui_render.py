@@ -197,3 +197,18 @@ def test_heat_scale_ignores_missing_and_repeated_frames():
     assert sc.value == sc.initial
     bad = np.full(32, np.nan)
     assert sc.update(bad) == sc.initial and sc.update(None) == sc.initial
+
+
+def test_the_legend_words_of_the_built_in_codes_say_what_the_codes_mean():
+    """F3 is the shift (pushed out of the recess) and F4 the miss since session schema 2: the
+    key and the word shown for each must say the same as the code's meaning (they once said
+    "m missed" for F3)."""
+    from teachtool.tui.screen_label import SHORT
+    from teachtool.types import BUILTIN_OUTCOMES
+
+    meaning = {c: o.meaning for c, o in BUILTIN_OUTCOMES.items()}
+    assert "pushed out" in meaning["F3"] and SHORT["F3"] == "pushed out"
+    assert BUILTIN_KEYS["F3"] == "p"
+    assert meaning["F4"].startswith("miss") and SHORT["F4"] == "missed"
+    assert BUILTIN_KEYS["F4"] == "m"
+    assert not set(BUILTIN_KEYS.values()) & set(SPARE_KEYS)
