@@ -9,7 +9,7 @@ few counts of noise; the index finger touches the object at ~3 s. Then, by outco
 * ``F1`` trapped under the index and ejected: the index load keeps building from ~5 s and
   collapses at ~8 s; the thumb barely touches.
 * ``F2`` dropped after lift: like a success until ~10 s, then both fingers unload.
-* ``F3`` missed: hardly any contact.
+* ``F4`` missed (session schema 2; F3 is the shift): hardly any contact.
 
 Amplitudes and times vary per trial, so short prefixes (before ~6 s) are genuinely ambiguous.
 """
@@ -20,7 +20,7 @@ import numpy as np
 
 from teachtool.predict.dataset import LabelledSequence
 
-DEFAULT_MIX = {"S1": 0.45, "F1": 0.35, "F2": 0.15, "F3": 0.05}
+DEFAULT_MIX = {"S1": 0.45, "F1": 0.35, "F2": 0.15, "F4": 0.05}
 
 _THUMB = np.arange(0, 10)
 _INDEX = np.arange(10, 20)

@@ -228,9 +228,14 @@ def test_trials_through_the_real_client_with_the_emulator_operator_are_judged(
     assert "skin serial:" in banner, banner
     pty = banner.split("skin serial:")[1].split()[0].rstrip(";,")
     shutil.copytree(ROOT / "sessions" / "sample", tmp_path / "s")
+    # Generous staleness and stall limits, as in the other emulator tests: the emulator's twin,
+    # the client and the test share two CPU cores, and under other load the defaults (0.1 s,
+    # 0.5 s) tripped a rig error in a run that was otherwise fine.
+    cfg = tmp_path / "rig.toml"
+    cfg.write_text("[ur5]\nstale_timeout_s = 2.0\nstall_timeout_s = 2.0\n")
     rc = main(["--sessions-dir", str(tmp_path), "trials", "s", "--arm", f"ur5:{HOST}",
                "--skin", f"serial:{pty}", "--operator", f"emulator:{HOST}", "--n", "1",
-               "--seed", "2", "--json"])
+               "--seed", "2", "--rig-config", str(cfg), "--json"])
     cap = capsys.readouterr()
     assert rc == 0, cap.err[-3000:]
     out = json.loads(cap.out)

@@ -32,6 +32,7 @@ UR5_OPTION_RANGES: dict[str, Range] = {
     "poll_s": Range(0.0, 1.0, "s", lo_open=True),
     "max_step_s": Range(0.0, 10.0, "s", lo_open=True),
     "substep_s": Range(0.0, 1.0, "s", lo_open=True),
+    "min_command_gap_s": Range(0.0, 0.05, "s"),
 }
 _ANY_NUMBER = Range(-1e12, 1e12)
 
