@@ -55,7 +55,7 @@ def test_train_then_eval(sessions, tmp_path, capsys):
     assert rc == 0, cap.err
     rep = json.loads(cap.out)
     assert rep["n_trials"] == 30 and rep["lengths_s"][0] == 5.0 and rep["lengths_s"][-1] == 15.0
-    assert len(rep["accuracy"]) == 11 and set(rep["by_label"]) <= {"S1", "F1", "F2", "F3"}
+    assert len(rep["accuracy"]) == 11 and set(rep["by_label"]) <= {"S1", "F1", "F2", "F4"}
     assert sum(r["n"] for r in rep["by_label"].values()) == 30
 
     # text output

@@ -39,7 +39,7 @@ def test_learns_on_unseen_trials(trained):
     # after the outcome-defining events (by ~11 s) it is clearly better than guessing
     assert rep["accuracy"][-1] >= 0.85
     assert rep["accuracy"][-1] > rep["accuracy"][0] - 0.05  # longer data does not hurt
-    assert set(rep["by_label"]) <= {"S1", "F1", "F2", "F3"}
+    assert set(rep["by_label"]) <= {"S1", "F1", "F2", "F4"}
     m = rep["by_label"]
     assert m["F1"]["mean_z"][-1] > 0.6 and m["S1"]["mean_z"][-1] < 0.4
 
