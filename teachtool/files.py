@@ -160,37 +160,58 @@ RESERVE_BYTES = 8192
 RESERVE_PREFIX = ".teachtool-reserve."
 
 
-def _pid_running(pid: int) -> bool:
-    """Whether a process with this PID exists on this machine (one we may not signal counts)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:
-        return True
-    return True
-
-
-def _flock_held(path: Path) -> bool:
-    """Whether some process holds an flock on ``path`` (a live reserve holds one). False where
-    the file system has no flock or the file cannot be opened."""
+def hold_writer_lock(fd: int) -> None:
+    """Mark the file open on ``fd`` as being written by this process (see ``writer_alive``).
+    Where the file system has no flock the mark is skipped: readers then fall back to the PID
+    recorded in the marker (or in the file's name)."""
     import fcntl
 
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
+        pass
+
+
+def writer_alive(path, writer: dict | None = None) -> bool:
+    """Whether a process still writes ``path``: its exclusive flock is held. A missing file has
+    no writer. Where flock cannot tell, ``writer`` (the marker's {pid, host}) is checked: a
+    process with that PID on this host."""
+    import fcntl
+
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    except FileNotFoundError:
         return False
+    except OSError:
+        return _pid_alive(writer)
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
         return True
     except OSError:
-        return False
+        return _pid_alive(writer)
     else:
         fcntl.flock(fd, fcntl.LOCK_UN)
         return False
     finally:
         os.close(fd)
+
+
+def _pid_alive(writer: dict | None) -> bool:
+    import socket
+
+    if not isinstance(writer, dict) or not isinstance(writer.get("pid"), int):
+        return False
+    if writer.get("host") != socket.gethostname():
+        return True  # another machine's process: cannot tell, so do not call it dead
+    try:
+        os.kill(writer["pid"], 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True
+    return True
 
 
 def remove_stale_reserves(folder) -> list[Path]:
@@ -199,6 +220,8 @@ def remove_stale_reserves(folder) -> list[Path]:
     machine's writer on a shared folder does). This process's own and every live process's
     reserves are kept, and so is a file whose name does not end in a PID. Returns the paths
     removed; best effort (a file that cannot be removed stays)."""
+    import socket
+
     removed = []
     try:
         candidates = list(Path(folder).glob(RESERVE_PREFIX + "*"))
@@ -208,7 +231,9 @@ def remove_stale_reserves(folder) -> list[Path]:
         pid_text = p.name[len(RESERVE_PREFIX):]
         if not pid_text.isdigit() or int(pid_text) in (0, os.getpid()):
             continue
-        if _pid_running(int(pid_text)) or _flock_held(p):
+        # Kept if its lock is held or its PID runs here (a reserve made without a lock, e.g.
+        # by an older teachtool, is still a live process's).
+        if writer_alive(p) or _pid_alive({"pid": int(pid_text), "host": socket.gethostname()}):
             continue
         try:
             p.unlink()
@@ -230,8 +255,6 @@ class SpaceReserve:
     until released, so a writer on another machine sharing the folder can tell it is live."""
 
     def __init__(self, folder) -> None:
-        import fcntl
-
         remove_stale_reserves(folder)
         self.path: Path | None = Path(folder) / f"{RESERVE_PREFIX}{os.getpid()}"
         self._fd: int | None = None
@@ -243,10 +266,7 @@ class SpaceReserve:
                 os.close(fd)
                 raise
             self._fd = fd
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                pass  # no flock here: the PID in the name is what tells
+            hold_writer_lock(fd)  # no flock here: the PID in the name is what tells
         except OSError:
             self.release()
 

@@ -25,7 +25,9 @@ from pathlib import Path
 from typing import Iterator
 
 from teachtool.errors import UserError
-from teachtool.files import storage_errors
+# The writer-liveness primitives live with the other file helpers (SpaceReserve uses them too);
+# the session modules take them from here.
+from teachtool.files import hold_writer_lock, storage_errors, writer_alive  # noqa: F401
 
 #: The lock file in a session folder.
 LOCK_FILE = ".lock"
@@ -122,40 +124,6 @@ def session_lock(folder, wait_s: float = LOCK_WAIT_S) -> Iterator[None]:
         rlock.release()
 
 
-def hold_writer_lock(fd: int) -> None:
-    """Mark the file open on ``fd`` as being written by this process (see ``writer_alive``).
-    Where the file system has no flock the mark is skipped: readers then fall back to the PID
-    recorded in the marker."""
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        pass
-
-
-def writer_alive(path, writer: dict | None = None) -> bool:
-    """Whether a process still writes ``path``: its exclusive flock is held. A missing file has
-    no writer. Where flock cannot tell, ``writer`` (the marker's {pid, host}) is checked: a
-    process with that PID on this host."""
-    path = Path(path)
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
-    except FileNotFoundError:
-        return False
-    except OSError:
-        return _pid_alive(writer)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    except OSError:
-        return _pid_alive(writer)
-    else:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    finally:
-        os.close(fd)
-
-
 def writer_info() -> dict:
     """What a ``running`` / ``recording`` marker records about its writer: PID, host and start
     time (for a person reading the file, and for ``writer_alive`` where flock is missing)."""
@@ -164,22 +132,6 @@ def writer_info() -> dict:
     from teachtool.session.validation import now_iso
 
     return {"pid": os.getpid(), "host": socket.gethostname(), "started": now_iso()}
-
-
-def _pid_alive(writer: dict | None) -> bool:
-    import socket
-
-    if not isinstance(writer, dict) or not isinstance(writer.get("pid"), int):
-        return False
-    if writer.get("host") != socket.gethostname():
-        return True  # another machine's process: cannot tell, so do not call it dead
-    try:
-        os.kill(writer["pid"], 0)
-    except ProcessLookupError:
-        return False
-    except OSError:
-        return True
-    return True
 
 
 def stale_note(writer: dict | None) -> str:
