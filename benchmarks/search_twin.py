@@ -130,7 +130,9 @@ def main(argv=None) -> int:
     rng = np.random.default_rng([a.seed, 0x5EA7C4])
     seeds = list(range(a.start, a.start + a.n))
     keys = list(RANGES)
-    print(f"# search_twin: {a.variants} variants (draw seed {a.seed}), trials {seeds[0]}.."
+    what = (f"{len(a.variant)} given variants" if a.variant
+            else f"{a.variants} variants (draw seed {a.seed})")
+    print(f"# search_twin: {what}, trials {seeds[0]}.."
           f"{seeds[-1]}, shift {shift} mm from {a.decision_s:g} s, thumb proxy by "
           f"{a.thumb_by_s:g} s\n")
     print("| # | " + " | ".join(keys) + " | S1 | F1 | F3 | F4 | spoiled | rescued | blind | "
