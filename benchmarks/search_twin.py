@@ -19,6 +19,7 @@ control does), and prints one row:
 Usage (2 workers; ~1 s per trial pair on a quiet 2-core box):
   nice -n 10 python benchmarks/search_twin.py --variants 30 --n 40 --seed 1
   nice -n 10 python benchmarks/search_twin.py --variants 1 --defaults     # the committed twin
+  nice -n 10 python benchmarks/search_twin.py --variants 28 --seed 11 --range pad_friction=0.19:0.24
 
 The committed defaults are untouched; a variant's parameters are printed so that any row can be
 rerun with ``tune_twin.py``'s --thumb-base-mm / --wrist-dx-mm / --finger / --scene / --plan.
@@ -125,13 +126,26 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", action="append", default=[], metavar="KEY=V,KEY=V",
                     help="evaluate this variant (keys of RANGES; missing keys take the "
                          "defaults) instead of drawing; repeatable")
+    ap.add_argument("--range", action="append", default=[], metavar="KEY=LO:HI",
+                    help="draw KEY from LO..HI instead of RANGES' default; repeatable")
     a = ap.parse_args(argv)
+    for item in a.range:
+        key, _, lohi = item.partition("=")
+        lo, _, hi = lohi.partition(":")
+        try:
+            if key.strip() not in RANGES:
+                raise ValueError
+            RANGES[key.strip()] = (float(lo), float(hi))
+        except ValueError:
+            ap.error(f"--range {item!r}: expected KEY=LO:HI with KEY one of {', '.join(RANGES)}")
     shift = tuple(float(x) for x in a.shift_mm.split(","))
     rng = np.random.default_rng([a.seed, 0x5EA7C4])
     seeds = list(range(a.start, a.start + a.n))
     keys = list(RANGES)
     what = (f"{len(a.variant)} given variants" if a.variant
             else f"{a.variants} variants (draw seed {a.seed})")
+    if a.range and not a.variant:
+        what += " from " + ", ".join(f"{k} {lo:g}..{hi:g}" for k, (lo, hi) in RANGES.items())
     print(f"# search_twin: {what}, trials {seeds[0]}.."
           f"{seeds[-1]}, shift {shift} mm from {a.decision_s:g} s, thumb proxy by "
           f"{a.thumb_by_s:g} s\n")

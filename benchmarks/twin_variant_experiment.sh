@@ -18,10 +18,14 @@ WT=$(mktemp -d /tmp/twin_variant_XXXX)
 OUT=${OUT:-$WT/out}
 trap 'git worktree remove --force "$WT/src" >/dev/null 2>&1 || true' EXIT
 git worktree add -q --detach "$WT/src" HEAD
-git -C "$WT/src" apply "$PWD/$PATCH"
+git -C "$WT/src" apply "$(realpath "$PATCH")"
 mkdir -p "$OUT" "$WT/sessions" "$WT/models"
 export PYTHONPATH="$WT/src"
-tt() { python -m teachtool --sessions-dir "$WT/sessions" --models-dir "$WT/models" "$@"; }
+# Run from the patched tree: with "python -m", the working directory comes first on sys.path, so
+# from the repository root this would run the committed teachtool, not the patched one.
+tt() { (cd "$WT/src" && python -m teachtool --sessions-dir "$WT/sessions" --models-dir "$WT/models" "$@"); }
+got=$(cd "$WT/src" && python -c 'import teachtool, os; print(os.path.dirname(os.path.dirname(teachtool.__file__)))')
+[ "$got" = "$WT/src" ] || { echo "twin_variant_experiment: teachtool imports from $got, not the patched $WT/src" >&2; exit 1; }
 log() { echo "[$(date -u +%H:%M:%S)] $*" >&2; }
 log "variant: $PATCH; work in $WT"
 for s in sample train eval alt; do tt record --rig twin --demo scripted --session $s --seed 1 --json > /dev/null; done
