@@ -358,6 +358,10 @@ def main(argv=None) -> int:
         res = [run_trial(0, 0.0, shift_m=(dx / 1000, 0.0)) for dx in dxs]
         print("x shift (mm), posture variation off: "
               + ", ".join(f"{dx:+g}: {r['code']}" for dx, r in zip(dxs, res)))
+        if a.verbose:  # when the thumb first touched and when the object left the recess
+            for dx, r in zip(dxs, res):
+                print(f"  {dx:+g} mm: {r['code']}, thumb {r['t_thumb']:.2f} s, out "
+                      f"{r['t_out']:.2f} s, object x at 7 s {r.get('dx7_mm', math.nan):+.1f} mm")
         return 0
     seeds = (list(range(a.start, a.start + a.n)) if not a.seeds
              else [int(v) for v in a.seeds.split(",")])
