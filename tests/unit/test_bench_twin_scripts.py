@@ -1,0 +1,68 @@
+"""Small benchmark scripts around the twin: their bad input is a one-line usage error (exit 2)
+naming the option, and skin_by_outcome.py's table is computed from the trials it is given.
+No MuJoCo (nothing here runs a trial)."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(f"{name}_under_test", BENCH / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _trial(folder: Path, label: str, thumb_rise: float, at_sample: int, n: int = 90):
+    folder.mkdir(parents=True)
+    (folder / "trial.toml").write_text(f'label = "{label}"\n')
+    cols = ["n", "t"] + [f"s{i}" for i in range(32)]
+    lines = [",".join(cols)]
+    for k in range(n):
+        skin = [6500.0] * 32
+        if k >= at_sample:
+            skin[1] += thumb_rise  # thumb.tip1
+            skin[12] += 100.0       # an index channel
+        lines.append(",".join([str(k), f"{k / 10:g}"] + [f"{v:g}" for v in skin]))
+    (folder / "samples.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_skin_by_outcome_counts_thumb_rises_per_outcome(tmp_path, capsys):
+    sbo = _load("skin_by_outcome")
+    _trial(tmp_path / "trials" / "0", "S1", 120.0, at_sample=65)
+    _trial(tmp_path / "trials" / "1", "S1", 120.0, at_sample=75)
+    _trial(tmp_path / "trials" / "2", "F1", 10.0, at_sample=60)
+    assert sbo.main([str(tmp_path), "--times", "7,8"]) == 0
+    rows = {tuple(c.strip() for c in line.split("|")[1:4]): line
+            for line in capsys.readouterr().out.splitlines() if line.startswith("| S1")
+            or line.startswith("| F1")}
+    assert "| 50% |" in rows[("S1", "2", "7")]   # one of the two has risen by 7 s
+    assert "| 100% |" in rows[("S1", "2", "8")]
+    assert "| 0% |" in rows[("F1", "1", "7")]    # 10 counts is below the 40-count threshold
+
+
+def test_skin_by_outcome_without_trials_names_the_folder(tmp_path, capsys):
+    sbo = _load("skin_by_outcome")
+    with pytest.raises(SystemExit) as e:
+        sbo.main([str(tmp_path)])
+    assert e.value.code == 2
+    assert str(tmp_path) in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("script,args,needle", [
+    ("search_twin", ["--range", "thumb=1:2"], "--range 'thumb=1:2'"),
+    ("search_twin", ["--range", "ring_mm=5"], "--range 'ring_mm=5'"),
+    ("twin_windows", ["--times", "soon"], "--times"),
+    ("twin_windows", ["--times", ""], "--times"),
+    ("twin_windows", ["--scene", "no_such_field=1"], "--scene"),
+])
+def test_bad_options_are_usage_errors(script, args, needle, capsys):
+    mod = _load(script)
+    with pytest.raises(SystemExit) as e:
+        mod.main(args)
+    assert e.value.code == 2
+    assert needle in capsys.readouterr().err
