@@ -6,7 +6,7 @@
 # 400 (200 trials, never used in training or in choosing anything; seed 200 was used once to
 # compare training lengths, see BENCHMARKS.md); alternating experiment seed 300: 375 trials in
 # turn baseline / intervention / blind control (125 each: the paper's 250 plus the control).
-# Takes roughly 30-40 minutes on a 2-core machine. Run from the repository root.
+# Takes about 12 minutes on a quiet 2-core machine (2026-12-18). Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}
@@ -24,11 +24,11 @@ if [ ! -d "$SD/sample" ]; then
   log "recording the scripted demonstration (seed 1)"
   teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session sample --seed 1 --json > "$OUT/record.json"
   teachtool --sessions-dir "$SD" keypoints sample --k 7 --json > "$OUT/keypoints.json"
-  # The operator's authoring step: in this demonstration the sphere slips out at the lift (the
-  # twin's unperturbed grasp fails 70 % of the time), so from its skin the suggestions call the
-  # end of the lift "release" and the end of the carry "approach"; tag them as what the motion
-  # is. (Replay ramps a recovery shift out before the push into the dowel, the segment that
-  # ends at the "release" keypoint.)
+  # The operator's authoring step: tag the end of the lift and of the carry as what the motion
+  # is. On today's twin the suggestions already say lift and carry (the demonstration's grasp
+  # holds); on a twin where the sphere slips out at the lift they said "release" and
+  # "approach", from the skin. (Replay ramps a recovery shift out before the push into the
+  # dowel, the segment that ends at the "release" keypoint.)
   teachtool --sessions-dir "$SD" tag sample 4 lift > /dev/null
   teachtool --sessions-dir "$SD" tag sample 5 carry > /dev/null
 fi

@@ -41,11 +41,11 @@ from teachtool.types import ObjectSpec
 @dataclass(frozen=True)
 class RestGeometry:
     """The support the object rests on: plate top height, recess ring radius and tube radius
-    (m). Defaults: the twin's scene (8 mm plate, 6 mm ring of 2.5 mm capsules), which is also
+    (m). Defaults: the twin's scene (8 mm plate, 8 mm ring of 2.5 mm capsules), which is also
     the lab's recessed plate as the twin models it."""
 
     plate_top_m: float = 0.008
-    ring_radius_m: float = 0.006
+    ring_radius_m: float = 0.008
     tube_radius_m: float = 0.0025
 
 

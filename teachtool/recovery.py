@@ -23,10 +23,11 @@ class RecoveryConfig:
     """How the recovery shift is shaped.
 
     step_m: shift added per ramp-in step, base frame (x, y, z) in metres. The original lab code
-        used (−0.005, +0.001, 0) in its robot's base frame; the default, +2 mm x per step
-        (+8 mm in all, towards the fingertips: it brings the thumb to the sphere and moves the
-        index off its top), is the shift the twin's recovery oracle found to rescue most index
-        traps (BENCHMARKS.md, "Twin outcomes").
+        used (−0.005, +0.001, 0) in its robot's base frame; the default, +2.5 mm x per step
+        (+10 mm in all, towards the fingertips: it brings the thumb to the sphere and moves the
+        index beyond its top, so the trapped sphere rolls back into the thumb), is the shift the
+        twin's recovery oracle found to rescue most index traps (BENCHMARKS.md, "Twin
+        outcomes": 10 mm rescued 21 of 32 from 7.0 s where 8 mm rescued 18).
     steps: number of ramp-in samples (the full shift is ``steps * step_m``).
     ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
     max_shift_m: bound on the norm of the full shift; a config beyond it is refused (default:
@@ -34,11 +35,11 @@ class RecoveryConfig:
         own limits before the trial moves).
     latest_decision_s: a failure decided after this time (s since trial start) does not trigger
         recovery: it is too late to help (paper: no recovery succeeded after ~8.1 s; the twin's
-        oracle rescues ~60 % of index traps at 6-7.5 s, 48 % at 8.5 s, 19 % at 9.5 s). None: no
-        limit.
+        oracle rescues 76 % of index traps from 7.5 s and 66 % from 8.0 s, ``twin_windows.py``;
+        half the traps are ejected by ~8.5 s). None: no limit.
     """
 
-    step_m: tuple[float, float, float] = (0.002, 0.0, 0.0)
+    step_m: tuple[float, float, float] = (0.0025, 0.0, 0.0)
     steps: int = 4
     ramp_out_s: float = 0.4
     max_shift_m: float = DEFAULT_LIMITS.max_recovery_shift_m

@@ -232,21 +232,21 @@ def _replay(rig, trial_seed, shift_xy=(0.0, 0.0), recovery=None):
 
 
 def test_scripted_demo_replay_succeeds_unperturbed(rig):
-    """The demonstration, replayed without perturbation with trial seed 0 (posture variation
-    drawn from 0), is one of the successes (seed 1 unperturbed is one of the F1 trials)."""
-    code, reason, details = _replay(rig, 0)
+    """The demonstration, replayed without perturbation with trial seed 1 (posture variation
+    drawn from 1), is one of the successes (seed 0 unperturbed is one of the F1 trials)."""
+    code, reason, details = _replay(rig, 1)
     assert code == "S1", reason
     assert 9.0 < details["t_lift_s"] < details["t_dowel_s"]
 
 
 def test_recovery_shift_relieves_the_trapped_sphere(rig):
-    """Trial seed 1 unperturbed is an F1 (the index traps the sphere against the plate and it is
-    ejected with no thumb contact); the recommended recovery shift (+8 mm x from 7.0 s,
-    BENCHMARKS.md) turns that same trial into a success: the outcome changes because of what the
-    shift does to the contact."""
-    code, reason, _ = _replay(rig, 1)
+    """Trial seed 0 unperturbed is an F1 (the index traps the sphere against the plate and it is
+    ejected with no stable thumb contact); the recommended recovery shift (+10 mm x from 7.0 s,
+    ``RecoveryConfig``'s default, BENCHMARKS.md) turns that same trial into a success: the outcome
+    changes because of what the shift does to the contact."""
+    code, reason, _ = _replay(rig, 0)
     assert code == "F1", reason
-    code, reason, _ = _replay(rig, 1, recovery=(0.008, 0.0, 7.0))
+    code, reason, _ = _replay(rig, 0, recovery=(0.010, 0.0, 7.0))
     assert code == "S1", reason
 
 
@@ -260,10 +260,10 @@ def _first_run(mask, n):
 
 
 @pytest.mark.parametrize("seed,shift_mm,code", [
-    (0, (0, 0), "S1"), (7, (0, 0), "S1"),
-    (1, (0, 0), "F1"), (2, (-3, 0), "F1"),
-    (1, (5, 0), "F3"),
-    (3, (0, 0), "F4"), (0, (-5, 0), "F4"),
+    (1, (0, 0), "S1"), (6, (0, 0), "S1"),
+    (0, (0, 0), "F1"), (0, (-3, 0), "F1"),
+    (1, (2, 4), "F3"),
+    (1, (-3, 0), "F4"), (0, (-5, 0), "F4"),
 ])
 def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code):
     """Real twin trials, one or two fixed seeds per mode: the judge's label, and the definition

@@ -34,12 +34,12 @@ def test_tuned_hand_parameters_are_pinned():
     assert np.allclose(np.array(th.rest_rad) / DEG, [0, 55])
     assert np.allclose(np.array(ix.rest_rad) / DEG, [0, 65, 60])
     assert ix.rest_rad == mi.rest_rad
-    assert ix.stiffness_nm_per_rad == (0.25, 0.12, 0.06)
-    assert th.stiffness_nm_per_rad == (0.60, 0.30)
-    assert th.base_m == (0.038, 0.0, -0.020)
-    assert DEFAULT_SCENE.recess_ring_radius_m == pytest.approx(0.006)
+    assert ix.stiffness_nm_per_rad == (0.315, 0.15, 0.075)
+    assert th.stiffness_nm_per_rad == (0.44, 0.22)
+    assert th.base_m == (0.0396, 0.0, -0.0296)
+    assert DEFAULT_SCENE.recess_ring_radius_m == pytest.approx(0.008)
     assert h.rest_jitter_rad == pytest.approx(2 * DEG)
-    assert ix.friction[0] == pytest.approx(0.35) and h.friction[0] == pytest.approx(0.5)
+    assert ix.friction[0] == pytest.approx(0.22) and h.friction[0] == pytest.approx(0.5)
     assert DEFAULT_SCENE.timestep_s == pytest.approx(0.002)
 
 

@@ -22,13 +22,13 @@ S60 = ObjectSpec.parse("sphere:60")
 S70 = ObjectSpec.parse("sphere:70")
 BOX = ObjectSpec.parse("box:50x40x50")
 
-# Hand-computed (recess: plate top 8 mm, ring radius 6 mm, tube 2.5 mm):
-# z_c = 0.008 + 0.0025 + sqrt((r + 0.0025)^2 - 0.006^2)
-#   r = 0.030: sqrt(0.0325^2 - 0.006^2) = sqrt(0.00102025) = 0.0319413525 -> 0.0424413525
-#   r = 0.025: sqrt(0.0275^2 - 0.006^2) = sqrt(0.00072025) = 0.0268374738 -> 0.0373374738
-#   r = 0.035: sqrt(0.0375^2 - 0.006^2) = sqrt(0.00137025) = 0.0370168880 -> 0.0475168880
+# Hand-computed (recess: plate top 8 mm, ring radius 8 mm, tube 2.5 mm):
+# z_c = 0.008 + 0.0025 + sqrt((r + 0.0025)^2 - 0.008^2)
+#   r = 0.030: sqrt(0.0325^2 - 0.008^2) = sqrt(0.00099225) = 0.0315 -> 0.042
+#   r = 0.025: sqrt(0.0275^2 - 0.008^2) = sqrt(0.00069225) = 0.0263106442 -> 0.0368106442
+#   r = 0.035: sqrt(0.0375^2 - 0.008^2) = sqrt(0.00134225) = 0.0366367302 -> 0.0471367302
 # box 50 mm high on the capsule tops: 0.008 + 0.005 + 0.025 = 0.038
-ZC = {50: 0.0373374738, 60: 0.0424413525, 70: 0.0475168880}
+ZC = {50: 0.0368106442, 60: 0.042, 70: 0.0471367302}
 
 
 def test_rest_height_of_spheres_and_flat_objects():
@@ -36,7 +36,7 @@ def test_rest_height_of_spheres_and_flat_objects():
         assert rest_centre_z(ObjectSpec.parse(f"sphere:{d}")) == pytest.approx(z, abs=1e-9)
     assert rest_centre_z(BOX) == pytest.approx(0.038, abs=1e-12)
     assert rest_centre_z(ObjectSpec.parse("cylinder:50x60")) == pytest.approx(0.043, abs=1e-12)
-    # A sphere that fits through the ring rests on the plate.
+    # A sphere that fits through the ring (r + t <= 8 mm; 6 mm across) rests on the plate.
     assert rest_centre_z(ObjectSpec("sphere", (0.006,))) == pytest.approx(0.011, abs=1e-12)
 
 
@@ -106,19 +106,19 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 
 # Hand-computed Δ (m) of each built-in class, hand palm down (a = +x), thumb along tool -x:
 # sphere 70 (dr = +5 mm, larger: the finger classes follow the far flank (1, 0)):
-#   Δz_c = 0.0475168880 - 0.0424413525 = +0.0050755355
+#   Δz_c = 0.0471367302 - 0.042 = +0.0051367302
 # sphere 50 (dr = -5 mm, smaller: the finger classes follow the flank facing the thumb (-1, 0)):
-#   Δz_c = 0.0373374738 - 0.0424413525 = -0.0051038787
+#   Δz_c = 0.0368106442 - 0.042 = -0.0051893558
 # box 50x40x50 (flat-topped; half width along x 25 mm, 5 mm less; smaller):
-#   the finger classes go from the sphere's top (0, 0.0724413525) to the box's top edge away
-#   from the thumb (0.025, 0.038 + 0.025): Δ = (+0.025, 0, -0.0094413525);
-#   thumb_contact (flank facing the thumb): (+0.005, 0, 0.038 - 0.0424413525)
-FINGER_70 = [0.005, 0.0, 0.0050755355]
-THUMB_70 = [-0.005, 0.0, 0.0050755355]
-FINGER_50 = [0.005, 0.0, -0.0051038787]
-THUMB_50 = [0.005, 0.0, -0.0051038787]
-FINGER_BOX = [0.025, 0.0, -0.0094413525]
-THUMB_BOX = [0.005, 0.0, -0.0044413525]
+#   the finger classes go from the sphere's top (0, 0.072) to the box's top edge away
+#   from the thumb (0.025, 0.038 + 0.025): Δ = (+0.025, 0, -0.009);
+#   thumb_contact (flank facing the thumb): (+0.005, 0, 0.038 - 0.042)
+FINGER_70 = [0.005, 0.0, 0.0051367302]
+THUMB_70 = [-0.005, 0.0, 0.0051367302]
+FINGER_50 = [0.005, 0.0, -0.0051893558]
+THUMB_50 = [0.005, 0.0, -0.0051893558]
+FINGER_BOX = [0.025, 0.0, -0.009]
+THUMB_BOX = [0.005, 0.0, -0.004]
 
 
 @pytest.mark.parametrize("target,finger,thumb", [

@@ -36,7 +36,7 @@ def test_overrides_set_fields_with_their_types(tt):
     assert tt.SCENE.recess_ring_radius_m == 0.0075
     assert tt.PLAN.times_s[1] == 6.6 and tt.PLAN.dx_m == DEFAULT_PLAN.dx_m
     # The committed defaults are untouched.
-    assert DEFAULT_SCENE.impratio == 3.0 and DEFAULT_HAND.finger("index").friction[0] == 0.35
+    assert DEFAULT_SCENE.impratio == 3.0 and DEFAULT_HAND.finger("index").friction[0] == 0.22
 
 
 def test_no_override_leaves_defaults(tt):

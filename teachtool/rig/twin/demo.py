@@ -10,22 +10,24 @@ moves every keypoint by a fraction of a millimetre / degree and shifts its time,
 seeded tremor rides on top, so two demonstrations are never identical.
 
 ``phase_boundaries`` are the sample indices of the 8 keypoints (first and last sample included):
-the ground truth for keypoint-proposal scoring. Timing: hover over the object at 4.8 s, first
-index/middle contact on the top of the sphere ~5.2 s, pressing until 7.8 s while the wrist comes
-down, harder pressing/closing 7.8-9.3 s, lift 9.3-11.8 s, carry to the dowel by 15 s, pushed into
+the ground truth for keypoint-proposal scoring. Timing: hover over the object at 4.8 s (94 mm
+above its centre), first index/middle contact on the sphere ~5.2 s, slow pressing until 7.8 s
+while the wrist comes down 16 mm, harder pressing/closing 7.8-9.3 s, lift 9.3-11.8 s, carry to the dowel by 15 s, pushed into
 the dowel (release) by 17.5 s, retreat by 20 s.
 
-How the grasp is decided (BENCHMARKS.md, "Twin outcomes"): the index and middle land on the top
-of the sphere at ~5.2 s; where they land decides what the pressing does. Landing a little beyond
-the top (towards +x, away from the thumb) presses the sphere back along the plate into the thumb,
-which holds it for the pinch (S1). Landing nearer the top (the wrist a few mm back, or a posture
-that reaches further) traps it under the index against the table; the pressure builds until it
-is ejected, at ~8-9 s, with no thumb contact (F1). A recovery shift of the wrist towards +x
-before ~8 s moves the thumb up to the sphere and the index off its top, and rescues most traps.
-The nominal wrist x offset (-120.5 mm from the object centre) puts the unperturbed replay on the
-trap side of that boundary, so the paper's perturbation gives ~30 % successes and ~50 % index
-traps; further back the sphere is pressed into the recess and never leaves it (F4), further
-forward it rolls into the thumb too early and too high and slips out when the hand lifts (F3).
+How the grasp is decided (BENCHMARKS.md, "Twin outcomes"): the index and middle land on the
+sphere's upper flanks at ~5.2 s, and where they land decides what the pressing does. Their pads
+(friction 0.22) slide rather than carry it: landing well beyond the top (towards +x, away from
+the thumb) rolls the sphere back along the plate into the thumb from the landing on, and the
+thumb and the index pinch it (S1; the thumb is touched at ~6.5-7.5 s). Landing nearer the top
+traps it under the fingers against the plate in its recess; the pressure builds as the wrist
+comes down until it is ejected, at ~8-9 s, with no stable thumb contact (F1). A recovery shift of
+the wrist towards +x before ~8 s moves the index beyond the top and the thumb up to the sphere,
+and rescues most traps; the same shift spoils many successes (the sphere already rolling into the
+thumb is pushed on, out of the pinch). The nominal wrist x offset (-123.9 mm from the object
+centre) puts the unperturbed replay on the trap side of the boundary, so the paper's perturbation
+gives ~30 % successes and ~50 % index traps; further back the sphere is pressed into the recess
+and never leaves it (F4), further forward the thumb pushes it out of the recess (F3).
 
 Imports numpy, scipy and the twin's scene parameters (no MuJoCo).
 """
@@ -56,10 +58,10 @@ class DemoPlan:
     """
 
     times_s: tuple[float, ...] = (0.0, 4.8, 7.8, 9.3, 11.8, 15.0, 17.5, 20.0)
-    dx_m: tuple[float, ...] = (-0.1235, -0.1205, -0.1205, -0.1205, -0.1205, -0.1205, -0.1205,
-                               -0.1235)
+    dx_m: tuple[float, ...] = (-0.1269, -0.1239, -0.1239, -0.1239, -0.1239, -0.1239, -0.1239,
+                               -0.1269)
     y_m: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.022, 0.085, 0.085)
-    dz_m: tuple[float, ...] = (0.158, 0.100, 0.072, 0.050, 0.108, 0.108, 0.108, 0.158)
+    dz_m: tuple[float, ...] = (0.158, 0.094, 0.0784, 0.0484, 0.108, 0.108, 0.108, 0.158)
     pitch_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
     roll_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
     yaw_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))

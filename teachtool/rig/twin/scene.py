@@ -23,8 +23,11 @@ rest angle (``springref``) standing in for the tendon springs and their pretensi
 
 Contact friction: MuJoCo combines two geoms' friction by taking the larger coefficient, so the
 object's own friction is set low (0.2) and each pair is decided by the other side: plate, recess
-and dowel 0.8, thumb and palm skin 0.5, index and middle skin 0.35 (a fingertip pressing on the
-sphere's top slides over it when the wrist shifts, instead of dragging it along). Two no-slip
+and dowel 0.8, thumb and palm skin 0.5, index and middle skin 0.22: low enough that the pads
+slide over the sphere instead of carrying it, so a sphere the fingertips land beyond the top of
+rolls back into the thumb from the landing on, the paper's success (BENCHMARKS.md, "Twin
+outcomes"; at 0.35 the pads dragged it forward and success and trap were decided together at
+~8.7 s). Two no-slip
 solver iterations stop a held sphere from creeping out of the grasp (MuJoCo's soft contacts
 otherwise let it slide slowly under its weight); they cost ~40 % of the speed.
 
@@ -78,19 +81,20 @@ class FingerParams:
 def _default_fingers() -> tuple[FingerParams, ...]:
     return (
         FingerParams(
-            name="thumb", base_m=(0.038, 0.0, -0.020), base_pitch_rad=70 * DEG, base_yaw_rad=0.0,
+            name="thumb", base_m=(0.0396, 0.0, -0.0296), base_pitch_rad=70 * DEG, base_yaw_rad=0.0,
             segments_m=(0.032, 0.030), rest_rad=(0.0, 55 * DEG),
-            # A stiff thumb holds a sphere that rolls into it; with half this stiffness a sphere
-            # caught early is squeezed out when the hand lifts (BENCHMARKS.md, "Twin outcomes").
-            stiffness_nm_per_rad=(0.60, 0.30), flex_sign=-1),
+            # The thumb base sits low enough (tool z -29.6 mm) to meet a sphere rolling back at
+            # its flank; stiff enough to hold it through the lift (BENCHMARKS.md, "Twin outcomes":
+            # found by the low-pad-friction search, row 1, rounded).
+            stiffness_nm_per_rad=(0.44, 0.22), flex_sign=-1),
         FingerParams(
             name="index", base_m=(0.090, 0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
             segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
-            stiffness_nm_per_rad=(0.25, 0.12, 0.06), friction=(0.35, 0.005, 0.0002)),
+            stiffness_nm_per_rad=(0.315, 0.15, 0.075), friction=(0.22, 0.005, 0.0002)),
         FingerParams(
             name="middle", base_m=(0.090, -0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
             segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
-            stiffness_nm_per_rad=(0.25, 0.12, 0.06), friction=(0.35, 0.005, 0.0002)),
+            stiffness_nm_per_rad=(0.315, 0.15, 0.075), friction=(0.22, 0.005, 0.0002)),
     )
 
 
@@ -168,7 +172,8 @@ class SceneParams:
     ``plate_half_m``: half extents of the plate on the table (x, y, z); plate top at 2·hz.
     ``recess_ring_radius_m``, ``recess_tube_radius_m``, ``recess_segments``: the shallow recess
         is a ring of capsules lying on the plate around the rest position; the object sits on the
-        ring, a few mm proud of the plate, and has to climb ~2 mm to roll out (it re-centres).
+        ring, a few mm proud of the plate, and has to climb ~1 mm to roll out (the 60 mm sphere
+        on the 8 mm ring; it re-centres).
     ``dowel_pos_m``: (x, y) of the vertical release dowel on the plate; ``dowel_radius_m``;
         ``dowel_top_m``: height of its top above the table (kept below the palm during release).
     ``object_friction``: friction of the object surface; ``static_friction``: plate/table/dowel.
@@ -181,7 +186,7 @@ class SceneParams:
     impratio: float = 3.0
     noslip_iterations: int = 2
     plate_half_m: tuple[float, float, float] = (0.15, 0.15, 0.004)
-    recess_ring_radius_m: float = 0.006
+    recess_ring_radius_m: float = 0.008
     recess_tube_radius_m: float = 0.0025
     recess_segments: int = 6
     dowel_pos_m: tuple[float, float] = (0.0, 0.055)
@@ -274,7 +279,9 @@ def receptor_layout(hand: HandParams = DEFAULT_HAND) -> list[dict]:
         c45 = math.cos(math.pi / 4)
         tips = [
             (0.80 * L, 0.0, pz),                       # palmar pad
-            (L + r * c45, 0.0, pz * c45),              # end of the tip, towards the pad
+            # end of the tip, on the finger's axis: where the first contacts land (the cap's
+            # end); 45° round towards the pad it was 7-8.5 mm from them and felt little
+            (L + r, 0.0, 0.0),
             (0.85 * L + 0.3 * r, r * c45, pz * c45 * 0.6),    # side towards +y
             (0.85 * L + 0.3 * r, -r * c45, pz * c45 * 0.6),   # side towards -y
         ]
