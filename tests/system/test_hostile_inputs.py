@@ -120,7 +120,7 @@ def _edit_template(session: Path, old: str, new: str) -> None:
     ("index = 49", "index = 5000", "keypoint 1: sample 5000 is outside the demonstration "
                                    "(0..200)"),
     ("index = 49", "index = 49.5", "keypoints[1].index must be a whole sample index, got 49.5"),
-    ('class = "approach"', 'class = "bogus"', "unknown interaction class 'bogus'"),
+    ('class = "lift"', 'class = "bogus"', "unknown interaction class 'bogus'"),
 ])
 def test_a_broken_template_is_named_by_its_file_in_trials_and_flagged_by_show(
         sessions, capsys, old, new, match):

@@ -173,8 +173,8 @@ def test_user_classes_from_toml(tmp_path):
     tpl.classes = cl
     d = adapt(tpl, S60, S70) - tpl.poses
     # like thumb_contact (the flank facing the thumb, at +y here, moves +5 mm in y, and the
-    # centre's rest height +5.0755 mm) plus its own dr_base (+5 mm up).
-    np.testing.assert_allclose(d[1, :3], [0, 0.005, 0.0050755355 + 0.005], atol=1e-9)
+    # centre's rest height +5.1367 mm) plus its own dr_base (+5 mm up).
+    np.testing.assert_allclose(d[1, :3], [0, 0.005, 0.0051367302 + 0.005], atol=1e-9)
 
 
 @pytest.mark.parametrize("text,match,line", [
