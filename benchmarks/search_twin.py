@@ -42,19 +42,31 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import tune_twin as T  # noqa: E402
 
-#: (low, high) of each searched parameter; units in the name.
+#: (low, high) of each searched parameter; units in the name. The ranges are the ones searched
+#: around the previous twin (thumb base (38, -20) mm, pad 0.35, ring 6 mm; BENCHMARKS.md); set
+#: others with --range.
 RANGES = {
-    "thumb_x_mm": (38.0, 52.0),        # thumb base, tool x (default 38)
-    "thumb_z_mm": (-32.0, -18.0),      # thumb base, tool z (default -20)
-    "thumb_stiff_x": (0.5, 1.5),       # scale of the thumb's joint stiffness (default 1)
-    "pad_friction": (0.26, 0.40),      # index and middle skin friction (default 0.35)
-    "finger_stiff_x": (0.7, 1.4),      # scale of index/middle joint stiffness (default 1)
-    "wrist_dx_mm": (-6.0, 2.0),        # the demonstration's wrist x (default 0)
+    "thumb_x_mm": (38.0, 52.0),        # thumb base, tool x
+    "thumb_z_mm": (-32.0, -18.0),      # thumb base, tool z
+    "thumb_stiff_x": (0.5, 1.5),       # scale of the thumb's joint stiffness
+    "pad_friction": (0.26, 0.40),      # index and middle skin friction
+    "finger_stiff_x": (0.7, 1.4),      # scale of index/middle joint stiffness
+    "wrist_dx_mm": (-6.0, 2.0),        # the demonstration's wrist x, from the committed path
     "press_dz_mm": (-3.0, 3.0),        # contact and close keypoints lower (-) or higher (+)
-    "ring_mm": (5.0, 8.0),             # recess ring radius (default 6)
+    "ring_mm": (5.0, 8.0),             # recess ring radius
 }
-DEFAULTS = {"thumb_x_mm": 38.0, "thumb_z_mm": -20.0, "thumb_stiff_x": 1.0, "pad_friction": 0.35,
-            "finger_stiff_x": 1.0, "wrist_dx_mm": 0.0, "press_dz_mm": 0.0, "ring_mm": 6.0}
+
+
+def _committed() -> dict:
+    """The committed twin in the search's parameters (what --defaults and a --variant's missing
+    keys mean): read from the defaults, so it follows the twin when the twin changes."""
+    from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE
+
+    th = DEFAULT_HAND.finger("thumb")
+    return {"thumb_x_mm": th.base_m[0] * 1000, "thumb_z_mm": th.base_m[2] * 1000,
+            "thumb_stiff_x": 1.0, "pad_friction": DEFAULT_HAND.finger("index").friction[0],
+            "finger_stiff_x": 1.0, "wrist_dx_mm": 0.0, "press_dz_mm": 0.0,
+            "ring_mm": DEFAULT_SCENE.recess_ring_radius_m * 1000}
 
 
 def apply_variant(v: dict) -> None:
@@ -155,7 +167,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     given = []
     for text in a.variant:
-        v = dict(DEFAULTS)
+        v = _committed()
         for item in text.split(","):
             key, _, val = item.partition("=")
             if key.strip() not in RANGES:
@@ -166,7 +178,7 @@ def main(argv=None) -> int:
         if given:
             v = given[k]
         elif k == 0 and a.defaults:
-            v = dict(DEFAULTS)
+            v = _committed()
         else:
             v = {key: float(rng.uniform(*RANGES[key])) for key in keys}
         r = evaluate(v, seeds, shift, a.decision_s, a.workers, a.thumb_by_s)

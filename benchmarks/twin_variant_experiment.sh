@@ -7,9 +7,13 @@
 # 100), trains (seed 0), evaluates on N_EVAL fresh trials (seed 400) and runs the alternating
 # experiment with the blind control group (N_ALT trials, seed 300). Prints the eval and report.
 # Run from the repository root; about 10-15 minutes on 2 cores with the defaults below.
+# BASE (default HEAD) is the commit the patch applies to: the patches made before the twin of
+# 2026-12-18 was adopted (pad030, r1, r1_pad031, tip_end, r1c) apply to BASE=4e9ff00, the
+# previous twin; their BENCHMARKS figures were measured there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PATCH=${PATCH:-benchmarks/twin_variant_pad030.patch}
+BASE=${BASE:-HEAD}
 N_TRAIN=${N_TRAIN:-400}
 N_EVAL=${N_EVAL:-100}
 N_ALT=${N_ALT:-225}
@@ -17,8 +21,9 @@ W=${WORKERS:-2}
 WT=$(mktemp -d /tmp/twin_variant_XXXX)
 OUT=${OUT:-$WT/out}
 trap 'git worktree remove --force "$WT/src" >/dev/null 2>&1 || true' EXIT
-git worktree add -q --detach "$WT/src" HEAD
-git -C "$WT/src" apply "$(realpath "$PATCH")"
+git worktree add -q --detach "$WT/src" "$BASE"
+git -C "$WT/src" apply "$(realpath "$PATCH")" || {
+  echo "twin_variant_experiment: $PATCH does not apply to $BASE (patches made before 2026-12-18 need BASE=4e9ff00)" >&2; exit 1; }
 mkdir -p "$OUT" "$WT/sessions" "$WT/models"
 export PYTHONPATH="$WT/src"
 # Run from the patched tree: with "python -m", the working directory comes first on sys.path, so
@@ -27,7 +32,7 @@ tt() { (cd "$WT/src" && python -m teachtool --sessions-dir "$WT/sessions" --mode
 got=$(cd "$WT/src" && python -c 'import teachtool, os; print(os.path.dirname(os.path.dirname(teachtool.__file__)))')
 [ "$got" = "$WT/src" ] || { echo "twin_variant_experiment: teachtool imports from $got, not the patched $WT/src" >&2; exit 1; }
 log() { echo "[$(date -u +%H:%M:%S)] $*" >&2; }
-log "variant: $PATCH; work in $WT"
+log "variant: $PATCH on $BASE; work in $WT"
 for s in sample train eval alt; do tt record --rig twin --demo scripted --session $s --seed 1 --json > /dev/null; done
 tt keypoints sample --k 7 --json > "$OUT/keypoints.json"
 tt tag sample 4 lift > /dev/null

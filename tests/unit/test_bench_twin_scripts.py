@@ -66,3 +66,18 @@ def test_bad_options_are_usage_errors(script, args, needle, capsys):
         mod.main(args)
     assert e.value.code == 2
     assert needle in capsys.readouterr().err
+
+
+def test_search_twin_defaults_are_the_committed_twin():
+    """--defaults and a --variant's missing keys mean the committed twin, read from its
+    defaults (they were once a copy of the previous twin's numbers)."""
+    from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE
+
+    c = _load("search_twin")._committed()
+    th = DEFAULT_HAND.finger("thumb")
+    assert (c["thumb_x_mm"], c["thumb_z_mm"]) == pytest.approx((th.base_m[0] * 1e3,
+                                                                th.base_m[2] * 1e3))
+    assert c["pad_friction"] == DEFAULT_HAND.finger("index").friction[0]
+    assert c["ring_mm"] == pytest.approx(DEFAULT_SCENE.recess_ring_radius_m * 1e3)
+    assert c["thumb_stiff_x"] == c["finger_stiff_x"] == 1.0
+    assert c["wrist_dx_mm"] == c["press_dz_mm"] == 0.0

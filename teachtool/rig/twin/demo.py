@@ -10,13 +10,14 @@ moves every keypoint by a fraction of a millimetre / degree and shifts its time,
 seeded tremor rides on top, so two demonstrations are never identical.
 
 ``phase_boundaries`` are the sample indices of the 8 keypoints (first and last sample included):
-the ground truth for keypoint-proposal scoring. Timing: hover over the object at 4.8 s (94 mm
-above its centre), first index/middle contact on the sphere ~5.2 s, slow pressing until 7.8 s
+the ground truth for keypoint-proposal scoring. Timing: the approach keypoint at 4.8 s (94 mm
+above the object's centre), first index/middle contact on the sphere just before it (~4.7 s),
+slow pressing until 7.8 s
 while the wrist comes down 16 mm, harder pressing/closing 7.8-9.3 s, lift 9.3-11.8 s, carry to the dowel by 15 s, pushed into
 the dowel (release) by 17.5 s, retreat by 20 s.
 
 How the grasp is decided (BENCHMARKS.md, "Twin outcomes"): the index and middle land on the
-sphere's upper flanks at ~5.2 s, and where they land decides what the pressing does. Their pads
+sphere's upper flanks at ~4.7 s, and where they land decides what the pressing does. Their pads
 (friction 0.22) slide rather than carry it: landing well beyond the top (towards +x, away from
 the thumb) rolls the sphere back along the plate into the thumb from the landing on, and the
 thumb and the index pinch it (S1; the thumb is touched at ~6.5-7.5 s). Landing nearer the top
