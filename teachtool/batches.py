@@ -31,8 +31,8 @@ BATCHES_DIR = "batches"
 #: that only change how it runs (``--workers``, ``--json``, ``--operator``) are not.
 RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate",
                     "alternate_blind", "blind_at", "recover_step_mm", "recover_steps", "warmup",
-                    "object", "rig", "arm", "skin", "temperature_c", "realtime", "rig_config",
-                    "no_adapt", "first_number")
+                    "decision_rule", "object", "rig", "arm", "skin", "temperature_c",
+                    "realtime", "rig_config", "no_adapt", "first_number")
 #: ``first_number`` is not a command-line option: the number of the batch's first trial (trial
 #: k's draw comes from (seed, k)). ``teachtool trials`` starts at 0 (left out of its records);
 #: the UI starts a batch after the session's existing trials, so that its draws are new ones.
@@ -41,7 +41,7 @@ RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate"
 #: the field named, not used).
 _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover": bool,
           "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": list,
-          "recover_steps": int, "warmup": int, "object": str, "rig": str, "arm": str,
+          "recover_steps": int, "warmup": int, "decision_rule": str, "object": str, "rig": str, "arm": str,
           "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str,
           "no_adapt": bool, "first_number": int}
 

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from teachtool.errors import UserError
+from teachtool.predict.decision import DEFAULT_RULE  # numpy only
 from teachtool.recovery import RecoveryConfig
 from teachtool.replay import (
     REPLAY_COLUMNS, ReplayPlan, StopRequested, TrialData, make_plan, run_trial,
@@ -104,6 +105,8 @@ class BatchConfig:
     model_path: str | None = None
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     warmup_samples: int | None = None
+    #: How the prediction becomes a decision: "lab" or "paper" (``predict.decision``).
+    decision_rule: str = DEFAULT_RULE
     rig_config: str | None = None
     #: Who resets and judges a real rig's trials: None/"person" or "emulator:HOST[:PORT]".
     operator: str | None = None
@@ -227,8 +230,8 @@ class TrialRunner:
         from teachtool.live import LiveHook
         from teachtool.predict.decision import DecisionFilter
 
-        filt = DecisionFilter() if cfg.warmup_samples is None else \
-            DecisionFilter(warmup_samples=cfg.warmup_samples)
+        filt = DecisionFilter(rule=cfg.decision_rule) if cfg.warmup_samples is None else \
+            DecisionFilter(rule=cfg.decision_rule, warmup_samples=cfg.warmup_samples)
         return LiveHook(self._predictor, filt, cfg.recovery, intervene=(group == "intervention"),
                         blind_at_s=cfg.blind_at_s if group == "blind" else None)
 
@@ -425,6 +428,7 @@ def trial_meta(spec: TrialSpec, cfg: BatchConfig, data: TrialData | None = None,
         meta["planned_samples"] = len(plan)
     if cfg.model_path:
         meta["model"] = os.path.basename(cfg.model_path)
+        meta["decision_rule"] = cfg.decision_rule
         rec = asdict(cfg.recovery)
         meta["recovery_config"] = {k: (list(v) if isinstance(v, tuple) else v)
                                    for k, v in rec.items() if v is not None}

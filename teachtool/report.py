@@ -41,6 +41,9 @@ class TrialRow:
     #: perturbation is a shift, of size 0 when unperturbed).
     kind: str = "shift"
     session: str = ""
+    #: How the prediction became a decision ("lab" or "paper", ``predict.decision``); trials
+    #: with a model recorded before the rule was kept decided by "paper"; None without a model.
+    decision_rule: str | None = None
 
 
 def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
@@ -62,6 +65,8 @@ def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
             r_m=float(p.get("r_m", 0.0)), theta_rad=float(p.get("theta_rad", 0.0)),
             object=str(m.get("object", "")), adapted=bool(m.get("adapted", True)),
             kind=str(kind), session=session,
+            decision_rule=(str(m["decision_rule"]) if m.get("decision_rule")
+                           else "paper" if m.get("model") else None),
         ))
     return out
 
@@ -276,6 +281,15 @@ def decision_times(rows: list[TrialRow], bin_s: float = 0.5) -> dict:
             "failure_decision_time": mean_fail}
 
 
+def decision_rules(rows: list[TrialRow]) -> dict[str, int]:
+    """Trials per decision rule (only trials that ran with a model)."""
+    out: dict[str, int] = {}
+    for r in rows:
+        if r.decision_rule:
+            out[r.decision_rule] = out.get(r.decision_rule, 0) + 1
+    return out
+
+
 def earliest_failure_decisions(rows: list[TrialRow], n: int = 35) -> dict | None:
     """Of the ``n`` earliest failure decisions in the intervention group, how many ended in
     success (paper: at 7.8 s, 35 failures identified, 34 of them successful outcomes)."""
@@ -386,6 +400,7 @@ def build_report(session) -> dict:
         "success_rates": success_rates(rows),
         "prediction_accuracy": prediction_accuracy(rows),
         "decision_times": decision_times(rows),
+        "decision_rules": decision_rules(rows),
         "recovery_by_decision_time": recovery_by_decision_time(rows),
         "earliest_failure_decisions": earliest_failure_decisions(rows),
         "outcome_by_perturbation": outcome_by_perturbation(rows),
@@ -493,6 +508,11 @@ def render_text(rep: dict) -> str:
             lines.append(f"  {key:<48}" + "".join(f"{v:>5}" if v else "    ." for v in h))
         lines.append("")
     mf = dt.get("failure_decision_time") or {}
+    rules = rep.get("decision_rules") or {}
+    if rules:
+        lines.append("Decision rule: " + ", ".join(
+            f"{k} ({v} trials)" for k, v in sorted(rules.items()))
+            + ("  — mixed: the decision times are not comparable" if len(rules) > 1 else ""))
     if mf:
         lines.append("Failure decisions, mean (median) time: " + ", ".join(
             f"{group} {m['mean_s']:.2f} s ({m['median_s']:.2f} s, n {m['n']})"

@@ -62,6 +62,12 @@ def register(sub) -> None:
                    help="ramp-in steps, samples (default 4)")
     p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
+    p.add_argument("--decision-rule", type=_decision_rule, default="lab", metavar="{lab,paper}",
+                   help="how the prediction becomes a decision: 'lab', the "
+                        "original lab code's rule (Z within 0.2 of a class while its filtered "
+                        "derivative is within 0.2 of 0; taps sum to 1); 'paper', equation 5 as "
+                        "printed (the filtered Z within 0.2 of a class; its taps sum to 0.869, "
+                        "so a failure needs Z >= 0.92)")
     p.add_argument("--no-adapt", action="store_true",
                    help="replay the taught keypoints unchanged, whatever --object (the control "
                         "that shows what adaptation T = R + Δ adds); each trial records "
@@ -139,6 +145,14 @@ def recovery_from_args(args):
     return cfg
 
 
+def _decision_rule(text: str) -> str:
+    from teachtool.predict.decision import RULES  # numpy only
+
+    if text not in RULES:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(RULES)} (got {text!r})")
+    return text
+
+
 def _resolved_options(args) -> dict:
     """The recorded options of a batch (``batches.RECORDED_OPTIONS``) as ``args`` has them,
     with the model and the rig config as absolute paths (a resume may run from elsewhere)."""
@@ -167,10 +181,15 @@ def _resume_options(args, session) -> tuple[int, dict]:
 
     bid, rec = latest_batch(session)
     recorded = rec["options"]
+    if recorded.get("predict") and "decision_rule" not in recorded:
+        # Recorded before the lab's rule became the default: those batches decided by the
+        # printed equation 5, and a resume must go on deciding the same way.
+        recorded = {**recorded, "decision_rule": "paper"}
     for key, typ in getattr(args, "trials_types", {}).items():
         if key in recorded:
             v = recorded[key]
-            text = ",".join(repr(x) for x in v) if isinstance(v, list) else repr(v)
+            text = (",".join(repr(x) for x in v) if isinstance(v, list)
+                    else v if isinstance(v, str) else repr(v))
             try:
                 typ(text)
             except argparse.ArgumentTypeError as e:
@@ -231,7 +250,8 @@ def cmd_trials(args) -> int:
                       object_spec=plan_inputs["target_object"],
                       temperature_c=args.temperature_c, realtime=args.realtime,
                       model_path=model_path, recovery=recovery_from_args(args),
-                      warmup_samples=args.warmup, rig_config=args.rig_config,
+                      warmup_samples=args.warmup, decision_rule=args.decision_rule,
+                      rig_config=args.rig_config,
                       blind_at_s=args.blind_at, operator=args.operator)
     # The rig's limits (a bad config file fails here), before any trial starts: the radius
     # bounds every perturbation, the recovery shift every intervention.

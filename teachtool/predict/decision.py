@@ -1,26 +1,43 @@
 """The decision filter (paper "Error recovery", equations 5-6): turns the predictor's raw output Z,
-one value per sample, into a decision "failure" (1) or "success" (0) once the filtered output is
-steady near a class. numpy only — must NOT import torch (the replay loop imports it directly).
+one value per sample, into a decision "failure" (1) or "success" (0) once the output is steady
+near a class. numpy only — must NOT import torch (the replay loop imports it directly).
 
-Equation 5, a six-tap FIR filter over the last six outputs:
+Two rules, chosen by ``DecisionConfig.rule``:
 
-    Zf(i) = sum_{j=0..5} a_j Z(i - j),   a = [0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125]
+``"lab"`` (the default): what the original lab's replay code ran (``../shared/notes/
+lab-code-facts.md``, "Decision and recovery"), the rule behind the paper's measured decision
+times (7.3-8.6 s in its recorded recovery trials). The per-sample derivative of Z is filtered
+with the six taps LAB_TAPS = [0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125] (newest first; they
+sum to 1), and class k is chosen when Z itself is within the band of k and the filtered
+derivative is within the slope band of 0. Filtering the derivative is the same as taking the
+derivative of the filtered Z (both are linear), so with Zf the FIR sum below under these taps:
 
-Samples before the first one are taken equal to the first (Z(-1) = Z(-2) = ... = Z(0)), so the
-filter starts settled instead of ramping up from zero. Note the taps sum to 0.86875, not 1, as
-printed in the paper: a steady Z = 1 gives Zf = 0.869, still inside the failure band 0.8..1.2, a
-steady Z = 0 gives 0. (The paper calls it "a first order digital filter with transfer function
-coefficients a"; equation 5 writes it as this FIR sum, and this module follows equation 5.)
+    Zf(i) = sum_{j=0..5} a_j Z(i - j),   dZf(i) = Zf(i) - Zf(i - 1),   dZf(0) = 0
+    Zd(i) = k  if |Z(i) - k| < 0.2 and |dZf(i)| < 0.2
 
-The derivative is per sample: dZf(i) = Zf(i) - Zf(i - 1), with dZf(0) = 0. At the recorder's 10 Hz
-that is 0.1 s per step; the paper's "derivative within 0.2 of 0" reads naturally per sample (a
-per-second limit of 0.2 would be 0.02 per sample, far stricter than anything its traces show).
+``"paper"``: equation 5 as printed, a six-tap FIR filter over the last six outputs, the bands
+tested on the filtered value:
 
-Equation 6, with the bands configurable:
+    Zf(i) = sum_{j=0..5} a_j Z(i - j),   a = PAPER_TAPS = [0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125]
+    dZf(i) = Zf(i) - Zf(i - 1),   dZf(0) = 0
+    Zd(i) = k  if |Zf(i) - k| < 0.2 and |dZf(i)| < 0.2
 
-    Zd(i) = 1  if 0.8 < Zf(i) < 1.2 and -0.2 < dZf(i) < 0.2     (failure)
-    Zd(i) = 0  if -0.2 < Zf(i) < 0.2 and -0.2 < dZf(i) < 0.2    (success)
-    none otherwise
+Why the lab rule is the default: the printed taps break the halving sequence the lab's code
+used (0.025 where it had 0.125, 0.03125 where it had 0.0625) and sum to 0.86875, so a steady
+Z = 1 gives Zf = 0.869 and a failure decision needs the network at least 0.92 sure (0.8 /
+0.869) and steady for six samples. On the twin that alone makes the mean failure decision ~1.3 s
+later than under the lab rule, with the same network (BENCHMARKS.md, "Shipped model"). The
+printed rule stays available (``--decision-rule paper``) to compare.
+
+Samples before the first one are taken equal to the first (Z(-1) = Z(-2) = ... = Z(0)), so a
+filter starts settled instead of ramping up from zero.
+
+The derivative is per sample (0.1 s at the recorder's 10 Hz); the paper's "derivative within 0.2
+of 0" reads naturally per sample (a per-second limit of 0.2 would be 0.02 per sample, far
+stricter than anything its traces show).
+
+``step`` returns ``(Zf, dZf, decision)`` under either rule (the replay stores them as
+``pred_zf`` and ``pred_dzf`` beside ``pred_z``); only the level the bands test differs.
 
 No decision is made during a warm-up: samples 0 .. warmup_samples-1 (the original lab code acted
 only after sample 70, i.e. 7 s at 10 Hz; the first possible decision is at sample index 70). The
@@ -38,8 +55,13 @@ import numpy as np
 
 from teachtool.types import DEFAULT_RATE_HZ
 
-#: Filter taps of equation 5, newest first.
+#: Filter taps of equation 5 as printed, newest first (sum 0.86875).
 PAPER_TAPS: tuple[float, ...] = (0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125)
+#: The original lab code's taps on the derivative, newest first (sum 1).
+LAB_TAPS: tuple[float, ...] = (0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125)
+#: The decision rules (see the module docstring), the default first.
+RULES: tuple[str, ...] = ("lab", "paper")
+DEFAULT_RULE = RULES[0]
 
 FAILURE = 1
 SUCCESS = 0
@@ -49,8 +71,11 @@ SUCCESS = 0
 class DecisionConfig:
     """Settings of the decision filter."""
 
-    taps: tuple[float, ...] = PAPER_TAPS
-    """FIR coefficients a_0..a_n of equation 5, applied newest first."""
+    rule: str = DEFAULT_RULE
+    """``"lab"`` (the original lab code's rule) or ``"paper"`` (equation 5 as printed)."""
+
+    taps: tuple[float, ...] | None = None
+    """FIR coefficients a_0..a_n, newest first; None: the rule's own (LAB_TAPS, PAPER_TAPS)."""
 
     failure_level: float = 1.0
     """Class value of a failure (Z target in training)."""
@@ -74,7 +99,7 @@ class DecisionConfig:
 @dataclass(frozen=True)
 class Decision:
     """A latched decision: ``value`` 1 failure / 0 success, at sample ``index`` (0-based) and time
-    ``t_s`` seconds, with the filtered output and slope that triggered it."""
+    ``t_s`` seconds, with the filtered output and slope when it was made."""
 
     value: int
     index: int
@@ -95,7 +120,14 @@ class DecisionFilter:
 
     def __init__(self, config: DecisionConfig | None = None, **overrides):
         self.config = replace(config or DecisionConfig(), **overrides)
-        self._taps = np.asarray(self.config.taps, dtype=np.float64)
+        if self.config.rule not in RULES:
+            raise ValueError(f"decision rule {self.config.rule!r}: expected one of "
+                             f"{', '.join(RULES)}")
+        taps = self.config.taps
+        if taps is None:
+            taps = LAB_TAPS if self.config.rule == "lab" else PAPER_TAPS
+        self._taps = np.asarray(taps, dtype=np.float64)
+        self._lab = self.config.rule == "lab"
         self.reset()
 
     def reset(self) -> None:
@@ -106,7 +138,8 @@ class DecisionFilter:
         self.decision: Decision | None = None
 
     def classify(self, zf: float, dzf: float) -> int | None:
-        """Equation 6 for one sample, ignoring the warm-up."""
+        """Equation 6 for one sample, ignoring the warm-up: ``zf`` is the level the bands test
+        (Z under the lab's rule)."""
         c = self.config
         if not abs(dzf) < c.slope_band:
             return None
@@ -118,7 +151,9 @@ class DecisionFilter:
 
     def step(self, z: float, t_s: float | None = None) -> tuple[float, float, int | None]:
         """Feed the next Z; returns ``(zf, dzf, decision)`` for this sample, decision being
-        1, 0 or None (warm-up, not steady, or between classes)."""
+        1, 0 or None (warm-up, not steady, or between classes). Zf is Z filtered with the
+        rule's taps, dZf its change since the previous sample; the bands test Zf under the
+        paper's rule and Z itself under the lab's."""
         self.index += 1
         z = float(z)
         if not np.isfinite(z):
@@ -134,7 +169,8 @@ class DecisionFilter:
             zf = float(self._taps @ self._hist)
         dzf = zf - self._prev_zf
         self._prev_zf = zf
-        d = self.classify(zf, dzf) if self.index >= self.config.warmup_samples else None
+        level = z if self._lab else zf
+        d = self.classify(level, dzf) if self.index >= self.config.warmup_samples else None
         if d is not None and self.decision is None:
             t = float(t_s) if t_s is not None else self.index / self.config.rate_hz
             self.decision = Decision(d, self.index, t, zf, dzf)
@@ -144,8 +180,9 @@ class DecisionFilter:
 def filter_series(z: np.ndarray, config: DecisionConfig | None = None,
                   t_s: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Decision | None]:
-    """Equations 5-6 over a whole trace: returns (zf, dzf, zd, first decision); zd is NaN where
-    there is no decision. Same results as stepping a ``DecisionFilter``."""
+    """The decision rule over a whole trace: returns (zf, dzf, zd, first decision) as
+    ``DecisionFilter.step`` gives them; zd is NaN where there is no decision. Same results as
+    stepping a ``DecisionFilter``."""
     f = DecisionFilter(config)
     z = np.asarray(z, dtype=np.float64)
     zf = np.empty_like(z)

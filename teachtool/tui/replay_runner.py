@@ -322,11 +322,14 @@ class ReplayRunner:
         ``teachtool trials`` options), from the setup and the rig: what ``--resume`` needs to
         run the rest of the batch with the same draws."""
         from teachtool import batches
+        from teachtool.predict.decision import DEFAULT_RULE
 
         st = self.setup
         opts = {"n": int(st.n_trials), "seed": int(st.seed), "perturb_mm": float(st.perturb_mm),
                 **batches.mode_options(st.mode, st.model_path),
                 "blind_at": float(blind_at_s), "warmup": st.warmup_samples,
+                # the UI decides by the default rule, as `teachtool trials` does unless told
+                "decision_rule": DEFAULT_RULE,
                 "object": str(st.object_spec), "no_adapt": not adapted,
                 "first_number": int(first_number)}
         if st.recovery is not None:

@@ -17,7 +17,8 @@ import numpy as np
 from rich.text import Text
 from textual.widget import Widget
 
-#: The decision bands of the paper's filter (equation 6): Zf inside these means the class.
+#: The decision bands of equation 6: Z (the lab's rule, the default) or Zf (the printed rule)
+#: inside these, with Zf steady, means the class.
 FAILURE_BAND = (0.8, 1.2)
 SUCCESS_BAND = (-0.2, 0.2)
 

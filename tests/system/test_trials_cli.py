@@ -465,3 +465,29 @@ def test_resume_checks_the_recorded_numbers_like_typed_ones(base_session, tmp_pa
     assert "0.toml: column 'options.perturb_mm': options.perturb_mm: must be a finite number " \
            "in [0, 100] mm" in err
     assert not (root / "s" / "trials").exists()
+
+
+def test_resume_of_a_batch_recorded_before_the_decision_rule_keeps_the_printed_rule(
+        base_session, tmp_path, capsys, tiny_model):
+    """A batch record without ``decision_rule`` was started when equation 5 as printed decided:
+    its resume goes on deciding that way. A new batch decides by the lab's rule, and a record
+    with an unknown rule is refused with the field named."""
+    root = clone(base_session, tmp_path)
+    d = root / "s" / "batches"
+    d.mkdir()
+    (d / "0.toml").write_text(f"id = 0\nstatus = \"running\"\n[options]\nn = 1\nseed = 1\n"
+                              f"perturb_mm = 0.0\npredict = {json.dumps(str(tiny_model))}\n")
+    argv = ["--sessions-dir", str(root), "trials", "s", "--workers", "1"]
+    out = run_json(capsys, argv + ["--resume", "--json"])
+    assert out["trials"] == 1
+    s = Session.open(root / "s")
+    assert s.load_trial_meta(0)["decision_rule"] == "paper"
+    run_json(capsys, argv + ["--n", "1", "--seed", "2", "--predict", str(tiny_model), "--json"])
+    assert Session.open(root / "s").load_trial_meta(1)["decision_rule"] == "lab"
+    assert tomllib_load(d / "1.toml")["options"]["decision_rule"] == "lab"
+    (d / "2.toml").write_text("id = 2\nstatus = \"running\"\n[options]\nn = 1\nseed = 3\n"
+                              "decision_rule = \"matlab\"\n")
+    capsys.readouterr()
+    assert main(argv + ["--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "options.decision_rule: expected one of lab, paper" in err

@@ -1,10 +1,11 @@
-"""Decision filter (paper equations 5-6) against hand-computed values."""
+"""Decision filter (paper equations 5-6, and the original lab code's rule) against hand-computed
+values."""
 
 
 import numpy as np
 import pytest
 
-from teachtool.predict.decision import (PAPER_TAPS, DecisionConfig, DecisionFilter,
+from teachtool.predict.decision import (LAB_TAPS, PAPER_TAPS, DecisionConfig, DecisionFilter,
                                         filter_series)
 
 
@@ -15,7 +16,7 @@ def test_taps_are_the_papers():
 
 def test_step_response_by_hand():
     # Z: three zeros then ones; history before the start repeats Z(0) = 0.
-    f = DecisionFilter(warmup_samples=0)
+    f = DecisionFilter(rule="paper", warmup_samples=0)
     z = [0, 0, 0] + [1] * 8
     got = [f.step(v) for v in z]
     zf = [g[0] for g in got]
@@ -33,7 +34,7 @@ def test_step_response_by_hand():
 
 
 def test_history_before_start_is_first_value():
-    f = DecisionFilter(warmup_samples=0)
+    f = DecisionFilter(rule="paper", warmup_samples=0)
     zf, dzf, d = f.step(0.9)
     assert zf == pytest.approx(0.9 * 0.86875)
     assert dzf == 0.0
@@ -41,7 +42,7 @@ def test_history_before_start_is_first_value():
 
 
 def test_steep_slope_blocks_decision():
-    f = DecisionFilter(warmup_samples=0)
+    f = DecisionFilter(rule="paper", warmup_samples=0)
     f.step(0.0)
     zf, dzf, d = f.step(2.0)       # Zf = 1.0 but the slope is 1.0 per sample
     assert zf == pytest.approx(1.0)
@@ -50,7 +51,7 @@ def test_steep_slope_blocks_decision():
 
 
 def test_warmup_and_latched_time():
-    f = DecisionFilter()  # paper defaults: warm-up 70 samples at 10 Hz
+    f = DecisionFilter(rule="paper")  # warm-up 70 samples at 10 Hz by default
     out = [f.step(1.2) for _ in range(100)]  # Zf = 1.0425, steady
     assert all(o[2] is None for o in out[:70])
     assert all(o[2] == 1 for o in out[70:])
@@ -60,7 +61,7 @@ def test_warmup_and_latched_time():
 
 
 def test_first_decision_latched_and_timestamps_used():
-    f = DecisionFilter(DecisionConfig(warmup_samples=2))
+    f = DecisionFilter(DecisionConfig(rule="paper", warmup_samples=2))
     seq = [1.1] * 5 + [0.0] * 20
     for i, v in enumerate(seq):
         f.step(v, t_s=100 + 0.1 * i)
@@ -71,7 +72,7 @@ def test_first_decision_latched_and_timestamps_used():
 
 
 def test_nan_is_skipped_but_counts_as_a_sample():
-    f = DecisionFilter(warmup_samples=0)
+    f = DecisionFilter(rule="paper", warmup_samples=0)
     a = f.step(float("nan"))
     assert np.isnan(a[0]) and np.isnan(a[1]) and a[2] is None
     zf, dzf, d = f.step(1.0)  # first finite Z fills the history
@@ -82,8 +83,8 @@ def test_nan_is_skipped_but_counts_as_a_sample():
 def test_filter_series_matches_stepping():
     rng = np.random.default_rng(3)
     z = np.clip(np.cumsum(rng.normal(0, 0.1, 200)), -0.5, 1.5)
-    zf, dzf, zd, first = filter_series(z, DecisionConfig(warmup_samples=10))
-    f = DecisionFilter(warmup_samples=10)
+    zf, dzf, zd, first = filter_series(z, DecisionConfig(rule="paper", warmup_samples=10))
+    f = DecisionFilter(rule="paper", warmup_samples=10)
     for i, v in enumerate(z):
         a, b, d = f.step(v)
         assert a == zf[i] and b == dzf[i]
@@ -94,3 +95,79 @@ def test_filter_series_matches_stepping():
     direct = np.array([sum(PAPER_TAPS[j] * pad[5 + i - j] for j in range(6))
                        for i in range(len(z))])
     assert np.allclose(zf, direct, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- the lab's rule
+
+
+def test_lab_rule_is_the_default_and_its_taps_sum_to_one():
+    assert DecisionConfig().rule == "lab"
+    assert LAB_TAPS == (0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125)
+    assert sum(LAB_TAPS) == pytest.approx(1.0)
+
+
+def test_lab_rule_step_response_by_hand():
+    # Z: three zeros then ones. dZ = 0 0 0 1 0 0 ...; its filtered value is the taps in turn,
+    # and Zf (unit gain) climbs to 1.
+    f = DecisionFilter(warmup_samples=0)
+    got = [f.step(v) for v in [0, 0, 0] + [1] * 8]
+    zf = [g[0] for g in got]
+    slope = [g[1] for g in got]
+    dec = [g[2] for g in got]
+    assert zf == pytest.approx([0, 0, 0, 0.5, 0.75, 0.875, 0.9375, 0.96875, 1, 1, 1], abs=1e-12)
+    assert slope == pytest.approx([0, 0, 0, 0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125, 0, 0],
+                                  abs=1e-12)
+    # success while Z = 0 and steady; nothing while the filtered slope is 0.5 or 0.25; failure
+    # from the third sample at Z = 1 (slope 0.125), three samples before the printed rule's.
+    assert dec == [0, 0, 0, None, None, 1, 1, 1, 1, 1, 1]
+
+
+def test_lab_rule_decides_a_steady_082_as_failure_where_the_paper_rule_cannot():
+    # A network 0.82 sure: inside the band under the lab's rule (the bands test Z); Zf = 0.712
+    # under the printed taps, never a failure.
+    lab = DecisionFilter(warmup_samples=0)
+    paper = DecisionFilter(rule="paper", warmup_samples=0)
+    for _ in range(20):
+        _, _, d_lab = lab.step(0.82)
+        zf, _, d_paper = paper.step(0.82)
+    assert d_lab == 1 and lab.decision.index == 0
+    assert d_paper is None and zf == pytest.approx(0.82 * 0.86875)
+
+
+def test_lab_rule_warmup_nan_and_slope_block():
+    f = DecisionFilter(warmup_samples=3)
+    assert f.step(float("nan"))[2] is None
+    out = [f.step(v) for v in (0.0, 1.0, 1.0, 1.0, 1.0)]
+    # index 1: Z 0 (first finite, dZ 0); index 2: jump, slope 0.5; index 3: slope 0.25 (blocked,
+    # and index 3 is the first after the warm-up); index 4: slope 0.125, failure.
+    assert [o[2] for o in out] == [None, None, None, 1, 1]
+    assert f.decision.index == 4 and f.decision.t_s == pytest.approx(0.4)
+    assert f.decision.dzf == pytest.approx(0.125)
+
+
+def test_lab_filter_series_matches_stepping_and_direct_sum():
+    rng = np.random.default_rng(4)
+    z = np.clip(np.cumsum(rng.normal(0, 0.1, 200)), -0.5, 1.5)
+    lvl, slope, zd, first = filter_series(z, DecisionConfig(warmup_samples=10))
+    pad_z = np.concatenate([np.full(5, z[0]), z])
+    assert np.allclose(lvl, [sum(LAB_TAPS[j] * pad_z[5 + i - j] for j in range(6))
+                             for i in range(len(z))], atol=1e-12)
+    # the lab's code filtered the derivative: the same as the derivative of the filtered Z
+    dz = np.concatenate([[0.0], np.diff(z)])
+    pad = np.concatenate([np.zeros(5), dz])
+    direct = np.array([sum(LAB_TAPS[j] * pad[5 + i - j] for j in range(6)) for i in range(len(z))])
+    assert np.allclose(slope, direct, atol=1e-12)
+    f = DecisionFilter(warmup_samples=10)
+    for i, v in enumerate(z):
+        a, b, d = f.step(v)
+        assert a == lvl[i] and b == slope[i]
+        want = None
+        if i >= 10 and abs(b) < 0.2:
+            want = 1 if abs(v - 1) < 0.2 else 0 if abs(v) < 0.2 else None
+        assert d == want and ((d is None and np.isnan(zd[i])) or d == zd[i])
+    assert first == f.decision
+
+
+def test_unknown_rule_is_refused():
+    with pytest.raises(ValueError, match="decision rule 'matlab'"):
+        DecisionFilter(rule="matlab")

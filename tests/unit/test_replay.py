@@ -348,3 +348,31 @@ def test_compare_reads_as_the_command_a_against_b():
     text = render_comparison(cmp_)
     assert "adapted against taught: +100 % relative (adapted / taught = 2.00)" in text
     assert "p (one-sided, adapted better)" in text and "taught against adapted" not in text
+
+
+def test_report_names_the_decision_rule_and_reads_older_trials_as_the_printed_one(tmp_path):
+    from teachtool.report import build_report
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    s = Session.create(tmp_path, "s", {"rate_hz": 10.0, "rig": "twin"})
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    metas = [{"seed": 0, "mode": "open-loop"},                                # no model
+             {"seed": 1, "mode": "baseline", "model": "m.pt"},                # before the rule
+             {"seed": 2, "mode": "baseline", "model": "m.pt", "decision_rule": "lab"},
+             {"seed": 3, "mode": "baseline", "model": "m.pt", "decision_rule": "lab"}]
+    for m in metas:
+        w = s.new_trial(m)
+        w.append(Sample(0, 0.0, pose, np.full(32, 6500.0)))
+        w.finish({"label": "S1", "label_source": "auto",
+                  "decision": {"value": 1, "t_s": 7.0, "sample": 70}})
+    rep = build_report(Session.open(s.path))
+    assert rep["decision_rules"] == {"lab": 2, "paper": 1}
+    text = render_text(rep)
+    assert "Decision rule: lab (2 trials), paper (1 trials)  — mixed: the decision times are " \
+           "not comparable" in text
+    # one rule: no warning
+    (s.trial_path(1) / "trial.toml").unlink()
+    rep = build_report(Session.open(s.path))
+    assert rep["decision_rules"] == {"lab": 2}
+    assert "Decision rule: lab (2 trials)\n" in render_text(rep)
