@@ -41,7 +41,8 @@ RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate"
 #: the field named, not used).
 _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover": bool,
           "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": list,
-          "recover_steps": int, "warmup": int, "decision_rule": str, "object": str, "rig": str, "arm": str,
+          "recover_steps": int, "warmup": int, "decision_rule": str,
+          "object": str, "rig": str, "arm": str,
           "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str,
           "no_adapt": bool, "first_number": int}
 

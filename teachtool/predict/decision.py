@@ -18,7 +18,8 @@ derivative of the filtered Z (both are linear), so with Zf the FIR sum below und
 ``"paper"``: equation 5 as printed, a six-tap FIR filter over the last six outputs, the bands
 tested on the filtered value:
 
-    Zf(i) = sum_{j=0..5} a_j Z(i - j),   a = PAPER_TAPS = [0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125]
+    Zf(i) = sum_{j=0..5} a_j Z(i - j),  a = PAPER_TAPS = [0.5, 0.25, 0.025, 0.03125, 0.03125,
+                                                          0.03125]
     dZf(i) = Zf(i) - Zf(i - 1),   dZf(0) = 0
     Zd(i) = k  if |Zf(i) - k| < 0.2 and |dZf(i)| < 0.2
 
