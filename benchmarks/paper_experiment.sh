@@ -2,7 +2,8 @@
 # The paper's alternating experiment on the twin with the shipped template and model, on fresh
 # copies of sessions/sample: 375 trials per seed in turn baseline / intervention / blind control
 # (the paper's 250 plus the control), then `teachtool report`. Prints one summary line per seed
-# and leaves each report in $OUT/experiment_<rule>_<seed>.txt.
+# and leaves each report in $OUT/experiment_<rule>_<seed>.txt; with more than one seed, also the
+# seeds pooled (`teachtool report` of all the sessions together) in $OUT/experiment_<rule>_pooled.txt.
 #
 #   SEEDS="300 301" RULE=lab benchmarks/paper_experiment.sh     # ~2 min 15 s per seed, 2 cores
 #
@@ -48,3 +49,11 @@ print(f"seed {sys.argv[2]}, rule {sys.argv[3]}: baseline {rate('baseline')}, int
       + f"; {ef.get('n', 0)} earliest failure decisions: {ef.get('succeeded', '?')} succeeded")
 PY
 done
+names=""
+for S in $SEEDS; do names="$names exp_${RULE}_$S"; done
+if [ "$(echo $SEEDS | wc -w)" -gt 1 ]; then
+  # shellcheck disable=SC2086
+  teachtool --sessions-dir "$SD" report $names > "$OUT/experiment_${RULE}_pooled.txt"
+  grep -E "^  (baseline|blind|intervention) |gated intervention against|Failure decisions, mean" \
+    "$OUT/experiment_${RULE}_pooled.txt" | sed "s/^/pooled ($SEEDS): /"
+fi
