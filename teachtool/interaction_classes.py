@@ -102,8 +102,10 @@ class InteractionClass:
         if self.surface_point is not None:
             sp = self.surface_point
             # Which geometric quantities the point's move is made of (object_geometry).
-            qty = "centre rest height" + (", half width" if sp[0] else "") + \
-                (", half height" if sp[1] else "")
+            pts = [sp] + ([self.surface_point_smaller]
+                          if self.surface_point_smaller is not None else [])
+            qty = "centre rest height" + (", half width" if any(p[0] for p in pts) else "") + \
+                (", half height" if any(p[1] for p in pts) else "")
             if self.surface_point_smaller is not None:
                 parts.append(f"keeps to the {_short(sp)} of a larger object, the "
                              f"{_short(self.surface_point_smaller)} of a smaller one ({qty})")
@@ -256,7 +258,10 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
 
 def _short(point, flat: bool = False) -> str:
     """``surface_point_words`` without "the object's" (it reads after "the")."""
-    return surface_point_words(point, flat).replace("the object's ", "").replace("its ", "")
+    text = surface_point_words(point, flat)
+    if text.startswith("the point "):  # "the point ... the object's bottom": keep its object
+        return text.removeprefix("the ")
+    return text.replace("the object's ", "").replace("its ", "")
 
 
 def surface_point_words(point, flat: bool = False) -> str:
@@ -266,6 +271,17 @@ def surface_point_words(point, flat: bool = False) -> str:
     if flat and s_z == 1.0 and abs(s_a) == 1.0:
         return (f"its top edge {'away from' if s_a > 0 else 'towards'} the thumb "
                 f"({s_a:g}, {s_z:g})")
+    if s_a == 0.0 and s_z <= -1.0:
+        # Below the object: calibrated points that move down by a multiple of the half height
+        # (the hand reaching lower on a larger object), not points of its surface.
+        where = ("the object's bottom" if s_z == -1.0 else
+                 f"the point {-s_z - 1:g} half height{'s' if -s_z - 1 != 1 else ''} below the "
+                 "object's bottom")
+        return f"{where} ({s_a:g}, {s_z:g})"
+    if s_z == 0.0 and abs(s_a) > 1.0:
+        flank = "the flank facing the thumb" if s_a < 0 else "the far flank"
+        return (f"the point {abs(s_a) - 1:g} half width{'s' if abs(s_a) - 1 != 1 else ''} "
+                f"beyond the object's {flank.removeprefix('the ')} ({s_a:g}, {s_z:g})")
     ang = math.degrees(math.atan2(s_a, s_z))
     if abs(ang) < 0.5:
         where = "the object's top"

@@ -16,7 +16,8 @@ from teachtool.replay import ReplayPlan
 
 
 class LiveHook:
-    """Predict every sample; decide with the paper's filter; recover if allowed.
+    """Predict every sample; decide with the decision filter (``predict.decision``, whichever
+    rule it was made with); recover if allowed.
 
     intervene: False for baseline trials (predict, never act), True for intervention trials.
     blind_at_s: the blind control group: apply the recovery at this trajectory time (s) whatever

@@ -40,6 +40,8 @@ class ReplaySetup:
     n_trials: trials in the batch. seed: batch seed (trial k always gets the same draw).
     model_path: predictor file (None: open loop). mode: one of ``experiment.MODES``.
     warmup_samples: samples before any decision (None: the filter's default, 70).
+    decision_rule: how Z becomes a decision, "lab" (the default) or "paper"
+        (``predict.decision``; ``teachtool trials --decision-rule``).
     """
 
     object_spec: str = "sphere:60:34"
@@ -50,6 +52,7 @@ class ReplaySetup:
     mode: str = "open-loop"
     warmup_samples: int | None = None
     recovery: object | None = None  # teachtool.recovery.RecoveryConfig; None: its defaults
+    decision_rule: str = "lab"
 
     def validate(self, limits=None) -> None:
         """Refuse a setup that cannot run: the perturbation radius is checked against
@@ -73,6 +76,11 @@ class ReplaySetup:
         if self.warmup_samples is not None:
             self.warmup_samples = ranges.WARMUP_SAMPLES.check(self.warmup_samples,
                                                               "warm-up samples")
+        from teachtool.predict.decision import RULES
+
+        if self.decision_rule not in RULES:
+            raise UserError(f"decision rule: expected one of {', '.join(RULES)} "
+                            f"(got {self.decision_rule!r})")
         (limits or DEFAULT_LIMITS).check_perturbation(r / 1000.0)
         if self.mode in ("recover", "alternate", "alternate-blind") and self.recovery is not None:
             self.recovery.validate()
@@ -263,7 +271,8 @@ class ReplayRunner:
             cfg = BatchConfig(plan_inputs=pi, rig=self._rig_spec, object_spec=st.object_spec,
                               model_path=st.model_path if st.mode != "open-loop" else None,
                               recovery=st.recovery or RecoveryConfig(),
-                              warmup_samples=st.warmup_samples)
+                              warmup_samples=st.warmup_samples,
+                              decision_rule=st.decision_rule)
             # The batch starts after the session's trials, so that its draws are new ones.
             options = self.batch_options(first_number=len(self.session.trial_indices()),
                                          adapted=bool(pi.get("adapted", True)),
@@ -322,14 +331,12 @@ class ReplayRunner:
         ``teachtool trials`` options), from the setup and the rig: what ``--resume`` needs to
         run the rest of the batch with the same draws."""
         from teachtool import batches
-        from teachtool.predict.decision import DEFAULT_RULE
 
         st = self.setup
         opts = {"n": int(st.n_trials), "seed": int(st.seed), "perturb_mm": float(st.perturb_mm),
                 **batches.mode_options(st.mode, st.model_path),
                 "blind_at": float(blind_at_s), "warmup": st.warmup_samples,
-                # the UI decides by the default rule, as `teachtool trials` does unless told
-                "decision_rule": DEFAULT_RULE,
+                "decision_rule": st.decision_rule,
                 "object": str(st.object_spec), "no_adapt": not adapted,
                 "first_number": int(first_number)}
         if st.recovery is not None:

@@ -149,6 +149,8 @@ class ReplayScreen(TeachtoolScreen):
         model = Path(st.model_path).stem if st.model_path else "none"
         t.append(f"{st.object_spec} · R {st.perturb_mm:g} mm · {st.n_trials} trials · seed "
                  f"{st.seed} · model {model} · {st.mode} · {self._rig_label()}")
+        if st.model_path and st.decision_rule != "lab":  # the default is not repeated
+            t.append(f" · decision rule {st.decision_rule}")
         self.query_one("#replay-setup", Static).update(t)
 
     def _rig_label(self) -> str:
@@ -312,7 +314,8 @@ class ReplayScreen(TeachtoolScreen):
                 seed = ranges.SEED.parse(ans["seed"], "batch seed")
                 warm = ranges.WARMUP_SAMPLES.parse(ans["warmup"], "warm-up samples") \
                     if ans.get("warmup") else None
-                new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, st.recovery)
+                new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, st.recovery,
+                                  decision_rule=(ans.get("rule") or "lab").strip().lower())
                 new.validate(self.settings.safety_limits())
                 self.setup = new
             self._refresh_setup()
@@ -324,6 +327,8 @@ class ReplayScreen(TeachtoolScreen):
             ("seed", "batch seed", str(st.seed)),
             ("warmup", "warm-up samples before a decision (blank: 70)",
              "" if st.warmup_samples is None else str(st.warmup_samples)),
+            ("rule", "decision rule: lab (the lab code's) or paper (eq. 5 as printed)",
+             st.decision_rule),
         ]), done)
 
     def action_model(self) -> None:

@@ -48,6 +48,7 @@ REPLAY_CASES = [
     ({"seed": "-3"}, "batch seed: must be a whole number in [0, 4294967295] (got -3)"),
     ({"seed": "1.5"}, "batch seed: must be a whole number"),
     ({"warmup": "-5"}, "warm-up samples: must be a whole number in [0, 10000] samples (got -5)"),
+    ({"rule": "matlab"}, "decision rule: expected one of lab, paper (got 'matlab')"),
 ]
 
 
@@ -141,3 +142,38 @@ def test_author_fields_refuse_out_of_range_numbers(tmp_path, key, values, messag
             assert [kp.index for kp in scr.model.keypoints] == before
 
     asyncio.run(run())
+
+
+def test_replay_settings_take_the_decision_rule_and_the_batch_records_it(tmp_path):
+    """The rule picked in the Replay settings reaches the trials and the batch record, and the
+    setup line names it when it is not the default."""
+    import tomllib
+
+    from teachtool.session import Session
+    from teachtool.tui.replay_runner import ReplayRunner
+
+    from fakes import scripted_hooks
+
+    async def run():
+        app = build_app(tmp_path)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await fill(pilot, app, {"rule": "paper"})
+            assert scr.setup.decision_rule == "paper"
+            scr.setup.model_path = "scripted"
+            scr._refresh_setup()
+            await pilot.pause()
+            assert "decision rule paper" in str(scr.query_one("#replay-setup").render())
+
+    asyncio.run(run())
+    sess = make_session(tmp_path / "other")
+    r = ReplayRunner(sess, ReplaySetup(n_trials=2, mode="alternate", model_path="scripted",
+                                       warmup_samples=30, decision_rule="paper"),
+                     replay_factory(), hook_factory=scripted_hooks())
+    assert r.run()["done"] == 2
+    sess = Session.open(sess.path)
+    assert {sess.load_trial_meta(i)["decision_rule"] for i in sess.trial_indices()} == {"paper"}
+    rec = tomllib.loads((sess.path / "batches" / "0.toml").read_text())
+    assert rec["options"]["decision_rule"] == "paper"

@@ -369,8 +369,9 @@ def test_author_preview_shows_taught_adapted_and_delta():
     row = lines[2 + 2].split()  # keypoint 2, finger_contact
     assert row[1].startswith("finger_con")
     r_x, t_x = float(row[2]), float(row[5])
-    assert t_x - r_x == pytest.approx(5.0, abs=0.11)  # a smaller sphere: the thumb-side flank
-    assert [float(v) for v in row[8:12]] == pytest.approx([5.0, 0.0, -5.2, 0.0], abs=0.06)
+    # a smaller sphere: (-1.5, 0), 1.5 * 5 mm away from the thumb, at the centre's height
+    assert t_x - r_x == pytest.approx(7.5, abs=0.11)
+    assert [float(v) for v in row[8:12]] == pytest.approx([7.5, 0.0, -5.2, 0.0], abs=0.06)
     assert lines[2 + 6].split()[8:12] == ["0.0", "0.0", "0.0", "0.0"]  # release: fixed place
 
 

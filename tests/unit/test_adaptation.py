@@ -105,20 +105,21 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 
 
 # Hand-computed Δ (m) of each built-in class, hand palm down (a = +x), thumb along tool -x:
-# sphere 70 (dr = +5 mm, larger: the finger classes follow the far flank (1, 0)):
-#   Δz_c = 0.0471367302 - 0.042 = +0.0051367302
-# sphere 50 (dr = -5 mm, smaller: the finger classes follow the flank facing the thumb (-1, 0)):
-#   Δz_c = 0.0368106442 - 0.042 = -0.0051893558
+# sphere 70 (dr = +5 mm, larger: the grasp classes follow (0, -2), one half height below the
+#   object's bottom: the hand goes down by the radius change relative to the centre):
+#   Δz_c = 0.0471367302 - 0.042 = +0.0051367302; Δz = Δz_c - 2 * 0.005 = -0.0048632698
+# sphere 50 (dr = -5 mm, smaller: they follow (-1.5, 0), half a half width beyond the flank
+#   facing the thumb): Δx = -1.5 * -0.005 = +0.0075; Δz_c = 0.0368106442 - 0.042 = -0.0051893558
 # box 50x40x50 (flat-topped; half width along x 25 mm, 5 mm less; smaller):
 #   the finger classes go from the sphere's top (0, 0.072) to the box's top edge away
 #   from the thumb (0.025, 0.038 + 0.025): Δ = (+0.025, 0, -0.009);
-#   thumb_contact (flank facing the thumb): (+0.005, 0, 0.038 - 0.042)
-FINGER_70 = [0.005, 0.0, 0.0051367302]
-THUMB_70 = [-0.005, 0.0, 0.0051367302]
-FINGER_50 = [0.005, 0.0, -0.0051893558]
-THUMB_50 = [0.005, 0.0, -0.0051893558]
+#   thumb_contact ((-1.5, 0)): x -0.0375 from -0.045, z 0.038 from 0.042: (+0.0075, 0, -0.004)
+FINGER_70 = [0.0, 0.0, -0.0048632698]
+THUMB_70 = [0.0, 0.0, -0.0048632698]
+FINGER_50 = [0.0075, 0.0, -0.0051893558]
+THUMB_50 = [0.0075, 0.0, -0.0051893558]
 FINGER_BOX = [0.025, 0.0, -0.009]
-THUMB_BOX = [0.005, 0.0, -0.004]
+THUMB_BOX = [0.0075, 0.0, -0.004]
 
 
 @pytest.mark.parametrize("target,finger,thumb", [
