@@ -81,3 +81,51 @@ def test_search_twin_defaults_are_the_committed_twin():
     assert c["ring_mm"] == pytest.approx(DEFAULT_SCENE.recess_ring_radius_m * 1e3)
     assert c["thumb_stiff_x"] == c["finger_stiff_x"] == 1.0
     assert c["wrist_dx_mm"] == c["press_dz_mm"] == 0.0
+
+
+def _session(root: Path, name: str, rows):
+    """A session whose trial k has (group, seed, label, shift fired)."""
+    import numpy as np
+
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    s = Session.create(root, name, {"rate_hz": 10.0, "rig": "twin"})
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    for k, (group, seed, label, fired) in enumerate(rows):
+        w = s.new_trial({"seed": seed, "mode": group, "number_in_batch": k})
+        w.append(Sample(0, 0.0, pose, np.full(32, 6500.0)))
+        w.finish({"label": label, "label_source": "auto",
+                  "recovery": {"fired": fired, "at_sample": 70} if fired else {"fired": False}})
+    return s.path
+
+
+def test_paired_groups_counts_spoiled_and_rescued_trials(tmp_path, capsys):
+    pg = _load("paired_groups")
+    groups = ["baseline", "intervention", "blind"] * 2
+    ol = _session(tmp_path, "ol", [("open-loop", 10 + k, lab, False) for k, lab in
+                                   enumerate(["S1", "S1", "S1", "F1", "F1", "F4"])])
+    ex_labels = ["S1", "S1", "F4", "F1", "S1", "S1"]
+    ex = _session(tmp_path, "ex", [(g, 10 + k, lab, g != "baseline" and bool(f))
+                                   for k, (g, lab, f) in enumerate(zip(groups, ex_labels,
+                                                                       [0, 1, 1, 0, 1, 1]))])
+    assert pg.main([str(ex), str(ol)]) == 0
+    out = capsys.readouterr().out
+    # blind: trial 2 (S1 open loop) spoiled into F4, trial 5 (F4) rescued
+    assert "blind: 2 trials, 1 S1 open loop; shifted 2; would-be successes spoiled 1 of 1; " \
+           "would-be failures rescued 1 of 1" in out
+    # intervention: trial 1 kept, trial 4 (F1) rescued by the shift
+    assert "intervention: 2 trials, 1 S1 open loop; shifted 2; would-be successes spoiled 0 of " \
+           "1; would-be failures rescued 1 of 1" in out
+    assert "spoiled into: F4 1" in out
+    # standardised to the open-loop rate 3/6: intervention keeps all and rescues all; blind
+    # keeps none and rescues all
+    assert "intervention 100.0 %, blind 50.0 %" in out
+
+
+def test_paired_groups_refuses_sessions_without_shared_draws(tmp_path, capsys):
+    pg = _load("paired_groups")
+    a = _session(tmp_path, "a", [("baseline", 1, "S1", False)])
+    b = _session(tmp_path, "b", [("open-loop", 2, "S1", False)])
+    assert pg.main([str(a), str(b)]) == 2
+    assert "do not share draws" in capsys.readouterr().err
