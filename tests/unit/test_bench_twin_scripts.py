@@ -129,3 +129,29 @@ def test_paired_groups_refuses_sessions_without_shared_draws(tmp_path, capsys):
     b = _session(tmp_path, "b", [("open-loop", 2, "S1", False)])
     assert pg.main([str(a), str(b)]) == 2
     assert "do not share draws" in capsys.readouterr().err
+
+
+def test_success_by_offset_bins_trials_by_dx_and_dy(tmp_path, capsys):
+    import numpy as np
+
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    sbo = _load("success_by_offset")
+    s = Session.create(tmp_path, "s", {"rate_hz": 10.0, "rig": "twin"})
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    for dx, dy, lab in ((-0.0015, 0.0005, "F1"), (0.0015, 0.0005, "S1"), (0.0012, -0.0005, "F3")):
+        w = s.new_trial({"seed": 1, "mode": "open-loop",
+                         "perturbation": {"r_m": 0.0, "theta_rad": 0.0, "dx_m": dx, "dy_m": dy}})
+        w.append(Sample(0, 0.0, pose, np.full(32, 6500.0)))
+        w.finish({"label": lab, "label_source": "auto"})
+    assert sbo.main([str(s.path)]) == 0
+    out = capsys.readouterr().out
+    assert "3 trials, success 33.3 %" in out
+    assert "| -2..-1 | 0.0 % | 1 | — | 0 |" in out
+    assert "| +1..+2 | 50.0 % | 2 | — | 0 |" in out
+    assert "| -1..+0 | — | 0 | 0.0 % | 1 |" in out
+    assert "| +0..+1 | — | 0 | 50.0 % | 2 |" in out
+    with pytest.raises(SystemExit) as e:
+        sbo.main([str(s.path), "--bin-mm", "0"])
+    assert e.value.code == 2 and "--bin-mm" in capsys.readouterr().err
