@@ -35,6 +35,14 @@ async def fill(pilot, app, values: dict) -> None:
     await pilot.pause()
 
 
+async def to_replay(pilot, app):
+    """The Replay screen (key 4), once it is up."""
+    await pilot.press("4")
+    await pilot.pause()
+    assert app.screen.MODE == "replay"
+    return app.screen
+
+
 def notes(app) -> str:
     return " | ".join(str(n.message) for n in app._notifications)
 
@@ -57,10 +65,7 @@ def test_replay_settings_refuse_out_of_range_numbers(tmp_path, values, message):
     async def run():
         app = build_app(tmp_path)
         async with app.run_test(size=(100, 30)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
-            assert scr.MODE == "replay"
+            scr = await to_replay(pilot, app)
             await fill(pilot, app, {"radius": "3", "trials": "7", "seed": "4", "warmup": "30"})
             good = scr.setup
             assert (good.perturb_mm, good.n_trials, good.seed) == (3.0, 7, 4)
@@ -157,9 +162,7 @@ def test_replay_settings_take_the_decision_rule_and_the_batch_records_it(tmp_pat
     async def run():
         app = build_app(tmp_path)
         async with app.run_test(size=(100, 30)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
+            scr = await to_replay(pilot, app)
             await fill(pilot, app, {"rule": "paper"})
             assert scr.setup.decision_rule == "paper"
             scr.setup.model_path = "scripted"
