@@ -1,0 +1,98 @@
+"""What the predictions decided, for the experiment report (``teachtool.report``): decision times
+by group, prediction and outcome (paper Figure 7C), which decision rule decided the trials, the
+earliest failure decisions and the recovery rate by how early failure was decided, and how often
+a decision matched the outcome.
+
+Works on report rows (``report.TrialRow``, not imported here: ``report`` imports this
+module). Core module: numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+import numpy as np
+
+from teachtool.types import is_success
+
+PRED_NAMES = {1: "failure predicted", 0: "success predicted", -1: "undecided"}
+
+
+def decision_times(rows: list, bin_s: float = 0.5) -> dict:
+    """Histogram of decision times by group, prediction and real outcome (paper, Figure 7C)."""
+    times = [r.decision_t_s for r in rows if r.decision_t_s is not None and r.decision >= 0]
+    if not times:
+        return {"bins_s": [], "counts": {}}
+    lo = math.floor(min(times) / bin_s) * bin_s
+    hi = math.ceil(max(times) / bin_s) * bin_s + bin_s
+    edges = np.arange(lo, hi + 1e-9, bin_s)
+    counts: dict = {}
+    for r in rows:
+        if r.decision_t_s is None or r.decision < 0:
+            continue
+        key = f"{r.group}/{PRED_NAMES[r.decision]}/{r.label or 'unlabelled'}"
+        h = counts.setdefault(key, [0] * (len(edges) - 1))
+        k = min(int((r.decision_t_s - lo) // bin_s), len(edges) - 2)
+        h[k] += 1
+    mean_fail: dict = {}
+    for group in sorted({r.group for r in rows}):
+        ft = [r.decision_t_s for r in rows if r.group == group and r.decision == 1
+              and r.decision_t_s is not None]
+        if ft:
+            mean_fail[group] = {"n": len(ft), "mean_s": float(np.mean(ft)),
+                              "median_s": float(np.median(ft))}
+    return {"bins_s": [float(e) for e in edges], "counts": dict(sorted(counts.items())),
+            "failure_decision_time": mean_fail}
+
+
+def decision_rules(rows: list) -> dict[str, int]:
+    """Trials per decision rule (only trials that ran with a model)."""
+    out: dict[str, int] = {}
+    for r in rows:
+        if r.decision_rule:
+            out[r.decision_rule] = out.get(r.decision_rule, 0) + 1
+    return out
+
+
+def earliest_failure_decisions(rows: list, n: int = 35) -> dict | None:
+    """Of the ``n`` earliest failure decisions in the intervention group, how many ended in
+    success (paper: at 7.8 s, 35 failures identified, 34 of them successful outcomes)."""
+    fails = sorted((r for r in rows if r.group == "intervention" and r.decision == 1
+                    and r.decision_t_s is not None and r.label), key=lambda r: r.decision_t_s)
+    if not fails:
+        return None
+    first = fails[:n]
+    return {"n": len(first), "by_t_s": float(first[-1].decision_t_s),
+            "succeeded": sum(is_success(r.label) for r in first)}
+
+
+def recovery_by_decision_time(rows: list) -> list[dict]:
+    """For intervention trials where failure was decided: cumulatively, of the failures decided
+    by time T, how many ended in success (the paper: 34 of the 35 earliest recovered)."""
+    fails = sorted((r for r in rows if r.group == "intervention" and r.decision == 1
+                    and r.decision_t_s is not None and r.label),
+                   key=lambda r: r.decision_t_s)
+    out = []
+    s = 0
+    for k, r in enumerate(fails, 1):
+        s += is_success(r.label)
+        if k == len(fails) or fails[k].decision_t_s != r.decision_t_s:
+            out.append({"by_t_s": float(r.decision_t_s), "decided": k, "succeeded": s,
+                        "rate": s / k})
+    return out
+
+
+def prediction_accuracy(rows: list) -> dict:
+    """Of decided baseline/open trials, how often the decision matched the outcome (true positive
+    rate of successes and of failures, paper: 36 % and 95 %)."""
+    out = {}
+    for group in sorted({r.group for r in rows}):
+        rs = [r for r in rows if r.group == group and r.label and r.decision >= 0]
+        succ = [r for r in rs if is_success(r.label)]
+        fail = [r for r in rs if not is_success(r.label)]
+        out[group] = {
+            "decided": len(rs),
+            "undecided": sum(1 for r in rows if r.group == group and r.decision < 0),
+            "success_tpr": (sum(r.decision == 0 for r in succ) / len(succ)) if succ else None,
+            "failure_tpr": (sum(r.decision == 1 for r in fail) / len(fail)) if fail else None,
+        }
+    return out
