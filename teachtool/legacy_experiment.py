@@ -279,6 +279,9 @@ def _write_trial(session, rf: ReplayFile, ld, cmd, row: LogRow | None, demo, war
                                 "t_s": float(rec.t_s[i] - rec.t_s[0]), "source": "recorded"}
         else:
             meta["decision"] = {"value": -1, "source": "recorded"}
+        # The lab's own replay code decided these (lab-code-facts: the rule that is
+        # predict.decision's "lab"), so the report names that rule for them.
+        meta["decision_rule"] = "lab"
     if cmd is not None and len(cmd) < n:
         warnings.append(f"{rf.traj}: {len(cmd)} commanded poses for {n} samples of "
                         f"{rf.data.name}; the samples after {len(cmd)} have none")

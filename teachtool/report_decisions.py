@@ -10,6 +10,7 @@ module). Core module: numpy only.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from teachtool.types import is_success

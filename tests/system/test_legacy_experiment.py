@@ -63,6 +63,7 @@ def test_fixture_experiment_imports(tmp_path, capsys):
     assert np.isfinite(r3.extra["pred_z"]).all()
     d = by[3].meta["decision"]
     assert d["value"] == 1 and d["class"] == 2 and d["sample"] == 30
+    assert by[3].meta["decision_rule"] == "lab"  # the lab's own code decided it
     # Commanded poses from the replay's trajectory where it was kept (not for replay 3).
     assert np.isfinite(by[1].recording.extra["cmd_x"]).all()
     assert np.isnan(r3.extra["cmd_x"]).all()

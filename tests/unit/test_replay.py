@@ -376,3 +376,25 @@ def test_report_names_the_decision_rule_and_reads_older_trials_as_the_printed_on
     rep = build_report(Session.open(s.path))
     assert rep["decision_rules"] == {"lab": 2}
     assert "Decision rule: lab (2 trials)\n" in render_text(rep)
+
+
+@pytest.mark.parametrize("rule,warmup", [("lab", None), ("paper", None), ("paper", 12)])
+def test_the_batch_decision_rule_reaches_the_live_hook_and_the_trial_record(rule, warmup):
+    """The rule a batch is started with is the one its hooks decide by (not only what its
+    trial.toml says), with or without a warm-up given."""
+    from pathlib import Path
+
+    from teachtool.experiment import BatchConfig, TrialRunner, TrialSpec, trial_meta
+    from teachtool.types import Perturbation
+
+    model = Path(__file__).resolve().parents[2] / "models" / "sample.pt"
+    cfg = BatchConfig(plan_inputs={}, model_path=str(model), decision_rule=rule,
+                      warmup_samples=warmup)
+    runner = TrialRunner(cfg, rig_factory=lambda: None)
+    for group in ("baseline", "intervention", "blind"):
+        hook = runner.make_hook(cfg, group)
+        assert hook.filter.config.rule == rule
+        assert hook.filter.config.warmup_samples == (70 if warmup is None else warmup)
+    assert runner.make_hook(cfg, "open-loop") is None
+    meta = trial_meta(TrialSpec(0, 1, Perturbation(), "baseline"), cfg)
+    assert meta["decision_rule"] == rule
