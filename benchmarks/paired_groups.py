@@ -6,7 +6,8 @@ depends only on the batch seed and k), so an open-loop batch with the experiment
 length replays every experiment trial without predictor or recovery. Pairing them says, per
 group, how many would-be successes the shift spoiled and how many would-be failures it rescued,
 by open-loop outcome, and, for the gated group, what the prediction did with each (shifted or
-spared).
+spared). It also gives the ceiling of any prediction: an "oracle gate" that shifts exactly the
+would-be failures when the blind shift starts, rescuing them at the blind group's rate.
 
   S=300; cp -r sessions/sample /tmp/s/ol$S; rm -rf /tmp/s/ol$S/trials
   teachtool --sessions-dir /tmp/s trials ol$S --n 375 --seed $S          # open loop, same draws
@@ -94,12 +95,24 @@ def main(argv=None) -> int:
             sp = Counter(exp[k]["label"] for k in spoiled)
             print("    spoiled into: " + (", ".join(f"{c} {n}" for c, n in sorted(sp.items()))
                                           or "none"))
+            if fail_ol:
+                # A perfect gate deciding when the blind shift starts: it spares every would-be
+                # success and shifts every would-be failure, which the blind group shows the
+                # shift rescues at this rate. The most any prediction can add over the blind
+                # shift is then p_ok x (the share of successes the blind shift spoils).
+                standard["oracle gate"] = p_ok + (1 - p_ok) * len(rescued) / len(fail_ol)
     # The groups are different trials: their open-loop success rates differ by chance. Each
     # group's success standardised to the same open-loop rate (all paired trials'): the share
     # of would-be successes it keeps and of would-be failures it rescues, weighted alike.
     print(f"standardised to the open-loop success rate of all {len(common)} paired trials "
           f"({100 * p_ok:.1f} %): " + ", ".join(f"{g} {100 * v:.1f} %"
                                                  for g, v in standard.items()))
+    if {"oracle gate", "blind", "intervention"} <= set(standard):
+        room = standard["oracle gate"] - standard["blind"]
+        got = standard["intervention"] - standard["blind"]
+        print(f"what prediction can add over the blind shift (oracle gate − blind): "
+              f"{100 * room:+.1f} points; the gate adds {100 * got:+.1f}"
+              + (f" ({100 * got / room:.0f} % of it)" if room > 0 else ""))
     return 0
 
 

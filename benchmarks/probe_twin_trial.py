@@ -67,12 +67,21 @@ def main(argv=None) -> int:
     ap.add_argument("--finger", action="append", default=[], metavar="NAME.KEY=VALUE")
     ap.add_argument("--scene", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--plan", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--dx-mm", type=float, default=None,
+                    help="instead of the seed's draw: this x shift (mm, y = 0) with the posture "
+                         "variation off, as tune_twin's --sweep-dx-mm")
     a = ap.parse_args(argv)
     T._variant(a.thumb_base_mm, a.wrist_dx_mm)
     try:
         T._apply_overrides([], a.finger, a.scene, a.plan)
     except ValueError as e:
         ap.error(str(e))
+    if a.dx_mm is not None:
+        import dataclasses
+
+        from teachtool.rig.twin.scene import DEFAULT_HAND
+
+        T.HAND = dataclasses.replace(T.HAND or DEFAULT_HAND, rest_jitter_rad=0.0)
     rig = T._rig()
     sim = rig.sim
     m, d = sim.model, sim.data
@@ -96,7 +105,8 @@ def main(argv=None) -> int:
     if a.shift_mm:
         sx, sy = (float(v) / 1000 for v in a.shift_mm.split(","))
         rec = (sx, sy, a.decision_s)
-    res = T.run_trial(a.seed, 0.005, rec, on_start=lambda t_s: start.update(t=t_s))
+    shift = None if a.dx_mm is None else (a.dx_mm / 1000, 0.0)
+    res = T.run_trial(a.seed, 0.005, rec, shift_m=shift, on_start=lambda t_s: start.update(t=t_s))
     print(f"seed {a.seed}: perturbation {res['r_mm']:.1f} mm at {math.degrees(res['theta']):.0f}°"
           f" -> {res['code']}: {res['reason']}")
     print("| t (s) | sphere x, y, z | wrist x, z | thumb tip x, z | index tip x, y, z | "

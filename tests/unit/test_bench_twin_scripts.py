@@ -121,6 +121,9 @@ def test_paired_groups_counts_spoiled_and_rescued_trials(tmp_path, capsys):
     # standardised to the open-loop rate 3/6: intervention keeps all and rescues all; blind
     # keeps none and rescues all
     assert "intervention 100.0 %, blind 50.0 %" in out
+    # the oracle gate spares the would-be success and rescues at the blind group's rate (1 of 1)
+    assert "oracle gate 100.0 %" in out
+    assert "(oracle gate − blind): +50.0 points; the gate adds +50.0 (100 % of it)" in out
 
 
 def test_paired_groups_refuses_sessions_without_shared_draws(tmp_path, capsys):
