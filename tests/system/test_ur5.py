@@ -139,7 +139,10 @@ def test_free_drive_ends_on_exception_and_ctrl_c(exc):
 
 
 _CHILD = textwrap.dedent("""
-    import sys, time
+    import signal, sys, time
+    # Ctrl-C as a terminal's foreground process gets it, even when the test run was
+    # started as a background job (which makes children inherit SIGINT ignored).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     sys.path.insert(0, {tests!r})
     from rtde_standin import FakeController
     from teachtool.rig.ur5 import UR5Arm
