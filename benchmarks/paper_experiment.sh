@@ -55,8 +55,10 @@ mf = r["decision_times"].get("failure_decision_time", {})
 ef = r.get("earliest_failure_decisions") or {}
 modes = ", ".join(f"{m} {v['baseline']}->{v['intervention']} (p {v['p_two_sided']:.2g})"
                   for m, v in sr["per_mode"].items() if m != "S1")
+b, i = g["baseline"]["success_rate"], g["intervention"]["success_rate"]
+ratio = f"x{i / b:.2f}" if b else "baseline 0: no ratio"
 print(f"seed {sys.argv[2]}, rule {sys.argv[3]}: baseline {rate('baseline')}, intervention "
-      f"{rate('intervention')} (x{g['intervention']['success_rate'] / g['baseline']['success_rate']:.2f}, "
+      f"{rate('intervention')} ({ratio}, "
       f"p one-sided {sr['p_one_sided']:.2g}), blind {rate('blind')}; gated vs blind p one-sided "
       f"{sr['gated_vs_blind']['p_one_sided']:.2g}; modes {modes}; mean failure decision "
       + ", ".join(f"{k} {v['mean_s']:.2f} s" for k, v in mf.items())
