@@ -2,13 +2,14 @@
 # Open-loop outcomes of the shipped template (sessions/sample) under what-if changes, through the
 # CLI: the demonstration taught a few mm further along x, and/or the thumb base moved along tool
 # x. For each variant: 150 trials with the paper's 5 mm perturbation and 100 unperturbed
-# (`--perturb-mm 0`), both with batch seed 3000, on fresh copies of sessions/sample.
+# (`--perturb-mm 0`), both with batch seed SEED (default 3000), on fresh copies of sessions/sample.
 #
 #   benchmarks/template_variants.sh "0 +1 +2 -1 0@44 -1@44"     # ~80 s per variant, 2 cores
 #
-# A variant is DEMO_DX_MM[@THUMB_X_MM]: DEMO_DX_MM is added to every wrist x of the recorded
-# demonstration (demo.csv), so every keypoint of the template moves with it, as if the operator
-# had taught the grasp that much further towards the fingertips; THUMB_X_MM replaces the thumb
+# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM]: DEMO_DX_MM (and DEMO_DY_MM) are added to
+# every wrist x (and y) of the recorded demonstration (demo.csv), so every keypoint of the template
+# moves with it, as if the operator had taught the grasp that much further along x (towards the
+# fingertips) and y; THUMB_X_MM replaces the thumb
 # base's tool x (committed: 39.6 mm) in a scratch git worktree of HEAD, leaving this checkout
 # untouched. Why: the tuning replay (tune_twin.py) and the template do not respond alike, so a
 # change meant for the shipped figures is measured on the template. Do not edit while it runs.
@@ -17,6 +18,7 @@ cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 VARIANTS=${1:-"0 +1 +2"}
 W=${WORKERS:-2}
+SEED=${SEED:-3000}
 TMP=$(mktemp -d)
 cleanup() {
   for wt in "$TMP"/wt_*; do [ -d "$wt" ] && git -C "$ROOT" worktree remove --force "$wt"; done
@@ -31,11 +33,11 @@ n = sum(int(v) for v in rows.values()) or 1
 print(", ".join(f"{k} {100 * int(rows.get(k, 0)) / n:.1f} %" for k in ("S1", "F1", "F2", "F3", "F4")))
 PY
 }
-echo "| variant (demo x shift mm @ thumb base x mm) | perturbed r <= 5 mm, n 150 | unperturbed, n 100 |"
+echo "| variant (demo x[,y] shift mm @ thumb base x mm) | perturbed r <= 5 mm, n 150 | unperturbed, n 100 |"
 echo "| --- | --- | --- |"
 for v in $VARIANTS; do
-  dx=${v%@*}
-  thumb=""; [ "$v" != "$dx" ] && thumb=${v#*@}
+  shift_mm=${v%@*}
+  thumb=""; [ "$v" != "$shift_mm" ] && thumb=${v#*@}
   src=$ROOT
   if [ -n "$thumb" ]; then
     src="$TMP/wt_${thumb/./p}"
@@ -52,19 +54,22 @@ PY
     fi
   fi
   for kind in p u; do
-    name="${kind}_$(echo "$v" | tr '+.@-' 'pdam')"
+    name="${kind}_$(echo "$v" | tr '+.@,-' 'pdacm')"
     cp -r sessions/sample "$TMP/$name"
     rm -rf "$TMP/$name/trials" "$TMP/$name/batches" "$TMP/$name/.lock"
-    python - "$TMP/$name/demo.csv" "$dx" <<'PY'
+    python - "$TMP/$name/demo.csv" "$shift_mm" <<'PY'
 import sys
-p, dx = sys.argv[1], float(sys.argv[2]) / 1000
+p = sys.argv[1]
+d = [float(v) / 1000 for v in sys.argv[2].split(",")] + [0.0]
 lines = open(p).read().splitlines(keepends=True)
-ix = lines[0].rstrip("\n").split(",").index("x")
+head = lines[0].rstrip("\n").split(",")
+ix, iy = head.index("x"), head.index("y")
 out = [lines[0]]
 for ln in lines[1:]:
     f = ln.rstrip("\n").split(",")
-    if len(f) > ix and not ln.startswith("#"):
-        f[ix] = repr(float(f[ix]) + dx)
+    if len(f) > iy and not ln.startswith("#"):
+        f[ix] = repr(float(f[ix]) + d[0])
+        f[iy] = repr(float(f[iy]) + d[1])
         ln = ",".join(f) + "\n"
     out.append(ln)
 open(p, "w").write("".join(out))
@@ -73,7 +78,8 @@ PY
     # Run from outside the checkout so that PYTHONPATH, not the current directory, says which
     # teachtool is imported (python -m puts the current directory first).
     (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" trials "$name" \
-      --seed 3000 --workers "$W" "${args[@]}") > "$TMP/$name.txt" 2>&1
+      --seed "$SEED" --workers "$W" "${args[@]}") > "$TMP/$name.txt" 2>&1
   done
-  echo "| $v | $(counts "$TMP/p_$(echo "$v" | tr '+.@-' 'pdam').txt") | $(counts "$TMP/u_$(echo "$v" | tr '+.@-' 'pdam').txt") |"
+  tag=$(echo "$v" | tr '+.@,-' 'pdacm')
+  echo "| $v | $(counts "$TMP/p_$tag.txt") | $(counts "$TMP/u_$tag.txt") |"
 done
