@@ -143,6 +143,9 @@ N_TRIALS = Range(1, 10000, integer=True)
 PERTURB_MM = Range(0.0, 100.0, "mm")
 #: Samples before a live decision; a trial is about 250 samples.
 WARMUP_SAMPLES = Range(0, 10000, "samples", integer=True)
+#: Where the twin's scripted operator teaches, relative to its nominal demonstration: one
+#: component of the planar offset (a few mm moves the grasp across its success band).
+DEMO_OFFSET_MM = Range(-10.0, 10.0, "mm")
 #: One component of the recovery shift per ramp step; the rig's max_recovery_shift_m bounds the
 #: whole shift.
 RECOVER_STEP_MM = Range(-20.0, 20.0, "mm")

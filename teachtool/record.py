@@ -273,12 +273,14 @@ def phase_boundaries_to_samples(phase_boundaries: dict, demo_rate_hz: float,
 
 def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
                 duration_s: float | None = None, scripted_seed: int | None = None,
+                scripted_offset_m: tuple[float, float] = (0.0, 0.0),
                 stop_event: threading.Event | None = None,
                 on_sample: Callable[[Sample, RecorderStats], None] | None = None,
                 on_start: Callable[[dict], None] | None = None) -> RecorderStats:
     """Record a session's demonstration on a connected rig: start free drive, optionally run the
     twin's scripted operator (``scripted_seed``; the recording then lasts the script's duration
-    unless ``duration_s`` is shorter), sample into ``demo.csv`` and write the session metadata
+    unless ``duration_s`` is shorter; ``scripted_offset_m``: (x, y) m the operator teaches away
+    from its nominal demonstration), sample into ``demo.csv`` and write the session metadata
     (samples, duration_s, dropped/missing frames, jitter, status, phase_boundaries).
 
     ``on_start(info)`` is called once the recording begins with {"duration_s": planned or None}.
@@ -320,9 +322,14 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
             if start is None:
                 raise UserError(f"rig {rig.kind!r} has no scripted demonstration (twin only)")
 
+            offset = tuple(float(v) for v in scripted_offset_m)
+
             def begin():
                 nonlocal demo
-                demo = start(int(scripted_seed))
+                # Only an offset demonstration asks for one: other rigs' scripted operators
+                # (the emulator's) take the seed alone.
+                demo = (start(int(scripted_seed), offset) if any(offset)
+                        else start(int(scripted_seed)))
                 return float(demo.duration_s)
 
         def begin_and_report():

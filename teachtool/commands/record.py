@@ -16,7 +16,7 @@ import threading
 import time
 
 from teachtool import config, ranges
-from teachtool.commands.argtypes import number
+from teachtool.commands.argtypes import number, numbers
 from teachtool.commands.common import add_common, add_rig_options, emit_json, object_option
 from teachtool.errors import StorageError, UserError
 from teachtool.files import check_writable
@@ -37,6 +37,13 @@ def register(subparsers) -> None:
                    help="name of the new session (must not exist yet)")
     p.add_argument("--demo", choices=["scripted"], default=None,
                    help="'scripted': the twin's scripted operator performs the demonstration")
+    p.add_argument("--demo-offset-mm", default=None, metavar="DX,DY",
+                   type=numbers(ranges.DEMO_OFFSET_MM, (2,), "DX,DY", "0,2.5"),
+                   help="with --demo scripted: the operator teaches the grasp this far from its "
+                        "nominal pose, in mm along the base frame's x (towards the fingertips) "
+                        "and y, every keypoint moved alike; a few mm move the grasp across its "
+                        "success band (BENCHMARKS.md, 'On the shipped template itself'). "
+                        "Default: the nominal pose")
     p.add_argument("--duration", type=number(ranges.DURATION_S), default=None, metavar="S",
                    help="stop after S seconds (default: the scripted demo's length, or Ctrl-C)")
     p.add_argument("--rate-hz", type=number(ranges.RATE_HZ), default=10.0, metavar="R",
@@ -108,6 +115,10 @@ def run(args: argparse.Namespace) -> int:
     from teachtool.types import DEFAULT_OBJECT
 
     validate_name(args.session)  # the numbers were range-checked by argparse
+    offset_mm = tuple(args.demo_offset_mm) if args.demo_offset_mm else (0.0, 0.0)
+    if args.demo_offset_mm and args.demo != "scripted":
+        raise UserError("--demo-offset-mm moves the twin's scripted operator: it needs "
+                        "--demo scripted")
     check_rig_specs(args.rig, args.arm, args.skin, getattr(args, "operator", None))
     obj = object_option(args.object, default=DEFAULT_OBJECT.spec)
     root = config.sessions_dir(getattr(args, "sessions_dir", None))
@@ -135,9 +146,11 @@ def run(args: argparse.Namespace) -> int:
                 "rate_hz": float(args.rate_hz), "notes": args.notes,
                 "source": "scripted" if args.demo else "free drive",
                 "temperature_c": float(args.temperature_c),
+                **({"demo_offset_mm": [float(v) for v in offset_mm]} if any(offset_mm) else {}),
             })
             st = record_demo(rig, session, rate_hz=args.rate_hz, duration_s=args.duration,
                              scripted_seed=args.seed if args.demo == "scripted" else None,
+                             scripted_offset_m=(offset_mm[0] / 1000.0, offset_mm[1] / 1000.0),
                              stop_event=stop, on_sample=prog.sample, on_start=prog.start)
         except StorageError:
             if session is not None:

@@ -257,3 +257,39 @@ def test_real_recording_import_show_cli(tmp_path, capsys):
     assert main(["show", "r", "--json", "--sessions-dir", sd]) == 0
     sh = _json(capsys)
     assert sh["demo"]["samples"] == 76 and sh["demo"]["rows_without_skin"] == 7
+
+
+def test_scripted_demo_offset_moves_every_keypoint_alike():
+    """DemoPlan.shifted: the same jitter and tremor draws, every pose moved by the offset."""
+    from teachtool.rig.twin.demo import DEFAULT_PLAN, scripted_demo
+
+    a = scripted_demo(3)
+    b = scripted_demo(3, plan=DEFAULT_PLAN.shifted(0.001, 0.0025))
+    assert DEFAULT_PLAN.shifted(0.0, 0.0) is DEFAULT_PLAN
+    np.testing.assert_allclose(b.poses[:, 0] - a.poses[:, 0], 0.001, atol=1e-12)
+    np.testing.assert_allclose(b.poses[:, 1] - a.poses[:, 1], 0.0025, atol=1e-12)
+    np.testing.assert_array_equal(b.poses[:, 2:], a.poses[:, 2:])
+    assert b.phase_boundaries == a.phase_boundaries
+
+
+def test_twin_record_demo_offset(tmp_path, capsys):
+    """record --demo-offset-mm on the twin: the wrist is recorded where the offset operator put
+    it (y 2.5 mm further, within the arm's tracking error), the session says so, and the option
+    is refused without --demo scripted (nothing written)."""
+    sd = str(tmp_path)
+    for name, extra in (("nom", []), ("off", ["--demo-offset-mm", "0,2.5"])):
+        assert main(["record", "--rig", "twin", "--demo", "scripted", "--session", name,
+                     "--seed", "2", "--json", "--sessions-dir", sd, *extra]) == 0
+    capsys.readouterr()
+    nom, off = (Session.open(tmp_path / n) for n in ("nom", "off"))
+    dy = np.asarray(off.load_demo().pose)[:, 1] - np.asarray(nom.load_demo().pose)[:, 1]
+    dx = np.asarray(off.load_demo().pose)[:, 0] - np.asarray(nom.load_demo().pose)[:, 0]
+    assert abs(float(np.median(dy)) - 0.0025) < 2e-4 and abs(float(np.median(dx))) < 2e-4
+    assert off.meta["demo_offset_mm"] == [0.0, 2.5] and "demo_offset_mm" not in nom.meta
+    assert main(["record", "--session", "fd", "--duration", "1", "--demo-offset-mm", "0,2",
+                 "--sessions-dir", sd]) == 2
+    assert "needs --demo scripted" in capsys.readouterr().err
+    assert not (tmp_path / "fd").exists()
+    assert main(["record", "--rig", "twin", "--demo", "scripted", "--session", "far",
+                 "--demo-offset-mm", "0,25", "--sessions-dir", sd]) == 2
+    assert "--demo-offset-mm" in capsys.readouterr().err and not (tmp_path / "far").exists()

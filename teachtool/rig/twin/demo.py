@@ -36,7 +36,7 @@ Imports numpy, scipy and the twin's scene parameters (no MuJoCo).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -70,6 +70,14 @@ class DemoPlan:
     jitter_rot_rad: float = 0.3 * DEG
     jitter_time_s: float = 0.12
     tremor_m: float = 0.0002
+
+    def shifted(self, dx_m: float = 0.0, dy_m: float = 0.0) -> "DemoPlan":
+        """The same demonstration taught ``dx_m`` further along world x (towards the fingertips)
+        and ``dy_m`` along y, every keypoint moved alike (m)."""
+        if not (dx_m or dy_m):
+            return self
+        return replace(self, dx_m=tuple(v + dx_m for v in self.dx_m),
+                       y_m=tuple(v + dy_m for v in self.y_m))
 
     def keypoint_poses(self, obj: ObjectSpec = DEFAULT_OBJECT,
                        scene: SceneParams = DEFAULT_SCENE) -> np.ndarray:

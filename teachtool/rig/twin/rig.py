@@ -28,7 +28,7 @@ from teachtool.rig.base import (
     WallClock,
 )
 from teachtool.rig.safety import TWIN_WORKSPACE_M, CheckedMoves, SafetyLimits, limits_for
-from teachtool.rig.twin.demo import ScriptedDemo, scripted_demo
+from teachtool.rig.twin.demo import DEFAULT_PLAN, ScriptedDemo, scripted_demo
 from teachtool.rig.twin.judge import judge_log
 from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE, HandParams, SceneParams
 from teachtool.rig.twin.sim import TwinSim, pose_to_joints
@@ -328,10 +328,13 @@ class TwinRig(Rig):
             c.skin_model.reset(int(seed))
             c.queue.drain()
 
-    def start_scripted_demo(self, seed: int) -> ScriptedDemo:
-        """The wrist follows the scripted operator from ``clock.now()`` on (free drive)."""
+    def start_scripted_demo(self, seed: int,
+                            offset_m: tuple[float, float] = (0.0, 0.0)) -> ScriptedDemo:
+        """The wrist follows the scripted operator from ``clock.now()`` on (free drive).
+        ``offset_m``: (x, y) m that the operator teaches away from its nominal demonstration."""
         c = self._core
-        demo = scripted_demo(int(seed), self.sim.obj)
+        plan = DEFAULT_PLAN.shifted(float(offset_m[0]), float(offset_m[1]))
+        demo = scripted_demo(int(seed), self.sim.obj, plan=plan)
         with c.lock:
             c.script = demo
             c.script_t0 = self.clock.now()
