@@ -322,14 +322,11 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
             if start is None:
                 raise UserError(f"rig {rig.kind!r} has no scripted demonstration (twin only)")
 
-            offset = tuple(float(v) for v in scripted_offset_m)
+            offset = (float(scripted_offset_m[0]), float(scripted_offset_m[1]))
 
             def begin():
                 nonlocal demo
-                # Only an offset demonstration asks for one: other rigs' scripted operators
-                # (the emulator's) take the seed alone.
-                demo = (start(int(scripted_seed), offset) if any(offset)
-                        else start(int(scripted_seed)))
+                demo = start(int(scripted_seed), offset)
                 return float(demo.duration_s)
 
         def begin_and_report():

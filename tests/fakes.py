@@ -194,8 +194,9 @@ class ScriptedDemo:
 
 
 class FakeRig(Rig):
-    def start_scripted_demo(self, seed: int):
+    def start_scripted_demo(self, seed: int, offset_m=(0.0, 0.0)):
         self.demo_seed = seed
+        self.demo_offset_m = tuple(offset_m)
         return ScriptedDemo()
 
 

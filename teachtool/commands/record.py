@@ -42,8 +42,8 @@ def register(subparsers) -> None:
                    help="with --demo scripted: the operator teaches the grasp this far from its "
                         "nominal pose, in mm along the base frame's x (towards the fingertips) "
                         "and y, every keypoint moved alike; a few mm move the grasp across its "
-                        "success band (BENCHMARKS.md, 'On the shipped template itself'). "
-                        "Default: the nominal pose")
+                        "success band (BENCHMARKS.md, 'On the shipped template itself'); "
+                        "write a negative DX as --demo-offset-mm=-1,2. Default: the nominal pose")
     p.add_argument("--duration", type=number(ranges.DURATION_S), default=None, metavar="S",
                    help="stop after S seconds (default: the scripted demo's length, or Ctrl-C)")
     p.add_argument("--rate-hz", type=number(ranges.RATE_HZ), default=10.0, metavar="R",

@@ -53,6 +53,11 @@ def test_record_scripted_json(tmp_path, capsys, fake_factory):
     assert d["phase_boundaries"] == {"reach": 0, "grasp": 10, "release": 25}
     rig, opts = fake_factory[0]
     assert opts.seed == 4 and opts.object.spec == "sphere:70:34" and rig.demo_seed == 4
+    assert rig.demo_offset_m == (0.0, 0.0)
+    assert main(["record", "--session", "s2", "--demo", "scripted", "--demo-offset-mm=-1,2.5",
+                 "--json", "--sessions-dir", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert fake_factory[1][0].demo_offset_m == (-0.001, 0.0025)  # mm on the line, m to the rig
     assert not rig.arm.is_connected  # disconnected at the end
     s = Session.open(tmp_path / "s1")
     assert s.meta["object"] == "sphere:70:34" and s.meta["seed"] == 4
