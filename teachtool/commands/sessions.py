@@ -129,6 +129,9 @@ def run_show(args: argparse.Namespace) -> int:
               + ("  (INCOMPLETE: recording did not finish)" if demo.get("incomplete") else ""))
         print(f"  frames           dropped {m.get('dropped_frames', 0)}, missing "
               f"{m.get('missing_frames', 0)}")
+        oc = m.get("demo_outcome")
+        if isinstance(oc, dict) and oc.get("label"):
+            print(f"  demo outcome     {oc['label']} ({oc.get('reason', '')}; the twin's judge)")
         if m.get("realtime") and "jitter_p99_ms" in m:
             print(f"  tick jitter      p50 {m.get('jitter_p50_ms', 0):.2f} ms, p99 "
                   f"{m['jitter_p99_ms']:.2f} ms, max {m.get('jitter_max_ms', 0):.2f} ms")

@@ -54,6 +54,7 @@ def test_record_scripted_json(tmp_path, capsys, fake_factory):
     rig, opts = fake_factory[0]
     assert opts.seed == 4 and opts.object.spec == "sphere:70:34" and rig.demo_seed == 4
     assert rig.demo_offset_m == (0.0, 0.0)
+    assert "demo_outcome" not in d  # not a twin: nobody but a person judges the grasp
     assert main(["record", "--session", "s2", "--demo", "scripted", "--demo-offset-mm=-1,2.5",
                  "--json", "--sessions-dir", str(tmp_path)]) == 0
     capsys.readouterr()
@@ -206,17 +207,24 @@ def test_twin_scripted_demo_is_deterministic(tmp_path, capsys):
     d = _json(capsys)
     assert d["samples"] >= 150 and d["rate_hz"] == 10.0 and d["channels"] == 32
     assert d["missing_frames"] == 0 and d["dropped_frames"] == 0
+    # The twin judges its own demonstration: seed 1's grasp holds (the shipped template's).
+    assert d["demo_outcome"]["label"] == "S1" and "dowel" in d["demo_outcome"]["reason"]
     assert main(["record", "--rig", "twin", "--demo", "scripted", "--session", "s2", "--seed",
-                 "1", "--json", "--sessions-dir", sd]) == 0
-    capsys.readouterr()
+                 "1", "--sessions-dir", sd]) == 0
+    out, err = capsys.readouterr()
+    assert "judge on the demonstration: S1 (lifted at" in out and "warning" not in err
     a = (tmp_path / "s1" / "demo.csv").read_bytes()
     assert a == (tmp_path / "s2" / "demo.csv").read_bytes()
     rec = Session.open(tmp_path / "s1").load_demo()
     assert rec.skin.shape[1] == 32 and not np.isnan(rec.skin).any()
     np.testing.assert_allclose(np.diff(rec.t_s), 0.1, atol=1e-6)
     assert main(["show", "s1", "--json", "--sessions-dir", sd]) == 0
-    pb = _json(capsys)["phase_boundaries"]
+    d = _json(capsys)
+    pb = d["phase_boundaries"]
     assert pb and all(0 <= v < len(rec) for v in pb.values())
+    assert d["meta"]["demo_outcome"]["label"] == "S1"
+    assert main(["show", "s1", "--sessions-dir", sd]) == 0
+    assert "demo outcome     S1 (lifted at" in capsys.readouterr().out
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGKILL"), reason="needs SIGKILL (POSIX)")
@@ -282,11 +290,19 @@ def test_twin_record_demo_offset(tmp_path, capsys):
     it (y 2.5 mm further, within the arm's tracking error), the session says so, and the option
     is refused without --demo scripted (nothing written)."""
     sd = str(tmp_path)
+    labels = {}
     for name, extra in (("nom", []), ("off", ["--demo-offset-mm", "0,2.5"])):
         assert main(["record", "--rig", "twin", "--demo", "scripted", "--session", name,
                      "--seed", "2", "--json", "--sessions-dir", sd, *extra]) == 0
-    capsys.readouterr()
+        out, err = capsys.readouterr()
+        labels[name] = json.loads(out)["demo_outcome"]["label"]
+        # a demonstration whose own grasp failed is kept, and the operator is told
+        assert f"the demonstrated grasp did not succeed ({labels[name]})" in err
+    # seed 2's operator lifts the sphere and drops it (F2) from the nominal pose; taught
+    # 2.5 mm along +y its index traps the sphere and ejects it before the thumb holds (F1)
+    assert labels == {"nom": "F2", "off": "F1"}
     nom, off = (Session.open(tmp_path / n) for n in ("nom", "off"))
+    assert off.meta["demo_outcome"]["label"] == "F1"
     dy = np.asarray(off.load_demo().pose)[:, 1] - np.asarray(nom.load_demo().pose)[:, 1]
     dx = np.asarray(off.load_demo().pose)[:, 0] - np.asarray(nom.load_demo().pose)[:, 0]
     assert abs(float(np.median(dy)) - 0.0025) < 2e-4 and abs(float(np.median(dx))) < 2e-4
