@@ -1,0 +1,80 @@
+"""The twin's verdict on the scripted operator's own demonstration, over operator seeds and
+taught offsets, through ``teachtool record`` (which judges a twin demonstration and stores it as
+``demo_outcome``).
+
+Why: a template is taught from one demonstration, and the operator keeps it only if its grasp
+held. On the twin the operator's tremor and the hand's posture variation (both drawn from
+``--seed``) decide the demonstration's own outcome, so where the template's replays succeed
+(``template_variants.sh``) and where a demonstration succeeds are different questions.
+
+    python benchmarks/demo_outcomes.py --seeds 1-10 --offsets-mm "0,0 0,2.5"
+    python benchmarks/demo_outcomes.py --seeds 1 --offsets-mm "0,0 0,1 0,1.5 0,2 0,3 1,0 2,0 -1,0"
+
+Prints a markdown table (rows: offsets; columns: seeds) and the S1 count per offset. ~3 s per
+recording on one core; ``--workers`` runs that many at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+
+def parse_seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        a, _, b = part.partition("-")
+        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    return out
+
+
+def parse_offsets(text: str) -> list[tuple[float, float]]:
+    offs = []
+    for item in text.split():
+        dx, dy = (float(v) for v in item.split(","))
+        offs.append((dx, dy))
+    return offs
+
+
+def record_outcome(root: Path, seed: int, off: tuple[float, float]) -> str:
+    name = f"s{seed}_{off[0]:g}_{off[1]:g}".replace(".", "p").replace("-", "m")
+    cmd = [sys.executable, "-m", "teachtool", "--sessions-dir", str(root), "record", "--rig",
+           "twin", "--demo", "scripted", "--session", name, "--seed", str(seed), "--json"]
+    if off != (0.0, 0.0):
+        cmd.append(f"--demo-offset-mm={off[0]:g},{off[1]:g}")
+    # from the temporary folder: python -m puts the current directory first on the path
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
+    if r.returncode != 0:
+        raise SystemExit(f"record failed for seed {seed}, offset {off}: {r.stderr.strip()}")
+    return json.loads(r.stdout).get("demo_outcome", {}).get("label", "?")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", default="1-10", help="operator seeds, e.g. 1-10 or 1,3,6")
+    ap.add_argument("--offsets-mm", default="0,0 0,2.5",
+                    help='taught offsets DX,DY in mm, space-separated (default "0,0 0,2.5")')
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args(argv)
+    seeds, offs = parse_seeds(a.seeds), parse_offsets(a.offsets_mm)
+    with tempfile.TemporaryDirectory() as tmp:
+        jobs = [(s, o) for o in offs for s in seeds]
+        with ThreadPoolExecutor(max(1, a.workers)) as ex:
+            labels = list(ex.map(lambda j: record_outcome(Path(tmp), *j), jobs))
+    got = dict(zip(jobs, labels))
+    print("| taught offset dx,dy mm | " + " | ".join(f"seed {s}" for s in seeds) + " | S1 |")
+    print("| --- |" + " --- |" * (len(seeds) + 1))
+    for o in offs:
+        row = [got[(s, o)] for s in seeds]
+        print(f"| {o[0]:g}, {o[1]:g} | " + " | ".join(row)
+              + f" | {row.count('S1')} of {len(row)} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
