@@ -38,6 +38,7 @@ Must not import mujoco, textual or torch.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from dataclasses import asdict, dataclass, field
@@ -47,10 +48,12 @@ import numpy as np
 
 from teachtool.errors import StorageError, UserError
 from teachtool.files import SpaceReserve, toml_safe
-from teachtool.rig.base import Rig
+from teachtool.rig.base import Rig, RigError
 from teachtool.session import SampleWriter, Session
 from teachtool.session.trials import abort_reason
 from teachtool.types import DEFAULT_RATE_HZ, N_CHANNELS, Sample
+
+log = logging.getLogger(__name__)
 
 
 class JitterStats:
@@ -313,6 +316,12 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
     error: BaseException | None = None
     close_error: StorageError | None = None
     try:
+        if scripted_seed is not None and getattr(rig, "start_scripted_demo", None) is not None:
+            # The scripted operator teaches on a reset scene (the object in its recess, the
+            # wrist at home, the posture and skin noise drawn from the seed), as every trial
+            # starts: on a rig kept connected (the UI's) a second demonstration would otherwise
+            # start wherever the first one left the object.
+            rig.prepare_trial(int(scripted_seed))
         rig.skin.start_stream()
         rig.arm.start_free_drive()
         started_fd = True
@@ -390,3 +399,29 @@ def record_demo(rig: Rig, session: Session, *, rate_hz: float = DEFAULT_RATE_HZ,
                 if close_error is not None:
                     raise close_error
     return st
+
+
+def judge_demonstration(rig: Rig, session: Session, st: RecorderStats):
+    """The rig's own verdict on the demonstration just recorded, ``(code, reason, details)``,
+    stored in the session's metadata as ``demo_outcome`` = {label, reason}. The twin only, on a
+    scene reset for this recording (a scripted demonstration, or a fresh twin): a real arm and
+    skin have no judge (a person says whether the grasp held), and an emulator operator's scene
+    was not reset for it. None as well when the recording was cut short or the judge failed:
+    the recording is kept either way. Times in the reason are from the twin's reset, which is
+    where the recording starts (within its first sample)."""
+    if rig.kind != "twin" or session.meta.get("status") != "complete" or not st.samples:
+        return None
+    try:
+        verdict = rig.judge()
+    except RigError as e:
+        log.warning("the rig could not judge the demonstration: %s", e)
+        return None
+    if verdict is None:
+        return None
+    code, reason, _details = verdict
+    session.meta["demo_outcome"] = {"label": str(code), "reason": str(reason)}
+    try:
+        session.save_meta()
+    except (OSError, StorageError, UserError) as e:  # the recording itself is on disk
+        log.warning("could not store the judge's verdict in %s: %s", session.path, e)
+    return verdict

@@ -109,7 +109,7 @@ class _Progress:
 
 
 def run(args: argparse.Namespace) -> int:
-    from teachtool.record import record_demo
+    from teachtool.record import judge_demonstration, record_demo
     from teachtool.rig.factory import RigOptions, check_rig_specs, make_rig
     from teachtool.session import Session, validate_name
     from teachtool.types import DEFAULT_OBJECT
@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
                              scripted_seed=args.seed if args.demo == "scripted" else None,
                              scripted_offset_m=(offset_mm[0] / 1000.0, offset_mm[1] / 1000.0),
                              stop_event=stop, on_sample=prog.sample, on_start=prog.start)
-            verdict = judge_demo(rig, session, st)
+            verdict = judge_demonstration(rig, session, st)
         except StorageError:
             if session is not None:
                 # the disk refused the recording before its first row: no empty session left
@@ -195,30 +195,3 @@ def run(args: argparse.Namespace) -> int:
               "--demo-offset-mm)", file=sys.stderr)
     return 0
 
-
-def judge_demo(rig, session, st):
-    """The rig's own verdict on the demonstration just recorded, stored in the session's
-    metadata as ``demo_outcome`` = {label, reason}; the twin only, built fresh for this
-    recording (a real arm and skin have no judge: a person says whether the grasp held; an
-    emulator operator's scene was not reset for it). None as well when the recording was cut
-    short or the judge failed: the recording is kept either way. Times in the reason are from
-    the twin's reset, which is where the recording starts (within its first sample)."""
-    from teachtool.rig.base import RigError
-
-    if rig.kind != "twin" or session.meta.get("status") != "complete" or not st.samples:
-        return None
-    try:
-        verdict = rig.judge()
-    except RigError as e:
-        print(f"note: the rig could not judge the demonstration ({e})", file=sys.stderr)
-        return None
-    if verdict is None:
-        return None
-    code, reason, _details = verdict
-    session.meta["demo_outcome"] = {"label": str(code), "reason": str(reason)}
-    try:
-        session.save_meta()
-    except (OSError, StorageError, UserError) as e:  # the recording itself is on disk
-        print(f"note: could not store the judge's verdict in {session.path} ({e})",
-              file=sys.stderr)
-    return verdict

@@ -395,6 +395,13 @@ class TeachtoolApp(App):
         else:
             self.notify(f"recorded {s.get('samples', 0)} samples ({s.get('duration_s', 0):.1f} s,"
                         f" {s.get('dropped_frames', 0)} dropped) into {s.get('session')}")
+            oc = s.get("demo_outcome")
+            if oc:
+                ok = oc["label"] == "S1"
+                self.notify(f"the twin's judge on the demonstration: {oc['label']} "
+                            f"({oc['reason']})" + ("" if ok else "; a template taught from it "
+                                                   "replays a failed grasp: record it again"),
+                            severity="information" if ok else "warning", timeout=10)
         if self.session is not None and s.get("session") == self.session.name:
             self.open_session(self.session.path, quiet=True)
 

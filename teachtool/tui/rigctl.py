@@ -282,7 +282,7 @@ class RigController:
             self._heat.update(skin - self._state.baseline)
 
     def _record_thread(self, session, stop: threading.Event, scripted_seed: int | None) -> None:
-        from teachtool.record import record_demo
+        from teachtool.record import judge_demonstration, record_demo
 
         summary: dict = {"ok": False, "session": getattr(session, "name", None)}
         try:
@@ -290,6 +290,12 @@ class RigController:
                              on_sample=self._on_tick)
             summary.update(st.as_dict())
             summary["ok"] = True
+            if scripted_seed is not None:
+                # Only a scripted demonstration starts on a reset scene here: a free-drive
+                # recording on a kept connection starts wherever the last one left the object.
+                verdict = judge_demonstration(self.rig, session, st)
+                if verdict is not None:
+                    summary["demo_outcome"] = {"label": verdict[0], "reason": verdict[1]}
         except Exception as e:  # shown by the UI; the thread must end cleanly either way
             log.exception("recorder failed")
             summary["error"] = str(e)

@@ -180,6 +180,32 @@ def test_scripted_operator_drives_the_wrist(rig):
     rig.arm.stop_free_drive()
 
 
+def test_second_scripted_demo_on_one_connection_starts_on_a_reset_scene(tmp_path):
+    """The UI keeps the twin connected between recordings: a second scripted demonstration must
+    start with the sphere back in its recess (not where the dowel knocked the first one), and
+    be judged on its own log, so the same seed teaches the same demonstration again."""
+    from teachtool.record import judge_demonstration, record_demo
+    from teachtool.session import Session
+
+    r = make_twin_rig(RigOptions(seed=1))
+    r.connect()
+    try:
+        demos, verdicts = [], []
+        for name in ("first", "second"):
+            sess = Session.create(tmp_path, name, {"rig": "twin"})
+            if name == "second":  # the first one left the sphere off the plate
+                assert np.linalg.norm(r.sim.object_pos()[:2]) > 0.05
+            st = record_demo(r, sess, scripted_seed=1)
+            assert np.linalg.norm(r.sim.trial_log().obj_pos_m[0][:2]) < 1e-3  # in the recess
+            verdicts.append(judge_demonstration(r, sess, st)[0])
+            demos.append(Session.open(tmp_path / name).load_demo())
+    finally:
+        r.disconnect()
+    assert verdicts == ["S1", "S1"]
+    np.testing.assert_allclose(demos[1].pose, demos[0].pose, atol=1e-9)
+    assert Session.open(tmp_path / "second").meta["demo_outcome"]["label"] == "S1"
+
+
 def _short_trial(seed):
     r = make_twin_rig(RigOptions(seed=seed), skin_model=RecordingSkin())
     r.connect()

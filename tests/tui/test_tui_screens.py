@@ -60,6 +60,10 @@ def test_new_session_record_author_save_reopen(tmp_path):
             assert sess.meta["samples"] > 50
             assert len(sess.load_demo()) == sess.meta["samples"]
             assert sess.meta["rig"] == "twin" and sess.meta.get("demo") == "scripted"
+            # the twin judged its scripted demonstration, and the operator was told
+            label = sess.meta["demo_outcome"]["label"]
+            notes = [n.message for n in app._notifications]
+            assert any(f"judge on the demonstration: {label} (" in m for m in notes), notes
             # free drive was ended by the recorder; the twin stays connected
             assert app.rigctl.rig.arm.free_drive_active is False
             await pilot.press("3")
