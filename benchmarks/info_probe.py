@@ -16,7 +16,11 @@ against failure (everything else):
     the mean of the last 1 s, and the largest rise and fall so far (4 × 32 features,
     standardised, L2 penalty).
 
-Every figure is 5-fold cross-validated accuracy (folds fixed by ``--seed``), printed with the base
+(c) which posture offsets matter: for each finger joint, the success rate of the trials whose
+    offset is below its median against those above it (positive offset = more flexion), and
+    the correlation of offset and success. Not cross-validated: a description, not a probe.
+
+Every figure in (a) and (b) is 5-fold cross-validated accuracy (folds fixed by ``--seed``), printed with the base
 rate (always guessing the majority class). Needs numpy and the twin (for the posture draw).
 
 Usage:
@@ -169,6 +173,16 @@ def main(argv=None) -> int:
     for t in TIMES_S:
         res["skin"][f"{t:g}"] = cv_accuracy(skin_features(skins, t), ok, "logistic", folds,
                                             l2=a.l2)
+    from teachtool.rig.twin.scene import DEFAULT_HAND
+
+    names = [f"{f.name}{j}" for f in DEFAULT_HAND.fingers for j in range(f.n_joints)]
+    res["posture"] = {}
+    for j, name in enumerate(names):
+        x, med = jit[:, j], np.median(jit[:, j])
+        r = float(np.corrcoef(x, ok.astype(float))[0, 1]) if x.std() > 0 else 0.0
+        res["posture"][name] = {"success_below_median": float(ok[x < med].mean()),
+                                "success_above_median": float(ok[x >= med].mean()),
+                                "correlation": r}
     res["machine"] = machine()
     if a.json:
         print(json.dumps(res, indent=2))
@@ -183,6 +197,10 @@ def main(argv=None) -> int:
     print("(b) skin probe (logistic on baseline-removed channel features up to t):")
     for t, v in res["skin"].items():
         print(f"    {t} s: {v:.3f}")
+    print("(c) success by posture offset (joint 0 = proximal; + = more flexion):")
+    for name, d in res["posture"].items():
+        print(f"    {name:8s} offset below median {100 * d['success_below_median']:5.1f} %, "
+              f"above {100 * d['success_above_median']:5.1f} %, r = {d['correlation']:+.2f}")
     print(res["machine"])
     return 0
 
