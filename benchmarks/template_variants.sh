@@ -6,12 +6,13 @@
 #
 #   benchmarks/template_variants.sh "0 +1 +2 -1 0@44 -1@44"     # ~80 s per variant, 2 cores
 #
-# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM]: DEMO_DX_MM (and DEMO_DY_MM) are added to
+# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM][%FLEX_DEG]: DEMO_DX_MM (and DEMO_DY_MM) are added to
 # every wrist x (and y) of the recorded demonstration (demo.csv), so every keypoint of the template
 # moves with it, as if the operator had taught the grasp that much further along x (towards the
 # fingertips) and y; THUMB_X_MM replaces the thumb
 # base's tool x (committed: 39.6 mm) in a scratch git worktree of HEAD, leaving this checkout
-# untouched. Why: the tuning replay (tune_twin.py) and the template do not respond alike, so a
+# untouched; FLEX_DEG is added to every rest angle of the index and middle fingers (+: more
+# flexed; committed 0, 65, 60 degrees) in such a worktree. Why: the tuning replay (tune_twin.py) and the template do not respond alike, so a
 # change meant for the shipped figures is measured on the template. Do not edit while it runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -36,25 +37,34 @@ PY
 echo "| variant (demo x[,y] shift mm @ thumb base x mm) | perturbed r <= 5 mm, n 150 | unperturbed, n 100 |"
 echo "| --- | --- | --- |"
 for v in $VARIANTS; do
-  shift_mm=${v%@*}
-  thumb=""; [ "$v" != "$shift_mm" ] && thumb=${v#*@}
+  flex=""; rest=$v
+  [ "${v%\%*}" != "$v" ] && { flex=${v#*%}; rest=${v%\%*}; }
+  shift_mm=${rest%@*}
+  thumb=""; [ "$rest" != "$shift_mm" ] && thumb=${rest#*@}
   src=$ROOT
-  if [ -n "$thumb" ]; then
-    src="$TMP/wt_${thumb/./p}"
+  if [ -n "$thumb$flex" ]; then
+    src="$TMP/wt_$(echo "t${thumb}f${flex}" | tr '+.,-' 'pdcm')"
     if [ ! -d "$src" ]; then
       git -C "$ROOT" worktree add --detach -q "$src" HEAD
-      python - "$src/teachtool/rig/twin/scene.py" "$thumb" <<'PY'
+      python - "$src/teachtool/rig/twin/scene.py" "$thumb" "$flex" <<'PY'
 import sys
-p, x = sys.argv[1], float(sys.argv[2]) / 1000
+p, thumb, flex = sys.argv[1:4]
 s = open(p).read()
-old = 'name="thumb", base_m=(0.0396, 0.0, -0.0296)'
-assert old in s, "the thumb base is not the committed one: update template_variants.sh"
-open(p, "w").write(s.replace(old, f'name="thumb", base_m=({x!r}, 0.0, -0.0296)'))
+if thumb:
+    old = 'name="thumb", base_m=(0.0396, 0.0, -0.0296)'
+    assert old in s, "the thumb base is not the committed one: update template_variants.sh"
+    s = s.replace(old, f'name="thumb", base_m=({float(thumb) / 1000!r}, 0.0, -0.0296)')
+if flex:
+    old = "rest_rad=(0.0, 65 * DEG, 60 * DEG)"
+    assert s.count(old) == 2, "the finger rest angles are not the committed ones: update me"
+    f = float(flex)
+    s = s.replace(old, f"rest_rad=({f!r} * DEG, {65 + f!r} * DEG, {60 + f!r} * DEG)")
+open(p, "w").write(s)
 PY
     fi
   fi
   for kind in p u; do
-    name="${kind}_$(echo "$v" | tr '+.@,-' 'pdacm')"
+    name="${kind}_$(echo "$v" | tr '+.@,%-' 'pdacfm')"
     cp -r sessions/sample "$TMP/$name"
     rm -rf "$TMP/$name/trials" "$TMP/$name/batches" "$TMP/$name/.lock"
     python - "$TMP/$name/demo.csv" "$shift_mm" <<'PY'
@@ -80,6 +90,6 @@ PY
     (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" trials "$name" \
       --seed "$SEED" --workers "$W" "${args[@]}") > "$TMP/$name.txt" 2>&1
   done
-  tag=$(echo "$v" | tr '+.@,-' 'pdacm')
+  tag=$(echo "$v" | tr '+.@,%-' 'pdacfm')
   echo "| $v | $(counts "$TMP/p_$tag.txt") | $(counts "$TMP/u_$tag.txt") |"
 done
