@@ -193,6 +193,19 @@ class RigController:
             raise RigError(f"{self.rig.kind}: this arm is moved by hand in free drive, not jogged")
         jog(np.asarray(delta6, float))
 
+    def reset_scene(self) -> None:
+        """Put the twin's scene back as a trial starts it: the object in its recess, the wrist
+        at home, the hand's posture and skin noise drawn from the UI's seed. Free drive keeps
+        its state. A real rig's scene is reset by the person at it (RigError)."""
+        from teachtool.rig.base import RigError
+
+        self._arm()
+        if self.recording:
+            raise RigError("recording: press r to stop it before resetting the scene")
+        if self.rig.kind != "twin":
+            raise RigError(f"{self.rig.kind}: the scene of a real rig is reset by hand")
+        self.rig.prepare_trial(self._seed)
+
     def zero(self) -> None:
         """Take the next frames as the resting level of every channel."""
         with self._lock:

@@ -62,6 +62,7 @@ class TeachScreen(TeachtoolScreen):
         Binding("r,space", "record", "Record"),
         Binding("p", "play_demo", "Record demo"),
         Binding("z", "zero", "Zero skin", show=False),
+        Binding("o", "reset_scene", "Reset the twin's scene", show=False),
         Binding("n", "new_session", "New session", show=False),
         Binding("left,h", "jog('x-')", "Jog x−", show=False),
         Binding("right,l", "jog('x+')", "Jog x+", show=False),
@@ -214,6 +215,13 @@ class TeachScreen(TeachtoolScreen):
             self.notify("already recording: press r to stop first", severity="warning")
             return
         self.app.start_recording(scripted=True)
+
+    def action_reset_scene(self) -> None:
+        # A free-drive demonstration on the twin starts wherever the last one left the object
+        # (a scripted one resets it itself); the real rig's plate re-centres it by itself.
+        with self.guard("reset scene"):
+            self.ctl.reset_scene()
+            self.notify("twin scene reset: object in its recess, wrist at home")
 
     def action_zero(self) -> None:
         self.ctl.zero()

@@ -134,6 +134,52 @@ def test_jog_in_free_drive_moves_the_recorded_wrist(tmp_path):
     asyncio.run(run())
 
 
+def test_reset_scene_puts_the_object_back_after_a_demonstration(tmp_path):
+    """o on the Teach screen: the twin's scene as a trial starts it (the sphere the dowel
+    knocked off the plate back in its recess, the wrist at home); refused while recording and on
+    a rig that is not the twin."""
+    import numpy as np
+
+    from teachtool.rig.base import RigError
+    from teachtool.tui.rigctl import RigController
+
+    from fakes import make_fake_rig
+
+    async def run():
+        app = make_app(settings(tmp_path))
+        async with app.run_test(size=(120, 40)) as pilot:
+            await record_demo(pilot, app)
+            rig = app.rigctl.rig
+            home = rig.home_pose()
+            assert np.linalg.norm(rig.sim.object_pos()[:2]) > 0.05  # off the plate
+            await pilot.press("o")
+            await pilot.pause(0.2)
+            assert np.linalg.norm(rig.sim.object_pos()[:2]) < 1e-3
+            assert np.allclose(rig.arm.latest_pose().pose[:3], home[:3], atol=2e-3)
+            assert any("scene reset" in n.message for n in app._notifications)
+            await pilot.press("n")  # a new session, recorded in free drive: no reset then
+            await pilot.pause()
+            await pilot.press("enter")
+            await pilot.pause()
+            await pilot.press("r")
+            await wait_for(pilot, lambda: app.rigctl.recording)
+            await pilot.press("o")
+            await pilot.pause(0.1)
+            assert any("stop it before resetting" in n.message for n in app._notifications)
+            await pilot.press("r")
+            await wait_for(pilot, lambda: app.rigctl._rec_result is not None
+                           and not app.rigctl.recording)
+
+    asyncio.run(run())
+    ctl = RigController(make_fake_rig, seed=0)
+    ctl.connect()
+    try:
+        with pytest.raises(RigError, match="reset by hand"):
+            ctl.reset_scene()
+    finally:
+        ctl.disconnect()
+
+
 def test_hangup_while_recording_keeps_data_and_ends_free_drive(tmp_path):
     async def run():
         app = make_app(settings(tmp_path))
