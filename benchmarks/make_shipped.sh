@@ -2,11 +2,13 @@
 # Remake the shipped sample session (sessions/sample) and model (models/sample.pt + .toml), and
 # run the paper's experiments on the twin, printing the figures BENCHMARKS.md quotes.
 #
-# Seeds: demonstration 1; training trials seed 100 (650 trials); fresh evaluation trials seed
+# Seeds: demonstration 1; training trials seeds 100 and 101 (650 trials each: the paper trained on
+# 650 real trials; on the twin twice as many gave +0.05 accuracy at 8 s on two validation seeds
+# and two training seeds, BENCHMARKS.md "More training trials"); fresh evaluation trials seed
 # 400 (200 trials, never used in training or in choosing anything; seed 200 was used once to
 # compare training lengths, see BENCHMARKS.md); alternating experiment seed 300: 375 trials in
 # turn baseline / intervention / blind control (125 each: the paper's 250 plus the control).
-# Takes about 12 minutes on a quiet 2-core machine (2026-12-18). Run from the repository root.
+# Takes about 16 minutes on a quiet 2-core machine (2026-12-23). Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}
@@ -41,8 +43,16 @@ if [ -z "${REUSE_TRAIN:-}" ] || [ ! -d "$SD/train650/trials" ]; then
   /usr/bin/time -v teachtool --sessions-dir "$SD" trials train650 --n "$N_TRAIN" --seed 100 --workers "$W" --json > "$OUT/trials650.json" 2> "$OUT/trials650.time"
 fi
 
-log "training (seed 0)"
-/usr/bin/time -v teachtool --sessions-dir "$SD" --models-dir "$MD" train train650 --out "$MD/sample.pt" --seed 0 --force $EPOCHS_ARG --json > "$OUT/train.json" 2> "$OUT/train.time"
+if [ -z "${REUSE_TRAIN:-}" ] || [ ! -d "$SD/train650b/trials" ]; then
+  log "$N_TRAIN more training trials (seed 101)"
+  rm -rf "$SD/train650b"
+  teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session train650b --seed 1 --json > /dev/null
+  cp "$SD/sample/template.toml" "$SD/train650b/template.toml"
+  teachtool --sessions-dir "$SD" trials train650b --n "$N_TRAIN" --seed 101 --workers "$W" --json > "$OUT/trials650b.json"
+fi
+
+log "training (seed 0) on both training sessions"
+/usr/bin/time -v teachtool --sessions-dir "$SD" --models-dir "$MD" train train650 train650b --out "$MD/sample.pt" --seed 0 --force $EPOCHS_ARG --json > "$OUT/train.json" 2> "$OUT/train.time"
 
 log "$N_EVAL fresh evaluation trials (seed 400)"
 rm -rf "$SD/eval200"
