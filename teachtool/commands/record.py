@@ -188,10 +188,9 @@ def run(args: argparse.Namespace) -> int:
               f"{session.path}; missing frames {st.missing_frames}, dropped {st.dropped_frames}, "
               f"bad lines {st.bad_frames}")
         if verdict is not None:
-            print(f"the rig's judge on the demonstration: {verdict[0]} ({verdict[1]})")
+            print(f"the twin's judge on the demonstration: {verdict[0]} ({verdict[1]})")
     if verdict is not None and verdict[0] != "S1":
         print(f"warning: the demonstrated grasp did not succeed ({verdict[0]}): a template taught "
               "from it replays a failed grasp; record it again (on the twin: another --seed or "
               "--demo-offset-mm)", file=sys.stderr)
     return 0
-
