@@ -6,14 +6,15 @@
 #
 #   benchmarks/template_variants.sh "0 +1 +2 -1 0@44 -1@44"     # ~80 s per variant, 2 cores
 #
-# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM][%FLEX_DEG]: DEMO_DX_MM (and DEMO_DY_MM) are added to
-# every wrist x (and y) of the recorded demonstration (demo.csv), so every keypoint of the template
-# moves with it, as if the operator had taught the grasp that much further along x (towards the
-# fingertips) and y; THUMB_X_MM replaces the thumb
-# base's tool x (committed: 39.6 mm) in a scratch git worktree of HEAD, leaving this checkout
-# untouched; FLEX_DEG is added to every rest angle of the index and middle fingers (+: more
-# flexed; committed 0, 65, 60 degrees) in such a worktree. Why: the tuning replay (tune_twin.py) and the template do not respond alike, so a
-# change meant for the shipped figures is measured on the template. Do not edit while it runs.
+# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM][%FLEX_DEG]: DEMO_DX_MM (and DEMO_DY_MM) are
+# added to every wrist x (and y) of the recorded demonstration (demo.csv), so every keypoint of
+# the template moves with it, as if the operator had taught the grasp that much further along x
+# (towards the fingertips) and y; THUMB_X_MM replaces the thumb base's tool x (committed:
+# 39.6 mm) in a scratch git worktree of HEAD, leaving this checkout untouched; FLEX_DEG is added
+# to every rest angle of the index and middle fingers (+: more flexed; committed 0, 65, 60
+# degrees) in such a worktree. Why: the tuning replay (tune_twin.py) and the template do not
+# respond alike, so a change meant for the shipped figures is measured on the template. Do not
+# edit while it runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -34,7 +35,7 @@ n = sum(int(v) for v in rows.values()) or 1
 print(", ".join(f"{k} {100 * int(rows.get(k, 0)) / n:.1f} %" for k in ("S1", "F1", "F2", "F3", "F4")))
 PY
 }
-echo "| variant (demo x[,y] shift mm @ thumb base x mm) | perturbed r <= 5 mm, n 150 | unperturbed, n 100 |"
+echo "| variant (demo x[,y] shift mm @ thumb base x mm % finger flex deg) | perturbed r <= 5 mm, n 150 | unperturbed, n 100 |"
 echo "| --- | --- | --- |"
 for v in $VARIANTS; do
   flex=""; rest=$v

@@ -196,7 +196,10 @@ def test_second_scripted_demo_on_one_connection_starts_on_a_reset_scene(tmp_path
             if name == "second":  # the first one left the sphere off the plate
                 assert np.linalg.norm(r.sim.object_pos()[:2]) > 0.05
             st = record_demo(r, sess, scripted_seed=1)
-            assert np.linalg.norm(r.sim.trial_log().obj_pos_m[0][:2]) < 1e-3  # in the recess
+            log = r.sim.trial_log()
+            # the judge's log is this demonstration's alone (20 s), from the sphere in its recess
+            assert log.t_s[-1] - log.t_s[0] < 21.0
+            assert np.linalg.norm(log.obj_pos_m[0][:2]) < 1e-3
             verdicts.append(judge_demonstration(r, sess, st)[0])
             demos.append(Session.open(tmp_path / name).load_demo())
     finally:
