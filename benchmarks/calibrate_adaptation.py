@@ -174,7 +174,18 @@ def _objects(a) -> list[str]:
 
     if a.objects:
         return [ObjectSpec.parse(o).spec for o in a.objects.split(",")]
-    return [ObjectSpec.parse(f"sphere:{float(d):g}:34").spec for d in a.sizes.split(",")]
+    return [_sphere(float(d), a.masses) for d in a.sizes.split(",")]
+
+
+def _sphere(diameter_mm: float, masses: str) -> str:
+    """The spec of a sphere of this size: 34 g (the teaching sphere's mass) or, with
+    ``masses == "paper"``, a hollow ball like the paper's (18 g at 50 mm, mass ∝ D²)."""
+    from sweep_adaptation import paper_mass_g
+
+    from teachtool.types import ObjectSpec
+
+    g = 34.0 if masses == "34g" else paper_mass_g(diameter_mm)
+    return ObjectSpec.parse(f"sphere:{diameter_mm:g}:{g:g}").spec
 
 
 def band(a) -> int:
@@ -241,6 +252,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="40,45,50,55,65,70,75", help="sphere diameters, mm")
+    ap.add_argument("--masses", choices=("34g", "paper"), default="34g",
+                    help="sphere masses for --sizes: 34 g each (the teaching sphere's), or the "
+                         "paper's hollow balls (18 g at 50 mm, mass ∝ D²)")
     ap.add_argument("--dx-mm", default="-8,-6,-4,-2,0,2,4,6,8,10", help="wrist shifts, mm")
     ap.add_argument("--n", type=int, default=10, help="trials per cell")
     ap.add_argument("--seed", type=int, default=11, help="batch seed (same trials per cell)")
@@ -271,7 +285,7 @@ def main(argv=None) -> int:
     sizes = [float(v) for v in a.sizes.split(",")]
     dxs = [float(v) for v in a.dx_mm.split(",")]
     specs = trial_specs(a.n, a.seed, 0.005, "open-loop")
-    objs = [ObjectSpec.parse(f"sphere:{d:g}:34").spec for d in sizes]
+    objs = [_sphere(d, a.masses) for d in sizes]
     jobs = [(o, dx, s, 0.0) for o in objs for dx in dxs for s in specs]
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(a.workers) as pool:
@@ -298,7 +312,7 @@ def main(argv=None) -> int:
     # the taught one, the success at dx read off the table by linear interpolation.
     table = {o: [sum(1 for (oo, x, _, _t, lab) in res if oo == o and x == dx and lab == "S1")
                  for dx in dxs] for o in objs}
-    cands = np.round(np.arange(-1.5, 1.51, 0.25), 2)
+    cands = np.round(np.arange(-2.5, 1.51, 0.25), 2)
     print()
     print("| s_a | " + " | ".join(f"{d:g} mm" for d in sizes) + " | smaller | larger |")
     print("| --- | " + " | ".join("---" for _ in sizes) + " | --- | --- |")

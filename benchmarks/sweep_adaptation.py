@@ -10,6 +10,14 @@ Prints a Markdown table (outcome counts per mode) for BENCHMARKS.md.
 
 Usage (shared 2-core box: 20 trials per row and mode, ~0.5 s per trial per free core):
   nice -n 10 python benchmarks/sweep_adaptation.py --n 20 --seed 15
+  python benchmarks/sweep_adaptation.py --n 30 --seed 16 --masses paper
+
+``--masses``: ``34g`` (default) gives every sphere the twin's teaching sphere's 34 g, whatever
+its size (the issue's first table); ``paper`` gives each sphere the mass of a hollow ball of the
+paper's (Table 2: the 50 mm sphere 18 g, the 70 mm one 34 g): m = 18 g · (D / 50 mm)², a shell
+of one thickness, which gives 35.3 g at 70 mm against the paper's 34 g. A 40 mm sphere of 34 g is
+2.5 times as dense as the paper's balls, and the passive hand holds what its elastic preload can
+carry (paper: "grasping force ... depends on elastic forces from index finger and thumb").
 """
 
 from __future__ import annotations
@@ -29,6 +37,14 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 SPHERES = [f"sphere:{d}:34" for d in range(40, 80, 5)]
+
+
+def paper_mass_g(diameter_mm: float) -> float:
+    """Mass (g) of a hollow ball like the paper's: 18 g at 50 mm, scaling with the surface."""
+    return round(18.0 * (diameter_mm / 50.0) ** 2, 1)
+
+
+PAPER_SPHERES = [f"sphere:{d}:{paper_mass_g(d):g}" for d in range(40, 80, 5)]
 #: Of similar size to the spheres: 50 mm wide (along the grasp) and as high, 34 g.
 SHAPES = ["box:50x50x50:34", "cylinder:50x50:34"]
 CODES = ("S1", "F1", "F2", "F3", "F4", "X")
@@ -75,10 +91,14 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=15, help="batch seed (every row, both modes)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--objects", default=None, help="comma-separated specs (default: all)")
+    ap.add_argument("--masses", choices=("34g", "paper"), default="34g",
+                    help="sphere masses when --objects is not given: 34 g each, or the paper's "
+                         "hollow balls (18 g at 50 mm, scaling with D²)")
     ap.add_argument("--keep", default=None, metavar="DIR",
                     help="keep the sessions in DIR (for 'teachtool report A --compare B')")
     a = ap.parse_args(argv)
-    objs = a.objects.split(",") if a.objects else SPHERES + SHAPES
+    spheres = PAPER_SPHERES if a.masses == "paper" else SPHERES
+    objs = a.objects.split(",") if a.objects else spheres + SHAPES
     tmp = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="sweep_adaptation_"))
     tmp.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -158,3 +158,15 @@ def test_success_by_offset_bins_trials_by_dx_and_dy(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         sbo.main([str(s.path), "--bin-mm", "0"])
     assert e.value.code == 2 and "--bin-mm" in capsys.readouterr().err
+
+
+def test_sweep_paper_masses_are_hollow_balls_through_the_papers_50_mm_sphere():
+    from teachtool.types import ObjectSpec
+
+    sw = _load("sweep_adaptation")
+    assert sw.paper_mass_g(50) == 18.0          # paper, Table 2
+    assert abs(sw.paper_mass_g(70) - 34) < 1.5  # paper: 34 g; the shell rule gives 35.3 g
+    assert sw.paper_mass_g(40) == 11.5
+    specs = [ObjectSpec.parse(s) for s in sw.PAPER_SPHERES]
+    assert [round(o.size_m[0] * 1000) for o in specs] == list(range(40, 80, 5))
+    assert [o.mass_kg * 1000 for o in specs] == [sw.paper_mass_g(d) for d in range(40, 80, 5)]
