@@ -6,15 +6,15 @@
 #
 #   benchmarks/template_variants.sh "0 +1 +2 -1 0@44 -1@44"     # ~80 s per variant, 2 cores
 #
-# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM][%FLEX_DEG]: DEMO_DX_MM (and DEMO_DY_MM) are
-# added to every wrist x (and y) of the recorded demonstration (demo.csv), so every keypoint of
-# the template moves with it, as if the operator had taught the grasp that much further along x
-# (towards the fingertips) and y; THUMB_X_MM replaces the thumb base's tool x (committed:
-# 39.6 mm) in a scratch git worktree of HEAD, leaving this checkout untouched; FLEX_DEG is added
-# to every rest angle of the index and middle fingers (+: more flexed; committed 0, 65, 60
-# degrees) in such a worktree. Why: the tuning replay (tune_twin.py) and the template do not
-# respond alike, so a change meant for the shipped figures is measured on the template. Do not
-# edit while it runs.
+# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM[,THUMB_Z_MM]][%FLEX_DEG]. DEMO_DX_MM (and
+# DEMO_DY_MM) are added to every wrist x (and y) of the recorded demonstration (demo.csv), so
+# every keypoint of the template moves with it, as if the operator had taught the grasp that
+# much further along x (towards the fingertips) and y; THUMB_X_MM[,THUMB_Z_MM] replaces the
+# thumb base's tool x (and z; committed: 39.6, -29.6 mm) in a scratch git worktree of HEAD,
+# leaving this checkout untouched; FLEX_DEG is added to every rest angle of the index and middle
+# fingers (+: more flexed; committed 0, 65, 60 degrees) in such a worktree. Why: the tuning
+# replay (tune_twin.py) and the template do not respond alike, so a change meant for the shipped
+# figures is measured on the template. Do not edit while it runs.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -54,7 +54,9 @@ s = open(p).read()
 if thumb:
     old = 'name="thumb", base_m=(0.0396, 0.0, -0.0296)'
     assert old in s, "the thumb base is not the committed one: update template_variants.sh"
-    s = s.replace(old, f'name="thumb", base_m=({float(thumb) / 1000!r}, 0.0, -0.0296)')
+    tx, _, tz = thumb.partition(",")
+    tz = float(tz) / 1000 if tz else -0.0296
+    s = s.replace(old, f'name="thumb", base_m=({float(tx) / 1000!r}, 0.0, {tz!r})')
 if flex:
     old = "rest_rad=(0.0, 65 * DEG, 60 * DEG)"
     assert s.count(old) == 2, "the finger rest angles are not the committed ones: update me"
