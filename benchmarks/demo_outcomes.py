@@ -12,6 +12,14 @@ held. On the twin the operator's tremor and the hand's posture variation (both d
 
 Prints a markdown table (rows: offsets; columns: seeds) and the S1 count per offset. ~3 s per
 recording on one core; ``--workers`` runs that many at once.
+
+``--template-trials N`` goes on as ``make_shipped.sh`` does with every demonstration that held:
+keypoints (``--k 7``), keypoint 4 tagged ``lift`` and 5 ``carry``, then N perturbed replays of
+that template (``teachtool trials``, batch seed ``--trial-seed``), and prints their outcomes:
+the operator's search for a trajectory that fails often enough (paper: "An exploration of
+grasping trajectories is performed ...") among demonstrations a lab would keep.
+
+    python benchmarks/demo_outcomes.py --seeds 1-10 --offsets-mm "0,0" --template-trials 150
 """
 
 from __future__ import annotations
@@ -54,18 +62,46 @@ def record_outcome(root: Path, seed: int, off: tuple[float, float]) -> str:
     return json.loads(r.stdout).get("demo_outcome", {}).get("label", "?")
 
 
+def _cli(root: Path, *args: str) -> str:
+    cmd = [sys.executable, "-m", "teachtool", "--sessions-dir", str(root), *args]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(args)}: {r.stderr.strip()}")
+    return r.stdout
+
+
+def template_outcomes(root: Path, name: str, n: int, seed: int, workers: int) -> dict:
+    """Keypoints, the shipped tags and n perturbed replays of session ``name``: outcome counts."""
+    _cli(root, "keypoints", name, "--k", "7", "--json")
+    _cli(root, "tag", name, "4", "lift")
+    _cli(root, "tag", name, "5", "carry")
+    out = _cli(root, "trials", name, "--n", str(n), "--seed", str(seed), "--workers",
+               str(workers), "--json")
+    return json.loads(out)["counts"]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="1-10", help="operator seeds, e.g. 1-10 or 1,3,6")
     ap.add_argument("--offsets-mm", default="0,0 0,2.5",
                     help='taught offsets DX,DY in mm, space-separated (default "0,0 0,2.5")')
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--template-trials", type=int, default=0, metavar="N",
+                    help="replay the template of every demonstration that held N times")
+    ap.add_argument("--trial-seed", type=int, default=3000, help="batch seed of those replays")
     a = ap.parse_args(argv)
     seeds, offs = parse_seeds(a.seeds), parse_offsets(a.offsets_mm)
+    replays = {}
     with tempfile.TemporaryDirectory() as tmp:
         jobs = [(s, o) for o in offs for s in seeds]
         with ThreadPoolExecutor(max(1, a.workers)) as ex:
             labels = list(ex.map(lambda j: record_outcome(Path(tmp), *j), jobs))
+        if a.template_trials > 0:
+            for (sd, o), lab in zip(jobs, labels):
+                if lab == "S1":
+                    name = f"s{sd}_{o[0]:g}_{o[1]:g}".replace(".", "p").replace("-", "m")
+                    replays[(sd, o)] = template_outcomes(Path(tmp), name, a.template_trials,
+                                                         a.trial_seed, a.workers)
     got = dict(zip(jobs, labels))
     print("| taught offset dx,dy mm | " + " | ".join(f"seed {s}" for s in seeds) + " | S1 |")
     print("| --- |" + " --- |" * (len(seeds) + 1))
@@ -73,6 +109,18 @@ def main(argv: list[str] | None = None) -> int:
         row = [got[(s, o)] for s in seeds]
         print(f"| {o[0]:g}, {o[1]:g} | " + " | ".join(row)
               + f" | {row.count('S1')} of {len(row)} |")
+    if replays:
+        print()
+        print(f"Templates of the demonstrations that held, {a.template_trials} perturbed replays "
+              f"each (r <= 5 mm, batch seed {a.trial_seed}):")
+        print()
+        print("| operator seed | taught offset dx,dy mm | S1 | F1 | F2 | F3 | F4 | X |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+        for (sd, o), c in replays.items():
+            n = sum(c.values()) or 1
+            print(f"| {sd} | {o[0]:g}, {o[1]:g} | " + " | ".join(
+                f"{100 * c.get(k, 0) / n:.1f} %" for k in ("S1", "F1", "F2", "F3", "F4", "X"))
+                + " |")
     return 0
 
 
