@@ -59,6 +59,9 @@ def test_skin_by_outcome_without_trials_names_the_folder(tmp_path, capsys):
     ("twin_windows", ["--times", "soon"], "--times"),
     ("twin_windows", ["--times", ""], "--times"),
     ("twin_windows", ["--scene", "no_such_field=1"], "--scene"),
+    ("demo_outcomes", ["--template-trials", "many"], "--template-trials"),
+    ("sweep_adaptation", ["--masses", "heavy"], "--masses"),
+    ("calibrate_adaptation", ["--masses", "heavy"], "--masses"),
 ])
 def test_bad_options_are_usage_errors(script, args, needle, capsys):
     mod = _load(script)
