@@ -49,25 +49,26 @@ def parse_offsets(text: str) -> list[tuple[float, float]]:
     return offs
 
 
-def record_outcome(root: Path, seed: int, off: tuple[float, float]) -> str:
-    name = f"s{seed}_{off[0]:g}_{off[1]:g}".replace(".", "p").replace("-", "m")
-    cmd = [sys.executable, "-m", "teachtool", "--sessions-dir", str(root), "record", "--rig",
-           "twin", "--demo", "scripted", "--session", name, "--seed", str(seed), "--json"]
-    if off != (0.0, 0.0):
-        cmd.append(f"--demo-offset-mm={off[0]:g},{off[1]:g}")
-    # from the temporary folder: python -m puts the current directory first on the path
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
-    if r.returncode != 0:
-        raise SystemExit(f"record failed for seed {seed}, offset {off}: {r.stderr.strip()}")
-    return json.loads(r.stdout).get("demo_outcome", {}).get("label", "?")
+def session_name(seed: int, off: tuple[float, float]) -> str:
+    return f"s{seed}_{off[0]:g}_{off[1]:g}".replace(".", "p").replace("-", "m")
 
 
 def _cli(root: Path, *args: str) -> str:
+    """``teachtool --sessions-dir ROOT ARGS...`` in a child process: its stdout."""
     cmd = [sys.executable, "-m", "teachtool", "--sessions-dir", str(root), *args]
+    # from the temporary folder: python -m puts the current directory first on the path
     r = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
     if r.returncode != 0:
-        raise SystemExit(f"{' '.join(args)}: {r.stderr.strip()}")
+        raise SystemExit(f"teachtool {' '.join(args)} failed: {r.stderr.strip()}")
     return r.stdout
+
+
+def record_outcome(root: Path, seed: int, off: tuple[float, float]) -> str:
+    args = ["record", "--rig", "twin", "--demo", "scripted", "--session",
+            session_name(seed, off), "--seed", str(seed), "--json"]
+    if off != (0.0, 0.0):
+        args.append(f"--demo-offset-mm={off[0]:g},{off[1]:g}")
+    return json.loads(_cli(root, *args)).get("demo_outcome", {}).get("label", "?")
 
 
 def template_outcomes(root: Path, name: str, n: int, seed: int, workers: int) -> dict:
@@ -99,9 +100,9 @@ def main(argv: list[str] | None = None) -> int:
         if a.template_trials > 0:
             for (sd, o), lab in zip(jobs, labels):
                 if lab == "S1":
-                    name = f"s{sd}_{o[0]:g}_{o[1]:g}".replace(".", "p").replace("-", "m")
-                    replays[(sd, o)] = template_outcomes(Path(tmp), name, a.template_trials,
-                                                         a.trial_seed, a.workers)
+                    replays[(sd, o)] = template_outcomes(Path(tmp), session_name(sd, o),
+                                                         a.template_trials, a.trial_seed,
+                                                         a.workers)
     got = dict(zip(jobs, labels))
     print("| taught offset dx,dy mm | " + " | ".join(f"seed {s}" for s in seeds) + " | S1 |")
     print("| --- |" + " --- |" * (len(seeds) + 1))

@@ -21,8 +21,8 @@ def add_common(p: argparse.ArgumentParser) -> None:
 
 
 def add_rig_options(p: argparse.ArgumentParser) -> None:
-    """--rig/--arm/--skin/--operator/--object/--temperature-c/--realtime/--rig-config, shared by commands that
-    touch a rig."""
+    """--rig/--arm/--skin/--operator/--object/--temperature-c/--realtime/--rig-config, shared by
+    commands that touch a rig."""
     g = p.add_argument_group("rig")
     g.add_argument("--rig", default="twin", metavar="SPEC",
                    help="rig for both arm and skin: 'twin' (MuJoCo digital twin, default)")
@@ -32,10 +32,11 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
                    help="skin only: 'twin' or 'serial:PORT[@BAUD]' (overrides --rig)")
     g.add_argument("--object", default=None, metavar="SPEC",
                    help="object on the plate (twin): sphere:DIAMETER_MM[:MASS_G], box:WxDxH_MM, "
-                        "cylinder:DIAMETERxH_MM; mass defaults to 34 g, the teaching sphere's, whatever "
-                        "the size (the paper's hollow 50 mm ball weighs 18 g: sphere:50:18; a "
-                        "passive hand holds a light ball far more often) (default: sphere:60:34 "
-                        "for a recording; the session's taught object for trials)")
+                        "cylinder:DIAMETERxH_MM; mass defaults to 34 g, the teaching sphere's, "
+                        "whatever the size (the paper's hollow 50 mm ball weighs 18 g: "
+                        "sphere:50:18; a passive hand holds a light ball far more often) "
+                        "(default: sphere:60:34 for a recording; the session's taught object for "
+                        "trials)")
     g.add_argument("--temperature-c", type=number(ranges.TEMPERATURE_C), default=22.0, metavar="C",
                    help="ambient temperature seen by the twin's skin, in °C (default 22)")
     g.add_argument("--realtime", action="store_true",

@@ -172,4 +172,5 @@ def test_sweep_paper_masses_are_hollow_balls_through_the_papers_50_mm_sphere():
     assert sw.paper_mass_g(40) == 11.5
     specs = [ObjectSpec.parse(s) for s in sw.PAPER_SPHERES]
     assert [round(o.size_m[0] * 1000) for o in specs] == list(range(40, 80, 5))
-    assert [o.mass_kg * 1000 for o in specs] == [sw.paper_mass_g(d) for d in range(40, 80, 5)]
+    assert [o.mass_kg * 1000 for o in specs] == pytest.approx(
+        [sw.paper_mass_g(d) for d in range(40, 80, 5)])
