@@ -6,7 +6,10 @@ steps, a box and a cylinder of similar size.
 Every row runs through the CLI (``teachtool trials``) on a fresh copy of ``sessions/sample``
 without its trials, with the same ``--n``, ``--seed`` and 5 mm perturbation for both columns, so
 trial k of a row gets the same perturbation and posture variation adapted and unadapted.
-Prints a Markdown table (outcome counts per mode) for BENCHMARKS.md.
+Prints a Markdown table (outcome counts per mode) for BENCHMARKS.md. Trial k of a row gets the
+same draw in both modes, so the rows pair up: the table counts the trials adaptation rescued
+(S1 adapted, not as taught) and spoiled (the reverse), and the pooled spheres get an exact
+one-sided McNemar test on those discordant pairs.
 
 Usage (shared 2-core box: 20 trials per row and mode, ~0.5 s per trial per free core):
   nice -n 10 python benchmarks/sweep_adaptation.py --n 20 --seed 15
@@ -74,6 +77,26 @@ def run_row(root: Path, name: str, obj: str, n: int, seed: int, adapt: bool,
     return json.loads(out.getvalue())
 
 
+def paired_counts(root: Path, adapted: str, taught: str) -> tuple[int, int]:
+    """Trial k of both rows has the same draw (perturbation and posture), so the rows pair up:
+    (rescued, spoiled) = trials that succeeded adapted but not as taught, and the reverse."""
+    from paired_groups import _by_number
+
+    a, t = _by_number(str(root / adapted)), _by_number(str(root / taught))
+    both = sorted(set(a) & set(t))
+    rescued = sum(1 for k in both if a[k]["label"] == "S1" and t[k]["label"] != "S1")
+    spoiled = sum(1 for k in both if a[k]["label"] != "S1" and t[k]["label"] == "S1")
+    return rescued, spoiled
+
+
+def mcnemar_p(rescued: int, spoiled: int) -> float | None:
+    """One-sided exact McNemar p for "adapted better": the discordant pairs as a binomial."""
+    from scipy.stats import binomtest
+
+    n = rescued + spoiled
+    return binomtest(rescued, n, 0.5, alternative="greater").pvalue if n else None
+
+
 def cell(res: dict) -> str:
     c = res["counts"]
     n = res["trials"]
@@ -103,31 +126,40 @@ def main(argv=None) -> int:
     tmp.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     rows = []
+    pairs = {}
     for k, obj in enumerate(objs):
         ad = run_row(tmp, f"r{k}_adapted", obj, a.n, a.seed, True, a.workers)
         un = run_row(tmp, f"r{k}_taught", obj, a.n, a.seed, False, a.workers)
         rows.append((obj, ad, un))
+        pairs[obj] = paired_counts(tmp, f"r{k}_adapted", f"r{k}_taught")
         print(f"{obj}: adapted {ad['counts']}, as taught {un['counts']}", file=sys.stderr,
               flush=True)
     wall = time.perf_counter() - t0
     print(f"{time.strftime('%Y-%m-%d')}, {machine()}; {a.n} trials per row and mode, seed "
           f"{a.seed}, perturbation r <= 5 mm, {2 * a.n * len(objs)} trials in {wall:.0f} s wall")
     print()
-    print("| object | adapted | as taught (--no-adapt) |")
-    print("| --- | --- | --- |")
+    print("| object | adapted | as taught (--no-adapt) | rescued / spoiled by adapting |")
+    print("| --- | --- | --- | --- |")
     for obj, ad, un in rows:
-        print(f"| {obj} | {cell(ad)} | {cell(un)} |")
+        print(f"| {obj} | {cell(ad)} | {cell(un)} | {pairs[obj][0]} / {pairs[obj][1]} |")
     sph = [(ad, un) for obj, ad, un in rows if obj.startswith("sphere")]
     if sph:
         sa = sum(ad["counts"].get("S1", 0) for ad, _ in sph)
         su = sum(un["counts"].get("S1", 0) for _, un in sph)
         n = sum(ad["trials"] for ad, _ in sph)
         ratio = f"{sa / su:.2f}×" if su else "∞"
+        resc = sum(pairs[obj][0] for obj, _, _ in rows if obj.startswith("sphere"))
+        spoil = sum(pairs[obj][1] for obj, _, _ in rows if obj.startswith("sphere"))
+        p = mcnemar_p(resc, spoil)
         print(f"| spheres, all | **{100 * sa / n:.1f} %** ({sa}/{n}) | "
-              f"**{100 * su / n:.1f} %** ({su}/{n}) |")
+              f"**{100 * su / n:.1f} %** ({su}/{n}) | {resc} / {spoil} |")
         print()
         print(f"Spheres: adapted {100 * sa / n:.1f} % against {100 * su / n:.1f} % as taught "
-              f"({ratio}); sizes at 0 % adapted: "
+              f"({ratio}); paired by draw, adapting rescued {resc} trials and spoiled {spoil} "
+              f"(exact McNemar, one-sided p = {p:.2g}); sizes at 0 % adapted: "
+              if p is not None else
+              f"Spheres: adapted {100 * sa / n:.1f} % against {100 * su / n:.1f} % as taught "
+              f"({ratio}); no trial differs between the rows; sizes at 0 % adapted: "
               + (", ".join(obj for obj, ad, _ in rows if obj.startswith("sphere")
                            and not ad["counts"].get("S1")) or "none"))
     if not a.keep:

@@ -174,3 +174,15 @@ def test_sweep_paper_masses_are_hollow_balls_through_the_papers_50_mm_sphere():
     assert [round(o.size_m[0] * 1000) for o in specs] == list(range(40, 80, 5))
     assert [o.mass_kg * 1000 for o in specs] == pytest.approx(
         [sw.paper_mass_g(d) for d in range(40, 80, 5)])
+
+
+def test_sweep_pairs_trials_by_draw_and_tests_the_discordant_ones(tmp_path):
+    sw = _load("sweep_adaptation")
+    _session(tmp_path, "ad", [("open-loop", k, lab, False)
+                              for k, lab in enumerate(["S1", "S1", "S1", "F3", "S1"])])
+    _session(tmp_path, "un", [("open-loop", k, lab, False)
+                              for k, lab in enumerate(["S1", "F1", "F1", "S1", "F4"])])
+    # trials 1, 2 and 4 rescued by adapting, trial 3 spoiled, trial 0 the same
+    assert sw.paired_counts(tmp_path, "ad", "un") == (3, 1)
+    assert sw.mcnemar_p(3, 1) == pytest.approx(5 / 16)   # P(X >= 3), X ~ B(4, 1/2)
+    assert sw.mcnemar_p(0, 0) is None
