@@ -154,12 +154,11 @@ def main(argv=None) -> int:
         print(f"| spheres, all | **{100 * sa / n:.1f} %** ({sa}/{n}) | "
               f"**{100 * su / n:.1f} %** ({su}/{n}) | {resc} / {spoil} |")
         print()
+        paired = (f"paired by draw, adapting rescued {resc} trials and spoiled {spoil} (exact "
+                  f"McNemar, one-sided p = {p:.2g})" if p is not None
+                  else "no trial differs between the rows")
         print(f"Spheres: adapted {100 * sa / n:.1f} % against {100 * su / n:.1f} % as taught "
-              f"({ratio}); paired by draw, adapting rescued {resc} trials and spoiled {spoil} "
-              f"(exact McNemar, one-sided p = {p:.2g}); sizes at 0 % adapted: "
-              if p is not None else
-              f"Spheres: adapted {100 * sa / n:.1f} % against {100 * su / n:.1f} % as taught "
-              f"({ratio}); no trial differs between the rows; sizes at 0 % adapted: "
+              f"({ratio}); {paired}; sizes at 0 % adapted: "
               + (", ".join(obj for obj, ad, _ in rows if obj.startswith("sphere")
                            and not ad["counts"].get("S1")) or "none"))
     if not a.keep:
