@@ -89,14 +89,6 @@ def paired_counts(root: Path, adapted: str, taught: str) -> tuple[int, int]:
     return rescued, spoiled
 
 
-def mcnemar_p(rescued: int, spoiled: int) -> float | None:
-    """One-sided exact McNemar p for "adapted better": the discordant pairs as a binomial."""
-    from scipy.stats import binomtest
-
-    n = rescued + spoiled
-    return binomtest(rescued, n, 0.5, alternative="greater").pvalue if n else None
-
-
 def cell(res: dict) -> str:
     c = res["counts"]
     n = res["trials"]
@@ -107,6 +99,8 @@ def cell(res: dict) -> str:
 
 def main(argv=None) -> int:
     from machine import machine
+
+    from teachtool.report import mcnemar_one_sided
 
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -150,7 +144,7 @@ def main(argv=None) -> int:
         ratio = f"{sa / su:.2f}×" if su else "∞"
         resc = sum(pairs[obj][0] for obj, _, _ in rows if obj.startswith("sphere"))
         spoil = sum(pairs[obj][1] for obj, _, _ in rows if obj.startswith("sphere"))
-        p = mcnemar_p(resc, spoil)
+        p = mcnemar_one_sided(resc, spoil)
         print(f"| spheres, all | **{100 * sa / n:.1f} %** ({sa}/{n}) | "
               f"**{100 * su / n:.1f} %** ({su}/{n}) | {resc} / {spoil} |")
         print()

@@ -46,6 +46,9 @@ class TrialRow:
     #: How the prediction became a decision ("lab" or "paper", ``predict.decision``); trials
     #: with a model recorded before the rule was kept decided by "paper"; None without a model.
     decision_rule: str | None = None
+    #: The trial's own draw seed (trial.toml ``seed``): trial k of two batches with one batch
+    #: seed has the same one, so the same perturbation and posture variation on the twin.
+    seed: int | None = None
 
 
 def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
@@ -69,6 +72,7 @@ def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
             kind=str(kind), session=session,
             decision_rule=(str(m["decision_rule"]) if m.get("decision_rule")
                            else "paper" if m.get("model") else None),
+            seed=int(m["seed"]) if isinstance(m.get("seed"), int) else None,
         ))
     return out
 
@@ -199,15 +203,51 @@ def by_object_and_adaptation(rows: list[TrialRow]) -> dict:
     return out
 
 
+def mcnemar_one_sided(a_only: int, b_only: int) -> float | None:
+    """Exact one-sided McNemar p for "A better than B" from the discordant pairs (A succeeded
+    and B did not: ``a_only``; the reverse: ``b_only``): P(X ≥ a_only), X ~ B(a_only + b_only,
+    1/2). None without discordant pairs."""
+    from scipy.stats import binomtest
+
+    n = a_only + b_only
+    return float(binomtest(a_only, n, 0.5, alternative="greater").pvalue) if n else None
+
+
+def paired_by_draw(a: list[TrialRow], b: list[TrialRow]) -> dict | None:
+    """The labelled trials of A and B with the same draw seed, paired (each seed once in each
+    group; a seed repeated within a group is left out): how many pairs, in how many only A's
+    trial succeeded and in how many only B's, and the exact one-sided McNemar p for "A better".
+    Pairing removes the draw's own luck, so it sees a smaller difference than the χ² of the two
+    rates. None when no trial pairs up (other seeds, or trials without one)."""
+    def by_seed(rows):
+        seen: dict[int, list[TrialRow]] = {}
+        for r in rows:
+            if r.seed is not None and r.label:
+                seen.setdefault(r.seed, []).append(r)
+        return {k: v[0] for k, v in seen.items() if len(v) == 1}
+
+    sa, sb = by_seed(a), by_seed(b)
+    both = sorted(set(sa) & set(sb))
+    if not both:
+        return None
+    a_only = sum(1 for k in both if is_success(sa[k].label) and not is_success(sb[k].label))
+    b_only = sum(1 for k in both if is_success(sb[k].label) and not is_success(sa[k].label))
+    return {"pairs": len(both), "a_only": a_only, "b_only": b_only,
+            "p_one_sided": mcnemar_one_sided(a_only, b_only)}
+
+
 def compare_groups(a: list[TrialRow], b: list[TrialRow], name_a: str = "A",
                    name_b: str = "B") -> dict:
     """Two groups of trials side by side: outcome counts and success rate of each, and A against
     B (``a_vs_b``, as ``report A --compare B`` reads): the χ² (2×2) with its one-sided p for "A
-    better than B", the relative change (A − B) / B and the ratio A / B of the success rates."""
+    better than B", the relative change (A − B) / B and the ratio A / B of the success rates,
+    and where trials share draws (the same batch seed), the paired test (``paired``,
+    ``paired_by_draw``)."""
     ga, gb = group_outcomes(a), group_outcomes(b)
     c = _two_by_two(gb, ga)  # _two_by_two(x, y) tests y against x
     c["success_ratio"] = (ga["success_rate"] / gb["success_rate"]
                           if ga["success_rate"] is not None and gb["success_rate"] else None)
+    c["paired"] = paired_by_draw(a, b)
     return {"names": [name_a, name_b], "groups": {name_a: ga, name_b: gb}, "a_vs_b": c}
 
 
@@ -248,6 +288,13 @@ def render_comparison(cmp: dict) -> str:
     lines.append(f"  {na} against {nb}: "
                  f"{'—' if imp is None else f'{100 * imp:+.0f} %'} relative "
                  f"({na} / {nb} = {'—' if ratio is None else f'{ratio:.2f}'}), {txt}")
+    pr = c.get("paired")
+    if pr:
+        pp = pr["p_one_sided"]
+        lines.append(f"  paired by draw ({pr['pairs']} trials with the same seed in both): "
+                     f"{na} alone succeeded in {pr['a_only']}, {nb} alone in {pr['b_only']}")
+        lines.append(f"    exact McNemar p (one-sided, {na} better) = {pp:.2g}" if pp is not None
+                     else "    no pair differs")
     for name, groups in (cmp.get("by_object_and_adaptation") or {}).items():
         if len(groups) > 1:
             lines.append(f"  {name} by object: " + "; ".join(

@@ -117,7 +117,9 @@ def register(sub) -> None:
     r.add_argument("--compare", metavar="OTHER", default=None,
                    help="a second session: SESSION and OTHER side by side (outcomes, success "
                         "rates, SESSION against OTHER: the relative change, the ratio "
-                        "SESSION/OTHER and the χ²), e.g. adapted against --no-adapt")
+                        "SESSION/OTHER and the χ²), e.g. adapted against --no-adapt; batches "
+                        "run with the same --seed share draws, and their trials are also "
+                        "paired by draw (exact McNemar test)")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)

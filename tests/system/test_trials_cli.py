@@ -240,6 +240,9 @@ def test_no_adapt_replays_exactly_the_taught_keypoints(tmp_path, capsys):
     cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--compare", "t",
                              "--json"])
     assert cmp_["names"] == ["s", "t"] and cmp_["groups"]["s"]["n"] == 2
+    # Both trials of s are trial 0 of a batch with the default seed: one draw twice, so no
+    # trial pairs up unambiguously with t's and there is no paired test.
+    assert cmp_["a_vs_b"]["paired"] is None
     capsys.readouterr()
     assert main(["--sessions-dir", str(root), "report", "s", "--compare", "t"]) == 0
     text = capsys.readouterr().out

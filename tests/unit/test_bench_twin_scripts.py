@@ -184,5 +184,3 @@ def test_sweep_pairs_trials_by_draw_and_tests_the_discordant_ones(tmp_path):
                               for k, lab in enumerate(["S1", "F1", "F1", "S1", "F4"])])
     # trials 1, 2 and 4 rescued by adapting, trial 3 spoiled, trial 0 the same
     assert sw.paired_counts(tmp_path, "ad", "un") == (3, 1)
-    assert sw.mcnemar_p(3, 1) == pytest.approx(5 / 16)   # P(X >= 3), X ~ B(4, 1/2)
-    assert sw.mcnemar_p(0, 0) is None

@@ -350,6 +350,37 @@ def test_compare_reads_as_the_command_a_against_b():
     assert "p (one-sided, adapted better)" in text and "taught against adapted" not in text
 
 
+def test_compare_pairs_trials_with_the_same_draw_seed():
+    """Trials of A and B with one draw seed pair up: the discordant pairs give an exact
+    one-sided McNemar p; a seed repeated within a group, a trial without a seed or a label
+    takes no part; without shared seeds there is no paired test."""
+    from dataclasses import replace
+
+    from teachtool.report import compare_groups, mcnemar_one_sided, render_comparison
+
+    def rows(labels, seeds):
+        return [TrialRow(k, lab, "open-loop", -1, None, False, 0.0, 0.0, seed=sd)
+                for k, (lab, sd) in enumerate(zip(labels, seeds))]
+
+    a = rows(["S1", "S1", "S1", "S1", "F3", "S1", "S1", None],
+             [10, 11, 12, 13, 14, 15, 15, 16])
+    b = rows(["S1", "F1", "F1", "F4", "S1", "F1", "F1", "F1"],
+             [10, 11, 12, 13, 14, 15, 17, 16])
+    pr = compare_groups(a, b, "adapted", "taught")["a_vs_b"]["paired"]
+    # seeds 10-14 pair (15 twice in A, 16 unlabelled in A, 17 only in B): 11, 12, 13 rescued,
+    # 14 spoiled
+    assert (pr["pairs"], pr["a_only"], pr["b_only"]) == (5, 3, 1)
+    assert pr["p_one_sided"] == pytest.approx(5 / 16)  # P(X >= 3), X ~ B(4, 1/2)
+    assert mcnemar_one_sided(0, 0) is None
+    text = render_comparison(compare_groups(a, b, "adapted", "taught"))
+    assert "paired by draw (5 trials with the same seed in both): adapted alone succeeded in 3, " \
+           "taught alone in 1" in text
+    assert "exact McNemar p (one-sided, adapted better) = 0.31" in text
+    unseeded = [replace(r, seed=None) for r in b]
+    assert compare_groups(a, unseeded)["a_vs_b"]["paired"] is None
+    assert "paired by draw" not in render_comparison(compare_groups(a, unseeded))
+
+
 def test_report_names_the_decision_rule_and_reads_older_trials_as_the_printed_one(tmp_path):
     from teachtool.report import build_report
     from teachtool.session import Session
