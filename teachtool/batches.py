@@ -30,7 +30,8 @@ BATCHES_DIR = "batches"
 #: groups, plan, rig and model), recorded with the batch and reused by ``--resume``. Options
 #: that only change how it runs (``--workers``, ``--json``, ``--operator``) are not.
 RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate",
-                    "alternate_blind", "blind_at", "recover_step_mm", "recover_steps", "warmup",
+                    "alternate_blind", "blind", "blind_at", "recover_step_mm", "recover_steps",
+                    "warmup",
                     "decision_rule", "object", "rig", "arm", "skin", "temperature_c",
                     "realtime", "rig_config", "no_adapt", "first_number")
 #: ``first_number`` is not a command-line option: the number of the batch's first trial (trial
@@ -40,7 +41,8 @@ RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate"
 #: The type each recorded option must have in a record (a hand-edited record is refused with
 #: the field named, not used).
 _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover": bool,
-          "alternate": bool, "alternate_blind": bool, "blind_at": float, "recover_step_mm": list,
+          "alternate": bool, "alternate_blind": bool, "blind": bool, "blind_at": float,
+          "recover_step_mm": list,
           "recover_steps": int, "warmup": int, "decision_rule": str,
           "object": str, "rig": str, "arm": str,
           "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str,
@@ -48,7 +50,8 @@ _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover":
 
 #: The batch modes (``experiment.MODES``) as the ``teachtool trials`` flags that select them.
 _MODE_FLAGS = {"open-loop": {}, "predict": {}, "recover": {"recover": True},
-               "alternate": {"alternate": True}, "alternate-blind": {"alternate_blind": True}}
+               "alternate": {"alternate": True}, "alternate-blind": {"alternate_blind": True},
+               "blind": {"blind": True}}
 
 
 def _type_ok(value, kind) -> bool:
@@ -140,6 +143,8 @@ def mode_of(options: dict) -> str:
         return "open-loop"
     if options.get("alternate_blind"):
         return "alternate-blind"
+    if options.get("blind"):
+        return "blind"
     if options.get("alternate"):
         return "alternate"
     if options.get("recover"):
@@ -152,7 +157,8 @@ def mode_options(mode: str, model_path: str | None) -> dict:
     ``mode_of``; open loop records no model)."""
     if mode not in _MODE_FLAGS:
         raise UserError(f"unknown mode {mode!r}: choose one of {', '.join(_MODE_FLAGS)}")
-    out = {"predict": None, "recover": False, "alternate": False, "alternate_blind": False}
+    out = {"predict": None, "recover": False, "alternate": False, "alternate_blind": False,
+           "blind": False}
     if mode != "open-loop":
         out["predict"] = str(Path(model_path).resolve()) if model_path else None
         out.update(_MODE_FLAGS[mode])

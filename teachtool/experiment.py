@@ -34,8 +34,9 @@ from teachtool.types import ObjectSpec, Perturbation, is_success
 #: baseline or intervention, stored as ``mode`` in trial.toml.)
 #: alternate-blind: baseline / intervention / blind in turn (trial k % 3); the blind control
 #: group gets the same recovery at a fixed time whatever the prediction, so the report can
-#: tell what the prediction adds to the shift.
-MODES = ("open-loop", "predict", "recover", "alternate", "alternate-blind")
+#: tell what the prediction adds to the shift. blind: every trial a blind control, so that a
+#: recover batch and a blind batch with one seed give every draw both ways (paired by draw).
+MODES = ("open-loop", "predict", "recover", "alternate", "alternate-blind", "blind")
 
 
 @dataclass
@@ -69,6 +70,8 @@ def trial_specs(n: int, seed: int, perturb_radius_m: float, mode: str,
             group = "intervention"
         elif mode == "alternate":
             group = "baseline" if k % 2 == 0 else "intervention"
+        elif mode == "blind":
+            group = "blind"
         else:
             group = ("baseline", "intervention", "blind")[k % 3]
         out.append(TrialSpec(k, trial_seed, pert, group))

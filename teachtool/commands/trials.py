@@ -51,6 +51,11 @@ def register(sub) -> None:
     p.add_argument("--alternate-blind", action="store_true",
                    help="baseline, intervention and blind control trials in turn (needs "
                         "--predict)")
+    p.add_argument("--blind", action="store_true",
+                   help="every trial a blind control: the recovery at --blind-at whatever the "
+                        "prediction (needs --predict). A --recover batch and a --blind batch "
+                        "with one --seed replay every draw both ways, and 'report GATED "
+                        "--compare BLIND' pairs them by draw")
     p.add_argument("--blind-at", type=number(ranges.BLIND_AT_S), default=7.0, metavar="S",
                    help="trajectory time (s) at which the blind control group's recovery starts")
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
@@ -221,10 +226,15 @@ def cmd_trials(args) -> int:
         resume = _resume_options(args, _open(args))
     # --n, --perturb-mm, --blind-at, ... were range-checked by argparse (teachtool.ranges);
     # a resumed batch's recorded values are checked again in _resume_options.
-    if (args.recover or args.alternate or args.alternate_blind) and not args.predict:
-        raise UserError("--recover, --alternate and --alternate-blind need --predict MODEL")
+    if (args.recover or args.alternate or args.alternate_blind or args.blind) \
+            and not args.predict:
+        raise UserError("--recover, --alternate, --alternate-blind and --blind need --predict "
+                        "MODEL")
     if args.alternate and args.alternate_blind:
         raise UserError("choose one of --alternate and --alternate-blind")
+    if args.blind and (args.recover or args.alternate or args.alternate_blind):
+        raise UserError("--blind is a batch of blind controls only: leave out --recover, "
+                        "--alternate and --alternate-blind (run them as another batch)")
     from teachtool.rig.factory import check_rig_specs
 
     check_rig_specs(args.rig, args.arm, args.skin, args.operator)

@@ -15,6 +15,7 @@ MODE_TEXT = {
     "recover": "predict and recover (intervention)",
     "alternate": "alternate baseline / intervention",
     "alternate-blind": "baseline / intervention / blind control (recovery at 7 s regardless)",
+    "blind": "blind control only (recovery at 7 s regardless; pairs with a recover batch)",
 }
 
 

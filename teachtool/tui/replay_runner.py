@@ -82,7 +82,8 @@ class ReplaySetup:
             raise UserError(f"decision rule: expected one of {', '.join(RULES)} "
                             f"(got {self.decision_rule!r})")
         (limits or DEFAULT_LIMITS).check_perturbation(r / 1000.0)
-        if self.mode in ("recover", "alternate", "alternate-blind") and self.recovery is not None:
+        if self.mode in ("recover", "alternate", "alternate-blind", "blind") \
+                and self.recovery is not None:
             self.recovery.validate()
 
 

@@ -331,7 +331,7 @@ def tiny_model(tmp_path_factory):
     return train_tiny_model(tmp_path_factory.mktemp("models") / "tiny.pt")
 
 
-@pytest.mark.parametrize("mode", ["--recover", "--alternate", "--alternate-blind"])
+@pytest.mark.parametrize("mode", ["--recover", "--alternate", "--alternate-blind", "--blind"])
 def test_trials_refuses_a_recovery_beyond_the_limits_before_anything_moves(
         base_session, tmp_path, capsys, monkeypatch, tiny_model, mode):
     """The recovery shift (its size, and its envelope: the plan with the shift of every
@@ -358,6 +358,24 @@ def test_trials_refuses_a_recovery_beyond_the_limits_before_anything_moves(
         err = capsys.readouterr().err
         assert rc == 2 and err.count("\n") == 1 and re.search(match, err), err
         assert calls == []
+        assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())
+
+
+def test_blind_batches_need_a_model_and_stand_alone(base_session, tmp_path, capsys,
+                                                    tiny_model):
+    """--blind (every trial a blind control) needs --predict, and is its own batch: with
+    --recover or an alternating mode it is a one-line usage error before anything runs."""
+    root = clone(base_session, tmp_path)
+    for extra, needle in (([], "need --predict MODEL"),
+                          (["--predict", str(tiny_model), "--recover"],
+                           "--blind is a batch of blind controls only"),
+                          (["--predict", str(tiny_model), "--alternate-blind"],
+                           "--blind is a batch of blind controls only")):
+        capsys.readouterr()
+        rc = main(["--sessions-dir", str(root), "trials", "s", "--n", "1", "--workers", "1",
+                   "--blind", *extra])
+        err = capsys.readouterr().err
+        assert rc == 2 and needle in err and err.count("\n") == 1, err
         assert not (root / "s" / "trials").exists() or not any((root / "s" / "trials").iterdir())
 
 

@@ -235,6 +235,10 @@ def test_blind_group_recovers_at_its_time_whatever_the_prediction():
         LiveHook(ConstPredictor(0.0), ImmediateFilter(), cfg, intervene=True, blind_at_s=0.5)
     groups = [s.group for s in trial_specs(6, 0, 0.005, "alternate-blind")]
     assert groups == ["baseline", "intervention", "blind"] * 2
+    # A blind batch: every trial blind, with the draws a recover batch of its seed has
+    blind, gated = trial_specs(6, 3, 0.005, "blind"), trial_specs(6, 3, 0.005, "recover")
+    assert {s.group for s in blind} == {"blind"} and {s.group for s in gated} == {"intervention"}
+    assert [(s.seed, s.perturbation) for s in blind] == [(s.seed, s.perturbation) for s in gated]
 
 
 def test_report_says_which_trials_it_left_out(tmp_path):
