@@ -27,9 +27,11 @@ def register(sub) -> None:
             "and its decision is stored; --recover lets a failure decision trigger the recovery "
             "shift; --alternate alternates baseline (predict only) and intervention trials, as "
             "the paper's 250-trial experiment did; --alternate-blind adds a third, blind "
-            "control group (trial k %% 3 == 2) that gets the same recovery at --blind-at "
-            "seconds whatever the prediction, to measure what the prediction adds. "
-            "Ctrl-C keeps every finished trial."),
+            "control group (trial k % 3 == 2) that gets the same recovery at --blind-at "
+            "seconds whatever the prediction, to measure what the prediction adds; --blind "
+            "makes every trial of the batch a blind control (run it with the --seed of a "
+            "--recover batch to compare the two draw by draw). Ctrl-C keeps every finished "
+            "trial."),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("session", metavar="SESSION", help="session name or path (needs a template)")
