@@ -217,8 +217,9 @@ def paired_by_draw(a: list[TrialRow], b: list[TrialRow]) -> dict | None:
     """The labelled trials of A and B with the same draw seed, paired (each seed once in each
     group; a seed repeated within a group is left out): how many pairs, in how many only A's
     trial succeeded and in how many only B's, and the exact one-sided McNemar p for "A better".
-    Pairing removes the draw's own luck, so it sees a smaller difference than the χ² of the two
-    rates. None when no trial pairs up (other seeds, or trials without one)."""
+    Pairing takes the draws' own luck out of the comparison, so a real difference shows with
+    fewer trials than the χ² of the two rates needs. None when no trial pairs up (other seeds,
+    or trials without one)."""
     def by_seed(rows):
         seen: dict[int, list[TrialRow]] = {}
         for r in rows:
