@@ -78,15 +78,15 @@ def run_row(root: Path, name: str, obj: str, n: int, seed: int, adapt: bool,
 
 
 def paired_counts(root: Path, adapted: str, taught: str) -> tuple[int, int]:
-    """Trial k of both rows has the same draw (perturbation and posture), so the rows pair up:
-    (rescued, spoiled) = trials that succeeded adapted but not as taught, and the reverse."""
-    from paired_groups import _by_number
+    """Trial k of both rows has the same draw (perturbation and posture), so the rows pair up
+    (``teachtool.report.paired_by_draw``, as ``report A --compare B``): (rescued, spoiled) =
+    trials that succeeded adapted but not as taught, and the reverse."""
+    from teachtool.report import paired_by_draw, rows_from_trials
+    from teachtool.session import Session
 
-    a, t = _by_number(str(root / adapted)), _by_number(str(root / taught))
-    both = sorted(set(a) & set(t))
-    rescued = sum(1 for k in both if a[k]["label"] == "S1" and t[k]["label"] != "S1")
-    spoiled = sum(1 for k in both if a[k]["label"] != "S1" and t[k]["label"] == "S1")
-    return rescued, spoiled
+    a, t = (rows_from_trials(Session.open(root / name).trials()) for name in (adapted, taught))
+    pr = paired_by_draw(a, t)
+    return (pr["a_only"], pr["b_only"]) if pr else (0, 0)
 
 
 def cell(res: dict) -> str:

@@ -184,3 +184,36 @@ def test_sweep_pairs_trials_by_draw_and_tests_the_discordant_ones(tmp_path):
                               for k, lab in enumerate(["S1", "F1", "F1", "S1", "F4"])])
     # trials 1, 2 and 4 rescued by adapting, trial 3 spoiled, trial 0 the same
     assert sw.paired_counts(tmp_path, "ad", "un") == (3, 1)
+
+
+def test_calibration_paper_masses_come_from_the_sweeps_rule():
+    cal, sw = _load("calibrate_adaptation"), _load("sweep_adaptation")
+    assert cal._sphere(40, "paper") == f"sphere:40:{sw.paper_mass_g(40):g}" == "sphere:40:11.5"
+    assert cal._sphere(40, "34g") == "sphere:40:34"
+
+
+def test_demo_outcomes_replays_the_templates_of_the_demonstrations_that_held(monkeypatch,
+                                                                             capsys):
+    """--template-trials: only a demonstration that held (S1) gets keypoints, the shipped tags
+    and N replays, and its row is computed from the replays' counts."""
+    do = _load("demo_outcomes")
+    labels = {1: "S1", 2: "F1"}
+    monkeypatch.setattr(do, "record_outcome", lambda root, seed, off: labels[seed])
+    calls = []
+
+    def cli(root, *args):
+        calls.append(args)
+        if args[0] == "trials":
+            return '{"counts": {"S1": 3, "F1": 1}}'
+        return "{}"
+
+    monkeypatch.setattr(do, "_cli", cli)
+    assert do.main(["--seeds", "1-2", "--offsets-mm", "0,0", "--template-trials", "4",
+                    "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert [c[:2] for c in calls] == [("keypoints", "s1_0_0"), ("tag", "s1_0_0"),
+                                      ("tag", "s1_0_0"), ("trials", "s1_0_0")]
+    assert ("trials", "s1_0_0", "--n", "4", "--seed", "3000", "--workers", "1",
+            "--json") == calls[-1]
+    assert "| 1 | 0, 0 | 75.0 % | 25.0 % | 0.0 % | 0.0 % | 0.0 % | 0.0 % |" in out
+    assert "| 0, 0 | S1 | F1 | 1 of 2 |" in out
