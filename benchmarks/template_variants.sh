@@ -6,13 +6,14 @@
 #
 #   benchmarks/template_variants.sh "0 +1 +2 -1 0@44 -1@44"     # ~80 s per variant, 2 cores
 #
-# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM[,THUMB_Z_MM]][%FLEX_DEG]. DEMO_DX_MM (and
+# A variant is DEMO_DX_MM[,DEMO_DY_MM][@THUMB_X_MM[,THUMB_Z_MM]][%FLEX_DEG][^JITTER_DEG]. DEMO_DX_MM (and
 # DEMO_DY_MM) are added to every wrist x (and y) of the recorded demonstration (demo.csv), so
 # every keypoint of the template moves with it, as if the operator had taught the grasp that
 # much further along x (towards the fingertips) and y; THUMB_X_MM[,THUMB_Z_MM] replaces the
 # thumb base's tool x (and z; committed: 39.6, -29.6 mm) in a scratch git worktree of HEAD,
 # leaving this checkout untouched; FLEX_DEG is added to every rest angle of the index and middle
-# fingers (+: more flexed; committed 0, 65, 60 degrees) in such a worktree. Why: the tuning
+# fingers (+: more flexed; committed 0, 65, 60 degrees) in such a worktree; JITTER_DEG replaces
+# the posture variation's half width (HandParams.rest_jitter_rad, committed 2 degrees). Why: the tuning
 # replay (tune_twin.py) and the template do not respond alike, so a change meant for the shipped
 # figures is measured on the template. Do not edit while it runs.
 set -euo pipefail
@@ -38,18 +39,20 @@ PY
 echo "| variant (demo x[,y] shift mm @ thumb base x mm % finger flex deg) | perturbed r <= 5 mm, n 150 | unperturbed, n 100 |"
 echo "| --- | --- | --- |"
 for v in $VARIANTS; do
-  flex=""; rest=$v
-  [ "${v%\%*}" != "$v" ] && { flex=${v#*%}; rest=${v%\%*}; }
+  jit=""; rest=$v
+  [ "${rest%^*}" != "$rest" ] && { jit=${rest#*^}; rest=${rest%^*}; }
+  flex=""
+  [ "${rest%\%*}" != "$rest" ] && { flex=${rest#*%}; rest=${rest%\%*}; }
   shift_mm=${rest%@*}
   thumb=""; [ "$rest" != "$shift_mm" ] && thumb=${rest#*@}
   src=$ROOT
-  if [ -n "$thumb$flex" ]; then
-    src="$TMP/wt_$(echo "t${thumb}f${flex}" | tr '+.,-' 'pdcm')"
+  if [ -n "$thumb$flex$jit" ]; then
+    src="$TMP/wt_$(echo "t${thumb}f${flex}j${jit}" | tr '+.,-' 'pdcm')"
     if [ ! -d "$src" ]; then
       git -C "$ROOT" worktree add --detach -q "$src" HEAD
-      python - "$src/teachtool/rig/twin/scene.py" "$thumb" "$flex" <<'PY'
+      python - "$src/teachtool/rig/twin/scene.py" "$thumb" "$flex" "$jit" <<'PY'
 import sys
-p, thumb, flex = sys.argv[1:4]
+p, thumb, flex, jit = sys.argv[1:5]
 s = open(p).read()
 if thumb:
     old = 'name="thumb", base_m=(0.0396, 0.0, -0.0296)'
@@ -62,12 +65,16 @@ if flex:
     assert s.count(old) == 2, "the finger rest angles are not the committed ones: update me"
     f = float(flex)
     s = s.replace(old, f"rest_rad=({f!r} * DEG, {65 + f!r} * DEG, {60 + f!r} * DEG)")
+if jit:
+    old = "rest_jitter_rad: float = 2.0 * DEG"
+    assert old in s, "the posture variation is not the committed one: update me"
+    s = s.replace(old, f"rest_jitter_rad: float = {float(jit)!r} * DEG")
 open(p, "w").write(s)
 PY
     fi
   fi
   for kind in p u; do
-    name="${kind}_$(echo "$v" | tr '+.@,%-' 'pdacfm')"
+    name="${kind}_$(echo "$v" | tr '+.@,%^-' 'pdacfjm')"
     cp -r sessions/sample "$TMP/$name"
     rm -rf "$TMP/$name/trials" "$TMP/$name/batches" "$TMP/$name/.lock"
     python - "$TMP/$name/demo.csv" "$shift_mm" <<'PY'
@@ -93,6 +100,6 @@ PY
     (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" trials "$name" \
       --seed "$SEED" --workers "$W" "${args[@]}") > "$TMP/$name.txt" 2>&1
   done
-  tag=$(echo "$v" | tr '+.@,%-' 'pdacfm')
+  tag=$(echo "$v" | tr '+.@,%^-' 'pdacfjm')
   echo "| $v | $(counts "$TMP/p_$tag.txt") | $(counts "$TMP/u_$tag.txt") |"
 done

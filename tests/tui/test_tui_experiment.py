@@ -115,6 +115,52 @@ def test_replay_five_trials_with_model_and_recovery(tmp_path, tiny_model):
     asyncio.run(run())
 
 
+def test_replay_screen_runs_a_batch_of_blind_controls(tmp_path, tiny_model, monkeypatch):
+    """o on the Replay screen, "blind": every trial is a blind control (the recovery at the
+    blind time whatever the prediction), recorded as a blind batch that --resume can finish.
+    The fake session's release begins before 7 s, so the blind time is moved to 2 s here."""
+    import dataclasses
+    import functools
+
+    from teachtool import batches, experiment
+    from teachtool.tui.replay_render import MODE_TEXT
+
+    monkeypatch.setattr(experiment, "BatchConfig",
+                        functools.partial(experiment.BatchConfig, blind_at_s=2.0))
+    assert dataclasses.is_dataclass(experiment.BatchConfig.func)
+
+    async def run():
+        app = build_app(tmp_path, models=tiny_model.parent)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("4")
+            await pilot.pause()
+            scr = app.screen
+            await set_replay(pilot, app, trials="3")
+            await pilot.press("m")
+            await pilot.pause()
+            await pilot.press("2")  # the tiny model
+            await pilot.pause()
+            await pilot.press("o")
+            await pilot.pause()
+            await pilot.press(str(list(MODE_TEXT).index("blind") + 1))
+            await pilot.pause()
+            assert scr.setup.mode == "blind"
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
+            s = scr.runner.summary
+            assert s["done"] == 3 and not s["error"]
+            assert {t.group for t in scr.runner.live().finished} == {"blind"}
+        sess = Session.open(app.session.path)
+        assert batches.mode_of(batches.load_batch(sess, 0)["options"]) == "blind"
+        for k in sess.trial_indices():
+            m = sess.load_trial_meta(k)
+            assert m["mode"] == "blind" and m["blind_at_s"] == 2.0
+            rec = m["recovery"]
+            assert rec["fired"] and rec["blind"] and rec["t_s"] == pytest.approx(2.0)
+
+    asyncio.run(run())
+
+
 def test_replay_decision_and_recovery_are_shown(tmp_path):
     async def run():
         app = build_app(tmp_path, hooks=scripted_hooks())
