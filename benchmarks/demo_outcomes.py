@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -71,14 +72,25 @@ def record_outcome(root: Path, seed: int, off: tuple[float, float]) -> str:
     return json.loads(_cli(root, *args)).get("demo_outcome", {}).get("label", "?")
 
 
-def template_outcomes(root: Path, name: str, n: int, seed: int, workers: int) -> dict:
-    """Keypoints, the shipped tags and n perturbed replays of session ``name``: outcome counts."""
+def template_outcomes(root: Path, name: str, n: int, seed: int, workers: int,
+                      n_unperturbed: int = 0, seed_unperturbed: int = 3500) -> list[dict]:
+    """Keypoints, the shipped tags and n perturbed replays of session ``name``: outcome counts;
+    then, with ``n_unperturbed``, that many unperturbed replays of the same template on a copy
+    of the session made before any trial (a fresh session's draws, as on a fresh copy)."""
     _cli(root, "keypoints", name, "--k", "7", "--json")
     _cli(root, "tag", name, "4", "lift")
     _cli(root, "tag", name, "5", "carry")
+    if n_unperturbed > 0:
+        shutil.copytree(root / name, root / f"{name}_u")
     out = _cli(root, "trials", name, "--n", str(n), "--seed", str(seed), "--workers",
                str(workers), "--json")
-    return json.loads(out)["counts"]
+    counts = [json.loads(out)["counts"]]
+    if n_unperturbed > 0:
+        out = _cli(root, "trials", f"{name}_u", "--n", str(n_unperturbed), "--seed",
+                   str(seed_unperturbed), "--perturb-mm", "0", "--workers", str(workers),
+                   "--json")
+        counts.append(json.loads(out)["counts"])
+    return counts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,6 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--template-trials", type=int, default=0, metavar="N",
                     help="replay the template of every demonstration that held N times")
     ap.add_argument("--trial-seed", type=int, default=3000, help="batch seed of those replays")
+    ap.add_argument("--unperturbed-trials", type=int, default=0, metavar="M",
+                    help="also replay each such template M times unperturbed (--perturb-mm 0)")
+    ap.add_argument("--unperturbed-seed", type=int, default=3500,
+                    help="batch seed of the unperturbed replays")
     a = ap.parse_args(argv)
     seeds, offs = parse_seeds(a.seeds), parse_offsets(a.offsets_mm)
     replays = {}
@@ -102,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
                 if lab == "S1":
                     replays[(sd, o)] = template_outcomes(Path(tmp), session_name(sd, o),
                                                          a.template_trials, a.trial_seed,
-                                                         a.workers)
+                                                         a.workers, a.unperturbed_trials,
+                                                         a.unperturbed_seed)
     got = dict(zip(jobs, labels))
     print("| taught offset dx,dy mm | " + " | ".join(f"seed {s}" for s in seeds) + " | S1 |")
     print("| --- |" + " --- |" * (len(seeds) + 1))
@@ -115,13 +132,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"Templates of the demonstrations that held, {a.template_trials} perturbed replays "
               f"each (r <= 5 mm, batch seed {a.trial_seed}):")
         print()
-        print("| operator seed | taught offset dx,dy mm | S1 | F1 | F2 | F3 | F4 | X |")
-        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-        for (sd, o), c in replays.items():
-            n = sum(c.values()) or 1
-            print(f"| {sd} | {o[0]:g}, {o[1]:g} | " + " | ".join(
-                f"{100 * c.get(k, 0) / n:.1f} %" for k in ("S1", "F1", "F2", "F3", "F4", "X"))
-                + " |")
+        if a.unperturbed_trials > 0:
+            print(f"and {a.unperturbed_trials} unperturbed replays each (batch seed "
+                  f"{a.unperturbed_seed}):")
+            print()
+        head = "| operator seed | taught offset dx,dy mm | S1 | F1 | F2 | F3 | F4 | X |"
+        if a.unperturbed_trials > 0:
+            head += " unperturbed S1 | F1 | F2 | F3 | F4 | X |"
+        print(head)
+        print("| --- " * head.count(" | ") + "| --- |")
+        for (sd, o), counts in replays.items():
+            cells = []
+            for c in counts:
+                n = sum(c.values()) or 1
+                cells += [f"{100 * c.get(k, 0) / n:.1f} %"
+                          for k in ("S1", "F1", "F2", "F3", "F4", "X")]
+            print(f"| {sd} | {o[0]:g}, {o[1]:g} | " + " | ".join(cells) + " |")
     return 0
 
 

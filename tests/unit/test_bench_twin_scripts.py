@@ -217,3 +217,86 @@ def test_demo_outcomes_replays_the_templates_of_the_demonstrations_that_held(mon
             "--json") == calls[-1]
     assert "| 1 | 0, 0 | 75.0 % | 25.0 % | 0.0 % | 0.0 % | 0.0 % | 0.0 % |" in out
     assert "| 0, 0 | S1 | F1 | 1 of 2 |" in out
+
+
+def test_demo_outcomes_unperturbed_replays_run_on_a_copy_made_before_any_trial(monkeypatch,
+                                                                               capsys):
+    """--unperturbed-trials M: the tagged session is copied before its perturbed batch, and the
+    copy gets M replays with --perturb-mm 0 and the unperturbed seed; both rows are printed."""
+    do = _load("demo_outcomes")
+    monkeypatch.setattr(do, "record_outcome", lambda root, seed, off: "S1")
+    calls = []
+    monkeypatch.setattr(do.shutil, "copytree", lambda a, b: calls.append(("copy", a.name, b.name)))
+
+    def cli(root, *args):
+        calls.append(args)
+        if args[0] == "trials":
+            return ('{"counts": {"S1": 1, "F1": 3}}' if "--perturb-mm" in args
+                    else '{"counts": {"S1": 3, "F1": 1}}')
+        return "{}"
+
+    monkeypatch.setattr(do, "_cli", cli)
+    assert do.main(["--seeds", "1", "--offsets-mm", "0,0", "--template-trials", "4",
+                    "--unperturbed-trials", "2", "--unperturbed-seed", "77",
+                    "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert [c[:2] for c in calls] == [("keypoints", "s1_0_0"), ("tag", "s1_0_0"),
+                                      ("tag", "s1_0_0"), ("copy", "s1_0_0"),
+                                      ("trials", "s1_0_0"), ("trials", "s1_0_0_u")]
+    assert calls[3] == ("copy", "s1_0_0", "s1_0_0_u")
+    assert calls[-1] == ("trials", "s1_0_0_u", "--n", "2", "--seed", "77", "--perturb-mm", "0",
+                         "--workers", "1", "--json")
+    assert ("| 1 | 0, 0 | 75.0 % | 25.0 % | 0.0 % | 0.0 % | 0.0 % | 0.0 % | 25.0 % | 75.0 % |"
+            in out)
+
+
+def _band_table(rows: dict[int, str], dxs=(-1, 0, 1)) -> str:
+    """A calibrate_adaptation.py --band table: rows {dy: 'S1 F1 S1'} at dz 0, plus a dz 8 row
+    that the reader must skip."""
+    head = ("| object | pivot | pitch° | roll° | yaw° | dy mm | dz mm | "
+            + " | ".join(f"dx {d:+d}" for d in dxs) + " |")
+    out = ["2026-12-23, a note line", "", head, "| --- " * (7 + len(dxs)) + "|"]
+    for dy, codes in rows.items():
+        out.append(f"| sphere:60:34 | - | +0 | +0 | +0 | {dy:+d} | +0 | "
+                   + " | ".join(codes.split()) + " |")
+    out.append("| sphere:60:34 | - | +0 | +0 | +0 | +0 | +8 | " + " | ".join(["F4"] * len(dxs))
+               + " |")
+    return "\n".join(out) + "\n"
+
+
+def test_band_map_shares_reads_the_table_and_counts_the_draws_by_nearest_cell(tmp_path, capsys):
+    bms = _load("band_map_shares")
+    p = tmp_path / "map.txt"
+    p.write_text(_band_table({-1: "F1 F1 F1", 0: "F1 S1 F3", 1: "F4 F4 F4"}))
+    cells = bms.load_map(p)
+    assert len(cells) == 9 and cells[(0, 0)] == "S1" and cells[(1, 0)] == "F3"  # dz 8 skipped
+    # a radius of 0.4 mm never leaves the own cell; 20 mm reaches the map's clamped edges
+    assert bms.shares(cells, (0.0, 0.0), radius_mm=0.4, n=500) == {"S1": 100.0}
+    assert bms.shares(cells, (1.0, 0.0), radius_mm=0.4, n=500) == {"F3": 100.0}
+    wide = bms.shares(cells, (0.0, 0.0), radius_mm=20.0, n=4000)
+    assert set(wide) == {"S1", "F1", "F3", "F4"} and abs(sum(wide.values()) - 100.0) < 1e-9
+    assert 40.0 < wide["F4"] < 50.0 and wide["S1"] < 5.0  # dy > 0.5 mm: just under half
+    assert not bms.robust(cells, (0.0, 0.0))  # S1, but none of its neighbours
+    assert bms.main([str(p), "--offsets", "0,0 1,0", "--radius-mm", "0.4", "--n", "200"]) == 0
+    out = capsys.readouterr().out
+    assert "| 0, 0 | S1 | S1 100.0 %, F1 0.0 %" in out and "| 1, 0 | F3 |" in out
+
+
+def test_band_map_shares_robust_search_and_bad_input(tmp_path, capsys):
+    bms = _load("band_map_shares")
+    p = tmp_path / "map.txt"
+    p.write_text(_band_table({-1: "F1 S1 F1", 0: "S1 S1 S1", 1: "F1 F1 F1"}))
+    cells = bms.load_map(p)
+    assert bms.robust(cells, (0.0, 0.0))        # S1 with three S1 neighbours of four
+    assert bms.robust(cells, (0.4, -0.4))       # the same cell
+    assert not bms.robust(cells, (0.5, 0.0))    # (1, 0): S1, but only one S1 neighbour
+    bad = tmp_path / "bad.txt"
+    bad.write_text(_band_table({0: "S1 S9 S1"}))
+    assert bms.main([str(bad)]) == 2
+    assert f"{bad}:5: outcome 'S9'" in capsys.readouterr().err
+    empty = tmp_path / "empty.txt"
+    empty.write_text("nothing here\n")
+    assert bms.main([str(empty)]) == 2
+    assert "no band-map rows" in capsys.readouterr().err
+    assert bms.main([str(p), "--offsets", "1"]) == 2
+    assert "--offsets: '1' is not DX,DY" in capsys.readouterr().err
