@@ -2,7 +2,10 @@
 # Open-loop outcomes of the shipped template (sessions/sample) under what-if changes, through the
 # CLI: the demonstration taught a few mm further along x, and/or the thumb base moved along tool
 # x. For each variant: 150 trials with the paper's 5 mm perturbation and 100 unperturbed
-# (`--perturb-mm 0`), both with batch seed SEED (default 3000), on fresh copies of sessions/sample.
+# (`--perturb-mm 0`), with batch seeds SEED (default 3000) and USEED (default SEED), on fresh
+# copies of sessions/sample; with K set, the copies' keypoints are first picked again with
+# `teachtool keypoints --k K` (the suggested classes; the shipped template is K=7 with the same
+# classes).
 #
 #   benchmarks/template_variants.sh "0 +1 +2 -1 0@44 -1@44"     # ~80 s per variant, 2 cores
 #
@@ -13,7 +16,9 @@
 # thumb base's tool x (and z; committed: 39.6, -29.6 mm) in a scratch git worktree of HEAD,
 # leaving this checkout untouched; FLEX_DEG is added to every rest angle of the index and middle
 # fingers (+: more flexed; committed 0, 65, 60 degrees) in such a worktree; JITTER_DEG replaces
-# the posture variation's half width (HandParams.rest_jitter_rad, committed 2 degrees). Why: the tuning
+# the posture variation's half width (HandParams.rest_jitter_rad, committed 2 degrees); SCENE_SED
+# (a sed script) is applied to every variant's scene.py, e.g.
+# SCENE_SED='s/recess_ring_radius_m: float = 0.008/recess_ring_radius_m: float = 0.006/'. Why: the tuning
 # replay (tune_twin.py) and the template do not respond alike, so a change meant for the shipped
 # figures is measured on the template. Do not edit while it runs.
 set -euo pipefail
@@ -22,6 +27,9 @@ ROOT=$(pwd)
 VARIANTS=${1:-"0 +1 +2"}
 W=${WORKERS:-2}
 SEED=${SEED:-3000}
+USEED=${USEED:-$SEED}  # batch seed of the unperturbed replays
+K=${K:-}  # keypoints --k K on every copy before its trials (empty: the shipped template's 7)
+SCENE_SED=${SCENE_SED:-}  # a sed script applied to scene.py in every variant's worktree
 TMP=$(mktemp -d)
 cleanup() {
   for wt in "$TMP"/wt_*; do [ -d "$wt" ] && git -C "$ROOT" worktree remove --force "$wt"; done
@@ -46,7 +54,7 @@ for v in $VARIANTS; do
   shift_mm=${rest%@*}
   thumb=""; [ "$rest" != "$shift_mm" ] && thumb=${rest#*@}
   src=$ROOT
-  if [ -n "$thumb$flex$jit" ]; then
+  if [ -n "$thumb$flex$jit$SCENE_SED" ]; then
     src="$TMP/wt_$(echo "t${thumb}f${flex}j${jit}" | tr '+.,-' 'pdcm')"
     if [ ! -d "$src" ]; then
       git -C "$ROOT" worktree add --detach -q "$src" HEAD
@@ -71,6 +79,13 @@ if jit:
     s = s.replace(old, f"rest_jitter_rad: float = {float(jit)!r} * DEG")
 open(p, "w").write(s)
 PY
+      if [ -n "$SCENE_SED" ]; then
+        cp "$src/teachtool/rig/twin/scene.py" "$TMP/scene.before"
+        sed -i "$SCENE_SED" "$src/teachtool/rig/twin/scene.py"
+        if cmp -s "$TMP/scene.before" "$src/teachtool/rig/twin/scene.py"; then
+          echo "SCENE_SED changed nothing in scene.py: $SCENE_SED" >&2; exit 2
+        fi
+      fi
     fi
   fi
   for kind in p u; do
@@ -94,11 +109,15 @@ for ln in lines[1:]:
     out.append(ln)
 open(p, "w").write("".join(out))
 PY
-    args=(--n 150); [ $kind = u ] && args=(--n 100 --perturb-mm 0)
+    if [ -n "$K" ]; then
+      (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" keypoints "$name" \
+        --k "$K" --json) > /dev/null
+    fi
+    args=(--n 150 --seed "$SEED"); [ $kind = u ] && args=(--n 100 --seed "$USEED" --perturb-mm 0)
     # Run from outside the checkout so that PYTHONPATH, not the current directory, says which
     # teachtool is imported (python -m puts the current directory first).
     (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" trials "$name" \
-      --seed "$SEED" --workers "$W" "${args[@]}") > "$TMP/$name.txt" 2>&1
+      --workers "$W" "${args[@]}") > "$TMP/$name.txt" 2>&1
   done
   tag=$(echo "$v" | tr '+.@,%^-' 'pdacfjm')
   echo "| $v | $(counts "$TMP/p_$tag.txt") | $(counts "$TMP/u_$tag.txt") |"
