@@ -69,6 +69,21 @@ async def set_replay(pilot, app, trials="5", radius="5", seed="0", warmup="30"):
     await pilot.pause()
 
 
+async def open_replay(pilot, app, trials="5", model_key=None):
+    """The Replay screen with the batch set up (set_replay) and, with model_key, the model at
+    that place in the model dialog picked (1: none, 2: the first model file)."""
+    await pilot.press("4")
+    await pilot.pause()
+    scr = app.screen
+    await set_replay(pilot, app, trials=trials)
+    if model_key is not None:
+        await pilot.press("m")
+        await pilot.pause()
+        await pilot.press(model_key)
+        await pilot.pause()
+    return scr
+
+
 # --------------------------------------------------------------------------- replay
 
 
@@ -76,15 +91,8 @@ def test_replay_five_trials_with_model_and_recovery(tmp_path, tiny_model):
     async def run():
         app = build_app(tmp_path, models=tiny_model.parent)
         async with app.run_test(size=(100, 30)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
+            scr = await open_replay(pilot, app, model_key="2")  # 2: the tiny model
             assert scr.MODE == "replay"
-            await set_replay(pilot, app)
-            await pilot.press("m")
-            await pilot.pause()
-            await pilot.press("2")  # 1: none, 2: the tiny model
-            await pilot.pause()
             assert scr.setup.model_path == str(tiny_model)
             assert scr.setup.mode == "recover"  # picking a model turns prediction on
             await pilot.press("g")
@@ -132,14 +140,7 @@ def test_replay_screen_runs_a_batch_of_blind_controls(tmp_path, tiny_model, monk
     async def run():
         app = build_app(tmp_path, models=tiny_model.parent)
         async with app.run_test(size=(100, 30)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
-            await set_replay(pilot, app, trials="3")
-            await pilot.press("m")
-            await pilot.pause()
-            await pilot.press("2")  # the tiny model
-            await pilot.pause()
+            scr = await open_replay(pilot, app, trials="3", model_key="2")  # the tiny model
             await pilot.press("o")
             await pilot.pause()
             await pilot.press(str(list(MODE_TEXT).index("blind") + 1))
@@ -165,10 +166,7 @@ def test_replay_decision_and_recovery_are_shown(tmp_path):
     async def run():
         app = build_app(tmp_path, hooks=scripted_hooks())
         async with app.run_test(size=(100, 30)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
-            await set_replay(pilot, app, trials="2")
+            scr = await open_replay(pilot, app, trials="2")
             scr.setup.model_path = "scripted"  # the hook factory ignores the path
             scr.setup.mode = "alternate"
             await pilot.press("g")
@@ -196,10 +194,7 @@ def test_stop_key_halts_at_once_and_keeps_finished_trials(tmp_path):
         factory = replay_factory(pace_s=0.004)  # lets the UI run between samples
         app = build_app(tmp_path, replay_rig=factory)
         async with app.run_test(size=(80, 24)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
-            await set_replay(pilot, app, trials="20")
+            scr = await open_replay(pilot, app, trials="20")
             await pilot.press("g")
             await wait_for(pilot, lambda: scr.runner is not None
                            and len(scr.runner.live().finished) >= 1
@@ -228,10 +223,7 @@ def test_hangup_stops_the_replay_and_keeps_trials(tmp_path):
         factory = replay_factory(pace_s=0.004)  # lets the UI run between samples
         app = build_app(tmp_path, replay_rig=factory)
         async with app.run_test(size=(80, 24)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
-            await set_replay(pilot, app, trials="20")
+            scr = await open_replay(pilot, app, trials="20")
             await pilot.press("g")
             await wait_for(pilot, lambda: scr.runner is not None
                            and len(scr.runner.live().finished) >= 1)
@@ -249,10 +241,7 @@ def test_real_rig_asks_before_the_first_motion(tmp_path):
         app = build_app(tmp_path, rig="ur5:10.0.0.2", skin="serial:/dev/null",
                         replay_rig=replay_factory(kind="ur5:10.0.0.2+serial:/dev/null"))
         async with app.run_test(size=(80, 24)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
-            await set_replay(pilot, app, trials="1")
+            scr = await open_replay(pilot, app, trials="1")
             await pilot.press("g")
             await pilot.pause()
             assert "AskDialog" in type(app.screen).__name__
@@ -641,10 +630,7 @@ def test_stop_key_works_from_another_screen(tmp_path):
         factory = replay_factory(pace_s=0.004)  # lets the UI run between samples
         app = build_app(tmp_path, replay_rig=factory)
         async with app.run_test(size=(80, 24)) as pilot:
-            await pilot.press("4")
-            await pilot.pause()
-            scr = app.screen
-            await set_replay(pilot, app, trials="20")
+            scr = await open_replay(pilot, app, trials="20")
             await pilot.press("g")
             await wait_for(pilot, lambda: scr.runner is not None
                            and scr.runner.live().sample > 5)
