@@ -14,8 +14,10 @@ MODE_TEXT = {
     "predict": "predict only (baseline: never intervenes)",
     "recover": "predict and recover (intervention)",
     "alternate": "alternate baseline / intervention",
-    "alternate-blind": "baseline / intervention / blind control (recovery at 7 s regardless)",
-    "blind": "blind control only (recovery at 7 s regardless; pairs with a recover batch)",
+    "alternate-blind": "baseline / intervention / blind control (recovery at the blind time, "
+                       "7 s unless set, regardless)",
+    "blind": "blind control only (recovery at the blind time regardless; pairs with a recover "
+             "batch)",
 }
 
 

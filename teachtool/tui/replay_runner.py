@@ -42,6 +42,8 @@ class ReplaySetup:
     warmup_samples: samples before any decision (None: the filter's default, 70).
     decision_rule: how Z becomes a decision, "lab" (the default) or "paper"
         (``predict.decision``; ``teachtool trials --decision-rule``).
+    blind_at_s: when a blind control's recovery starts, trajectory time in s (the modes with
+        blind controls; ``teachtool trials --blind-at``).
     """
 
     object_spec: str = "sphere:60:34"
@@ -53,6 +55,7 @@ class ReplaySetup:
     warmup_samples: int | None = None
     recovery: object | None = None  # teachtool.recovery.RecoveryConfig; None: its defaults
     decision_rule: str = "lab"
+    blind_at_s: float = 7.0
 
     def validate(self, limits=None) -> None:
         """Refuse a setup that cannot run: the perturbation radius is checked against
@@ -81,6 +84,7 @@ class ReplaySetup:
         if self.decision_rule not in RULES:
             raise UserError(f"decision rule: expected one of {', '.join(RULES)} "
                             f"(got {self.decision_rule!r})")
+        self.blind_at_s = ranges.BLIND_AT_S.check(self.blind_at_s, "blind control's time")
         (limits or DEFAULT_LIMITS).check_perturbation(r / 1000.0)
         if self.mode in ("recover", "alternate", "alternate-blind", "blind") \
                 and self.recovery is not None:
@@ -273,7 +277,7 @@ class ReplayRunner:
                               model_path=st.model_path if st.mode != "open-loop" else None,
                               recovery=st.recovery or RecoveryConfig(),
                               warmup_samples=st.warmup_samples,
-                              decision_rule=st.decision_rule)
+                              decision_rule=st.decision_rule, blind_at_s=st.blind_at_s)
             # The batch starts after the session's trials, so that its draws are new ones.
             options = self.batch_options(first_number=len(self.session.trial_indices()),
                                          adapted=bool(pi.get("adapted", True)),

@@ -151,6 +151,8 @@ class ReplayScreen(TeachtoolScreen):
                  f"{st.seed} · model {model} · {st.mode} · {self._rig_label()}")
         if st.model_path and st.decision_rule != "lab":  # the default is not repeated
             t.append(f" · decision rule {st.decision_rule}")
+        if st.mode in ("alternate-blind", "blind"):
+            t.append(f" · blind at {st.blind_at_s:g} s")
         self.query_one("#replay-setup", Static).update(t)
 
     def _rig_label(self) -> str:
@@ -314,8 +316,11 @@ class ReplayScreen(TeachtoolScreen):
                 seed = ranges.SEED.parse(ans["seed"], "batch seed")
                 warm = ranges.WARMUP_SAMPLES.parse(ans["warmup"], "warm-up samples") \
                     if ans.get("warmup") else None
+                blind = ranges.BLIND_AT_S.parse(ans["blind"], "blind control's time") \
+                    if ans.get("blind") else 7.0
                 new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, st.recovery,
-                                  decision_rule=(ans.get("rule") or "lab").strip().lower())
+                                  decision_rule=(ans.get("rule") or "lab").strip().lower(),
+                                  blind_at_s=blind)
                 new.validate(self.settings.safety_limits())
                 self.setup = new
             self._refresh_setup()
@@ -329,6 +334,8 @@ class ReplayScreen(TeachtoolScreen):
              "" if st.warmup_samples is None else str(st.warmup_samples)),
             ("rule", "decision rule: lab (the lab code's) or paper (eq. 5 as printed)",
              st.decision_rule),
+            ("blind", "blind control's recovery at (s of trajectory; blank: 7)",
+             f"{st.blind_at_s:g}"),
         ]), done)
 
     def action_model(self) -> None:

@@ -58,24 +58,24 @@ def build_app(tmp_path, models=None, hooks=None, replay_rig=None, **kw):
                     replay_hook_factory=hooks, models_dir=models)
 
 
-async def set_replay(pilot, app, trials="5", radius="5", seed="0", warmup="30"):
+async def set_replay(pilot, app, trials="5", radius="5", seed="0", warmup="30", blind=None):
     await pilot.press("e")
     await pilot.pause()
     dlg = app.screen
-    for key, val in (("radius", radius), ("trials", trials), ("seed", seed),
-                     ("warmup", warmup)):
+    fields = [("radius", radius), ("trials", trials), ("seed", seed), ("warmup", warmup)]
+    for key, val in fields + ([("blind", blind)] if blind is not None else []):
         dlg.query_one(f"#f-{key}").value = val
     await pilot.press("ctrl+s")
     await pilot.pause()
 
 
-async def open_replay(pilot, app, trials="5", model_key=None):
+async def open_replay(pilot, app, trials="5", model_key=None, blind=None):
     """The Replay screen with the batch set up (set_replay) and, with model_key, the model at
     that place in the model dialog picked (1: none, 2: the first model file)."""
     await pilot.press("4")
     await pilot.pause()
     scr = app.screen
-    await set_replay(pilot, app, trials=trials)
+    await set_replay(pilot, app, trials=trials, blind=blind)
     if model_key is not None:
         await pilot.press("m")
         await pilot.pause()
@@ -123,24 +123,18 @@ def test_replay_five_trials_with_model_and_recovery(tmp_path, tiny_model):
     asyncio.run(run())
 
 
-def test_replay_screen_runs_a_batch_of_blind_controls(tmp_path, tiny_model, monkeypatch):
+def test_replay_screen_runs_a_batch_of_blind_controls(tmp_path, tiny_model):
     """o on the Replay screen, "blind": every trial is a blind control (the recovery at the
     blind time whatever the prediction), recorded as a blind batch that --resume can finish.
-    The fake session's release begins before 7 s, so the blind time is moved to 2 s here."""
-    import dataclasses
-    import functools
-
-    from teachtool import batches, experiment
+    The fake session's release begins before 7 s, so the blind time is set to 2 s here."""
+    from teachtool import batches
     from teachtool.tui.replay_render import MODE_TEXT
-
-    monkeypatch.setattr(experiment, "BatchConfig",
-                        functools.partial(experiment.BatchConfig, blind_at_s=2.0))
-    assert dataclasses.is_dataclass(experiment.BatchConfig.func)
 
     async def run():
         app = build_app(tmp_path, models=tiny_model.parent)
         async with app.run_test(size=(100, 30)) as pilot:
-            scr = await open_replay(pilot, app, trials="3", model_key="2")  # the tiny model
+            scr = await open_replay(pilot, app, trials="3", model_key="2",  # the tiny model
+                                    blind="2")
             await pilot.press("o")
             await pilot.pause()
             await pilot.press(str(list(MODE_TEXT).index("blind") + 1))

@@ -57,6 +57,8 @@ REPLAY_CASES = [
     ({"seed": "1.5"}, "batch seed: must be a whole number"),
     ({"warmup": "-5"}, "warm-up samples: must be a whole number in [0, 10000] samples (got -5)"),
     ({"rule": "matlab"}, "decision rule: expected one of lab, paper (got 'matlab')"),
+    ({"blind": "61"}, "blind control's time: must be a finite number in [0, 60] s (got 61)"),
+    ({"blind": "soon"}, "blind control's time: must be a finite number in [0, 60] s (got 'soon')"),
 ]
 
 
@@ -109,6 +111,7 @@ def test_training_settings_refuse_out_of_range_numbers(tmp_path, values, message
     ("perturb_mm", float("nan"), "perturbation radius: must be a finite number in [0, 100] mm"),
     ("seed", -1, "batch seed: must be a whole number"),
     ("warmup_samples", -2, "warm-up samples: must be a whole number"),
+    ("blind_at_s", float("inf"), "blind control's time: must be a finite number in [0, 60] s"),
 ])
 def test_replay_setup_validate_uses_the_same_ranges(field, value, message):
     """Every front end builds a ReplaySetup: its validate() applies the ranges too."""
@@ -180,3 +183,42 @@ def test_replay_settings_take_the_decision_rule_and_the_batch_records_it(tmp_pat
     assert {sess.load_trial_meta(i)["decision_rule"] for i in sess.trial_indices()} == {"paper"}
     rec = tomllib.loads((sess.path / "batches" / "0.toml").read_text())
     assert rec["options"]["decision_rule"] == "paper"
+
+
+def test_replay_settings_take_the_blind_time_and_the_batch_records_it(tmp_path):
+    """The blind control's time typed in the Replay settings reaches the trials and the batch
+    record (what --resume reruns), and the setup line shows it in the modes with blind
+    controls; a blank field is the default 7 s."""
+    import tomllib
+
+    from teachtool.session import Session
+    from teachtool.tui.replay_runner import ReplayRunner
+
+    from fakes import scripted_hooks
+
+    async def run():
+        app = build_app(tmp_path)
+        async with app.run_test(size=(100, 30)) as pilot:
+            scr = await to_replay(pilot, app)
+            assert scr.setup.blind_at_s == 7.0
+            await fill(pilot, app, {"blind": "2.5"})
+            assert scr.setup.blind_at_s == 2.5
+            line = lambda: str(scr.query_one("#replay-setup").render())  # noqa: E731
+            assert "blind at" not in line()  # open loop: no blind controls
+            scr.setup.model_path, scr.setup.mode = "scripted", "blind"
+            scr._refresh_setup()
+            await pilot.pause()
+            assert "blind at 2.5 s" in line()
+            await fill(pilot, app, {"blind": ""})
+            assert scr.setup.blind_at_s == 7.0
+
+    asyncio.run(run())
+    sess = make_session(tmp_path / "other")
+    r = ReplayRunner(sess, ReplaySetup(n_trials=2, mode="blind", model_path="scripted",
+                                       blind_at_s=1.5),
+                     replay_factory(), hook_factory=scripted_hooks())
+    assert r.run()["done"] == 2
+    sess = Session.open(sess.path)
+    rec = tomllib.loads((sess.path / "batches" / "0.toml").read_text())
+    assert rec["options"]["blind_at"] == 1.5
+    # (the trials' own blind recovery at that time: test_tui_experiment's blind-mode test)
