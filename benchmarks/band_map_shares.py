@@ -16,10 +16,10 @@ taught poses are worth replaying through the CLI. It leaves out what the map doe
     python benchmarks/band_map_shares.py map.txt --offsets "0,0 0,2.5"
     python benchmarks/band_map_shares.py map.txt --search
 
-``--search``: every taught offset on a 0.5 mm grid whose own cell is S1 and at least three of
-its four 1 mm neighbours too (a grasp that a small posture change does not flip), ranked by F1
-share among those with S1 between 20 and 45 %: where issue 10's open-loop targets could be met
-on that twin, as far as the map can tell.
+``--search``: every taught offset on a 0.5 mm grid whose draws all land on the map, whose own
+cell is S1 and at least three of its four 1 mm neighbours too (a grasp that a small posture
+change does not flip), ranked by F1 share among those with S1 between 20 and 45 %: where issue
+10's open-loop targets could be met on that twin, as far as the map can tell.
 """
 
 from __future__ import annotations
@@ -49,6 +49,10 @@ def load_map(path: Path, obj: str | None = None) -> dict[tuple[int, int], str]:
                 dxs = [int(h.split()[1]) for h in head if h.startswith("dx ")]
             except (IndexError, ValueError):
                 raise ValueError(f"{path}:{n}: a dx column that is not 'dx <mm>'") from None
+            missing = [c for c in ("dy mm", "dz mm") if c not in cols]
+            if missing or not dxs:
+                raise ValueError(f"{path}:{n}: a band-map header needs 'dy mm', 'dz mm' and "
+                                 f"'dx <mm>' columns (missing: {', '.join(missing) or 'dx'})")
             continue
         if dxs is None or not line.startswith("| ") or line.startswith("| ---"):
             continue
@@ -84,6 +88,17 @@ def shares(cells: dict[tuple[int, int], str], offset_mm: tuple[float, float],
         cy = min(ys, key=lambda v: abs(v - y))
         count[cells[(cx, cy)]] += 1
     return {c: 100.0 * count[c] / n for c in CODES if count[c]}
+
+
+def covers(cells: dict[tuple[int, int], str], offset_mm: tuple[float, float],
+           radius_mm: float) -> bool:
+    """Every draw about the offset lands inside the map (half a cell beyond its outer cells):
+    elsewhere the clamped edge cells would stand in for cells nobody measured."""
+    xs = [k[0] for k in cells]
+    ys = [k[1] for k in cells]
+    x, y = offset_mm
+    return (min(xs) - 0.5 <= x - radius_mm and x + radius_mm <= max(xs) + 0.5
+            and min(ys) - 0.5 <= y - radius_mm and y + radius_mm <= max(ys) + 0.5)
 
 
 def _cell(v: float) -> int:
@@ -127,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
         for i in range(2 * min(xs), 2 * max(xs) + 1):
             for j in range(2 * min(ys), 2 * max(ys) + 1):
                 off = (i / 2, j / 2)
-                if robust(cells, off):
+                if covers(cells, off, a.radius_mm) and robust(cells, off):
                     s = shares(cells, off, a.radius_mm, n=max(1000, a.n // 5))
                     if 20.0 <= s.get("S1", 0.0) <= 45.0:
                         found.append((s.get("F1", 0.0), off, s))
@@ -135,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
         for _, off, s in found[:10]:
             print(f"| {off[0]:g}, {off[1]:g} | S1 (robust) | {_fmt(s)} |")
         if not found:
-            print("| (none) | | no robust S1 offset with S1 between 20 and 45 % |")
+            print("| (none) | | no robust S1 offset with S1 between 20 and 45 % whose draws "
+                  "stay on the map |")
         return 0
     for text in a.offsets.split():
         try:
@@ -147,8 +163,9 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         s = shares(cells, off, a.radius_mm, a.n)
         own = cells.get((_cell(off[0]), _cell(off[1])), "?")
-        print(f"| {off[0]:g}, {off[1]:g} | {own}{' (robust)' if robust(cells, off) else ''} "
-              f"| {_fmt(s)} |")
+        own += " (robust)" if robust(cells, off) else ""
+        own += "" if covers(cells, off, a.radius_mm) else " (draws off the map: edge cells used)"
+        print(f"| {off[0]:g}, {off[1]:g} | {own} | {_fmt(s)} |")
     return 0
 
 

@@ -20,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from teachtool.errors import UserError
+from teachtool.ranges import BLIND_AT_DEFAULT_S
 from teachtool.predict.decision import DEFAULT_RULE  # numpy only
 from teachtool.recovery import RecoveryConfig
 from teachtool.replay import (
@@ -115,7 +116,7 @@ class BatchConfig:
     operator: str | None = None
     #: Blind control group: trajectory time (s) at which the recovery is applied regardless of
     #: the prediction (the decision filter's first possible decision, 7.0 s, by default).
-    blind_at_s: float = 7.0
+    blind_at_s: float = BLIND_AT_DEFAULT_S
     #: The batch record (``teachtool.batches``) the trials belong to, kept in each trial.toml
     #: as ``batch`` (None: not recorded, e.g. trials run directly by a test).
     batch: int | None = None

@@ -153,6 +153,10 @@ RECOVER_STEP_MM = Range(-20.0, 20.0, "mm")
 RECOVER_STEPS = Range(1, 50, "samples", integer=True)
 #: When the blind control group's recovery starts, trajectory time (trials last about 25 s).
 BLIND_AT_S = Range(0.0, 60.0, "s")
+#: Its default (s): near the gated group's failure decisions (mean 7.1-7.2 s on the twin,
+#: BENCHMARKS.md "Shipped model"), so blind and gated recoveries start alike; every front end
+#: (trials --blind-at, the Replay settings, BatchConfig) starts from it.
+BLIND_AT_DEFAULT_S = 7.0
 #: Segments of a keypoint proposal (the paper: 7); the demonstration's length bounds it too.
 K_SEGMENTS = Range(1, 1000, integer=True)
 #: Interpolation tolerances of the automatic keypoint proposal.

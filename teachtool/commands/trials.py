@@ -58,7 +58,8 @@ def register(sub) -> None:
                         "prediction (needs --predict). A --recover batch and a --blind batch "
                         "with one --seed replay every draw both ways, and 'report GATED "
                         "--compare BLIND' pairs them by draw")
-    p.add_argument("--blind-at", type=number(ranges.BLIND_AT_S), default=7.0, metavar="S",
+    p.add_argument("--blind-at", type=number(ranges.BLIND_AT_S),
+                   default=ranges.BLIND_AT_DEFAULT_S, metavar="S",
                    help="trajectory time (s) at which the blind control group's recovery starts")
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
                    type=numbers(ranges.RECOVER_STEP_MM, (2, 3), "DX,DY[,DZ]", "2,0"),

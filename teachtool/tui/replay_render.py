@@ -7,6 +7,8 @@ import math
 
 from rich.text import Text
 
+from teachtool.ranges import BLIND_AT_DEFAULT_S
+
 from teachtool.tui.replay_runner import ReplayLive, TrialLine, group_rates
 
 MODE_TEXT = {
@@ -15,7 +17,7 @@ MODE_TEXT = {
     "recover": "predict and recover (intervention)",
     "alternate": "alternate baseline / intervention",
     "alternate-blind": "baseline / intervention / blind control (recovery at the blind time, "
-                       "7 s unless set, regardless)",
+                       f"{BLIND_AT_DEFAULT_S:g} s unless set, regardless)",
     "blind": "blind control only (recovery at the blind time regardless; pairs with a recover "
              "batch)",
 }

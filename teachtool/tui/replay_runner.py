@@ -24,6 +24,8 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
+from teachtool.ranges import BLIND_AT_DEFAULT_S
+
 log = logging.getLogger("teachtool.tui")
 
 #: How long a stop waits for the replay thread to finish its trial file (s).
@@ -55,7 +57,7 @@ class ReplaySetup:
     warmup_samples: int | None = None
     recovery: object | None = None  # teachtool.recovery.RecoveryConfig; None: its defaults
     decision_rule: str = "lab"
-    blind_at_s: float = 7.0
+    blind_at_s: float = BLIND_AT_DEFAULT_S
 
     def validate(self, limits=None) -> None:
         """Refuse a setup that cannot run: the perturbation radius is checked against
@@ -331,7 +333,7 @@ class ReplayRunner:
         return self._finish(err)
 
     def batch_options(self, first_number: int = 0, adapted: bool = True,
-                      blind_at_s: float = 7.0) -> dict:
+                      blind_at_s: float = BLIND_AT_DEFAULT_S) -> dict:
         """The batch's record (``teachtool.batches.RECORDED_OPTIONS``, the names of the
         ``teachtool trials`` options), from the setup and the rig: what ``--resume`` needs to
         run the rest of the batch with the same draws."""

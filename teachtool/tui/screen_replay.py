@@ -300,12 +300,13 @@ class ReplayScreen(TeachtoolScreen):
     def action_edit(self) -> None:
         if self._busy():
             return
+        from teachtool import ranges
+
         st = self._ensure_setup()
 
         def done(ans: dict | None) -> None:
             if not ans:
                 return
-            from teachtool import ranges
             from teachtool.types import ObjectSpec
 
             with self.guard("replay settings"):
@@ -317,7 +318,7 @@ class ReplayScreen(TeachtoolScreen):
                 warm = ranges.WARMUP_SAMPLES.parse(ans["warmup"], "warm-up samples") \
                     if ans.get("warmup") else None
                 blind = ranges.BLIND_AT_S.parse(ans["blind"], "blind control's time") \
-                    if ans.get("blind") else 7.0
+                    if ans.get("blind") else ranges.BLIND_AT_DEFAULT_S
                 new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, st.recovery,
                                   decision_rule=(ans.get("rule") or "lab").strip().lower(),
                                   blind_at_s=blind)
@@ -334,7 +335,8 @@ class ReplayScreen(TeachtoolScreen):
              "" if st.warmup_samples is None else str(st.warmup_samples)),
             ("rule", "decision rule: lab (the lab code's) or paper (eq. 5 as printed)",
              st.decision_rule),
-            ("blind", "blind control's recovery at (s of trajectory; blank: 7)",
+            ("blind", "blind control's recovery at (s of trajectory; blank: "
+                      f"{ranges.BLIND_AT_DEFAULT_S:g})",
              f"{st.blind_at_s:g}"),
         ]), done)
 

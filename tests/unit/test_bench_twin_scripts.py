@@ -300,3 +300,26 @@ def test_band_map_shares_robust_search_and_bad_input(tmp_path, capsys):
     assert "no band-map rows" in capsys.readouterr().err
     assert bms.main([str(p), "--offsets", "1"]) == 2
     assert "--offsets: '1' is not DX,DY" in capsys.readouterr().err
+
+
+def test_band_map_shares_search_keeps_only_offsets_whose_draws_stay_on_the_map(tmp_path,
+                                                                                capsys):
+    """A 9 × 3 map: an offset 2 mm from its y edge with R 5 mm would read the clamped edge
+    cells for most draws, so --search skips it, and --offsets marks it."""
+    bms = _load("band_map_shares")
+    p = tmp_path / "map.txt"
+    dxs = tuple(range(-4, 5))
+    p.write_text(_band_table({-1: " ".join(["F1"] * 9), 0: " ".join(["S1"] * 9),
+                              1: " ".join(["F1"] * 9)}, dxs=dxs))
+    cells = bms.load_map(p)
+    assert bms.covers(cells, (0.0, 0.0), radius_mm=1.5)
+    assert not bms.covers(cells, (0.0, 0.0), radius_mm=1.6)   # y spans -1.5..+1.5 mm
+    assert not bms.covers(cells, (3.5, 0.0), radius_mm=1.5)   # x spans -4.5..+4.5 mm
+    assert bms.main([str(p), "--search", "--radius-mm", "5", "--n", "1000"]) == 0
+    assert "| (none) |" in capsys.readouterr().out
+    assert bms.main([str(p), "--offsets", "0,0", "--radius-mm", "5", "--n", "100"]) == 0
+    assert "draws off the map" in capsys.readouterr().out
+    bad = tmp_path / "nohead.txt"
+    bad.write_text(_band_table({0: "S1 S1 S1"}).replace("| dz mm |", "| height |"))
+    assert bms.main([str(bad)]) == 2
+    assert "needs 'dy mm', 'dz mm'" in capsys.readouterr().err
