@@ -62,7 +62,9 @@ print(f"seed {sys.argv[2]}, rule {sys.argv[3]}: baseline {rate('baseline')}, int
       f"p one-sided {sr['p_one_sided']:.2g}), blind {rate('blind')}; gated vs blind p one-sided "
       f"{sr['gated_vs_blind']['p_one_sided']:.2g}; modes {modes}; mean failure decision "
       + ", ".join(f"{k} {v['mean_s']:.2f} s" for k, v in mf.items())
-      + f"; {ef.get('n', 0)} earliest failure decisions: {ef.get('succeeded', '?')} succeeded")
+      + f"; {ef.get('n', 0)} earliest failure decisions: {ef.get('succeeded', '?')} succeeded"
+      + (f" (expected at the rate of the {ef['tie']['decided']} tied at {ef['tie']['at_t_s']:.1f} s:"
+         f" {ef['tie']['succeeded']} succeeded)" if ef.get("tie") else ""))
 PY
 done
 names=""

@@ -151,6 +151,10 @@ DEMO_OFFSET_MM = Range(-10.0, 10.0, "mm")
 RECOVER_STEP_MM = Range(-20.0, 20.0, "mm")
 #: Ramp-in steps of the recovery shift (``RecoveryConfig.validate`` allows 1..50).
 RECOVER_STEPS = Range(1, 50, "samples", integer=True)
+#: Seconds over which the recovery shift returns to zero before the release (the carry lasts
+#: ~3 s on the shipped template; a ramp that does not fit before the release starts at the
+#: ramp-in's end).
+RECOVER_RAMP_OUT_S = Range(0.0, 10.0, "s")
 #: When the blind control group's recovery starts, trajectory time (trials last about 25 s).
 BLIND_AT_S = Range(0.0, 60.0, "s")
 #: Its default (s): near the gated group's failure decisions (mean 7.1-7.2 s on the twin,

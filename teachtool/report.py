@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from teachtool.report_decisions import (  # noqa: F401 (re-exported: the report's API)
-    PRED_NAMES, decision_rules, decision_times, earliest_failure_decisions, prediction_accuracy,
-    recovery_by_decision_time,
+    PRED_NAMES, decision_rules, decision_times, earliest_failure_decisions, earliest_failure_text,
+    prediction_accuracy, recovery_by_decision_time,
 )
 from teachtool.types import is_success
 
@@ -488,8 +488,7 @@ def render_text(rep: dict) -> str:
             for group, m in mf.items()))
     ef = rep.get("earliest_failure_decisions")
     if ef:
-        lines.append(f"The {ef['n']} earliest failure decisions of the intervention group (by "
-                     f"{ef['by_t_s']:.1f} s): {ef['succeeded']} ended in success (paper: 34 of 35)")
+        lines.append(earliest_failure_text(ef))
     if mf or ef:
         lines.append("")
     rec = rep["recovery_by_decision_time"]

@@ -56,14 +56,48 @@ def decision_rules(rows: list) -> dict[str, int]:
 
 def earliest_failure_decisions(rows: list, n: int = 35) -> dict | None:
     """Of the ``n`` earliest failure decisions in the intervention group, how many ended in
-    success (paper: at 7.8 s, 35 failures identified, 34 of them successful outcomes)."""
+    success (paper: at 7.8 s, 35 failures identified, 34 of them successful outcomes).
+
+    When the n-th earliest decision is tied in time with later-listed ones (on the twin most
+    failures are decided at the end of the decision warm-up, all at one sample), no n of them
+    come first: taking the first n in trial order would make the count depend on the trial
+    order. Then ``tie`` gives the whole tied group (``at_t_s``, ``decided``, ``succeeded``, and
+    ``before``/``succeeded_before`` for the decisions ahead of it), and ``succeeded`` is the
+    count expected of n drawn from it: the decisions before the tie plus the rest at the tied
+    group's rate (a float, one decimal)."""
     fails = sorted((r for r in rows if r.group == "intervention" and r.decision == 1
                     and r.decision_t_s is not None and r.label), key=lambda r: r.decision_t_s)
     if not fails:
         return None
     first = fails[:n]
-    return {"n": len(first), "by_t_s": float(first[-1].decision_t_s),
-            "succeeded": sum(is_success(r.label) for r in first)}
+    cut = first[-1].decision_t_s
+    out = {"n": len(first), "by_t_s": float(cut),
+           "succeeded": sum(is_success(r.label) for r in first), "tie": None}
+    tied = [r for r in fails if r.decision_t_s == cut]
+    before = [r for r in fails if r.decision_t_s < cut]
+    if len(before) + len(tied) > len(first):
+        s_tied = sum(is_success(r.label) for r in tied)
+        s_before = sum(is_success(r.label) for r in before)
+        out["tie"] = {"at_t_s": float(cut), "decided": len(tied), "succeeded": s_tied,
+                      "before": len(before), "succeeded_before": s_before}
+        out["succeeded"] = round(s_before + (len(first) - len(before)) * s_tied / len(tied), 1)
+    return out
+
+
+def earliest_failure_text(ef: dict) -> str:
+    """One line of the report for ``earliest_failure_decisions``'s result."""
+    head = f"The {ef['n']} earliest failure decisions of the intervention group"
+    tie = ef.get("tie")
+    if not tie:
+        return (f"{head} (by {ef['by_t_s']:.1f} s): {ef['succeeded']} ended in success "
+                "(paper: 34 of 35)")
+    ahead = (f"{tie['before']} decided before it ({tie['succeeded_before']} succeeded) and "
+             if tie["before"] else "")
+    rate = 100 * tie["succeeded"] / tie["decided"]
+    return (f"{head}: {ahead}{tie['decided']} tied at {tie['at_t_s']:.1f} s, so no "
+            f"{ef['n']} come first; {tie['succeeded']} of the {tie['decided']} ({rate:.1f} %) "
+            f"ended in success, {ef['succeeded']:.1f} of {ef['n']} at that rate "
+            "(paper: 34 of 35)")
 
 
 def recovery_by_decision_time(rows: list) -> list[dict]:

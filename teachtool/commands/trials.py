@@ -68,6 +68,10 @@ def register(sub) -> None:
                         "to rescue most index traps; BENCHMARKS.md, 'Twin outcomes')")
     p.add_argument("--recover-steps", type=number(ranges.RECOVER_STEPS), default=argparse.SUPPRESS,
                    help="ramp-in steps, samples (default 4)")
+    p.add_argument("--recover-ramp-out-s", type=number(ranges.RECOVER_RAMP_OUT_S),
+                   default=argparse.SUPPRESS, metavar="S",
+                   help="seconds over which the recovery shift returns to zero, ending where "
+                        "the push into the dowel begins (default 0.4)")
     p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
     p.add_argument("--decision-rule", type=_decision_rule, default="lab", metavar="{lab,paper}",
@@ -151,6 +155,8 @@ def recovery_from_args(args):
         cfg.step_m = tuple(vals + [0.0] * (3 - len(vals)))
     if getattr(args, "recover_steps", None) is not None:
         cfg.steps = args.recover_steps
+    if getattr(args, "recover_ramp_out_s", None) is not None:
+        cfg.ramp_out_s = float(args.recover_ramp_out_s)
     cfg.validate()
     return cfg
 

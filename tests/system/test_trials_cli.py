@@ -383,21 +383,24 @@ def test_a_blind_batch_shifts_every_trial_at_blind_at_with_the_draws_of_its_seed
         base_session, tmp_path, capsys, tiny_model):
     """--blind: every trial is a blind control (the recovery fired at --blind-at whatever the
     prediction), recorded as such in the batch, with the draws a --recover batch of the same
-    seed gets, so 'report G --compare B' pairs them."""
+    seed gets, so 'report G --compare B' pairs them; --recover-ramp-out-s shapes the shift and
+    is recorded with the batch."""
     from teachtool.batches import load_batch, mode_of
 
     root = clone(base_session, tmp_path)
     shutil.copytree(root / "s", root / "g", ignore=shutil.ignore_patterns("trials", "batches"))
     common = ["--n", "2", "--seed", "5", "--workers", "1", "--predict", str(tiny_model),
-              "--blind-at", "0.5", "--json"]
+              "--blind-at", "0.5", "--recover-ramp-out-s", "2", "--json"]
     run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--blind", *common])
     run_json(capsys, ["--sessions-dir", str(root), "trials", "g", "--recover", *common])
     blind, gated = Session.open(root / "s"), Session.open(root / "g")
     assert mode_of(load_batch(blind, 0)["options"]) == "blind"
+    assert load_batch(blind, 0)["options"]["recover_ramp_out_s"] == 2.0
     for k in range(2):
         m = blind.load_trial_meta(k)
         assert m["mode"] == "blind" and m["blind_at_s"] == 0.5
         assert m["recovery"]["fired"] and m["recovery"]["blind"]
+        assert m["recovery_config"]["ramp_out_s"] == 2.0
         assert m["seed"] == gated.load_trial_meta(k)["seed"]
         assert m["perturbation"] == gated.load_trial_meta(k)["perturbation"]
     cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "g", "--compare", "s",

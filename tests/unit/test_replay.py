@@ -207,7 +207,7 @@ def test_report_blind_group_and_earliest_failure_decisions():
         {"baseline": 16, "intervention": 10, **{k: sr["per_mode"]["F1"][k]
                                                 for k in ("chi2", "p_two_sided")}})
     ef = earliest_failure_decisions(rows, n=5)
-    assert ef == {"n": 5, "by_t_s": pytest.approx(7.4), "succeeded": 3}
+    assert ef == {"n": 5, "by_t_s": pytest.approx(7.4), "succeeded": 3, "tie": None}
     mf = decision_times(rows)["failure_decision_time"]
     assert mf["baseline"]["mean_s"] == pytest.approx(8.0) and "blind" not in mf
     text = render_text({"session": "s", "trials": 60, "labelled": 60,
@@ -217,6 +217,35 @@ def test_report_blind_group_and_earliest_failure_decisions():
                         "outcome_by_perturbation": outcome_by_perturbation(rows)})
     assert "gated intervention against blind control" in text
     assert "The 5 earliest failure decisions of the intervention group (by 7.4 s): 3 ended" in text
+
+
+def test_earliest_failure_decisions_tied_in_time_are_not_picked_by_trial_order():
+    """When the n-th earliest failure decision ties with later ones (the twin decides most at
+    the end of the warm-up), the count is the tied group's rate, whatever the trial order."""
+    from teachtool.report import earliest_failure_decisions, earliest_failure_text
+
+    def rows(order):
+        out = [TrialRow(0, "S1", "intervention", 1, 6.5, True, 0.0, 0.0),
+               TrialRow(1, "F1", "intervention", 1, 6.8, True, 0.0, 0.0)]
+        # 10 decisions tied at 7.0 s, 6 of them successes, then a later one
+        labels = ["S1"] * 6 + ["F3"] * 4
+        for k, lab in enumerate(labels if order else labels[::-1]):
+            out.append(TrialRow(10 + k, lab, "intervention", 1, 7.0, True, 0.0, 0.0))
+        out.append(TrialRow(30, "F1", "intervention", 1, 8.0, True, 0.0, 0.0))
+        out.append(TrialRow(31, "S1", "baseline", 1, 6.0, False, 0.0, 0.0))
+        return out
+
+    a, b = earliest_failure_decisions(rows(True), n=5), earliest_failure_decisions(rows(False), n=5)
+    assert a == b
+    assert a["tie"] == {"at_t_s": 7.0, "decided": 10, "succeeded": 6, "before": 2,
+                        "succeeded_before": 1}
+    assert a["n"] == 5 and a["succeeded"] == pytest.approx(1 + 3 * 0.6)
+    text = earliest_failure_text(a)
+    assert "2 decided before it (1 succeeded) and 10 tied at 7.0 s, so no 5 come first" in text
+    assert "6 of the 10 (60.0 %) ended in success, 2.8 of 5 at that rate" in text
+    # n reaching past the tied group: no tie at the cut, a plain count
+    c = earliest_failure_decisions(rows(True), n=13)
+    assert c["tie"] is None and c["succeeded"] == 7 and c["by_t_s"] == pytest.approx(8.0)
 
 
 def test_blind_group_recovers_at_its_time_whatever_the_prediction():
