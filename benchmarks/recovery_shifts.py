@@ -80,9 +80,13 @@ def run_batch(sessions: Path, name: str, n: int, seed: int, extra: list[str],
               workers: int) -> dict[int, dict]:
     """Run one batch on a fresh copy of sessions/sample, unless a finished one is kept."""
     dest = sessions / name
+    # What the kept session was run with, beside it: a session is reused only for the same
+    # batch options (a kept one from another command is remade, not mistaken for this one).
+    stamp = sessions / f"{name}.args"
+    what = " ".join(["--n", str(n), "--seed", str(seed), *extra])
     if dest.exists():
         have = load(dest)
-        if len(have) >= n:
+        if len(have) >= n and stamp.exists() and stamp.read_text() == what:
             print(f"  {name}: reusing {len(have)} finished trials", file=sys.stderr)
             return have
         shutil.rmtree(dest)
@@ -92,6 +96,7 @@ def run_batch(sessions: Path, name: str, n: int, seed: int, extra: list[str],
            "--n", str(n), "--seed", str(seed), "--workers", str(workers), *extra]
     print(f"  {name}: {' '.join(cmd[3:])}", file=sys.stderr)
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=str(sessions))
+    stamp.write_text(what)
     return load(dest)
 
 
@@ -140,7 +145,9 @@ def main(argv=None) -> int:
             step = ",".join(f"{c / a.steps:g}" for c in s[:3])
             ramp = [] if s[3] is None else ["--recover-ramp-out-s", f"{s[3]:g}"]
             blinds[s] = run_batch(
-                sd, f"B{a.seed}_{shift_name(s)}", a.n, a.seed,
+                sd, f"B{a.seed}_{shift_name(s)}" + ("" if a.steps == 4 else f"_st{a.steps}")
+                + ("" if blind_at == BLIND_AT_DEFAULT_S else f"_at{blind_at:g}".replace(".", "d")),
+                a.n, a.seed,
                 base + ["--blind", "--blind-at", f"{blind_at:g}", "--recover-step-mm", step,
                         "--recover-steps", str(a.steps), *ramp], a.workers)
         report(ol, gated, blinds, blind_at, a)

@@ -323,3 +323,39 @@ def test_band_map_shares_search_keeps_only_offsets_whose_draws_stay_on_the_map(t
     bad.write_text(_band_table({0: "S1 S1 S1"}).replace("| dz mm |", "| height |"))
     assert bms.main([str(bad)]) == 2
     assert "needs 'dy mm', 'dz mm'" in capsys.readouterr().err
+
+
+def test_recovery_shifts_pairs_blind_batches_with_the_open_loop_and_estimates_the_gate(capsys):
+    """Per shift: would-be failures rescued and would-be successes spoiled, paired by draw; the
+    gated estimate swaps in a shift's blind outcome only where the gate shifted at the blind
+    time, and checks that at the default shift the gated and blind trials agree."""
+    import argparse
+
+    rs = _load("recovery_shifts")
+    assert rs.parse_shift("12,0") == (12.0, 0.0, 0.0, None)
+    assert rs.parse_shift("14,0,-2/7.5") == (14.0, 0.0, -2.0, 7.5)
+    assert rs.shift_name((14.0, 0.0, -2.0, 7.5)) == "p14_p0_m2_out7d5"
+    for bad in ("12", "a,b", "1,2,3,4", "12,0/x"):
+        with pytest.raises(SystemExit, match="DX,DY"):
+            rs.parse_shift(bad)
+    ol = {k: {"label": lab} for k, lab in enumerate(["S1", "S1", "F1", "F1", "F3"])}
+
+    def gate(value, t, label):
+        return {"label": label, "decision": {"value": value, "t_s": t},
+                "recovery": {"fired": value == 1}}
+    # trial 1 a would-be success shifted at 7.0 (spoiled), 2 and 3 shifted at 7.0, 4 later
+    gated = {0: gate(0, 7.0, "S1"), 1: gate(1, 7.0, "F4"), 2: gate(1, 7.0, "S1"),
+             3: gate(1, 7.0, "F3"), 4: gate(1, 8.2, "S1")}
+    b10 = {k: {"label": lab} for k, lab in enumerate(["F4", "F4", "S1", "F3", "F3"])}
+    b14 = {k: {"label": lab} for k, lab in enumerate(["S1", "S1", "S1", "S1", "F3"])}
+    a = argparse.Namespace(seed=1, steps=4)
+    rs.report(ol, gated, {(10.0, 0.0, 0.0, None): b10, (14.0, 0.0, 0.0, None): b14}, 7.0, a)
+    out = capsys.readouterr().out
+    assert "5 draws paired; open loop S1 2, F1 2, F3 1" in out
+    assert "| +10, +0, +0 | 1/5 (20.0 %) | 1/3 (33 %) | 1/2 (50 %) | 2/2 (100 %) |" in out
+    assert "| +14, +0, +0 | 4/5 (80.0 %) | 2/3 (67 %) | 2/2 (100 %) | 0/2 (0 %) |" in out
+    assert "shifted at 7 s: 3, later: 1" in out
+    assert "check: 3 of 3 gated trials shifted at 7 s end as the blind trial" in out
+    # 14 mm: trial 0 kept (not shifted), 1-3 from b14 (all S1), 4 as measured (S1)
+    assert "| +14, +0, +0 | 5/5 (100.0 %) | 3/3 (100.0 %) |" in out
+    assert "| +10, +0, +0 | 3/5 (60.0 %) | 1/3 (33.3 %) |" in out
