@@ -118,6 +118,9 @@ def main(argv=None) -> int:
     ap.add_argument("--gated", action="store_true",
                     help="also run a gated (--recover) batch at the default shift and estimate "
                          "each shift's gated success rate")
+    ap.add_argument("--why", action="store_true",
+                    help="per shift, the would-be failures it did not rescue by the judge's "
+                         "reason (times left out)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep", default=None, help="directory to keep (and reuse) the sessions in")
     a = ap.parse_args(argv)
@@ -187,6 +190,15 @@ def report(ol, gated, blinds, blind_at, a) -> None:
               f"| {res}/{len(fails)} ({100 * res / max(len(fails), 1):.0f} %) "
               f"| {res1}/{len(f1)} ({100 * res1 / max(len(f1), 1):.0f} %) "
               f"| {spoil}/{len(succ)} ({100 * spoil / max(len(succ), 1):.0f} %) | {mix} |")
+    if getattr(a, "why", False):
+        import re
+
+        for s, b in blinds.items():
+            why = Counter(re.sub(r"\d+(\.\d+)? (s|mm)", "T", b[k].get("judge_reason", "?"))
+                          for k in fails if not is_s(b[k]["label"]))
+            print(f"\nnot rescued at {shift_text(s)}: {sum(why.values())}")
+            for reason, c in why.most_common():
+                print(f"  {c:4d}  {reason}")
     if gated is None:
         return
     at = [k for k in common if gated[k].get("decision", {}).get("value") == 1

@@ -27,7 +27,10 @@ class RecoveryConfig:
         (+10 mm in all, towards the fingertips: it brings the thumb to the sphere and moves the
         index beyond its top, so the trapped sphere rolls back into the thumb), is the shift the
         twin's recovery oracle found to rescue most index traps (BENCHMARKS.md, "Twin
-        outcomes": 10 mm rescued 21 of 32 from 7.0 s where 8 mm rescued 18).
+        outcomes": 10 mm rescued 21 of 32 from 7.0 s where 8 mm rescued 18). Measured on the
+        shipped template ("The recovery shift measured on the template"): from 7.0 s it
+        rescues 81 % of the would-be failures (8 mm 73 %, 12-16 mm 81-82 %); the larger
+        shifts spoil fewer would-be successes, which helps a blind shift more than the gate.
     steps: number of ramp-in samples (the full shift is ``steps * step_m``).
     ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
     max_shift_m: bound on the norm of the full shift; a config beyond it is refused (default:

@@ -64,8 +64,8 @@ def register(sub) -> None:
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
                    type=numbers(ranges.RECOVER_STEP_MM, (2, 3), "DX,DY[,DZ]", "2,0"),
                    help="recovery shift per ramp step in mm, base frame (default 2.5,0: "
-                        "+10 mm in x over 4 steps, the shift the twin's recovery oracle found "
-                        "to rescue most index traps; BENCHMARKS.md, 'Twin outcomes')")
+                        "+10 mm in x over 4 steps; BENCHMARKS.md, 'The recovery shift measured "
+                        "on the template')")
     p.add_argument("--recover-steps", type=number(ranges.RECOVER_STEPS), default=argparse.SUPPRESS,
                    help="ramp-in steps, samples (default 4)")
     p.add_argument("--recover-ramp-out-s", type=number(ranges.RECOVER_RAMP_OUT_S),

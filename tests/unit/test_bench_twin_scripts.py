@@ -359,3 +359,11 @@ def test_recovery_shifts_pairs_blind_batches_with_the_open_loop_and_estimates_th
     # 14 mm: trial 0 kept (not shifted), 1-3 from b14 (all S1), 4 as measured (S1)
     assert "| +14, +0, +0 | 5/5 (100.0 %) | 3/3 (100.0 %) |" in out
     assert "| +10, +0, +0 | 3/5 (60.0 %) | 1/3 (33.3 %) |" in out
+    # --why: the would-be failures a shift left, by the judge's reason with the times left out
+    b10[3]["judge_reason"] = "never lifted: pushed out of the recess at 8.10 s by the thumb"
+    b10[4]["judge_reason"] = "never lifted: pushed out of the recess at 9.35 s by the thumb"
+    rs.report(ol, None, {(10.0, 0.0, 0.0, None): b10}, 7.0, argparse.Namespace(
+        seed=1, steps=4, why=True))
+    out = capsys.readouterr().out
+    assert "not rescued at +10, +0, +0: 2\n     2  never lifted: pushed out of the recess at T " \
+           "by the thumb" in out
