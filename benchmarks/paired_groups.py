@@ -27,7 +27,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def _by_number(path: str) -> dict[int, dict]:
+def trials_by_number(path) -> dict[int, dict]:
+    """Finished, labelled trials of a session by their number in the batch (also used by
+    recovery_shifts.py)."""
     from teachtool.session import Session
 
     s = Session.open(path)
@@ -44,7 +46,7 @@ def main(argv=None) -> int:
     ap.add_argument("experiment", help="session of the --alternate or --alternate-blind batch")
     ap.add_argument("open_loop", help="session of the open-loop batch with the same seed")
     a = ap.parse_args(argv)
-    exp, ol = _by_number(a.experiment), _by_number(a.open_loop)
+    exp, ol = trials_by_number(a.experiment), trials_by_number(a.open_loop)
     common = sorted(set(exp) & set(ol))
     bad = [k for k in common if exp[k]["seed"] != ol[k]["seed"]]
     if not common or bad:

@@ -34,6 +34,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from paired_groups import trials_by_number as load  # noqa: E402 (after the path)
 
 MODES = ("S1", "F1", "F2", "F3", "F4", "X")
 
@@ -61,19 +63,6 @@ def shift_name(s) -> str:
 
 def shift_text(s) -> str:
     return f"{s[0]:+g}, {s[1]:+g}, {s[2]:+g}" + ("" if s[3] is None else f" (out {s[3]:g} s)")
-
-
-def load(path: Path) -> dict[int, dict]:
-    """Finished, labelled trials of a session by their number in the batch."""
-    from teachtool.session import Session
-
-    s = Session.open(str(path))
-    out = {}
-    for i in s.trial_indices():
-        m = s.load_trial_meta(i)
-        if m.get("status", "done") == "done" and m.get("label"):
-            out[int(m.get("number_in_batch", i))] = m
-    return out
 
 
 def run_batch(sessions: Path, name: str, n: int, seed: int, extra: list[str],
