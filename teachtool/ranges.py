@@ -152,8 +152,8 @@ RECOVER_STEP_MM = Range(-20.0, 20.0, "mm")
 #: Ramp-in steps of the recovery shift (``RecoveryConfig.validate`` allows 1..50).
 RECOVER_STEPS = Range(1, 50, "samples", integer=True)
 #: Seconds over which the recovery shift returns to zero before the release (the carry lasts
-#: ~3 s on the shipped template; a ramp that does not fit before the release starts at the
-#: ramp-in's end).
+#: ~3 s on the shipped template; where the ramp-out would begin before the ramp-in ends, the
+#: shift follows the lower of the two ramps, so its peak is smaller).
 RECOVER_RAMP_OUT_S = Range(0.0, 10.0, "s")
 #: When the blind control group's recovery starts, trajectory time (trials last about 25 s).
 BLIND_AT_S = Range(0.0, 60.0, "s")
