@@ -17,9 +17,10 @@ the blind time (on the shipped model ~85 % of the failure decisions).
   python benchmarks/recovery_shifts.py --seed 900 --n 375 --gated \\
       --shifts-mm "8,0 10,0 12,0 14,0 16,0 12,0,2 12,0,-2 12,2" --keep /tmp/rs
 
-Every batch runs on a fresh copy of sessions/sample through the CLI; ~55 s per 125 trials on
-2 cores. --keep DIR keeps the sessions (and reuses a finished one with the same name: a rerun
-that adds shifts only runs the new ones).
+Every batch runs on a fresh copy of sessions/sample through the CLI; ~1 min per 125 trials on
+2 cores (seed 900's first run: 11 batches of 375 in 33 min). --keep DIR keeps the sessions
+and reuses a finished one run with the same options (a rerun that adds shifts only runs the new
+ones).
 """
 
 from __future__ import annotations

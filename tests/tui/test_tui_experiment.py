@@ -128,6 +128,7 @@ def test_replay_screen_runs_a_batch_of_blind_controls(tmp_path, tiny_model):
     blind time whatever the prediction), recorded as a blind batch that --resume can finish.
     The fake session's release begins before 7 s, so the blind time is set to 2 s here."""
     from teachtool import batches
+    from teachtool.recovery import RecoveryConfig
     from teachtool.tui.replay_render import MODE_TEXT
 
     async def run():
@@ -146,10 +147,17 @@ def test_replay_screen_runs_a_batch_of_blind_controls(tmp_path, tiny_model):
             assert s["done"] == 3 and not s["error"]
             assert {t.group for t in scr.runner.live().finished} == {"blind"}
         sess = Session.open(app.session.path)
-        assert batches.mode_of(batches.load_batch(sess, 0)["options"]) == "blind"
+        opts = batches.load_batch(sess, 0)["options"]
+        assert batches.mode_of(opts) == "blind"
         for k in sess.trial_indices():
             m = sess.load_trial_meta(k)
             assert m["mode"] == "blind" and m["blind_at_s"] == 2.0
+            # a --resume rebuilds the same shift: from the record, or the CLI's default where
+            # the record leaves it out
+            d = RecoveryConfig()
+            assert opts.get("recover_ramp_out_s", d.ramp_out_s) == m["recovery_config"][
+                "ramp_out_s"]
+            assert opts.get("recover_steps", d.steps) == m["recovery_config"]["steps"]
             rec = m["recovery"]
             assert rec["fired"] and rec["blind"] and rec["t_s"] == pytest.approx(2.0)
 

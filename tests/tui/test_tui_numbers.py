@@ -222,3 +222,22 @@ def test_replay_settings_take_the_blind_time_and_the_batch_records_it(tmp_path):
     rec = tomllib.loads((sess.path / "batches" / "0.toml").read_text())
     assert rec["options"]["blind_at"] == 1.5
     # (the trials' own blind recovery at that time: test_tui_experiment's blind-mode test)
+
+
+def test_a_ui_batch_records_the_whole_shape_of_its_recovery_shift(tmp_path):
+    """The Replay screen's batch record keeps the recovery's step, steps and ramp-out, so that
+    `teachtool trials --resume` reshapes the shift as the UI did."""
+    from teachtool.commands.trials import recovery_from_args
+    from teachtool.recovery import RecoveryConfig
+    from teachtool.tui.replay_runner import ReplayRunner
+    import argparse
+
+    cfg = RecoveryConfig(step_m=(0.003, 0.0005, 0.0), steps=3, ramp_out_s=1.5)
+    r = ReplayRunner(make_session(tmp_path / "s"),
+                     ReplaySetup(n_trials=2, mode="recover", model_path="scripted",
+                                 recovery=cfg), replay_factory())
+    opts = r.batch_options()
+    assert opts["recover_ramp_out_s"] == 1.5 and opts["recover_steps"] == 3
+    back = recovery_from_args(argparse.Namespace(**opts))
+    assert back.steps == 3 and back.ramp_out_s == 1.5
+    assert back.step_m == pytest.approx(cfg.step_m)
