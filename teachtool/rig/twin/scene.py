@@ -111,6 +111,12 @@ class HandParams:
     ``joint_range_rad``: allowed joint angle range (extension limit, flexion limit).
     ``rest_jitter_rad``: half width of the uniform per-trial offset added to every rest angle
         (joint and tendon friction make the real hand's starting posture vary; paper, Methods).
+    ``stiffness_jitter_frac``: half width of the uniform per-trial relative change of every
+        finger joint's stiffness (0.2: each joint ×U(0.8, 1.2)). Unlike a rest-angle offset it
+        leaves the unloaded posture, and so the first contact's place, as it is, and changes only
+        how the fingers yield under load (issue 10, item 4). 0 = off.
+    ``friction_jitter_frac``: the same for each finger's sliding friction (the silicone's
+        grip varies with dust and wear). 0 = off.
     ``segment_density_kg_m3``: density of the finger capsules (bone + silicone).
     ``palm_mass_kg``: palm (and mounting hardware) mass; gravity is compensated anyway.
     ``friction``: skin friction (sliding, torsional, rolling) for condim 6 contacts.
@@ -124,6 +130,8 @@ class HandParams:
     armature_kgm2: float = 2e-6
     joint_range_rad: tuple[float, float] = (-30 * DEG, 120 * DEG)
     rest_jitter_rad: float = 2.0 * DEG
+    stiffness_jitter_frac: float = 0.0
+    friction_jitter_frac: float = 0.0
     segment_density_kg_m3: float = 1100.0
     palm_mass_kg: float = 0.15
     friction: tuple[float, float, float] = (0.5, 0.005, 0.0002)
@@ -157,6 +165,10 @@ class HandParams:
             "finger_radius_mm": self.finger_radius_m * 1000,
             "damping_nms_per_rad": self.damping_nms_per_rad,
             "rest_jitter_deg": round(self.rest_jitter_rad / DEG, 3),
+            **({"stiffness_jitter_frac": self.stiffness_jitter_frac}
+               if self.stiffness_jitter_frac else {}),
+            **({"friction_jitter_frac": self.friction_jitter_frac}
+               if self.friction_jitter_frac else {}),
             "friction": list(self.friction),
         }
 

@@ -88,6 +88,18 @@ def posture_jitter(seed: int, hand: HandParams = DEFAULT_HAND) -> np.ndarray:
     return rng.uniform(-hand.rest_jitter_rad, hand.rest_jitter_rad, n)
 
 
+def load_jitter(seed: int, hand: HandParams = DEFAULT_HAND) -> tuple[np.ndarray, np.ndarray]:
+    """The per-trial factors on each finger joint's stiffness (``TwinSim.finger_joints`` order)
+    and on each finger's sliding friction (``hand.fingers`` order) for trial ``seed``: uniform in
+    1 ± ``hand.stiffness_jitter_frac`` and 1 ± ``hand.friction_jitter_frac``. A stream of its
+    own, so ``posture_jitter`` draws the same angles whether these are on or off."""
+    n = sum(f.n_joints for f in hand.fingers)
+    rng = np.random.default_rng([int(seed), 0x5717])
+    k = 1.0 + rng.uniform(-1.0, 1.0, n) * hand.stiffness_jitter_frac
+    mu = 1.0 + rng.uniform(-1.0, 1.0, len(hand.fingers)) * hand.friction_jitter_frac
+    return k, mu
+
+
 class TwinSim:
     """The twin's physics. Not thread-safe: one owner steps it (the fast clock, or the realtime
     device thread)."""
@@ -123,6 +135,13 @@ class TwinSim:
         self.finger_joints = [f"{f.name}_j{j}" for f in hand.fingers for j in range(f.n_joints)]
         self._fq = np.array([m.jnt_qposadr[m.joint(n).id] for n in self.finger_joints])
         self._spring_nominal = m.qpos_spring.copy()
+        self._fj = np.array([m.joint(n).id for n in self.finger_joints])
+        self._stiff_nominal = m.jnt_stiffness.copy()
+        # Each finger's own geoms (its capsules), for the per-trial friction factor.
+        self._finger_geoms = [np.array([g for g in range(m.ngeom)
+                                        if m.body(int(m.geom_bodyid[g])).name.startswith(f.name)])
+                              for f in hand.fingers]
+        self._friction_nominal = m.geom_friction.copy()
         self.obj_rest_z = object_rest_z(obj, scene)
         self.steps = 0
         self._seg_end: int | None = None
@@ -153,6 +172,14 @@ class TwinSim:
         if seed is not None and self.hand.rest_jitter_rad > 0:
             jit = posture_jitter(int(seed), self.hand)
             m.qpos_spring[self._fq] = self._spring_nominal[self._fq] + jit
+        m.jnt_stiffness[:] = self._stiff_nominal
+        m.geom_friction[:] = self._friction_nominal
+        if seed is not None and (self.hand.stiffness_jitter_frac > 0
+                                 or self.hand.friction_jitter_frac > 0):
+            k, mu = load_jitter(int(seed), self.hand)
+            m.jnt_stiffness[self._fj] = self._stiff_nominal[self._fj] * k
+            for gs, f in zip(self._finger_geoms, mu):
+                m.geom_friction[gs, 0] = self._friction_nominal[gs, 0] * f
         d.qpos[self._fq] = m.qpos_spring[self._fq]
         q = pose_to_joints(wrist_pose)
         d.qpos[self._wq] = q
