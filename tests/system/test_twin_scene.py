@@ -80,6 +80,39 @@ def test_posture_variation_is_seeded_and_bounded(sim):
     assert np.abs(a - nominal).max() > 0
 
 
+def test_load_variation_is_off_by_default_and_seeded_bounded_and_restored_when_on():
+    # Off (the committed twin): a seeded reset leaves every stiffness and friction nominal.
+    plain = TwinSim()
+    k0, mu0 = plain.model.jnt_stiffness.copy(), plain.model.geom_friction.copy()
+    plain.reset(7, HIGH)
+    assert np.array_equal(plain.model.jnt_stiffness, k0)
+    assert np.array_equal(plain.model.geom_friction, mu0)
+    import dataclasses
+    hand = dataclasses.replace(DEFAULT_HAND, stiffness_jitter_frac=0.2, friction_jitter_frac=0.3)
+    s = TwinSim(hand=hand)
+    m, fj = s.model, s._fj
+    s.reset(7, HIGH)
+    k7, mu7 = m.jnt_stiffness.copy(), m.geom_friction.copy()
+    ratio = k7[fj] / k0[fj]
+    assert np.all(np.abs(ratio - 1) <= 0.2 + 1e-12) and np.abs(ratio - 1).max() > 0.01
+    # Every geom of a finger gets that finger's one factor, sliding friction only.
+    for f, gs in zip(hand.fingers, s._finger_geoms):
+        r = mu7[gs, 0] / mu0[gs, 0]
+        assert np.allclose(r, r[0]) and abs(r[0] - 1) <= 0.3 + 1e-12, f.name
+        assert np.array_equal(mu7[gs, 1:], mu0[gs, 1:])
+    others = np.setdiff1d(np.arange(m.ngeom), np.concatenate(s._finger_geoms))
+    assert np.array_equal(mu7[others], mu0[others])
+    # The rest angles are drawn from their own stream: the same as with the variation off.
+    plain.reset(7, HIGH)
+    assert np.array_equal(s.rest_angles(), plain.rest_angles())
+    s.reset(7, HIGH)
+    assert np.array_equal(m.jnt_stiffness, k7)
+    s.reset(8, HIGH)
+    assert not np.array_equal(m.jnt_stiffness, k7)
+    s.reset(None, HIGH)  # the nominal hand again
+    assert np.array_equal(m.jnt_stiffness, k0) and np.array_equal(m.geom_friction, mu0)
+
+
 def test_receptor_layout_follows_channel_map(sim):
     lay = receptor_layout()
     assert [s["name"] for s in lay] == list(CHANNEL_MAP)
