@@ -57,8 +57,8 @@ class RecoveryConfig:
         if full > self.max_shift_m + 1e-12:
             raise UserError(
                 f"recovery shift {full * 1000:.1f} mm exceeds the bound "
-                f"{self.max_shift_m * 1000:.1f} mm (step {np.asarray(self.step_m) * 1000} mm × "
-                f"{self.steps})"
+                f"{self.max_shift_m * 1000:.1f} mm (step "
+                f"{','.join(f'{v * 1000:g}' for v in self.step_m)} mm × {self.steps})"
             )
         if self.ramp_out_s < 0:
             raise UserError("recovery ramp_out_s must be ≥ 0")

@@ -4,7 +4,7 @@ answers. Each returns its answer through ``dismiss`` (None when cancelled with e
 from __future__ import annotations
 
 from textual.binding import Binding
-from textual.containers import Vertical
+from textual.containers import Vertical, VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
@@ -29,7 +29,9 @@ class FormDialog(ModalScreen[dict | None]):
         self._hint = hint
 
     def compose(self):
-        with Vertical(classes="dialog"):
+        # Scrolls: a form longer than the terminal (Replay settings on 80x24) keeps every field
+        # reachable, and tab brings the focused one into view.
+        with VerticalScroll(classes="dialog", can_focus=False):
             yield Label(self._title, classes="dialog-title")
             for key, label, default in self._fields:
                 yield Label(label)

@@ -1,9 +1,9 @@
 """The Replay screen: run perturbed replays of the session's template on the rig, with the
 predictor live, and watch each trial's prediction against the decision bands.
 
-Settings (object, perturbation radius, trials, seed, model, mode), a confirmation before the
-first motion of a real rig, the live trace and counters, the running success rate per group,
-and the stop key, always shown. The batch itself is ``replay_runner.ReplayRunner`` (which runs
+Settings (object, perturbation radius, trials, seed, model, mode, the recovery shift's
+shape), a confirmation before the first motion of a real rig, the live trace and counters, the
+running success rate per group, and the stop key, always shown. The batch itself is ``replay_runner.ReplayRunner`` (which runs
 ``experiment``'s trial loop); what is drawn is ``replay_render``.
 """
 
@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 from typing import Callable
+
+import numpy as np
 
 from rich.text import Text
 from textual.binding import Binding
@@ -43,8 +45,9 @@ def is_real_rig(kind: str) -> bool:
 
 class ReplayScreen(TeachtoolScreen):
     MODE = "replay"
-    HELP_INTRO = ("e sets object, radius, trials and seed; m picks the model, o the mode; g "
-                  "starts. s, esc or space stops the arm at once (finished trials are kept).")
+    HELP_INTRO = ("e sets object, radius, trials, seed, the decision's warm-up and rule, and "
+                  "the recovery shift; m picks the model, o the mode; g starts. s, esc or space "
+                  "stops the arm at once (finished trials are kept).")
 
     DEFAULT_CSS = """
     ReplayScreen #replay-setup { height: 2; padding: 0 1; }
@@ -153,6 +156,8 @@ class ReplayScreen(TeachtoolScreen):
             t.append(f" · decision rule {st.decision_rule}")
         if st.mode in ("alternate-blind", "blind"):
             t.append(f" · blind at {st.blind_at_s:g} s")
+        if st.recovery is not None and st.mode != "open-loop":  # the default is not repeated
+            t.append(f" · recovery {recovery_text(st.recovery)}")
         self.query_one("#replay-setup", Static).update(t)
 
     def _rig_label(self) -> str:
@@ -319,7 +324,8 @@ class ReplayScreen(TeachtoolScreen):
                     if ans.get("warmup") else None
                 blind = ranges.BLIND_AT_S.parse(ans["blind"], "blind control's time") \
                     if ans.get("blind") else ranges.BLIND_AT_DEFAULT_S
-                new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, st.recovery,
+                rec = _recovery_from_fields(ans, st.recovery)
+                new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, rec,
                                   decision_rule=(ans.get("rule") or "lab").strip().lower(),
                                   blind_at_s=blind)
                 new.validate(self.settings.safety_limits())
@@ -338,6 +344,7 @@ class ReplayScreen(TeachtoolScreen):
             ("blind", "blind control's recovery at (s of trajectory; blank: "
                       f"{ranges.BLIND_AT_DEFAULT_S:g})",
              f"{st.blind_at_s:g}"),
+            *_recovery_fields(st.recovery),
         ]), done)
 
     def action_model(self) -> None:
@@ -382,3 +389,55 @@ class ReplayScreen(TeachtoolScreen):
         goto = getattr(self.app, "goto", None)
         if goto is not None and "label" in getattr(self.app, "MODES", {}):
             goto("label")
+
+
+def recovery_text(cfg) -> str:
+    """The recovery shift in a few words: ``+10 mm (4 × 2.5,0,0 mm, out 0.4 s)``."""
+    full_mm = float(np.linalg.norm(cfg.full_shift_m)) * 1000.0
+    step = ",".join(f"{v * 1000.0:g}" for v in cfg.step_m)
+    return f"{full_mm:.3g} mm ({cfg.steps} × {step} mm, out {cfg.ramp_out_s:g} s)"
+
+
+def _recovery_fields(cfg) -> list[tuple[str, str, str]]:
+    """The Replay settings' recovery fields, filled from ``cfg`` (None: blank, the defaults)."""
+    from teachtool.recovery import RecoveryConfig
+
+    d = RecoveryConfig()
+    dstep = ",".join(f"{v * 1000.0:g}" for v in d.step_m[:2])
+    if cfg is None:
+        vals = ("", "", "")
+    else:
+        step = [v * 1000.0 for v in cfg.step_m]
+        vals = (",".join(f"{v:g}" for v in (step if step[2] else step[:2])), str(cfg.steps),
+                f"{cfg.ramp_out_s:g}")
+    return [
+        ("rstep", f"recovery shift per ramp step (mm, base frame x,y[,z]; blank: {dstep})",
+         vals[0]),
+        ("rsteps", f"recovery ramp-in steps (samples; blank: {d.steps})", vals[1]),
+        ("rout", f"recovery ramp-out before the release (s; blank: {d.ramp_out_s:g})", vals[2]),
+    ]
+
+
+def _recovery_from_fields(ans: dict, before):
+    """The recovery shift the three fields describe (None when all are blank: the defaults),
+    each field checked against the range its ``teachtool trials`` option documents, and the
+    whole shift against the safety limits' bound (``RecoveryConfig.validate``)."""
+    from teachtool import ranges
+    from teachtool.recovery import RecoveryConfig
+
+    step, steps, out = (str(ans.get(k) or "").strip() for k in ("rstep", "rsteps", "rout"))
+    if not (step or steps or out):
+        return None
+    cfg = RecoveryConfig()
+    if before is not None:  # what is not typed stays as it was (bounds, latest decision)
+        cfg.max_shift_m, cfg.latest_decision_s = before.max_shift_m, before.latest_decision_s
+    if step:
+        mm = ranges.parse_list(step, ranges.RECOVER_STEP_MM, (2, 3), "recovery shift per step",
+                               "DX,DY[,DZ]", "2.5,0")
+        cfg.step_m = tuple(v / 1000.0 for v in mm + [0.0] * (3 - len(mm)))
+    if steps:
+        cfg.steps = ranges.RECOVER_STEPS.parse(steps, "recovery ramp-in steps")
+    if out:
+        cfg.ramp_out_s = ranges.RECOVER_RAMP_OUT_S.parse(out, "recovery ramp-out")
+    cfg.validate()
+    return cfg

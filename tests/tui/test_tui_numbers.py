@@ -59,6 +59,13 @@ REPLAY_CASES = [
     ({"rule": "matlab"}, "decision rule: expected one of lab, paper (got 'matlab')"),
     ({"blind": "61"}, "blind control's time: must be a finite number in [0, 60] s (got 61)"),
     ({"blind": "soon"}, "blind control's time: must be a finite number in [0, 60] s (got 'soon')"),
+    ({"rstep": "30,0"}, "recovery shift per step: expected DX,DY[,DZ] (e.g. 2.5,0): item 1 must "
+                        "be a finite number in [-20, 20] mm (got 30)"),
+    ({"rstep": "1"}, "recovery shift per step: expected DX,DY[,DZ], 2 or 3 comma-separated"),
+    ({"rsteps": "0"}, "recovery ramp-in steps: must be a whole number in [1, 50] samples (got 0)"),
+    ({"rout": "nan"}, "recovery ramp-out: must be a finite number in [0, 10] s (got nan)"),
+    # each step in range, the whole shift beyond the safety limits' 20 mm
+    ({"rstep": "10,0"}, "recovery shift 40.0 mm exceeds the bound 20.0 mm (step 10,0,0 mm × 4)"),
 ]
 
 
@@ -241,3 +248,56 @@ def test_a_ui_batch_records_the_whole_shape_of_its_recovery_shift(tmp_path):
     back = recovery_from_args(argparse.Namespace(**opts))
     assert back.steps == 3 and back.ramp_out_s == 1.5
     assert back.step_m == pytest.approx(cfg.step_m)
+
+
+def test_replay_settings_take_the_recovery_shift_and_the_batch_records_it(tmp_path):
+    """The recovery's step, ramp-in steps and ramp-out typed in the Replay settings become the
+    setup's RecoveryConfig (the setup line shows it outside open loop), reach the batch record
+    that --resume reruns, and blank fields go back to the defaults. On 80x24 the form is longer
+    than the screen: tab still brings its last field into view."""
+    import argparse
+
+    from teachtool.commands.trials import recovery_from_args
+    from teachtool.tui.replay_runner import ReplayRunner
+
+    async def run():
+        app = build_app(tmp_path)
+        async with app.run_test(size=(80, 24)) as pilot:
+            scr = await to_replay(pilot, app)
+            assert scr.setup.recovery is None
+            await fill(pilot, app, {"rstep": "3,0.5,-1", "rsteps": "3", "rout": "1.5"})
+            cfg = scr.setup.recovery
+            assert cfg.step_m == pytest.approx((0.003, 0.0005, -0.001))
+            assert (cfg.steps, cfg.ramp_out_s) == (3, 1.5)
+            line = lambda: str(scr.query_one("#replay-setup").render())  # noqa: E731
+            assert "recovery" not in line()  # open loop: no recovery
+            scr.setup.model_path, scr.setup.mode = "scripted", "recover"
+            scr._refresh_setup()
+            await pilot.pause()
+            assert "recovery 9.6 mm (3 × 3,0.5,-1 mm, out 1.5 s)" in line()
+            # The form shows what is set; only the ramp-out changed: the rest stays.
+            await pilot.press("e")
+            await pilot.pause()
+            form = app.screen
+            assert form.query_one("#f-rstep").value == "3,0.5,-1"
+            for _ in range(9):
+                await pilot.press("tab")
+            await pilot.pause()
+            assert app.focused.id == "f-rout"
+            assert 0 <= app.focused.region.y < 24  # scrolled into view
+            app.focused.value = "0.2"
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            assert scr.setup.recovery.ramp_out_s == 0.2 and scr.setup.recovery.steps == 3
+            await fill(pilot, app, {"rstep": "", "rsteps": "", "rout": ""})
+            assert scr.setup.recovery is None
+
+    asyncio.run(run())
+    from teachtool.recovery import RecoveryConfig
+
+    cfg = RecoveryConfig(step_m=(0.003, 0.0005, -0.001), steps=3, ramp_out_s=1.5)
+    r = ReplayRunner(make_session(tmp_path / "other"),
+                     ReplaySetup(n_trials=1, mode="recover", model_path="scripted", recovery=cfg),
+                     replay_factory())
+    back = recovery_from_args(argparse.Namespace(**r.batch_options()))
+    assert back.step_m == pytest.approx(cfg.step_m) and back.steps == 3
