@@ -6,8 +6,9 @@ Over the trials of one or more sessions (e.g. the 650 training trials that
 against failure (everything else):
 
 (a) the ceiling: the *true* starting conditions of each trial, the perturbation (dx, dy) and the
-    twin's per-trial finger posture (the rest-angle offsets the twin draws from the trial seed,
-    ``teachtool.rig.twin.sim.posture_jitter``): what any sensor could at best tell. Two
+    twin's per-trial hand variation that it draws from the trial seed (the rest-angle offsets,
+    ``teachtool.rig.twin.sim.posture_jitter``, and the stiffness and friction factors,
+    ``load_jitter``, whichever are on): what any sensor could at best tell. Two
     classifiers: logistic regression on the conditions with their squares and pairwise products,
     and k-nearest neighbours (k = 9) on the standardised conditions.
 (b) the skin probe: logistic regression on simple features of the 32 skin channels up to 6, 7
@@ -16,12 +17,13 @@ against failure (everything else):
     the mean of the last 1 s, and the largest rise and fall so far (4 × 32 features,
     standardised, L2 penalty).
 
-(c) which posture offsets matter: for each finger joint, the success rate of the trials whose
-    offset is below its median against those above it (positive offset = more flexion), and
-    the correlation of offset and success. Not cross-validated: a description, not a probe.
+(c) which of the hand's variations matter: for each one, the success rate of the trials whose
+    value is below its median against those above it (positive offset = more flexion), and
+    the correlation of value and success. Not cross-validated: a description, not a probe.
 
-Every figure in (a) and (b) is 5-fold cross-validated accuracy (folds fixed by ``--seed``), printed with the base
-rate (always guessing the majority class). Needs numpy and the twin (for the posture draw).
+Every figure in (a) and (b) is 5-fold cross-validated accuracy (folds fixed by ``--seed``),
+printed with the base rate (always guessing the majority class). Needs numpy and the twin (for
+the variation's draw).
 
 Usage:
   python benchmarks/info_probe.py sessions/train650 [more sessions] [--json]
@@ -68,11 +70,29 @@ def load_trials(paths: list[str]):
     return np.asarray(cond), np.asarray(seeds), skins, np.asarray(ok), labels
 
 
-def posture(seeds: np.ndarray) -> np.ndarray:
-    from teachtool.rig.twin.scene import DEFAULT_HAND
-    from teachtool.rig.twin.sim import posture_jitter
+def posture(seeds: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """The twin's per-trial hand variation of each trial seed, (n, k), and a name per column:
+    the rest-angle offsets (rad, ``posture_jitter``), the joint stiffness factors and the finger
+    friction factors (``load_jitter``); only the kinds the twin has switched on."""
+    from teachtool.rig.twin.scene import DEFAULT_HAND as H
+    from teachtool.rig.twin.sim import load_jitter, posture_jitter
 
-    return np.stack([posture_jitter(int(s), DEFAULT_HAND) for s in seeds])
+    joints = [f"{f.name}{j}" for f in H.fingers for j in range(f.n_joints)]
+    cols, names = [], []
+    if H.rest_jitter_rad > 0:
+        cols.append(np.stack([posture_jitter(int(s), H) for s in seeds]))
+        names += [f"{j} rest offset" for j in joints]
+    if H.stiffness_jitter_frac > 0 or H.friction_jitter_frac > 0:
+        k, mu = zip(*(load_jitter(int(s), H) for s in seeds))
+        if H.stiffness_jitter_frac > 0:
+            cols.append(np.stack(k))
+            names += [f"{j} stiffness" for j in joints]
+        if H.friction_jitter_frac > 0:
+            cols.append(np.stack(mu))
+            names += [f"{f.name} friction" for f in H.fingers]
+    if not cols:
+        return np.zeros((len(seeds), 0)), []
+    return np.hstack(cols), names
 
 
 def _standardise(tr: np.ndarray, te: np.ndarray):
@@ -160,7 +180,7 @@ def main(argv=None) -> int:
         return 2
     folds = np.random.default_rng(a.seed).permutation(n) % 5
     base = max(ok.mean(), 1 - ok.mean())
-    jit = posture(seeds)
+    jit, names = posture(seeds)
     truth = np.hstack([cond, jit])
     res = {
         "trials": n, "success_rate": float(ok.mean()), "base_rate": float(base),
@@ -173,9 +193,6 @@ def main(argv=None) -> int:
     for t in TIMES_S:
         res["skin"][f"{t:g}"] = cv_accuracy(skin_features(skins, t), ok, "logistic", folds,
                                             l2=a.l2)
-    from teachtool.rig.twin.scene import DEFAULT_HAND
-
-    names = [f"{f.name}{j}" for f in DEFAULT_HAND.fingers for j in range(f.n_joints)]
     res["posture"] = {}
     for j, name in enumerate(names):
         x, med = jit[:, j], np.median(jit[:, j])
@@ -191,15 +208,15 @@ def main(argv=None) -> int:
           f"outcomes {res['counts']}")
     print(f"base rate (majority class): {base:.3f}")
     print("(a) true starting conditions (5-fold CV accuracy, success vs failure):")
-    print(f"    perturbation + posture, logistic with products: {res['truth_logistic']:.3f}")
-    print(f"    perturbation + posture, 9-nearest neighbours:   {res['truth_knn']:.3f}")
+    print(f"    perturbation + hand variation, logistic with products: {res['truth_logistic']:.3f}")
+    print(f"    perturbation + hand variation, 9-nearest neighbours:   {res['truth_knn']:.3f}")
     print(f"    perturbation only, 9-nearest neighbours:        {res['perturbation_only_knn']:.3f}")
     print("(b) skin probe (logistic on baseline-removed channel features up to t):")
     for t, v in res["skin"].items():
         print(f"    {t} s: {v:.3f}")
-    print("(c) success by posture offset (joint 0 = proximal; + = more flexion):")
+    print("(c) success by the hand's variation (joint 0 = proximal; + offset = more flexion):")
     for name, d in res["posture"].items():
-        print(f"    {name:8s} offset below median {100 * d['success_below_median']:5.1f} %, "
+        print(f"    {name:18s} below median {100 * d['success_below_median']:5.1f} %, "
               f"above {100 * d['success_above_median']:5.1f} %, r = {d['correlation']:+.2f}")
     print(res["machine"])
     return 0
