@@ -3,8 +3,9 @@ predictor live, and watch each trial's prediction against the decision bands.
 
 Settings (object, perturbation radius, trials, seed, model, mode, the recovery shift's
 shape), a confirmation before the first motion of a real rig, the live trace and counters, the
-running success rate per group, and the stop key, always shown. The batch itself is ``replay_runner.ReplayRunner`` (which runs
-``experiment``'s trial loop); what is drawn is ``replay_render``.
+running success rate per group, and the stop key, always shown. The batch itself is
+``replay_runner.ReplayRunner`` (which runs ``experiment``'s trial loop); what is drawn is
+``replay_render``.
 """
 
 from __future__ import annotations
@@ -392,7 +393,8 @@ class ReplayScreen(TeachtoolScreen):
 
 
 def recovery_text(cfg) -> str:
-    """The recovery shift in a few words: ``+10 mm (4 × 2.5,0,0 mm, out 0.4 s)``."""
+    """The recovery shift in a few words, its full length first: ``10 mm (4 × 2.5,0,0 mm, out
+    0.4 s)``."""
     full_mm = float(np.linalg.norm(cfg.full_shift_m)) * 1000.0
     step = ",".join(f"{v * 1000.0:g}" for v in cfg.step_m)
     return f"{full_mm:.3g} mm ({cfg.steps} × {step} mm, out {cfg.ramp_out_s:g} s)"
