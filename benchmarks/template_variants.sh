@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Open-loop outcomes of the shipped template (sessions/sample) under what-if changes, through the
 # CLI: the demonstration taught a few mm further along x, and/or the thumb base moved along tool
-# x. For each variant: 150 trials with the paper's 5 mm perturbation and 100 unperturbed
-# (`--perturb-mm 0`), with batch seeds SEED (default 3000) and USEED (default SEED), on fresh
-# copies of sessions/sample; with K set, the copies' keypoints are first picked again with
+# x. For each variant: 150 trials (N_PERT) with the paper's 5 mm perturbation and 100
+# (N_UNPERT) unperturbed (`--perturb-mm 0`), with batch seeds SEED (default 3000) and USEED
+# (default SEED), on fresh copies of sessions/sample; with K set, the copies' keypoints are first picked again with
 # `teachtool keypoints --k K` (the suggested classes; the shipped template is K=7 with the same
 # classes).
 #
@@ -26,6 +26,8 @@ cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 VARIANTS=${1:-"0 +1 +2"}
 W=${WORKERS:-2}
+NP=${N_PERT:-150}   # perturbed trials per variant
+NU=${N_UNPERT:-100}  # unperturbed trials per variant
 SEED=${SEED:-3000}
 USEED=${USEED:-$SEED}  # batch seed of the unperturbed replays
 K=${K:-}  # keypoints --k K on every copy before its trials (empty: the shipped template's 7)
@@ -44,7 +46,7 @@ n = sum(int(v) for v in rows.values()) or 1
 print(", ".join(f"{k} {100 * int(rows.get(k, 0)) / n:.1f} %" for k in ("S1", "F1", "F2", "F3", "F4")))
 PY
 }
-echo "| variant (demo x[,y] shift mm @ thumb base x mm % finger flex deg) | perturbed r <= 5 mm, n 150 | unperturbed, n 100 |"
+echo "| variant (demo x[,y] shift mm @ thumb base x mm % finger flex deg) | perturbed r <= 5 mm, n $NP | unperturbed, n $NU |"
 echo "| --- | --- | --- |"
 for v in $VARIANTS; do
   jit=""; rest=$v
@@ -113,7 +115,7 @@ PY
       (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" keypoints "$name" \
         --k "$K" --json) > /dev/null
     fi
-    args=(--n 150 --seed "$SEED"); [ $kind = u ] && args=(--n 100 --seed "$USEED" --perturb-mm 0)
+    args=(--n "$NP" --seed "$SEED"); [ $kind = u ] && args=(--n "$NU" --seed "$USEED" --perturb-mm 0)
     # Run from outside the checkout so that PYTHONPATH, not the current directory, says which
     # teachtool is imported (python -m puts the current directory first).
     (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" trials "$name" \
