@@ -384,6 +384,14 @@ def _pct(x) -> str:
     return "—" if x is None else f"{100 * x:.1f} %"
 
 
+def _thinned(rows: list, most: int = 8) -> list:
+    """About ``most`` evenly spaced rows, always ending with the last (once)."""
+    out = rows[:: max(1, len(rows) // most)]
+    if out and out[-1] is not rows[-1]:
+        out.append(rows[-1])
+    return out
+
+
 def render_text(rep: dict) -> str:
     """The report as plain-text tables for the terminal."""
     lines = [f"Session {rep['session']}: {rep['trials']} trials, {rep['labelled']} labelled"]
@@ -494,7 +502,7 @@ def render_text(rep: dict) -> str:
     rec = rep["recovery_by_decision_time"]
     if rec:
         lines.append("Recovery by how early failure was decided (intervention group)")
-        for r in rec[:: max(1, len(rec) // 8)] + ([rec[-1]] if len(rec) > 8 else []):
+        for r in _thinned(rec):
             lines.append(f"  decided by {r['by_t_s']:5.1f} s: {r['succeeded']:>3} of "
                          f"{r['decided']:<3} succeeded ({_pct(r['rate'])})")
         lines.append("")

@@ -174,6 +174,22 @@ def test_report_statistics_match_hand_counts():
     assert not re.search(r"\barms?\b", text)
 
 
+def test_recovery_by_decision_time_shows_its_last_row_once():
+    """The report thins the cumulative recovery rows to about 8; the last (every decision) is
+    always shown, and only once, whatever the count (9 or 17 rows: the stride ends on it)."""
+    for n in (3, 8, 9, 16, 17):
+        rec = [{"by_t_s": 7.0 + 0.1 * k, "decided": k + 1, "succeeded": k, "rate": k / (k + 1)}
+               for k in range(n)]
+        text = render_text({"session": "x", "trials": n, "labelled": n,
+                            "outcome_by_prediction": {}, "success_rates": {"groups": {}},
+                            "prediction_accuracy": {}, "decision_times": {"counts": {}},
+                            "recovery_by_decision_time": rec,
+                            "outcome_by_perturbation": {"sectors": [], "rings": []}})
+        lines = [ln for ln in text.splitlines() if ln.startswith("  decided by")]
+        assert lines[-1].startswith(f"  decided by {7.0 + 0.1 * (n - 1):5.1f} s: {n - 1:>3} of"), n
+        assert len(lines) == len(set(lines)) and len(lines) <= 10, n
+
+
 def test_batch_summary_counts_by_group():
     s = BatchSummary("x", 4)
     for group, lab in (("baseline", "S1"), ("baseline", "F1"), ("intervention", "S1"),
