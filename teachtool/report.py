@@ -18,7 +18,7 @@ import numpy as np
 
 from teachtool.report_decisions import (  # noqa: F401 (re-exported: the report's API)
     PRED_NAMES, decision_rules, decision_times, earliest_failure_decisions, earliest_failure_text,
-    prediction_accuracy, recovery_by_decision_time,
+    prediction_accuracy, recovery_by_decision_time, recovery_by_decision_time_lines,
 )
 from teachtool.types import is_success
 
@@ -384,14 +384,6 @@ def _pct(x) -> str:
     return "—" if x is None else f"{100 * x:.1f} %"
 
 
-def _thinned(rows: list, most: int = 8) -> list:
-    """About ``most`` evenly spaced rows, always ending with the last (once)."""
-    out = rows[:: max(1, len(rows) // most)]
-    if out and out[-1] is not rows[-1]:
-        out.append(rows[-1])
-    return out
-
-
 def render_text(rep: dict) -> str:
     """The report as plain-text tables for the terminal."""
     lines = [f"Session {rep['session']}: {rep['trials']} trials, {rep['labelled']} labelled"]
@@ -501,11 +493,7 @@ def render_text(rep: dict) -> str:
         lines.append("")
     rec = rep["recovery_by_decision_time"]
     if rec:
-        lines.append("Recovery by how early failure was decided (intervention group)")
-        for r in _thinned(rec):
-            lines.append(f"  decided by {r['by_t_s']:5.1f} s: {r['succeeded']:>3} of "
-                         f"{r['decided']:<3} succeeded ({_pct(r['rate'])})")
-        lines.append("")
+        lines += recovery_by_decision_time_lines(rec) + [""]
     pol = rep["outcome_by_perturbation"]
     if any(s["n"] for s in pol["sectors"]):
         lines.append("Success rate by perturbation direction θ (rows: r ring, mm)")

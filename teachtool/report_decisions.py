@@ -116,6 +116,17 @@ def recovery_by_decision_time(rows: list) -> list[dict]:
     return out
 
 
+def recovery_by_decision_time_lines(rec: list[dict], most: int = 8) -> list[str]:
+    """``recovery_by_decision_time``'s rows as the report prints them: about ``most`` evenly
+    spaced, always ending with the last (every decision) once."""
+    shown = rec[:: max(1, len(rec) // most)]
+    if shown and shown[-1] is not rec[-1]:
+        shown.append(rec[-1])
+    return ["Recovery by how early failure was decided (intervention group)"] + [
+        f"  decided by {r['by_t_s']:5.1f} s: {r['succeeded']:>3} of {r['decided']:<3} succeeded "
+        f"({100 * r['rate']:.1f} %)" for r in shown]
+
+
 def prediction_accuracy(rows: list) -> dict:
     """Of decided baseline/open trials, how often the decision matched the outcome (true positive
     rate of successes and of failures, paper: 36 % and 95 %)."""
