@@ -29,16 +29,28 @@ class FormDialog(ModalScreen[dict | None]):
         self._hint = hint
 
     def compose(self):
-        # Scrolls: a form longer than the terminal (Replay settings on 80x24) keeps every field
-        # reachable, and tab brings the focused one into view.
-        with VerticalScroll(classes="dialog", can_focus=False):
+        with Vertical(classes="dialog"):
             yield Label(self._title, classes="dialog-title")
-            for key, label, default in self._fields:
-                yield Label(label)
-                inp = Input(value=default, id=f"f-{key}", select_on_focus=False)
-                inp.cursor_blink = bool(getattr(self.app.settings, "cursor_blink", True))
-                yield inp
-            yield Static(self._hint or "enter: accept   tab: next field   esc: cancel", classes="dialog-hint")
+            # The fields scroll between the title and the hint, which stay in view: a form
+            # longer than the terminal (Replay settings on 80x24) keeps every field reachable,
+            # and tab brings the focused one into view.
+            with VerticalScroll(classes="dialog-fields", can_focus=False):
+                for key, label, default in self._fields:
+                    yield Label(label)
+                    inp = Input(value=default, id=f"f-{key}", select_on_focus=False)
+                    inp.cursor_blink = bool(getattr(self.app.settings, "cursor_blink", True))
+                    yield inp
+            yield Static(self._hint or "enter: accept   tab: next field   esc: cancel",
+                         classes="dialog-hint")
+
+    def on_mount(self) -> None:
+        # The first field takes the keys at once, and the form starts at its top: focusing the
+        # field scrolls its label out of view before the form has its height.
+        inputs = self.query(Input)
+        if inputs:
+            inputs.first().focus()
+        self.call_after_refresh(
+            lambda: self.query_one(".dialog-fields", VerticalScroll).scroll_home(animate=False))
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         event.stop()

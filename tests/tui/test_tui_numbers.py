@@ -301,3 +301,30 @@ def test_replay_settings_take_the_recovery_shift_and_the_batch_records_it(tmp_pa
                      replay_factory())
     back = recovery_from_args(argparse.Namespace(**r.batch_options()))
     assert back.step_m == pytest.approx(cfg.step_m) and back.steps == 3
+
+
+def test_a_form_longer_than_the_screen_opens_at_its_top_with_title_and_hint_in_view(tmp_path):
+    """Replay settings on 80x24: its fields scroll between the title and the hint, which stay
+    on the screen; it opens at the first field's label, with that field taking the keys."""
+    from textual.containers import VerticalScroll
+
+    async def run():
+        app = build_app(tmp_path)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await to_replay(pilot, app)
+            await pilot.press("e")
+            await pilot.pause()
+            await pilot.pause()
+            form = app.screen
+            fields = form.query_one(".dialog-fields", VerticalScroll)
+            assert fields.scroll_y == 0 and fields.max_scroll_y > 0  # longer than its room
+            assert app.focused.id == "f-object"
+            first_label = fields.children[0]
+            for w in (form.query_one(".dialog-title"), first_label,
+                      form.query_one(".dialog-hint")):
+                assert 0 <= w.region.y and w.region.bottom <= 24 and w.region.height >= 1
+            assert fields.region.contains_region(first_label.region)
+            await pilot.press("x")
+            assert app.focused.value.endswith("x")
+
+    asyncio.run(run())
