@@ -51,8 +51,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def ui_when_no_command(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """``teachtool`` with options but no command opens the UI (as with none at all), so the
+    options are the UI's: ``teachtool --session S`` is ``teachtool ui --session S``. Left
+    alone: a command anywhere, or help and version, which the top level answers."""
+    commands = next(a.choices for a in parser._actions
+                    if isinstance(a, argparse._SubParsersAction))
+    if not argv or any(t in commands for t in argv) \
+            or any(t in ("-h", "--help", "--version") for t in argv):
+        return argv
+    return ["ui", *argv]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = ui_when_no_command(parser, list(sys.argv[1:] if argv is None else argv))
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:

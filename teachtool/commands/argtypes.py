@@ -110,7 +110,15 @@ class Parser(argparse.ArgumentParser):
     """An ArgumentParser whose usage mistakes are one line on stderr, exit 2:
     ``teachtool trials: --n: must be a whole number in [1, 10000] (got 0)``. The usage block
     argparse prints by default is left out (``--help`` shows it), so the error is the only line
-    and a script's log shows what was wrong without a wall of options."""
+    and a script's log shows what was wrong without a wall of options.
+
+    Options are never abbreviated: argparse would take ``teachtool --session S`` (an option of
+    ``teachtool ui``) for ``--sessions-dir S``, and ``trials --perturb 3`` for
+    ``--perturb-mm 3``, silently; a prefix is refused as unrecognised instead."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # type: ignore[override]
         # argparse says "argument --n: ..."; the option name alone reads better.
