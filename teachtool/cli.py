@@ -54,11 +54,17 @@ def build_parser() -> argparse.ArgumentParser:
 def ui_when_no_command(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
     """``teachtool`` with options but no command opens the UI (as with none at all), so the
     options are the UI's: ``teachtool --session S`` is ``teachtool ui --session S``. Left
-    alone: a command anywhere, or help and version, which the top level answers."""
+    alone: a command anywhere, a word that is no option's value (``teachtool nosuch``: the top
+    level names the commands), and help and version, which the top level answers."""
     commands = next(a.choices for a in parser._actions
                     if isinstance(a, argparse._SubParsersAction))
     if not argv or any(t in commands for t in argv) \
             or any(t in ("-h", "--help", "--version") for t in argv):
+        return argv
+    # A word not right after an option is a positional: a mistyped command, not the UI's.
+    after_option = [i > 0 and argv[i - 1].startswith("-") and "=" not in argv[i - 1]
+                    for i in range(len(argv))]
+    if any(not t.startswith("-") and not after for t, after in zip(argv, after_option)):
         return argv
     return ["ui", *argv]
 

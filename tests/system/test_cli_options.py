@@ -29,8 +29,10 @@ def test_options_without_a_command_are_the_uis():
     assert (args.command, args.session, args.sessions_dir, args.fast) == \
         ("ui", "sample", "/tmp/s", True)
     # a command anywhere, help, version and nothing at all are left to the top level
+    assert ui_when_no_command(p, ["--session=x", "--fast"])[0] == "ui"
     for keep in ([], ["--sessions-dir", "/tmp/s", "sessions"], ["--help"], ["--version"],
-                 ["-h"], ["ui", "--session", "x"]):
+                 ["-h"], ["ui", "--session", "x"], ["nosuch"], ["--sessions-dir", "d", "nosuch"],
+                 ["--session=x", "nosuch"]):
         assert ui_when_no_command(p, keep) == keep
 
 
