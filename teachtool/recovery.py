@@ -48,6 +48,24 @@ class RecoveryConfig:
     max_shift_m: float = DEFAULT_LIMITS.max_recovery_shift_m
     latest_decision_s: float | None = 9.0
 
+    @classmethod
+    def from_user(cls, step_mm=None, steps: int | None = None,
+                  ramp_out_s: float | None = None) -> "RecoveryConfig":
+        """The shift a person asked for (``teachtool trials --recover-step-mm/--recover-steps/
+        --recover-ramp-out-s``, the Replay screen's fields), each value already range-checked,
+        None for the default; ``step_mm`` 2 or 3 values (z 0 when left out). Validated: a
+        shift beyond the safety bound is refused here."""
+        cfg = cls()
+        if step_mm:
+            vals = [float(v) / 1000.0 for v in step_mm]
+            cfg.step_m = tuple(vals + [0.0] * (3 - len(vals)))
+        if steps is not None:
+            cfg.steps = int(steps)
+        if ramp_out_s is not None:
+            cfg.ramp_out_s = float(ramp_out_s)
+        cfg.validate()
+        return cfg
+
     def validate(self) -> None:
         from teachtool.errors import UserError
 

@@ -148,17 +148,10 @@ def _open(args):
 def recovery_from_args(args):
     from teachtool.recovery import RecoveryConfig
 
-    cfg = RecoveryConfig()
-    if getattr(args, "recover_step_mm", None):
-        # Parsed and range-checked by argparse (argtypes.numbers): 2 or 3 finite mm values.
-        vals = [v / 1000.0 for v in args.recover_step_mm]
-        cfg.step_m = tuple(vals + [0.0] * (3 - len(vals)))
-    if getattr(args, "recover_steps", None) is not None:
-        cfg.steps = args.recover_steps
-    if getattr(args, "recover_ramp_out_s", None) is not None:
-        cfg.ramp_out_s = float(args.recover_ramp_out_s)
-    cfg.validate()
-    return cfg
+    # Parsed and range-checked by argparse (argtypes.numbers): 2 or 3 finite mm values.
+    return RecoveryConfig.from_user(getattr(args, "recover_step_mm", None),
+                                    getattr(args, "recover_steps", None),
+                                    getattr(args, "recover_ramp_out_s", None))
 
 
 def _decision_rule(text: str) -> str:

@@ -325,7 +325,7 @@ class ReplayScreen(TeachtoolScreen):
                     if ans.get("warmup") else None
                 blind = ranges.BLIND_AT_S.parse(ans["blind"], "blind control's time") \
                     if ans.get("blind") else ranges.BLIND_AT_DEFAULT_S
-                rec = _recovery_from_fields(ans, st.recovery)
+                rec = _recovery_from_fields(ans)
                 new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, rec,
                                   decision_rule=(ans.get("rule") or "lab").strip().lower(),
                                   blind_at_s=blind)
@@ -420,26 +420,18 @@ def _recovery_fields(cfg) -> list[tuple[str, str, str]]:
     ]
 
 
-def _recovery_from_fields(ans: dict, before):
+def _recovery_from_fields(ans: dict):
     """The recovery shift the three fields describe (None when all are blank: the defaults),
     each field checked against the range its ``teachtool trials`` option documents, and the
-    whole shift against the safety limits' bound (``RecoveryConfig.validate``)."""
+    whole shift against the safety limits' bound (``RecoveryConfig.from_user``, as the CLI)."""
     from teachtool import ranges
     from teachtool.recovery import RecoveryConfig
 
     step, steps, out = (str(ans.get(k) or "").strip() for k in ("rstep", "rsteps", "rout"))
     if not (step or steps or out):
         return None
-    cfg = RecoveryConfig()
-    if before is not None:  # what is not typed stays as it was (bounds, latest decision)
-        cfg.max_shift_m, cfg.latest_decision_s = before.max_shift_m, before.latest_decision_s
-    if step:
-        mm = ranges.parse_list(step, ranges.RECOVER_STEP_MM, (2, 3), "recovery shift per step",
-                               "DX,DY[,DZ]", "2.5,0")
-        cfg.step_m = tuple(v / 1000.0 for v in mm + [0.0] * (3 - len(mm)))
-    if steps:
-        cfg.steps = ranges.RECOVER_STEPS.parse(steps, "recovery ramp-in steps")
-    if out:
-        cfg.ramp_out_s = ranges.RECOVER_RAMP_OUT_S.parse(out, "recovery ramp-out")
-    cfg.validate()
-    return cfg
+    return RecoveryConfig.from_user(
+        ranges.parse_list(step, ranges.RECOVER_STEP_MM, (2, 3), "recovery shift per step",
+                          "DX,DY[,DZ]", "2.5,0") if step else None,
+        ranges.RECOVER_STEPS.parse(steps, "recovery ramp-in steps") if steps else None,
+        ranges.RECOVER_RAMP_OUT_S.parse(out, "recovery ramp-out") if out else None)

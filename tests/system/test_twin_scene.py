@@ -164,3 +164,31 @@ def test_wrist_tracks_a_segment(sim):
     got = sim.wrist_pose()
     assert np.allclose(got[:3], target[:3], atol=2e-4)
     assert np.allclose(got[3:], target[3:], atol=math.radians(0.1))
+
+
+def test_info_probe_reads_whichever_hand_variation_is_on(monkeypatch):
+    """benchmarks/info_probe.py's "true conditions" are the twin's own per-trial draws: the rest
+    offsets with the committed twin, the stiffness factors when that variation is on."""
+    import dataclasses
+    import importlib.util
+    from pathlib import Path
+
+    import teachtool.rig.twin.scene as scene
+    from teachtool.rig.twin.sim import load_jitter, posture_jitter
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "info_probe.py"
+    spec = importlib.util.spec_from_file_location("info_probe_under_test", path)
+    probe = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(probe)
+    seeds = np.array([3, 4, 5])
+    cols, names = probe.posture(seeds)
+    assert cols.shape == (3, 8) and names[0] == "thumb0 rest offset"
+    assert np.array_equal(cols[1], posture_jitter(4, DEFAULT_HAND))
+    hand = dataclasses.replace(DEFAULT_HAND, rest_jitter_rad=0.0, stiffness_jitter_frac=0.1)
+    monkeypatch.setattr(scene, "DEFAULT_HAND", hand)
+    cols, names = probe.posture(seeds)
+    assert names == [f"{f.name}{j} stiffness" for f in hand.fingers for j in range(f.n_joints)]
+    assert np.array_equal(cols[2], load_jitter(5, hand)[0])
+    monkeypatch.setattr(scene, "DEFAULT_HAND", dataclasses.replace(hand,
+                                                                   stiffness_jitter_frac=0.0))
+    assert probe.posture(seeds)[0].shape == (3, 0)
