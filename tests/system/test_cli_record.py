@@ -298,9 +298,9 @@ def test_twin_record_demo_offset(tmp_path, capsys):
         labels[name] = json.loads(out)["demo_outcome"]["label"]
         # a demonstration whose own grasp failed is kept, and the operator is told
         assert f"the demonstrated grasp did not succeed ({labels[name]})" in err
-    # seed 2's operator lifts the sphere and drops it (F2) from the nominal pose; taught
-    # 2.5 mm along +y its index traps the sphere and ejects it before the thumb holds (F1)
-    assert labels == {"nom": "F2", "off": "F1"}
+    # seed 2's operator traps the sphere under the index and it is ejected before the thumb
+    # holds it (F1), from the nominal pose and taught 2.5 mm further along +y alike
+    assert labels == {"nom": "F1", "off": "F1"}
     nom, off = (Session.open(tmp_path / n) for n in ("nom", "off"))
     assert off.meta["demo_outcome"]["label"] == "F1"
     dy = np.asarray(off.load_demo().pose)[:, 1] - np.asarray(nom.load_demo().pose)[:, 1]

@@ -269,13 +269,13 @@ def test_scripted_demo_replay_succeeds_unperturbed(rig):
 
 
 def test_recovery_shift_relieves_the_trapped_sphere(rig):
-    """Trial seed 0 unperturbed is an F1 (the index traps the sphere against the plate and it is
+    """Trial seed 4 unperturbed is an F1 (the index traps the sphere against the plate and it is
     ejected with no stable thumb contact); the recommended recovery shift (+10 mm x from 7.0 s,
     ``RecoveryConfig``'s default, BENCHMARKS.md) turns that same trial into a success: the outcome
     changes because of what the shift does to the contact."""
-    code, reason, _ = _replay(rig, 0)
+    code, reason, _ = _replay(rig, 4)
     assert code == "F1", reason
-    code, reason, _ = _replay(rig, 0, recovery=(0.010, 0.0, 7.0))
+    code, reason, _ = _replay(rig, 4, recovery=(0.010, 0.0, 7.0))
     assert code == "S1", reason
 
 
@@ -289,10 +289,10 @@ def _first_run(mask, n):
 
 
 @pytest.mark.parametrize("seed,shift_mm,code", [
-    (1, (0, 0), "S1"), (6, (0, 0), "S1"),
-    (0, (0, 0), "F1"), (0, (-3, 0), "F1"),
+    (1, (0, 0), "S1"), (8, (0, 0), "S1"),
+    (4, (0, 0), "F1"), (0, (-3, 0), "F1"),
     (1, (2, 4), "F3"),
-    (1, (-3, 0), "F4"), (0, (-5, 0), "F4"),
+    (3, (-3, 0), "F4"), (0, (-5, 0), "F4"),
 ])
 def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code):
     """Real twin trials, one or two fixed seeds per mode: the judge's label, and the definition

@@ -38,7 +38,8 @@ def test_tuned_hand_parameters_are_pinned():
     assert th.stiffness_nm_per_rad == (0.44, 0.22)
     assert th.base_m == (0.0396, 0.0, -0.0296)
     assert DEFAULT_SCENE.recess_ring_radius_m == pytest.approx(0.008)
-    assert h.rest_jitter_rad == pytest.approx(2 * DEG)
+    assert h.rest_jitter_rad == pytest.approx(1 * DEG)
+    assert h.stiffness_jitter_frac == pytest.approx(0.05) and h.friction_jitter_frac == 0.0
     assert ix.friction[0] == pytest.approx(0.22) and h.friction[0] == pytest.approx(0.5)
     assert DEFAULT_SCENE.timestep_s == pytest.approx(0.002)
 
@@ -80,14 +81,21 @@ def test_posture_variation_is_seeded_and_bounded(sim):
     assert np.abs(a - nominal).max() > 0
 
 
-def test_load_variation_is_off_by_default_and_seeded_bounded_and_restored_when_on():
-    # Off (the committed twin): a seeded reset leaves every stiffness and friction nominal.
-    plain = TwinSim()
+def test_load_variation_is_seeded_bounded_and_restored_and_off_when_zero():
+    import dataclasses
+    # Off: a seeded reset leaves every stiffness and friction nominal.
+    plain = TwinSim(hand=dataclasses.replace(DEFAULT_HAND, stiffness_jitter_frac=0.0,
+                                             friction_jitter_frac=0.0))
     k0, mu0 = plain.model.jnt_stiffness.copy(), plain.model.geom_friction.copy()
     plain.reset(7, HIGH)
     assert np.array_equal(plain.model.jnt_stiffness, k0)
     assert np.array_equal(plain.model.geom_friction, mu0)
-    import dataclasses
+    # The committed twin: stiffness within ±5 %, friction as it is.
+    dflt = TwinSim()
+    dflt.reset(7, HIGH)
+    r = dflt.model.jnt_stiffness[dflt._fj] / k0[dflt._fj]
+    assert np.all(np.abs(r - 1) <= 0.05 + 1e-12) and np.abs(r - 1).max() > 0.005
+    assert np.array_equal(dflt.model.geom_friction, mu0)
     hand = dataclasses.replace(DEFAULT_HAND, stiffness_jitter_frac=0.2, friction_jitter_frac=0.3)
     s = TwinSim(hand=hand)
     m, fj = s.model, s._fj
@@ -168,7 +176,8 @@ def test_wrist_tracks_a_segment(sim):
 
 def test_info_probe_reads_whichever_hand_variation_is_on(monkeypatch):
     """benchmarks/info_probe.py's "true conditions" are the twin's own per-trial draws: the rest
-    offsets with the committed twin, the stiffness factors when that variation is on."""
+    offsets and the stiffness factors with the committed twin, either alone when only it is on,
+    and nothing when neither is."""
     import dataclasses
     import importlib.util
     from pathlib import Path
@@ -182,8 +191,10 @@ def test_info_probe_reads_whichever_hand_variation_is_on(monkeypatch):
     spec.loader.exec_module(probe)
     seeds = np.array([3, 4, 5])
     cols, names = probe.posture(seeds)
-    assert cols.shape == (3, 8) and names[0] == "thumb0 rest offset"
-    assert np.array_equal(cols[1], posture_jitter(4, DEFAULT_HAND))
+    assert cols.shape == (3, 16) and names[0] == "thumb0 rest offset"
+    assert names[8] == "thumb0 stiffness"
+    assert np.array_equal(cols[1, :8], posture_jitter(4, DEFAULT_HAND))
+    assert np.array_equal(cols[1, 8:], load_jitter(4, DEFAULT_HAND)[0])
     hand = dataclasses.replace(DEFAULT_HAND, rest_jitter_rad=0.0, stiffness_jitter_frac=0.1)
     monkeypatch.setattr(scene, "DEFAULT_HAND", hand)
     cols, names = probe.posture(seeds)

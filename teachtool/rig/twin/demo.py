@@ -26,9 +26,11 @@ comes down until it is ejected, at ~8-9 s, with no stable thumb contact (F1). A 
 the wrist towards +x before ~8 s moves the index beyond the top and the thumb up to the sphere,
 and rescues most traps; the same shift spoils many successes (the sphere already rolling into the
 thumb is pushed on, out of the pinch). The nominal wrist x offset (-123.9 mm from the object
-centre) puts the unperturbed replay on the trap side of the boundary, so the paper's perturbation
-gives ~30 % successes and ~50 % index traps; further back the sphere is pressed into the recess
-and never leaves it (F4), further forward the thumb pushes it out of the recess (F3).
+centre) is on the trap side of the boundary along x, and 2 mm along +y puts the grasp in a narrow
+S1 strip with index traps on both sides in y, so the paper's perturbation gives ~30-35 %
+successes and ~40 % index traps, and the unperturbed replay ~43 % successes (the hand's posture
+and stiffness vary per trial); further back the sphere is pressed into the recess and never
+leaves it (F4), further forward the thumb pushes it out of the recess (F3).
 
 Imports numpy, scipy and the twin's scene parameters (no MuJoCo).
 """
@@ -55,13 +57,16 @@ class DemoPlan:
     Each keypoint: time (s), wrist x offset from the object centre (m), wrist y (m), wrist height
     above the object centre (m), pitch (rad, rotation about world y: positive tips the fingers
     down), roll and yaw (rad). ``jitter_*`` are the per-keypoint 1-sigma jitters; ``tremor_m`` the
-    1-sigma of the smoothed hand tremor.
+    1-sigma of the smoothed hand tremor. The grasp is taught 2 mm along +y (towards the index's
+    side, ``y_m``) since 2026-12-24: that is the S1 strip between index traps on both sides in y
+    (BENCHMARKS.md, "The taught pose moved into the S1 strip along y"), so the unperturbed replay
+    succeeds more often than the perturbed one while the index trap stays the main failure.
     """
 
     times_s: tuple[float, ...] = (0.0, 4.8, 7.8, 9.3, 11.8, 15.0, 17.5, 20.0)
     dx_m: tuple[float, ...] = (-0.1269, -0.1239, -0.1239, -0.1239, -0.1239, -0.1239, -0.1239,
                                -0.1269)
-    y_m: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.022, 0.085, 0.085)
+    y_m: tuple[float, ...] = (0.002, 0.002, 0.002, 0.002, 0.002, 0.024, 0.087, 0.087)
     dz_m: tuple[float, ...] = (0.158, 0.094, 0.0784, 0.0484, 0.108, 0.108, 0.108, 0.158)
     pitch_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
     roll_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))

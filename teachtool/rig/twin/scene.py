@@ -111,10 +111,14 @@ class HandParams:
     ``joint_range_rad``: allowed joint angle range (extension limit, flexion limit).
     ``rest_jitter_rad``: half width of the uniform per-trial offset added to every rest angle
         (joint and tendon friction make the real hand's starting posture vary; paper, Methods).
+        1° since 2026-12-24 (2° before): with ±2° the taught pose's own unperturbed replay failed
+        77 % of the time, the posture alone moving the fingertips' landing by up to ~3.4 mm
+        across the narrow S1 strip (BENCHMARKS.md, "The twin since 2026-12-24").
     ``stiffness_jitter_frac``: half width of the uniform per-trial relative change of every
         finger joint's stiffness (0.2: each joint ×U(0.8, 1.2)). Unlike a rest-angle offset it
         leaves the unloaded posture, and so the first contact's place, as it is, and changes only
-        how the fingers yield under load (issue 10, item 4). 0 = off.
+        how the fingers yield under load (issue 10, item 4). 0 = off; 0.05 since 2026-12-24,
+        together with the 1° rest-angle variation.
     ``friction_jitter_frac``: the same for each finger's sliding friction (the silicone's
         grip varies with dust and wear). 0 = off.
     ``segment_density_kg_m3``: density of the finger capsules (bone + silicone).
@@ -129,8 +133,8 @@ class HandParams:
     damping_nms_per_rad: float = 0.004
     armature_kgm2: float = 2e-6
     joint_range_rad: tuple[float, float] = (-30 * DEG, 120 * DEG)
-    rest_jitter_rad: float = 2.0 * DEG
-    stiffness_jitter_frac: float = 0.0
+    rest_jitter_rad: float = 1.0 * DEG
+    stiffness_jitter_frac: float = 0.05
     friction_jitter_frac: float = 0.0
     segment_density_kg_m3: float = 1100.0
     palm_mass_kg: float = 0.15
