@@ -12,9 +12,9 @@ seeded tremor rides on top, so two demonstrations are never identical.
 ``phase_boundaries`` are the sample indices of the 8 keypoints (first and last sample included):
 the ground truth for keypoint-proposal scoring. Timing: the approach keypoint at 4.8 s (94 mm
 above the object's centre), first index/middle contact on the sphere just before it (~4.7 s),
-slow pressing until 7.8 s
-while the wrist comes down 16 mm, harder pressing/closing 7.8-9.3 s, lift 9.3-11.8 s, carry to the dowel by 15 s, pushed into
-the dowel (release) by 17.5 s, retreat by 20 s.
+slow pressing until 7.8 s while the wrist comes down 16 mm, harder pressing/closing 7.8-9.3 s,
+lift 9.3-11.8 s, carry to the dowel by 15 s, pushed into the dowel (release) by 17.5 s, retreat
+by 20 s.
 
 How the grasp is decided (BENCHMARKS.md, "Twin outcomes"): the index and middle land on the
 sphere's upper flanks at ~4.7 s, and where they land decides what the pressing does. Their pads
