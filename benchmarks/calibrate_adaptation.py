@@ -18,11 +18,11 @@ Usage (2 workers; ~0.5 s per trial per free core):
       --dx-mm=-4,-2,0,2,4,6,8,10,12 --dz-mm=-8,0,8
   nice -n 10 python benchmarks/calibrate_adaptation.py --cells --workers 1 --n 10 \\
       --objects cylinder:50x50:34 --dx-mm=16,18,20,22 --pitch-deg=4,6,8
-(``--band``: the twin's posture variation off and no perturbation, one trial per cell, the
-outcome code of each: where the grasp's bands lie for a size, and whether the wrist height
-matters; ``--dz-mm`` moves the grasp keypoints up or down from the centre-height rule.
-``--dy-mm`` shifts them sideways (base y; the index finger is on the hand's +y side, the thumb
-in its mid-plane, so −dy puts the object between the thumb and the index).
+(``--band``: the twin's hand variation off (rest angles, stiffness) and no perturbation, one
+trial per cell, the outcome code of each: where the grasp's bands lie for a size, and whether
+the wrist height matters; ``--dz-mm`` moves the grasp keypoints up or down from the
+centre-height rule. ``--dy-mm`` shifts them sideways (base y; the index finger is on the hand's
++y side, the thumb in its mid-plane, so −dy puts the object between the thumb and the index).
 ``--cells``: the same grid measured, ``--n`` trials per cell with the 5 mm perturbation and the
 posture variation, seed ``--seed``: successes per cell.)
 
@@ -78,7 +78,6 @@ def _load():
 def _rig(spec: str):
     key = ("rig", spec)
     if key not in _STATE:
-        import dataclasses
 
         from teachtool.rig.twin.scene import DEFAULT_HAND
         from teachtool.rig.base import RigOptions
@@ -91,7 +90,7 @@ def _rig(spec: str):
             def step(self, f, b, t):
                 return np.zeros(32, dtype=np.int64)
 
-        hand = (dataclasses.replace(DEFAULT_HAND, rest_jitter_rad=0.0) if _STATE.get("band")
+        hand = (DEFAULT_HAND.without_variation() if _STATE.get("band")
                 else DEFAULT_HAND)
         rig = make_twin_rig(RigOptions(object=ObjectSpec.parse(spec)), skin_model=_NoSkin(),
                             hand=hand)
@@ -190,9 +189,10 @@ def _sphere(diameter_mm: float, masses: str) -> str:
 
 def band(a) -> int:
     """A grid of (object, turn, dz, dx) cells. ``--band``: one deterministic trial per cell
-    (posture variation off, no perturbation), the outcome code of each. ``--cells``: ``--n``
-    trials per cell with the 5 mm perturbation and the posture variation (seed ``--seed``, the
-    same trials in every cell), the successes of each and the outcome counts of the best."""
+    (hand variation off: rest angles, stiffness; no perturbation), the outcome code of each.
+    ``--cells``: ``--n`` trials per cell with the 5 mm perturbation and the hand's variation
+    (seed ``--seed``, the same trials in every cell), the successes of each and the outcome
+    counts of the best."""
     from machine import machine
 
     from teachtool.experiment import TrialSpec, trial_specs
@@ -209,7 +209,7 @@ def band(a) -> int:
     with mp.get_context("fork").Pool(a.workers) as pool:
         res = pool.map(_trial, jobs, chunksize=2)
     wall = time.perf_counter() - t0
-    how = ("posture variation off, no perturbation" if a.band else
+    how = ("hand variation off (rest angles, stiffness), no perturbation" if a.band else
            f"{a.n} trials per cell, seed {a.seed}, perturbation r <= 5 mm, posture variation on")
     print(f"{time.strftime('%Y-%m-%d %H:%M')}, {machine()}; {how}; {len(jobs)} trials in "
           f"{wall:.0f} s wall, {a.workers} worker(s)")
@@ -260,7 +260,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=11, help="batch seed (same trials per cell)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--band", action="store_true",
-                    help="posture variation off, no perturbation, one trial per cell: codes")
+                    help="hand variation off (rest angles, stiffness), no perturbation, one trial "
+                    "per cell: codes")
     ap.add_argument("--cells", action="store_true",
                     help="the --band grid (objects, turns, dz, dx) with --n trials per cell, "
                          "perturbation and posture variation on: successes per cell")

@@ -77,11 +77,10 @@ def main(argv=None) -> int:
     except ValueError as e:
         ap.error(str(e))
     if a.dx_mm is not None:
-        import dataclasses
 
         from teachtool.rig.twin.scene import DEFAULT_HAND
 
-        T.HAND = dataclasses.replace(T.HAND or DEFAULT_HAND, rest_jitter_rad=0.0)
+        T.HAND = (T.HAND or DEFAULT_HAND).without_variation()
     rig = T._rig()
     sim = rig.sim
     m, d = sim.model, sim.data

@@ -16,7 +16,8 @@
 # thumb base's tool x (and z; committed: 39.6, -29.6 mm) in a scratch git worktree of HEAD,
 # leaving this checkout untouched; FLEX_DEG is added to every rest angle of the index and middle
 # fingers (+: more flexed; committed 0, 65, 60 degrees) in such a worktree; JITTER_DEG replaces
-# the posture variation's half width (HandParams.rest_jitter_rad, committed 2 degrees); SCENE_SED
+# the posture variation's half width (HandParams.rest_jitter_rad, committed 1 degree; 2 before
+# 2026-12-24); SCENE_SED
 # (a sed script) is applied to every variant's scene.py, e.g.
 # SCENE_SED='s/recess_ring_radius_m: float = 0.008/recess_ring_radius_m: float = 0.006/'. Why: the tuning
 # replay (tune_twin.py) and the template do not respond alike, so a change meant for the shipped
@@ -76,7 +77,7 @@ if flex:
     f = float(flex)
     s = s.replace(old, f"rest_rad=({f!r} * DEG, {65 + f!r} * DEG, {60 + f!r} * DEG)")
 if jit:
-    old = "rest_jitter_rad: float = 2.0 * DEG"
+    old = "rest_jitter_rad: float = 1.0 * DEG"
     assert old in s, "the posture variation is not the committed one: update me"
     s = s.replace(old, f"rest_jitter_rad: float = {float(jit)!r} * DEG")
 open(p, "w").write(s)

@@ -348,15 +348,14 @@ def main(argv=None) -> int:
     except ValueError as e:
         ap.error(str(e))
     if a.sweep_dx_mm:
-        import dataclasses
 
         from teachtool.rig.twin.scene import DEFAULT_HAND
 
         global HAND
-        HAND = dataclasses.replace(HAND or DEFAULT_HAND, rest_jitter_rad=0.0)
+        HAND = (HAND or DEFAULT_HAND).without_variation()
         dxs = [float(v) for v in a.sweep_dx_mm.split(",")]
         res = [run_trial(0, 0.0, shift_m=(dx / 1000, 0.0)) for dx in dxs]
-        print("x shift (mm), posture variation off: "
+        print("x shift (mm), hand variation off (rest angles, stiffness): "
               + ", ".join(f"{dx:+g}: {r['code']}" for dx, r in zip(dxs, res)))
         if a.verbose:  # when the thumb first touched and when the object left the recess
             for dx, r in zip(dxs, res):

@@ -121,6 +121,29 @@ def test_load_variation_is_seeded_bounded_and_restored_and_off_when_zero():
     assert np.array_equal(m.jnt_stiffness, k0) and np.array_equal(m.geom_friction, mu0)
 
 
+def test_hand_without_variation_is_the_nominal_hand_every_trial():
+    """Band maps and sweeps (calibrate_adaptation.py --band, tune_twin.py --sweep-dx-mm) ask
+    where a pose itself lands: every per-trial variation of the hand is off, nothing else."""
+    import dataclasses
+
+    bare = DEFAULT_HAND.without_variation()
+    assert (bare.rest_jitter_rad, bare.stiffness_jitter_frac, bare.friction_jitter_frac) == (
+        0.0, 0.0, 0.0)
+    h = DEFAULT_HAND
+    assert dataclasses.replace(bare, rest_jitter_rad=h.rest_jitter_rad,
+                               stiffness_jitter_frac=h.stiffness_jitter_frac,
+                               friction_jitter_frac=h.friction_jitter_frac) == h
+    s = TwinSim(hand=bare)
+    k0, rest0 = s.model.jnt_stiffness.copy(), s.rest_angles().copy()
+    for seed in (3, 4):
+        s.reset(seed, HIGH)
+        assert np.array_equal(s.model.jnt_stiffness, k0)
+        assert np.array_equal(s.rest_angles(), rest0)
+    varied = TwinSim()
+    varied.reset(3, HIGH)
+    assert not np.array_equal(varied.rest_angles(), rest0)
+
+
 def test_receptor_layout_follows_channel_map(sim):
     lay = receptor_layout()
     assert [s["name"] for s in lay] == list(CHANNEL_MAP)

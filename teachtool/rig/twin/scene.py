@@ -38,7 +38,7 @@ Imports the standard library and the shared types only (no MuJoCo: the text is c
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 from teachtool.types import DEFAULT_OBJECT, ObjectSpec
 
@@ -146,6 +146,12 @@ class HandParams:
     (friction, radius as a share of the finger radius, dorsal offset and end offset as shares of
     the finger radius) of a hard capsule along the end of the distal segment's dorsal side, or
     None for none. A nail is smooth: it slides where the silicone pad grips."""
+
+    def without_variation(self) -> "HandParams":
+        """The same hand with no per-trial variation (rest angles, stiffness, friction): the
+        nominal hand every trial, for band maps and sweeps that ask where a pose itself lands."""
+        return replace(self, rest_jitter_rad=0.0, stiffness_jitter_frac=0.0,
+                       friction_jitter_frac=0.0)
 
     def finger(self, name: str) -> FingerParams:
         for f in self.fingers:
