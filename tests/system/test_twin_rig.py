@@ -293,6 +293,7 @@ def _first_run(mask, n):
     (4, (0, 0), "F1"), (0, (-3, 0), "F1"),
     (1, (2, 4), "F3"),
     (3, (-3, 0), "F4"), (0, (-5, 0), "F4"),
+    (6, (0, 0), "F2"),
 ])
 def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code):
     """Real twin trials, one or two fixed seeds per mode: the judge's label, and the definition
@@ -313,6 +314,19 @@ def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code
         assert airborne.sum() * dt > J.HOLD_S
         i_dowel = np.nonzero(log.touch[:, col["dowel"]] & airborne)[0]
         assert len(i_dowel)
+        return
+    if code == "F2":
+        # lifted, then out of the hand or back down before any dowel contact, and not held at
+        # the end (the first break in the hold comes before the dowel; the judge also forgives
+        # breaks shorter than GAP_S, so this is the looser, necessary side of its rule)
+        assert airborne.sum() * dt > J.HOLD_S
+        hand = log.touch[:, [col[p] for p in ("thumb", "index", "middle", "palm")]].any(axis=1)
+        held = airborne & hand
+        after = np.arange(len(held)) >= int(np.nonzero(held)[0][0])
+        i_lost = int(np.nonzero(after & ~held)[0][0])
+        i_dowel = np.nonzero(log.touch[:, col["dowel"]] & after)[0]
+        assert not len(i_dowel) or i_dowel[0] > i_lost
+        assert not held[-1]
         return
     assert airborne.sum() * dt < J.HOLD_S  # never lifted
     out = np.nonzero(horiz > J.EJECT_M)[0]
