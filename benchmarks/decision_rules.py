@@ -1,7 +1,8 @@
-"""How each decision rule (``teachtool/predict/decision.py``: the lab's, equation 5 as printed)
-decides on already-run trials, offline: the shipped model's Z over each trial's skin, then each
-rule's first decision. No recovery acts here, so it shows how early and how often each rule
-would call failure on the same trials, not what a recovery would then do (that is
+"""How each decision rule (``teachtool/predict/decision.py``: the lab's, equation 5 as printed,
+the threshold at the warm-up's end) decides on already-run trials, offline: the shipped model's
+Z over each trial's skin, then each rule's first decision. No recovery acts here, so it shows
+how early and how often each rule would call failure on the same trials, not what a recovery
+would then do (that is
 ``paper_experiment.sh``).
 
   python benchmarks/decision_rules.py sessions/eval200 sessions/eval401 [--model models/sample.pt]
@@ -54,7 +55,7 @@ def main(argv=None) -> int:
             t = np.array([np.nan if d is None else d.index / pred.config.rate_hz for d in dec])
             fd = v == 1
             tf = t[fd]
-            print(f"  {rule:6s} failure decisions {int(fd.sum()):4d} (on failures "
+            print(f"  {rule:9s} failure decisions {int(fd.sum()):4d} (on failures "
                   f"{int((fd & fail).sum())}, on successes {int((fd & ~fail).sum())}); "
                   f"mean {np.mean(tf):.2f} s, median {np.median(tf):.2f} s; by 7.5 s "
                   f"{int((tf <= 7.5).sum())}, by 8.0 s {int((tf <= 8.0).sum())} | success "

@@ -74,12 +74,15 @@ def register(sub) -> None:
                         "the push into the dowel begins (default 0.4)")
     p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
-    p.add_argument("--decision-rule", type=_decision_rule, default="lab", metavar="{lab,paper}",
+    p.add_argument("--decision-rule", type=_decision_rule, default="lab",
+                   metavar="{lab,paper,threshold}",
                    help="how the prediction becomes a decision: 'lab', the "
                         "original lab code's rule (Z within 0.2 of a class while its filtered "
                         "derivative is within 0.2 of 0; taps sum to 1); 'paper', equation 5 as "
                         "printed (the filtered Z within 0.2 of a class; its taps sum to 0.869, "
-                        "so a failure needs Z >= 0.92)")
+                        "so a failure needs Z >= 0.92); 'threshold', one decision at the end "
+                        "of the warm-up, failure when Z > 0.5 (on the twin it beats the blind "
+                        "shift where the lab's rule does not: BENCHMARKS.md)")
     p.add_argument("--no-adapt", action="store_true",
                    help="replay the taught keypoints unchanged, whatever --object (the control "
                         "that shows what adaptation T = R + Δ adds); each trial records "

@@ -2,7 +2,7 @@
 one value per sample, into a decision "failure" (1) or "success" (0) once the output is steady
 near a class. numpy only — must NOT import torch (the replay loop imports it directly).
 
-Two rules, chosen by ``DecisionConfig.rule``:
+Three rules, chosen by ``DecisionConfig.rule``:
 
 ``"lab"`` (the default): what the original lab's replay code ran (``../shared/notes/
 lab-code-facts.md``, "Decision and recovery"), the rule behind the paper's measured decision
@@ -22,6 +22,15 @@ tested on the filtered value:
                                                           0.03125]
     dZf(i) = Zf(i) - Zf(i - 1),   dZf(0) = 0
     Zd(i) = k  if |Zf(i) - k| < 0.2 and |dZf(i)| < 0.2
+
+``"threshold"``: one decision, at the first sample the warm-up allows (sample 70, 7.0 s): failure
+if Z > threshold (0.5, the threshold of every accuracy figure: ``teachtool eval``'s "predicted
+failure when Z > 0.5"), success otherwise. No filter, no steadiness test: the network's output at
+that sample is the decision, so its accuracy is the model's accuracy at that data length. Later
+samples report the same test on their own Z. Why it exists: under the band rules a trial whose Z
+is not yet near a class at 7.0 s waits, and on the twin those undecided trials are mostly
+failures whose later shift rescues fewer of them than a shift at 7.0 s (BENCHMARKS.md, "Which
+decision rule lets the prediction beat the blind shift").
 
 Why the lab rule is the default: the printed taps break the halving sequence the lab's code
 used (0.025 where it had 0.125, 0.03125 where it had 0.0625) and sum to 0.86875, so a steady
@@ -61,7 +70,7 @@ PAPER_TAPS: tuple[float, ...] = (0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125)
 #: The original lab code's taps on the derivative, newest first (sum 1).
 LAB_TAPS: tuple[float, ...] = (0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125)
 #: The decision rules (see the module docstring), the default first.
-RULES: tuple[str, ...] = ("lab", "paper")
+RULES: tuple[str, ...] = ("lab", "paper", "threshold")
 DEFAULT_RULE = RULES[0]
 
 FAILURE = 1
@@ -73,7 +82,8 @@ class DecisionConfig:
     """Settings of the decision filter."""
 
     rule: str = DEFAULT_RULE
-    """``"lab"`` (the original lab code's rule) or ``"paper"`` (equation 5 as printed)."""
+    """``"lab"`` (the original lab code's rule), ``"paper"`` (equation 5 as printed) or
+    ``"threshold"`` (Z > ``threshold`` at the first sample after the warm-up)."""
 
     taps: tuple[float, ...] | None = None
     """FIR coefficients a_0..a_n, newest first; None: the rule's own (LAB_TAPS, PAPER_TAPS)."""
@@ -89,6 +99,9 @@ class DecisionConfig:
 
     slope_band: float = 0.2
     """|dZf| per sample must be strictly below this (paper: 0.2)."""
+
+    threshold: float = 0.5
+    """The ``"threshold"`` rule's level: failure when Z > threshold (the bands rules ignore it)."""
 
     warmup_samples: int = 70
     """No decision before this sample index (original lab code: 70 samples = 7 s at 10 Hz)."""
@@ -126,9 +139,11 @@ class DecisionFilter:
                              f"{', '.join(RULES)}")
         taps = self.config.taps
         if taps is None:
-            taps = LAB_TAPS if self.config.rule == "lab" else PAPER_TAPS
+            # The threshold rule tests Z itself; the lab's taps still give the Zf and dZf that
+            # the replay stores beside it.
+            taps = PAPER_TAPS if self.config.rule == "paper" else LAB_TAPS
         self._taps = np.asarray(taps, dtype=np.float64)
-        self._lab = self.config.rule == "lab"
+        self._threshold = self.config.rule == "threshold"
         self.reset()
 
     def reset(self) -> None:
@@ -140,8 +155,10 @@ class DecisionFilter:
 
     def classify(self, zf: float, dzf: float) -> int | None:
         """Equation 6 for one sample, ignoring the warm-up: ``zf`` is the level the bands test
-        (Z under the lab's rule)."""
+        (Z under the lab's rule and the threshold rule)."""
         c = self.config
+        if self._threshold:
+            return FAILURE if zf > c.threshold else SUCCESS
         if not abs(dzf) < c.slope_band:
             return None
         if abs(zf - c.failure_level) < c.band:
@@ -154,7 +171,7 @@ class DecisionFilter:
         """Feed the next Z; returns ``(zf, dzf, decision)`` for this sample, decision being
         1, 0 or None (warm-up, not steady, or between classes). Zf is Z filtered with the
         rule's taps, dZf its change since the previous sample; the bands test Zf under the
-        paper's rule and Z itself under the lab's."""
+        paper's rule and Z itself under the lab's; the threshold rule tests Z."""
         self.index += 1
         z = float(z)
         if not np.isfinite(z):
@@ -170,7 +187,7 @@ class DecisionFilter:
             zf = float(self._taps @ self._hist)
         dzf = zf - self._prev_zf
         self._prev_zf = zf
-        level = z if self._lab else zf
+        level = zf if self.config.rule == "paper" else z
         d = self.classify(level, dzf) if self.index >= self.config.warmup_samples else None
         if d is not None and self.decision is None:
             t = float(t_s) if t_s is not None else self.index / self.config.rate_hz

@@ -42,7 +42,7 @@ class ReplaySetup:
     n_trials: trials in the batch. seed: batch seed (trial k always gets the same draw).
     model_path: predictor file (None: open loop). mode: one of ``experiment.MODES``.
     warmup_samples: samples before any decision (None: the filter's default, 70).
-    decision_rule: how Z becomes a decision, "lab" (the default) or "paper"
+    decision_rule: how Z becomes a decision, "lab" (the default), "paper" or "threshold"
         (``predict.decision``; ``teachtool trials --decision-rule``).
     blind_at_s: when a blind control's recovery starts, trajectory time in s (the modes with
         blind controls; ``teachtool trials --blind-at``).

@@ -340,7 +340,8 @@ class ReplayScreen(TeachtoolScreen):
             ("seed", "batch seed", str(st.seed)),
             ("warmup", "warm-up samples before a decision (blank: 70)",
              "" if st.warmup_samples is None else str(st.warmup_samples)),
-            ("rule", "decision rule: lab (the lab code's) or paper (eq. 5 as printed)",
+            ("rule", "decision rule: lab (the lab code's), paper (eq. 5 as printed) or "
+                      "threshold (Z > 0.5 at the warm-up's end)",
              st.decision_rule),
             ("blind", "blind control's recovery at (s of trajectory; blank: "
                       f"{ranges.BLIND_AT_DEFAULT_S:g})",

@@ -540,4 +540,5 @@ def test_resume_of_a_batch_recorded_before_the_decision_rule_keeps_the_printed_r
     capsys.readouterr()
     assert main(argv + ["--resume"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "options.decision_rule: expected one of lab, paper" in err
+    assert err.count("\n") == 1
+    assert "options.decision_rule: expected one of lab, paper, threshold" in err

@@ -56,7 +56,7 @@ REPLAY_CASES = [
     ({"seed": "-3"}, "batch seed: must be a whole number in [0, 4294967295] (got -3)"),
     ({"seed": "1.5"}, "batch seed: must be a whole number"),
     ({"warmup": "-5"}, "warm-up samples: must be a whole number in [0, 10000] samples (got -5)"),
-    ({"rule": "matlab"}, "decision rule: expected one of lab, paper (got 'matlab')"),
+    ({"rule": "matlab"}, "decision rule: expected one of lab, paper, threshold (got 'matlab')"),
     ({"blind": "61"}, "blind control's time: must be a finite number in [0, 60] s (got 61)"),
     ({"blind": "soon"}, "blind control's time: must be a finite number in [0, 60] s (got 'soon')"),
     ({"rstep": "30,0"}, "recovery shift per step: expected DX,DY[,DZ] (e.g. 2.5,0): item 1 must "

@@ -171,3 +171,41 @@ def test_lab_filter_series_matches_stepping_and_direct_sum():
 def test_unknown_rule_is_refused():
     with pytest.raises(ValueError, match="decision rule 'matlab'"):
         DecisionFilter(rule="matlab")
+
+
+# --------------------------------------------------------------------------- the threshold rule
+
+
+def test_threshold_rule_decides_once_at_the_first_sample_after_the_warmup():
+    # Z ramps through 0.5 during the warm-up and wobbles (steep slopes) after it: the band rules
+    # would wait, the threshold rule decides at sample 3 from Z alone.
+    z = [0.1, 0.4, 0.6, 0.55, 0.9, 0.2, 0.95]
+    f = DecisionFilter(rule="threshold", warmup_samples=3)
+    got = [f.step(v)[2] for v in z]
+    assert got == [None, None, None, 1, 1, 0, 1]
+    assert f.decision.value == 1 and f.decision.index == 3
+    assert f.decision.t_s == pytest.approx(0.3)
+    lab = DecisionFilter(warmup_samples=3)
+    for v in z:
+        lab.step(v)
+    assert lab.decision is None  # never within 0.2 of a class while steady
+
+
+def test_threshold_rule_boundary_nan_and_zf_as_the_lab_rule():
+    # exactly 0.5 is not a failure; a NaN at the first allowed sample defers the decision; Zf
+    # and dZf are the lab's (the replay stores them).
+    f = DecisionFilter(rule="threshold", warmup_samples=1)
+    assert f.step(0.5)[2] is None                      # warm-up
+    assert f.step(float("nan"))[2] is None              # index 1: no Z yet
+    zf, dzf, d = f.step(0.5)
+    assert d == 0 and f.decision.index == 2
+    g = DecisionFilter(rule="threshold", threshold=0.3, warmup_samples=0)
+    assert g.step(0.31)[2] == 1
+    rng = np.random.default_rng(7)
+    z = rng.uniform(0, 1, 50)
+    a = filter_series(z, DecisionConfig(rule="threshold", warmup_samples=20))
+    b = filter_series(z, DecisionConfig(rule="lab", warmup_samples=20))
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert np.array_equal(a[2][20:], (z[20:] > 0.5).astype(float))
+    assert np.all(np.isnan(a[2][:20]))
+    assert a[3].index == 20 and a[3].value == int(z[20] > 0.5)

@@ -85,6 +85,43 @@ def test_live_hook_shifts_only_in_intervention_and_ramps_out_before_release():
             np.testing.assert_allclose(data.extras[7]["cmd_x"], -0.02)
 
 
+class ScriptedPredictor:
+    """Z from a list, one value per sample (the last repeated)."""
+
+    def __init__(self, zs):
+        self.zs = list(zs)
+
+    def reset(self):
+        self.i = 0
+
+    def step(self, skin):
+        z = self.zs[min(self.i, len(self.zs) - 1)]
+        self.i += 1
+        return z
+
+
+@pytest.mark.parametrize("z_at_warmup,fires", [(0.6, True), (0.4, False)])
+def test_threshold_rule_recovers_from_the_sample_after_the_warmup_or_never(z_at_warmup, fires):
+    # The threshold rule decides once, at the warm-up's end (sample 5 here), on Z alone: Z = 0.6
+    # (never within 0.2 of a class, so the band rules would wait) fires the recovery there;
+    # 0.4 is a success decision, and a later Z of 1 changes nothing.
+    from teachtool.predict.decision import DecisionFilter
+
+    cfg = RecoveryConfig(step_m=(0.0025, 0.0, 0.0), steps=4, ramp_out_s=0.5)
+    zs = [0.9] * 5 + [z_at_warmup] + [1.0] * 30
+    hook = LiveHook(ScriptedPredictor(zs), DecisionFilter(rule="threshold", warmup_samples=5),
+                    cfg, intervene=True)
+    data = run_trial(make_tick_rig(), plan(), seed=1, hook=hook)
+    shifts = np.array([e["shift_x"] for e in data.extras])
+    assert data.meta["decision"] == {"value": int(fires), "sample": 5, "t_s": pytest.approx(0.5)}
+    assert data.meta["recovery"]["fired"] is fires
+    if fires:
+        assert np.all(shifts[:6] == 0)
+        np.testing.assert_allclose(shifts[9], 0.01)  # full +10 mm after 4 steps
+    else:
+        assert np.all(shifts == 0)
+
+
 def test_stop_event_halts_the_trial():
     rig = make_tick_rig()
     ev = threading.Event()
@@ -458,7 +495,8 @@ def test_report_names_the_decision_rule_and_reads_older_trials_as_the_printed_on
     assert "Decision rule: lab (2 trials)\n" in render_text(rep)
 
 
-@pytest.mark.parametrize("rule,warmup", [("lab", None), ("paper", None), ("paper", 12)])
+@pytest.mark.parametrize("rule,warmup", [("lab", None), ("paper", None), ("paper", 12),
+                                         ("threshold", None)])
 def test_the_batch_decision_rule_reaches_the_live_hook_and_the_trial_record(rule, warmup):
     """The rule a batch is started with is the one its hooks decide by (not only what its
     trial.toml says), with or without a warm-up given."""
