@@ -367,3 +367,48 @@ def test_recovery_shifts_pairs_blind_batches_with_the_open_loop_and_estimates_th
     out = capsys.readouterr().out
     assert "not rescued at +10, +0, +0: 2\n     2  never lifted: pushed out of the recess at T " \
            "by the thumb" in out
+
+
+def _gate_trial(folder: Path, batch: int, k: int, label: str, z70: float, dec=None,
+                fired=False):
+    folder.mkdir(parents=True)
+    text = (f'batch = {batch}\nnumber_in_batch = {k}\nseed = {1000 + k}\nlabel = "{label}"\n'
+            f"[recovery]\nfired = {'true' if fired else 'false'}\n")
+    if dec is not None:
+        text += f"[decision]\nvalue = {dec[0]}\nt_s = {dec[1]}\n"
+    (folder / "trial.toml").write_text(text)
+    rows = ["n,pred_z"] + [f"{i},{z70 if i == 70 else 0.9}" for i in range(80)]
+    (folder / "samples.csv").write_text("\n".join(rows) + "\n")
+
+
+def test_gate_offline_takes_the_blind_outcome_where_z_is_above_the_threshold(tmp_path, capsys):
+    go = _load("gate_offline")
+    # draw: (open loop, blind, Z at sample 70 read from B, lab gate's decision, its outcome)
+    draws = [("S1", "F4", 0.1, (0, 7.0), "S1"),   # the gate spares a would-be success
+             ("F1", "S1", 0.9, (1, 7.0), "S1"),   # rescued either way
+             ("F1", "S1", 0.45, (1, 8.2), "F3"),  # the late shift fails where 7.0 s worked
+             ("S1", "S1", 0.7, (1, 7.0), "S1")]
+    for k, (o, b, z, dec, g) in enumerate(draws):
+        _gate_trial(tmp_path / "O" / "trials" / str(k), 0, k, o, z)
+        _gate_trial(tmp_path / "B" / "trials" / str(k), 0, k, b, z, fired=True)
+        _gate_trial(tmp_path / "G" / "trials" / str(k), 0, k, g, z, dec=dec,
+                    fired=dec[0] == 1)
+    assert go.main([str(tmp_path), "--thresholds", "0.5,0.95"]) == 0
+    out = capsys.readouterr().out
+    assert "4 draws; S1: O 2 (50.0 %), B 3 (75.0 %), G 3 (75.0 %)" in out
+    # θ 0.5: shifted draws 1 and 3 (B: S1, S1), spared 0 and 2 (O: S1, F1): 3 S1, one would-be
+    # success spared, one would-be failure left unshifted that the shift rescues
+    assert "0.50     3 ( 75.0 %)     2         1" in out
+    assert "0.95     2 ( 50.0 %)     0         1" in out
+    assert "failure later, shifted          1   O    0   G    0   B    1   (G − B -1)" in out
+    assert "success at 7.0 s                1   O    1   G    1   B    0   (G − B +1)" in out
+
+
+def test_gate_offline_refuses_groups_without_the_same_draws(tmp_path, capsys):
+    go = _load("gate_offline")
+    _gate_trial(tmp_path / "O" / "trials" / "0", 0, 0, "S1", 0.2)
+    assert go.main([str(tmp_path)]) == 2
+    assert "needs O and B sessions" in capsys.readouterr().err
+    _gate_trial(tmp_path / "B" / "trials" / "0", 0, 1, "S1", 0.2)
+    assert go.main([str(tmp_path)]) == 2
+    assert "draw (0, 1) is missing from a group" in capsys.readouterr().err
