@@ -31,7 +31,7 @@ BATCHES_DIR = "batches"
 #: that only change how it runs (``--workers``, ``--json``, ``--operator``) are not.
 RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate",
                     "alternate_blind", "blind", "blind_at", "recover_step_mm", "recover_steps",
-                    "recover_ramp_out_s", "warmup",
+                    "recover_ramp_out_s", "recover_latest_s", "warmup",
                     "decision_rule", "object", "rig", "arm", "skin", "temperature_c",
                     "realtime", "rig_config", "no_adapt", "first_number")
 #: ``first_number`` is not a command-line option: the number of the batch's first trial (trial
@@ -43,7 +43,8 @@ RECORDED_OPTIONS = ("n", "seed", "perturb_mm", "predict", "recover", "alternate"
 _TYPES = {"n": int, "seed": int, "perturb_mm": float, "predict": str, "recover": bool,
           "alternate": bool, "alternate_blind": bool, "blind": bool, "blind_at": float,
           "recover_step_mm": list,
-          "recover_steps": int, "recover_ramp_out_s": float, "warmup": int, "decision_rule": str,
+          "recover_steps": int, "recover_ramp_out_s": float, "recover_latest_s": float,
+          "warmup": int, "decision_rule": str,
           "object": str, "rig": str, "arm": str,
           "skin": str, "temperature_c": float, "realtime": bool, "rig_config": str,
           "no_adapt": bool, "first_number": int}

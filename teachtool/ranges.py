@@ -155,6 +155,9 @@ RECOVER_STEPS = Range(1, 50, "samples", integer=True)
 #: ~3 s on the shipped template; where the ramp-out would begin before the ramp-in ends, the
 #: shift follows the lower of the two ramps, so its peak is smaller).
 RECOVER_RAMP_OUT_S = Range(0.0, 10.0, "s")
+#: The latest failure decision that still triggers a recovery, trajectory time (trials last
+#: about 25 s; the default is RecoveryConfig.latest_decision_s, 9.0 s).
+RECOVER_LATEST_S = Range(0.0, 60.0, "s")
 #: When the blind control group's recovery starts, trajectory time (trials last about 25 s).
 BLIND_AT_S = Range(0.0, 60.0, "s")
 #: Its default (s): near the gated group's failure decisions (mean 7.1-7.2 s on the twin,

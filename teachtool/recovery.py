@@ -39,7 +39,8 @@ class RecoveryConfig:
     latest_decision_s: a failure decided after this time (s since trial start) does not trigger
         recovery: it is too late to help (paper: no recovery succeeded after ~8.1 s; the twin's
         oracle rescues 76 % of index traps from 7.5 s and 66 % from 8.0 s, ``twin_windows.py``;
-        half the traps are ejected by ~8.5 s). None: no limit.
+        half the traps are ejected by ~8.5 s). None: no limit. ``teachtool trials
+        --recover-latest-s``.
     """
 
     step_m: tuple[float, float, float] = (0.0025, 0.0, 0.0)
@@ -50,11 +51,12 @@ class RecoveryConfig:
 
     @classmethod
     def from_user(cls, step_mm=None, steps: int | None = None,
-                  ramp_out_s: float | None = None) -> "RecoveryConfig":
+                  ramp_out_s: float | None = None,
+                  latest_decision_s: float | None = None) -> "RecoveryConfig":
         """The shift a person asked for (``teachtool trials --recover-step-mm/--recover-steps/
-        --recover-ramp-out-s``, the Replay screen's fields), each value already range-checked,
-        None for the default; ``step_mm`` 2 or 3 values (z 0 when left out). Validated: a
-        shift beyond the safety bound is refused here."""
+        --recover-ramp-out-s/--recover-latest-s``, the Replay screen's fields), each value
+        already range-checked, None for the default; ``step_mm`` 2 or 3 values (z 0 when left
+        out). Validated: a shift beyond the safety bound is refused here."""
         cfg = cls()
         if step_mm:
             vals = [float(v) / 1000.0 for v in step_mm]
@@ -63,6 +65,8 @@ class RecoveryConfig:
             cfg.steps = int(steps)
         if ramp_out_s is not None:
             cfg.ramp_out_s = float(ramp_out_s)
+        if latest_decision_s is not None:
+            cfg.latest_decision_s = float(latest_decision_s)
         cfg.validate()
         return cfg
 

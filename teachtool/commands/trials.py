@@ -72,6 +72,11 @@ def register(sub) -> None:
                    default=argparse.SUPPRESS, metavar="S",
                    help="seconds over which the recovery shift returns to zero, ending where "
                         "the push into the dowel begins (default 0.4)")
+    p.add_argument("--recover-latest-s", type=number(ranges.RECOVER_LATEST_S),
+                   default=argparse.SUPPRESS, metavar="S",
+                   help="a failure decided after this trajectory time (s) triggers no "
+                        "recovery: too late to help (default 9.0; the gated trials record "
+                        "why not)")
     p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
     p.add_argument("--decision-rule", type=_decision_rule, default="lab",
@@ -154,7 +159,8 @@ def recovery_from_args(args):
     # Parsed and range-checked by argparse (argtypes.numbers): 2 or 3 finite mm values.
     return RecoveryConfig.from_user(getattr(args, "recover_step_mm", None),
                                     getattr(args, "recover_steps", None),
-                                    getattr(args, "recover_ramp_out_s", None))
+                                    getattr(args, "recover_ramp_out_s", None),
+                                    getattr(args, "recover_latest_s", None))
 
 
 def _decision_rule(text: str) -> str:

@@ -350,6 +350,8 @@ class ReplayRunner:
             opts["recover_step_mm"] = [float(v) * 1000.0 for v in st.recovery.step_m]
             opts["recover_steps"] = int(st.recovery.steps)
             opts["recover_ramp_out_s"] = float(st.recovery.ramp_out_s)
+            if st.recovery.latest_decision_s is not None:
+                opts["recover_latest_s"] = float(st.recovery.latest_decision_s)
         opts.update(self._rig_record if self._rig_record is not None
                     else {"rig": self._rig_spec})
         return opts

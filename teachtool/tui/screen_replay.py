@@ -408,31 +408,40 @@ def _recovery_fields(cfg) -> list[tuple[str, str, str]]:
     d = RecoveryConfig()
     dstep = ",".join(f"{v * 1000.0:g}" for v in d.step_m[:2])
     if cfg is None:
-        vals = ("", "", "")
+        vals = ("", "", "", "")
     else:
         step = [v * 1000.0 for v in cfg.step_m]
         vals = (",".join(f"{v:g}" for v in (step if step[2] else step[:2])), str(cfg.steps),
-                f"{cfg.ramp_out_s:g}")
+                f"{cfg.ramp_out_s:g}",
+                # blank when the default, so that clearing the other three fields gives the
+                # defaults back
+                "" if cfg.latest_decision_s in (None, d.latest_decision_s)
+                else f"{cfg.latest_decision_s:g}")
     return [
         ("rstep", f"recovery shift per ramp step (mm, base frame x,y[,z]; blank: {dstep})",
          vals[0]),
         ("rsteps", f"recovery ramp-in steps (samples; blank: {d.steps})", vals[1]),
         ("rout", f"recovery ramp-out before the release (s; blank: {d.ramp_out_s:g})", vals[2]),
+        ("rlate", "latest failure decision that still recovers (s of trajectory; blank: "
+                  f"{d.latest_decision_s:g})", vals[3]),
     ]
 
 
 def _recovery_from_fields(ans: dict):
-    """The recovery shift the three fields describe (None when all are blank: the defaults),
+    """The recovery shift the four fields describe (None when all are blank: the defaults),
     each field checked against the range its ``teachtool trials`` option documents, and the
     whole shift against the safety limits' bound (``RecoveryConfig.from_user``, as the CLI)."""
     from teachtool import ranges
     from teachtool.recovery import RecoveryConfig
 
-    step, steps, out = (str(ans.get(k) or "").strip() for k in ("rstep", "rsteps", "rout"))
-    if not (step or steps or out):
+    step, steps, out, late = (str(ans.get(k) or "").strip()
+                              for k in ("rstep", "rsteps", "rout", "rlate"))
+    if not (step or steps or out or late):
         return None
     return RecoveryConfig.from_user(
         ranges.parse_list(step, ranges.RECOVER_STEP_MM, (2, 3), "recovery shift per step",
                           "DX,DY[,DZ]", "2.5,0") if step else None,
         ranges.RECOVER_STEPS.parse(steps, "recovery ramp-in steps") if steps else None,
-        ranges.RECOVER_RAMP_OUT_S.parse(out, "recovery ramp-out") if out else None)
+        ranges.RECOVER_RAMP_OUT_S.parse(out, "recovery ramp-out") if out else None,
+        ranges.RECOVER_LATEST_S.parse(late, "latest failure decision that still recovers")
+        if late else None)

@@ -408,6 +408,28 @@ def test_a_blind_batch_shifts_every_trial_at_blind_at_with_the_draws_of_its_seed
     assert cmp_["a_vs_b"]["paired"]["pairs"] == 2
 
 
+def test_recover_latest_s_reaches_each_trials_recovery_config_and_the_batch_record(
+        base_session, tmp_path, capsys, tiny_model):
+    """--recover-latest-s: the latest failure decision that still shifts, recorded with the
+    batch (so --resume keeps it) and in each trial's recovery_config; out of range is a usage
+    error naming the option, before any trial."""
+    from teachtool.batches import load_batch
+
+    root = clone(base_session, tmp_path)
+    run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "1", "--seed", "5",
+                      "--workers", "1", "--predict", str(tiny_model), "--recover",
+                      "--recover-latest-s", "7.5", "--json"])
+    sess = Session.open(root / "s")
+    assert load_batch(sess, 0)["options"]["recover_latest_s"] == 7.5
+    assert sess.load_trial_meta(0)["recovery_config"]["latest_decision_s"] == 7.5
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "1", "--predict",
+                 str(tiny_model), "--recover", "--recover-latest-s", "61"]) == 2
+    err = capsys.readouterr().err
+    assert "--recover-latest-s: must be a finite number in [0, 60] s (got 61)" in err
+    assert len(list((root / "s" / "trials").iterdir())) == 1
+
+
 # --------------------------------------------------------------------------- batches
 
 

@@ -64,6 +64,8 @@ REPLAY_CASES = [
     ({"rstep": "1"}, "recovery shift per step: expected DX,DY[,DZ], 2 or 3 comma-separated"),
     ({"rsteps": "0"}, "recovery ramp-in steps: must be a whole number in [1, 50] samples (got 0)"),
     ({"rout": "nan"}, "recovery ramp-out: must be a finite number in [0, 10] s (got nan)"),
+    ({"rlate": "-1"}, "latest failure decision that still recovers: must be a finite number in "
+                      "[0, 60] s (got -1)"),
     # each step in range, the whole shift beyond the safety limits' 20 mm
     ({"rstep": "10,0"}, "recovery shift 40.0 mm exceeds the bound 20.0 mm (step 10,0,0 mm × 4)"),
 ]
@@ -291,6 +293,9 @@ def test_replay_settings_take_the_recovery_shift_and_the_batch_records_it(tmp_pa
             assert scr.setup.recovery.ramp_out_s == 0.2 and scr.setup.recovery.steps == 3
             await fill(pilot, app, {"rstep": "", "rsteps": "", "rout": ""})
             assert scr.setup.recovery is None
+            await fill(pilot, app, {"rlate": "7.5"})
+            assert scr.setup.recovery.latest_decision_s == 7.5
+            assert scr.setup.recovery.steps == 4  # the rest the defaults
 
     asyncio.run(run())
     from teachtool.recovery import RecoveryConfig
@@ -301,6 +306,10 @@ def test_replay_settings_take_the_recovery_shift_and_the_batch_records_it(tmp_pa
                      replay_factory())
     back = recovery_from_args(argparse.Namespace(**r.batch_options()))
     assert back.step_m == pytest.approx(cfg.step_m) and back.steps == 3
+    assert back.latest_decision_s == 9.0
+    cfg.latest_decision_s = 7.5
+    back = recovery_from_args(argparse.Namespace(**r.batch_options()))
+    assert back.latest_decision_s == 7.5
 
 
 def test_a_form_longer_than_the_screen_opens_at_its_top_with_title_and_hint_in_view(tmp_path):
