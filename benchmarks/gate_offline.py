@@ -32,11 +32,13 @@ GATED = {"G": "lab", "P": "paper", "T": "threshold"}
 
 
 def load_group(path: Path) -> dict:
-    """(batch, number in batch) -> (trial.toml dict, trial folder)."""
+    """(batch, number in batch) -> (trial.toml dict, trial folder), finished and labelled
+    trials only (as ``paired_groups.trials_by_number``, which keys by number alone)."""
     out = {}
     for d in sorted((path / "trials").iterdir()):
         meta = tomllib.loads((d / "trial.toml").read_text())
-        out[(meta["batch"], meta["number_in_batch"])] = (meta, d)
+        if meta.get("status", "done") == "done" and meta.get("label"):
+            out[(meta["batch"], meta["number_in_batch"])] = (meta, d)
     return out
 
 
