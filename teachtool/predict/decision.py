@@ -101,7 +101,7 @@ class DecisionConfig:
     """|dZf| per sample must be strictly below this (paper: 0.2)."""
 
     threshold: float = 0.5
-    """The ``"threshold"`` rule's level: failure when Z > threshold (the bands rules ignore it)."""
+    """The ``"threshold"`` rule's level: failure when Z > threshold (the band rules ignore it)."""
 
     warmup_samples: int = 70
     """No decision before this sample index (original lab code: 70 samples = 7 s at 10 Hz)."""
