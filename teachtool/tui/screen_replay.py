@@ -395,10 +395,16 @@ class ReplayScreen(TeachtoolScreen):
 
 def recovery_text(cfg) -> str:
     """The recovery shift in a few words, its full length first: ``10 mm (4 × 2.5,0,0 mm, out
-    0.4 s)``."""
+    0.4 s)``, and ``, decided by 7.5 s`` when the latest failure decision that still recovers
+    is not the default."""
+    from teachtool.recovery import RecoveryConfig
+
     full_mm = float(np.linalg.norm(cfg.full_shift_m)) * 1000.0
     step = ",".join(f"{v * 1000.0:g}" for v in cfg.step_m)
-    return f"{full_mm:.3g} mm ({cfg.steps} × {step} mm, out {cfg.ramp_out_s:g} s)"
+    late = cfg.latest_decision_s
+    until = ("" if late == RecoveryConfig().latest_decision_s else
+             ", whenever decided" if late is None else f", decided by {late:g} s")
+    return f"{full_mm:.3g} mm ({cfg.steps} × {step} mm, out {cfg.ramp_out_s:g} s{until})"
 
 
 def _recovery_fields(cfg) -> list[tuple[str, str, str]]:

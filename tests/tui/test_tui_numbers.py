@@ -296,6 +296,9 @@ def test_replay_settings_take_the_recovery_shift_and_the_batch_records_it(tmp_pa
             await fill(pilot, app, {"rlate": "7.5"})
             assert scr.setup.recovery.latest_decision_s == 7.5
             assert scr.setup.recovery.steps == 4  # the rest the defaults
+            scr._refresh_setup()
+            await pilot.pause()
+            assert "recovery 10 mm (4 × 2.5,0,0 mm, out 0.4 s, decided by 7.5 s)" in line()
 
     asyncio.run(run())
     from teachtool.recovery import RecoveryConfig
