@@ -29,15 +29,21 @@ sys.path.insert(0, str(ROOT))
 
 def trials_by_number(path) -> dict[int, dict]:
     """Finished, labelled trials of a session by their number in the batch (also used by
-    recovery_shifts.py)."""
+    recovery_shifts.py). A session holding two batches has two trials of one number, which
+    would pair with the wrong draws: refused, naming both (``gate_offline.py`` keys by batch
+    too)."""
     from teachtool.session import Session
 
     s = Session.open(path)
-    out = {}
+    out, index_of = {}, {}
     for i in s.trial_indices():
         m = s.load_trial_meta(i)
         if m.get("status", "done") == "done" and m.get("label"):
-            out[int(m.get("number_in_batch", i))] = m
+            k = int(m.get("number_in_batch", i))
+            if k in out:
+                raise SystemExit(f"{path}: trials {index_of[k]} and {i} are both number {k} of "
+                                 "their batches: use a session holding one batch")
+            out[k], index_of[k] = m, i
     return out
 
 

@@ -137,6 +137,22 @@ def test_paired_groups_refuses_sessions_without_shared_draws(tmp_path, capsys):
     assert "do not share draws" in capsys.readouterr().err
 
 
+def test_paired_groups_refuses_a_session_holding_two_batches(tmp_path):
+    # a second batch numbers its trials from 0 again: pairing by number would mix draws
+    import numpy as np
+
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    pg = _load("paired_groups")
+    path = _session(tmp_path, "two", [("open-loop", 1, "S1", False)])
+    w = Session.open(path).new_trial({"seed": 2, "mode": "open-loop", "number_in_batch": 0})
+    w.append(Sample(0, 0.0, np.zeros(6), np.full(32, 6500.0)))
+    w.finish({"label": "F1", "label_source": "auto"})
+    with pytest.raises(SystemExit, match="trials 0 and 1 are both number 0 of their batches"):
+        pg.trials_by_number(path)
+
+
 def test_success_by_offset_bins_trials_by_dx_and_dy(tmp_path, capsys):
     import numpy as np
 
