@@ -16,7 +16,8 @@ Prints, over all the draws of the DIRs:
   when the blind time is the warm-up's end;
 - for each gated group, its draws by first decision (failure at the earliest sample, failure
   later and shifted, failure too late to act, success at the earliest sample, success later,
-  none) with O's, the group's and B's S1 on them: where the group's lead over B comes from.
+  none) with O's, the group's and B's S1 on them, and the outcomes of the would-be successes
+  that B spoils: where the group's lead over B comes from.
 """
 
 from __future__ import annotations
@@ -99,6 +100,7 @@ def main(argv=None) -> int:
         if g not in present:
             continue
         cats: dict[str, Counter] = {}
+        spoiled: dict[str, Counter] = {}  # B's labels where B spoils a would-be success
         for d, _ in draws:
             m = d[g]
             dec = m.get("decision") or {}
@@ -116,10 +118,16 @@ def main(argv=None) -> int:
             cnt["O"] += ok(d["O"])
             cnt[g] += ok(m)
             cnt["B"] += ok(d["B"])
+            if ok(d["O"]) and not ok(d["B"]):
+                spoiled.setdefault(c, Counter())[d["B"]["label"]] += 1
         print(f"\n{g} ({GATED[g]} rule), draws by its first decision: n, S1 of O / {g} / B")
         for c, cnt in sorted(cats.items(), key=lambda kv: -kv[1]["n"]):
+            sp = spoiled.get(c, Counter())
+            into = ", ".join(f"{m} {n}" for m, n in sorted(sp.items()))
             print(f"  {c:28s} {cnt['n']:4d}   O {cnt['O']:4d}   {g} {cnt[g]:4d}   B {cnt['B']:4d}"
-                  f"   ({g} − B {cnt[g] - cnt['B']:+d})")
+                  f"   ({g} − B {cnt[g] - cnt['B']:+d})"
+                  + (f"; B spoils {sum(sp.values())} of O's {cnt['O']} S1 into {into}"
+                     if sp else ""))
     return 0
 
 
