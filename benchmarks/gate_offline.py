@@ -6,6 +6,7 @@ in every group, and the twin is deterministic, so a draw's outcome with the shif
 time is B's and without any shift O's.
 
   python benchmarks/gate_offline.py DIR [DIR ...] [--sample 70] [--thresholds 0.2,0.3,...]
+  python benchmarks/gate_offline.py DIR --experiment SESSION   # the same simulations?
 
 Prints, over all the draws of the DIRs:
 - S1 of O, B and each gated group present;
@@ -55,14 +56,45 @@ def ok(meta: dict) -> bool:
     return meta.get("label") == "S1"
 
 
+def check_experiment(exp_path: Path, dirs: list[Path]) -> int:
+    """The alternating experiment against the paired batches: the same simulations?"""
+    if len(dirs) != 1:
+        print("--experiment: give one DIR, the paired batches of the experiment's seed",
+              file=sys.stderr)
+        return 2
+    of_mode = {"baseline": "O", "intervention": "G", "blind": "B"}
+    groups = {g: load_group(dirs[0] / g) for g in of_mode.values() if (dirs[0] / g).is_dir()}
+    same, differ = 0, []
+    for key, (m, _) in sorted(load_group(exp_path).items()):
+        g = of_mode.get(m.get("mode"))
+        ref = groups.get(g, {}).get(key)
+        if ref is None or ref[0]["seed"] != m["seed"]:
+            print(f"{exp_path}: trial {key} ({m.get('mode')}) has no trial of the same draw in "
+                  f"{dirs[0] / str(g)}", file=sys.stderr)
+            return 2
+        if ref[0]["label"] == m["label"]:
+            same += 1
+        else:
+            differ.append(f"{key[1]} {m['mode']} {m['label']} / {g} {ref[0]['label']}")
+    print(f"{exp_path}: {same + len(differ)} trials, {same} ended as their group's trial of the "
+          f"same draw" + (f"; differ: {', '.join(differ)}" if differ else ""))
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dirs", nargs="+", type=Path, help="KEEP_SESSIONS folders of paired_blind.sh")
     ap.add_argument("--sample", type=int, default=70,
                     help="sample index of the blind shift's start (default 70: 7.0 s)")
     ap.add_argument("--thresholds", default="0.2,0.3,0.4,0.5,0.6,0.7,0.8")
+    ap.add_argument("--experiment", type=Path, default=None, metavar="SESSION",
+                    help="an --alternate-blind session with the same seed and length as the one "
+                         "DIR's batches: checks that each of its trials ended as the trial of "
+                         "the same draw in O (baseline), G (intervention) or B (blind)")
     a = ap.parse_args(argv)
     thresholds = [float(v) for v in a.thresholds.split(",")]
+    if a.experiment is not None:
+        return check_experiment(a.experiment, a.dirs)
     draws = []  # per draw: {group: meta}, and Z at the sample from B
     for root in a.dirs:
         groups = {g: load_group(root / g) for g in ("O", "B", *GATED) if (root / g).is_dir()}

@@ -421,6 +421,32 @@ def test_gate_offline_takes_the_blind_outcome_where_z_is_above_the_threshold(tmp
             "B spoils 1 of O's 1 S1 into F4 1") in out
 
 
+def _exp_trial(folder: Path, k: int, mode: str, label: str, seed: int | None = None):
+    folder.mkdir(parents=True)
+    (folder / "trial.toml").write_text(f'batch = 0\nnumber_in_batch = {k}\nmode = "{mode}"\n'
+                                       f'seed = {1000 + k if seed is None else seed}\n'
+                                       f'label = "{label}"\n')
+
+
+def test_gate_offline_checks_an_experiment_against_the_paired_batches(tmp_path, capsys):
+    go = _load("gate_offline")
+    for k, (o, g, b) in enumerate([("F1", "S1", "F4"), ("S1", "S1", "F4"), ("F1", "F3", "S1")]):
+        _gate_trial(tmp_path / "p" / "O" / "trials" / str(k), 0, k, o, 0.5)
+        _gate_trial(tmp_path / "p" / "G" / "trials" / str(k), 0, k, g, 0.5)
+        _gate_trial(tmp_path / "p" / "B" / "trials" / str(k), 0, k, b, 0.5)
+    exp = tmp_path / "exp"
+    _exp_trial(exp / "trials" / "0", 0, "baseline", "F1")        # = O
+    _exp_trial(exp / "trials" / "1", 1, "intervention", "S1")    # = G
+    _exp_trial(exp / "trials" / "2", 2, "blind", "F3")           # B ended S1: differs
+    assert go.main([str(tmp_path / "p"), "--experiment", str(exp)]) == 0
+    out = capsys.readouterr().out
+    assert "3 trials, 2 ended as their group's trial of the same draw; differ: 2 blind F3 / B S1" \
+        in out
+    _exp_trial(exp / "trials" / "3", 3, "baseline", "S1")       # no draw 3 in O
+    assert go.main([str(tmp_path / "p"), "--experiment", str(exp)]) == 2
+    assert "trial (0, 3) (baseline) has no trial of the same draw" in capsys.readouterr().err
+
+
 def test_gate_offline_refuses_groups_without_the_same_draws(tmp_path, capsys):
     go = _load("gate_offline")
     _gate_trial(tmp_path / "O" / "trials" / "0", 0, 0, "S1", 0.2)
