@@ -220,14 +220,7 @@ def paired_by_draw(a: list[TrialRow], b: list[TrialRow]) -> dict | None:
     Pairing takes the draws' own luck out of the comparison, so a real difference shows with
     fewer trials than the χ² of the two rates needs. None when no trial pairs up (other seeds,
     or trials without one)."""
-    def by_seed(rows):
-        seen: dict[int, list[TrialRow]] = {}
-        for r in rows:
-            if r.seed is not None and r.label:
-                seen.setdefault(r.seed, []).append(r)
-        return {k: v[0] for k, v in seen.items() if len(v) == 1}
-
-    sa, sb = by_seed(a), by_seed(b)
+    sa, sb = _draws(a), _draws(b)
     both = sorted(set(sa) & set(sb))
     if not both:
         return None
@@ -237,18 +230,72 @@ def paired_by_draw(a: list[TrialRow], b: list[TrialRow]) -> dict | None:
             "p_one_sided": mcnemar_one_sided(a_only, b_only)}
 
 
+def _draws(rows: list[TrialRow]) -> dict[int, TrialRow]:
+    """Labelled rows by draw seed, a seed repeated within the rows left out (as
+    ``paired_by_draw``)."""
+    seen: dict[int, list[TrialRow]] = {}
+    for r in rows:
+        if r.seed is not None and r.label:
+            seen.setdefault(r.seed, []).append(r)
+    return {k: v[0] for k, v in seen.items() if len(v) == 1}
+
+
+def paired_by_decision(a: list[TrialRow], b: list[TrialRow]) -> list[dict] | None:
+    """The draws that A and B share, split by A's first decision: where a gated group's lead
+    over another (a blind shift, the open loop) comes from. Categories, in this order, each only
+    where it has draws: a failure decided at A's earliest decision time (the end of the
+    warm-up: 7.0 s with the default 70 samples), shifted or not (recovery fired or not); a
+    failure decided later, shifted or not; a success decision; no decision. For each: the
+    pairs, the successes of A and of B, and how many succeeded only in A and only in B, with
+    the exact one-sided McNemar p for "A better". None when A made no decisions (no model) or
+    no draw pairs up."""
+    sa, sb = _draws(a), _draws(b)
+    both = sorted(set(sa) & set(sb))
+    if not both or all(sa[k].decision == -1 for k in both):
+        return None
+    times = [sa[k].decision_t_s for k in both
+             if sa[k].decision != -1 and sa[k].decision_t_s is not None]
+    t0 = min(times) if times else None
+
+    def category(r: TrialRow) -> tuple[int, str]:
+        if r.decision == 1:
+            early = t0 is not None and r.decision_t_s is not None and r.decision_t_s <= t0 + 1e-6
+            when = f"at {t0:.1f} s" if early else "later"
+            how = "shifted" if r.recovered else "not shifted"
+            return (0 if early else 2) + (0 if r.recovered else 1), f"failure {when}, {how}"
+        if r.decision == 0:
+            return 4, "success"
+        return 5, "no decision"
+
+    cats: dict[tuple[int, str], list[int]] = {}
+    for k in both:
+        cats.setdefault(category(sa[k]), []).append(k)
+    out = []
+    for (_, name), ks in sorted(cats.items()):
+        a_ok = [is_success(sa[k].label) for k in ks]
+        b_ok = [is_success(sb[k].label) for k in ks]
+        a_only = sum(x and not y for x, y in zip(a_ok, b_ok))
+        b_only = sum(y and not x for x, y in zip(a_ok, b_ok))
+        out.append({"decision": name, "pairs": len(ks), "a_successes": sum(a_ok),
+                    "b_successes": sum(b_ok), "a_only": a_only, "b_only": b_only,
+                    "p_one_sided": mcnemar_one_sided(a_only, b_only)})
+    return out
+
+
 def compare_groups(a: list[TrialRow], b: list[TrialRow], name_a: str = "A",
                    name_b: str = "B") -> dict:
     """Two groups of trials side by side: outcome counts and success rate of each, and A against
     B (``a_vs_b``, as ``report A --compare B`` reads): the χ² (2×2) with its one-sided p for "A
     better than B", the relative change (A − B) / B and the ratio A / B of the success rates,
     and where trials share draws (the same batch seed), the paired test (``paired``,
-    ``paired_by_draw``)."""
+    ``paired_by_draw``) and, where A made decisions, the same pairs by A's first decision
+    (``paired_by_decision``)."""
     ga, gb = group_outcomes(a), group_outcomes(b)
     c = _two_by_two(gb, ga)  # _two_by_two(x, y) tests y against x
     c["success_ratio"] = (ga["success_rate"] / gb["success_rate"]
                           if ga["success_rate"] is not None and gb["success_rate"] else None)
     c["paired"] = paired_by_draw(a, b)
+    c["paired_by_decision"] = paired_by_decision(a, b) if c["paired"] else None
     return {"names": [name_a, name_b], "groups": {name_a: ga, name_b: gb}, "a_vs_b": c}
 
 
@@ -296,6 +343,16 @@ def render_comparison(cmp: dict) -> str:
                      f"{na} alone succeeded in {pr['a_only']}, {nb} alone in {pr['b_only']}")
         lines.append(f"    exact McNemar p (one-sided, {na} better) = {pp:.2g}" if pp is not None
                      else "    no pair differs")
+    cats = c.get("paired_by_decision")
+    if cats:
+        wd = max(len(x["decision"]) for x in cats) + 2
+        lines.append(f"  the same draws by {na}'s first decision: pairs, S1 {na} / {nb}, "
+                     f"only {na} / only {nb}, exact McNemar p (one-sided, {na} better)")
+        for x in cats:
+            pp = x["p_one_sided"]
+            lines.append(f"    {x['decision']:<{wd}}{x['pairs']:>5}{x['a_successes']:>7} /"
+                         f"{x['b_successes']:>5}{x['a_only']:>7} /{x['b_only']:>5}"
+                         + (f"   p = {pp:.2g}" if pp is not None else ""))
     for name, groups in (cmp.get("by_object_and_adaptation") or {}).items():
         if len(groups) > 1:
             lines.append(f"  {name} by object: " + "; ".join(

@@ -139,7 +139,9 @@ def register(sub) -> None:
                         "rates, SESSION against OTHER: the relative change, the ratio "
                         "SESSION/OTHER and the χ²), e.g. adapted against --no-adapt; batches "
                         "run with the same --seed share draws, and their trials are also "
-                        "paired by draw (exact McNemar test)")
+                        "paired by draw (exact McNemar test) and, where SESSION's trials "
+                        "ran a predictor, split by SESSION's first decision (e.g. a --recover "
+                        "batch against a --blind one: where the gate wins and loses)")
     r.add_argument("--json", action="store_true")
     r.add_argument("--plot", metavar="DIR", default=None, help="also write PNG figures to DIR")
     add_common(r)

@@ -406,6 +406,9 @@ def test_a_blind_batch_shifts_every_trial_at_blind_at_with_the_draws_of_its_seed
     cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "g", "--compare", "s",
                              "--json"])
     assert cmp_["a_vs_b"]["paired"]["pairs"] == 2
+    # These trials end before the decision warm-up: no decision, so no split by decision.
+    assert gated.load_trial_meta(0)["decision"]["value"] == -1
+    assert cmp_["a_vs_b"]["paired_by_decision"] is None
 
 
 def test_recover_latest_s_reaches_each_trials_recovery_config_and_the_batch_record(

@@ -310,7 +310,8 @@ def test_blind_group_recovers_at_its_time_whatever_the_prediction():
     shifts = np.array([e["shift_x"] for e in data.extras])
     assert data.meta["decision"]["value"] == 0  # success predicted, and still:
     rec = data.meta["recovery"]
-    assert rec["fired"] and rec["blind"] and rec["at_sample"] == 5 and data.meta["blind_at_s"] == 0.5
+    assert rec["fired"] and rec["blind"] and rec["at_sample"] == 5
+    assert data.meta["blind_at_s"] == 0.5
     assert np.all(shifts[:6] == 0)
     np.testing.assert_allclose(shifts[9], 0.008)
     with pytest.raises(ValueError):
@@ -465,6 +466,43 @@ def test_compare_pairs_trials_with_the_same_draw_seed():
     unseeded = [replace(r, seed=None) for r in b]
     assert compare_groups(a, unseeded)["a_vs_b"]["paired"] is None
     assert "paired by draw" not in render_comparison(compare_groups(a, unseeded))
+
+
+def test_compare_splits_the_paired_draws_by_a_s_first_decision():
+    """Where A made decisions, the shared draws are split by A's first decision (a failure at
+    A's earliest decision time or later, shifted or not; a success; none), each with both
+    groups' successes and the draws only one of them won; without decisions in A, no split."""
+    from teachtool.report import compare_groups, render_comparison
+
+    def row(k, lab, dec, t, rec, seed):
+        return TrialRow(k, lab, "intervention", dec, t, rec, 0.0, 0.0, decision_rule="lab",
+                        seed=seed)
+
+    a = [row(0, "S1", 1, 7.0, True, 1), row(1, "S1", 1, 7.0, True, 2),
+         row(2, "F3", 1, 7.0, True, 3), row(3, "F3", 1, 8.2, True, 4),
+         row(4, "F1", 1, 9.5, False, 5), row(5, "S1", 0, 7.4, False, 6),
+         row(6, "S1", 0, 7.0, False, 7), row(7, "F1", -1, None, False, 8),
+         row(8, "S1", 1, 7.0, True, 99)]  # seed 99 has no partner in B
+    b = [TrialRow(k, lab, "blind", 1, 7.0, True, 0.0, 0.0, seed=k + 1)
+         for k, lab in enumerate(["S1", "F1", "F3", "S1", "F1", "F4", "F4", "S1"])]
+    cats = compare_groups(a, b, "G", "B")["a_vs_b"]["paired_by_decision"]
+    got = [(c["decision"], c["pairs"], c["a_successes"], c["b_successes"], c["a_only"],
+            c["b_only"]) for c in cats]
+    assert got == [("failure at 7.0 s, shifted", 3, 2, 1, 1, 0),
+                   ("failure later, shifted", 1, 0, 1, 0, 1),
+                   ("failure later, not shifted", 1, 0, 0, 0, 0),
+                   ("success", 2, 2, 0, 2, 0),
+                   ("no decision", 1, 0, 1, 0, 1)]
+    assert cats[3]["p_one_sided"] == pytest.approx(0.25)  # P(X >= 2), X ~ B(2, 1/2)
+    assert cats[2]["p_one_sided"] is None
+    text = render_comparison(compare_groups(a, b, "G", "B"))
+    assert "the same draws by G's first decision" in text
+    assert "failure at 7.0 s, shifted" in text and "no decision" in text
+    # Open-loop rows decided nothing: no split, and no line for it.
+    ol = [TrialRow(k, r.label, "open-loop", -1, None, False, 0.0, 0.0, seed=r.seed)
+          for k, r in enumerate(a)]
+    assert compare_groups(ol, b)["a_vs_b"]["paired_by_decision"] is None
+    assert "first decision" not in render_comparison(compare_groups(ol, b))
 
 
 def test_report_names_the_decision_rule_and_reads_older_trials_as_the_printed_one(tmp_path):
