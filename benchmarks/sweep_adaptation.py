@@ -79,9 +79,10 @@ def run_row(root: Path, name: str, obj: str, n: int, seed: int, adapt: bool,
 
 def paired_counts(root: Path, adapted: str, taught: str) -> tuple[int, int]:
     """Trial k of both rows has the same draw (perturbation and posture), so the rows pair up
-    (``teachtool.report.paired_by_draw``, as ``report A --compare B``): (rescued, spoiled) =
+    (``teachtool.report_compare.paired_by_draw``, as ``report A --compare B``): (rescued, spoiled) =
     trials that succeeded adapted but not as taught, and the reverse."""
-    from teachtool.report import paired_by_draw, rows_from_trials
+    from teachtool.report import rows_from_trials
+    from teachtool.report_compare import paired_by_draw
     from teachtool.session import Session
 
     a, t = (rows_from_trials(Session.open(root / name).trials()) for name in (adapted, taught))
@@ -100,7 +101,7 @@ def cell(res: dict) -> str:
 def main(argv=None) -> int:
     from machine import machine
 
-    from teachtool.report import mcnemar_one_sided
+    from teachtool.report_compare import mcnemar_one_sided
 
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -455,7 +455,7 @@ def cmd_report(args) -> int:
 def _report_two(args, session) -> int:
     """``report A --compare B``: two sessions side by side, A against B."""
     from teachtool.config import resolve_session
-    from teachtool.report import build_comparison, render_comparison
+    from teachtool.report_compare import build_comparison, render_comparison
     from teachtool.session import Session
 
     if args.plot:

@@ -421,7 +421,7 @@ def test_json_output_is_always_valid_json(capsys):
 def test_compare_reads_as_the_command_a_against_b():
     """``report A --compare B`` reports A against B: the relative change (A − B) / B, the ratio
     A / B and the one-sided p for "A better", in the JSON and in the text."""
-    from teachtool.report import compare_groups, render_comparison
+    from teachtool.report_compare import compare_groups, render_comparison
 
     a = [TrialRow(k, "S1" if k < 8 else "F1", "open-loop", -1, None, False, 0.0, 0.0)
          for k in range(10)]
@@ -443,7 +443,7 @@ def test_compare_pairs_trials_with_the_same_draw_seed():
     takes no part; without shared seeds there is no paired test."""
     from dataclasses import replace
 
-    from teachtool.report import compare_groups, mcnemar_one_sided, render_comparison
+    from teachtool.report_compare import compare_groups, mcnemar_one_sided, render_comparison
 
     def rows(labels, seeds):
         return [TrialRow(k, lab, "open-loop", -1, None, False, 0.0, 0.0, seed=sd)
@@ -472,7 +472,7 @@ def test_compare_splits_the_paired_draws_by_a_s_first_decision():
     """Where A made decisions, the shared draws are split by A's first decision (a failure at
     A's earliest decision time or later, shifted or not; a success; none), each with both
     groups' successes and the draws only one of them won; without decisions in A, no split."""
-    from teachtool.report import compare_groups, render_comparison
+    from teachtool.report_compare import compare_groups, render_comparison
 
     def row(k, lab, dec, t, rec, seed):
         return TrialRow(k, lab, "intervention", dec, t, rec, 0.0, 0.0, decision_rule="lab",
