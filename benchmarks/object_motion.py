@@ -17,7 +17,11 @@ Prints, per object, over its trials:
   thumb), the object's turn about the vertical (yaw) and its tilt (the angle between its rest
   and current vertical axes) by then, and whether the thumb had pressed it (≥ 0.2 N) before;
 - per outcome, the largest turn and tilt before the object left the recess or was lifted, the
-  peak thumb force then, and the highest the object rose in the whole trial (mm above rest).
+  peak thumb force then, and the highest the object rose in the whole trial (mm above rest);
+- per outcome, the largest upward force the hand's contacts ever put on the object (N, against
+  its weight), and the direction in which the index and middle push it before the lift or
+  the ejection: the force-weighted |azimuth| from the pinch line (0°: straight at the thumb,
+  along −x; 90°: sideways).
 
 Usage:
   python benchmarks/object_motion.py --objects cylinder:50x50:34,box:50x50x50:34 --n 20 --seed 16
@@ -57,6 +61,35 @@ def _axis_angles(q0: np.ndarray, q: np.ndarray) -> tuple[float, float]:
     return yaw, tilt
 
 
+HAND_GEOMS = ("thumb", "index", "middle", "palm")
+
+
+def hand_forces(m, d, obj: int, hand: set, fingers: set) -> tuple[float, list]:
+    """(the upward force of the hand's contacts on the object (N, world z), and for each index
+    or middle contact the azimuth of its push on the object (deg from +x, the pinch line; ±90°
+    sideways) with its force (N))."""
+    import mujoco
+
+    up, az = 0.0, []
+    f6 = np.zeros(6)
+    for i in range(d.ncon):
+        con = d.contact[i]
+        if obj not in (con.geom1, con.geom2):
+            continue
+        other = con.geom2 if con.geom1 == obj else con.geom1
+        if other not in hand:
+            continue
+        mujoco.mj_contactForce(m, d, i, f6)
+        # The force geom1 exerts on geom2, in world coordinates; on the object, its sign.
+        fw = con.frame.reshape(3, 3).T @ f6[:3]
+        if con.geom1 == obj:
+            fw = -fw
+        up += float(fw[2])
+        if other in fingers:
+            az.append((math.degrees(math.atan2(fw[1], -fw[0])), float(np.linalg.norm(fw))))
+    return up, az
+
+
 def run_object(spec: str, n: int, seed: int, adapt: bool) -> list[dict]:
     from teachtool.experiment import BatchConfig, TrialRunner, trial_specs
     from teachtool.replay import plan_inputs_from_session
@@ -70,13 +103,18 @@ def run_object(spec: str, n: int, seed: int, adapt: bool) -> list[dict]:
     runner = TrialRunner(cfg)
     rig = runner.connected_rig()
     sim = rig.arm._core.sim
-    frames: list[tuple[float, np.ndarray, np.ndarray]] = []
+    frames: list[tuple[float, np.ndarray, np.ndarray, float, list]] = []
     inner = sim.on_frame
+    m, d = sim.model, sim.data
+    obj = m.geom("obj").id
+    hand = {g for g in range(m.ngeom) if m.geom(g).name.startswith(HAND_GEOMS)}
+    fingers = {g for g in hand if m.geom(g).name.startswith(("index", "middle"))}
 
     def on_frame(t_s: float) -> None:
         inner(t_s)
-        qp = sim.data.qpos[sim._obj_q:sim._obj_q + 7]
-        frames.append((t_s, qp[:3].copy(), qp[3:7].copy()))
+        qp = d.qpos[sim._obj_q:sim._obj_q + 7]
+        up_n, az = hand_forces(m, d, obj, hand, fingers)
+        frames.append((t_s, qp[:3].copy(), qp[3:7].copy(), up_n, az))
 
     sim.on_frame = on_frame
     out = []
@@ -85,7 +123,9 @@ def run_object(spec: str, n: int, seed: int, adapt: bool) -> list[dict]:
             frames.clear()
             data = runner.run_spec(ts)
             log = sim.trial_log()
-            out.append(summarise(data.meta.get("label"), frames, log))
+            res = summarise(data.meta.get("label"), frames, log)
+            res["weight_n"] = 9.81 * float(m.body("object").mass[0])
+            out.append(res)
     finally:
         runner.close()
     return out
@@ -101,8 +141,12 @@ def summarise(label, frames, log) -> dict:
     lifted = np.nonzero(log.obj_pos_m[:, 2] > rest[2] + 0.015)[0]
     if len(lifted):
         t_end = min(t_end, log.t_s[lifted[0]])
-    before = [(t, p, q) for t, p, q in frames if t <= t_end]
-    angles = [_axis_angles(q0, q) for _, _, q in before] or [(0.0, 0.0)]
+    before = [f for f in frames if f[0] <= t_end]
+    angles = [_axis_angles(q0, f[2]) for f in before] or [(0.0, 0.0)]
+    # The fingers' pushes before the lift or the ejection, force-weighted.
+    az = [a for f in before for a in f[4] if a[1] > 0.05]
+    finger_az = (float(np.average([abs(a) for a, _ in az], weights=[w for _, w in az]))
+                 if az else None)
     thumb = log.col("thumb")
     upto = log.t_s <= t_end
     rise = log.obj_pos_m[:, 2] - rest[2]
@@ -110,7 +154,10 @@ def summarise(label, frames, log) -> dict:
            "max_rise_mm": 1000 * float(rise.max()),
            "max_yaw_deg": max(abs(a[0]) for a in angles),
            "max_tilt_deg": max(a[1] for a in angles),
-           "thumb_peak_n": float(log.force_n[upto, thumb].max()) if upto.any() else 0.0}
+           "thumb_peak_n": float(log.force_n[upto, thumb].max()) if upto.any() else 0.0,
+           # The most the hand ever carried of the object's weight (N up, whole trial).
+           "hand_up_peak_n": max(f[3] for f in frames),
+           "finger_azimuth_deg": finger_az}
     if len(out_i) and not len(lifted[lifted < out_i[0]]) and label != "S1":
         k = out_i[0]
         d = log.obj_pos_m[k, :2] - rest[:2]
@@ -148,6 +195,14 @@ def report(spec: str, rows: list[dict]) -> list[str]:
             f"{np.median([r['max_tilt_deg'] for r in rs]):.0f}°, thumb peak force "
             f"{np.median([r['thumb_peak_n'] for r in rs]):.2f} N; highest rise in the trial "
             f"{np.median([r['max_rise_mm'] for r in rs]):.1f} mm")
+        azs = [r["finger_azimuth_deg"] for r in rs if r["finger_azimuth_deg"] is not None]
+        up = np.median([r["hand_up_peak_n"] for r in rs])
+        lines.append(
+            f"    the hand's largest upward force on it {up:.2f} N against its weight "
+            f"{rs[0]['weight_n']:.2f} N; index and middle push at "
+            + (f"{np.median(azs):.0f}° from the pinch line (force-weighted |azimuth|)" if azs
+               else "no force")
+            + " before the lift or the ejection")
     return lines
 
 

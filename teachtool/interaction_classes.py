@@ -34,6 +34,13 @@ here a class is data, a handful of coefficients (all default 0):
   flat-topped one (box, upright cylinder) and a round one (sphere), the first point (on the
   flat-topped object) and the second (on the round one) correspond, and Δp is the move from the
   taught object's point to the target's (instead of ``surface_point``).
+- ``cylinder_point`` [s_a, s_b, s_z] or absent: the flat-topped point of ``flat_round_points``
+  used instead when that object is an upright cylinder, whose top edge is round: s_b half widths
+  across the hand (b = ẑ × a, on the twin's hand the index finger's side; negative: towards the
+  middle finger). A hand whose index and middle finger sit either side of the thumb's plane
+  meets a round edge off its pinch line, where it is narrower and pushes the object sideways
+  between the two fingers; moved across, the index meets it near the pinch line and the middle
+  finger clears it (BENCHMARKS.md, "Template adaptation").
 - ``holds``: the hand holds the object as it was holding it at the keypoint before: this
   keypoint starts from that keypoint's Δ for the object's size (position and rotation; not its
   offset and lift terms), then adds its own terms.
@@ -86,6 +93,7 @@ class InteractionClass:
     surface_point: tuple[float, float] | None = None
     surface_point_smaller: tuple[float, float] | None = None
     flat_round_points: tuple[tuple[float, float], tuple[float, float]] | None = None
+    cylinder_point: tuple[float, float, float] | None = None
     holds: bool = False
     #: Where it was defined: "built-in" or "FILE:LINE".
     source: str = "built-in"
@@ -115,6 +123,12 @@ class InteractionClass:
             f, r = self.flat_round_points
             parts.append(f"round ↔ flat-topped object: the {_short(r)} ↔ the "
                          f"{_short(f, flat=True)}")
+            if self.cylinder_point is not None:
+                s_a, s_b, s_z = self.cylinder_point
+                side = "towards the middle finger" if s_b < 0 else "towards the index finger"
+                parts.append(f"upright cylinder: the point ({s_a:g}, {s_b:g}, {s_z:g}), "
+                             f"{abs(s_b):g} radius across the hand {side} (the index alone "
+                             f"meets its round top edge)")
         if self.dr_thumb:
             sign = "toward" if self.dr_thumb > 0 else "away from"
             mag = abs(self.dr_thumb)
@@ -235,6 +249,14 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                                           f"[[s_a, s_z] on a flat-topped object, [s_a, s_z] on a "
                                           f"round one], got {val!r}", line=kline, column=key)
                 kw[key] = tuple((float(p[0]), float(p[1])) for p in val)
+            elif key == "cylinder_point":
+                if (not isinstance(val, list) or len(val) != 3
+                        or not all(_is_num(v) for v in val)):
+                    raise FileFormatError(path, f"class {name!r}: {key} must be a list of 3 "
+                                          f"numbers [s_a away from the thumb, s_b across the "
+                                          f"hand, s_z up; in half extents], got {val!r}",
+                                          line=kline, column=key)
+                kw[key] = tuple(float(v) for v in val)
             elif key in _BOOL_FIELDS:
                 if not isinstance(val, bool):
                     raise FileFormatError(path, f"class {name!r}: {key} must be true or false, "
@@ -252,6 +274,8 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                 kw["surface_point_smaller"] = None
             if "flat_round_points" not in tab:
                 kw["flat_round_points"] = None
+            if "cylinder_point" not in tab:
+                kw["cylinder_point"] = None
         out[name] = InteractionClass(name=name, source=f"{path}:{line}" if line else path, **kw)
     return out
 

@@ -15,7 +15,10 @@ x = y = 0. The recess is a ring of capsules lying on the plate (``RestGeometry``
 A *surface point* of an object is given in its half extents from its centre: (s_a, s_z) means
 the point c + s_a·w·a + s_z·h2·ẑ, where a is the horizontal direction from the thumb towards the
 fingertips (base frame, unit), w the object's half extent along a (sphere and cylinder: the
-radius; box: the support function |a_x|·W/2 + |a_y|·D/2) and h2 its half height. For a sphere
+radius; box: the support function |a_x|·W/2 + |a_y|·D/2) and h2 its half height. A point with
+a sideways part, (s_a, s_b, s_z), is c + s_a·w·a + s_b·w_b·b + s_z·h2·ẑ, with b = ẑ × a the
+horizontal direction across the hand (on the twin's hand, palm down with the fingertips along
++x, b = +y: the index finger's side) and w_b the half extent along b. For a sphere
 the point at polar angle θ from its top, towards a, is (sin θ, cos θ): (0, 1) is the top,
 (−1, 0) the flank facing the thumb at the centre's height. When the object changes, that point
 moves by
@@ -93,14 +96,28 @@ def away_from_thumb(rotvec, thumb_axis) -> np.ndarray:
     return v / n if n > 1e-6 else np.zeros(3)
 
 
+def across_hand(direction) -> np.ndarray:
+    """b = ẑ × a: the horizontal unit direction across the hand for ``direction`` a (zero when
+    a is)."""
+    a = np.asarray(direction, dtype=float)
+    return np.array([-a[1], a[0], 0.0])
+
+
 def surface_point_m(obj: ObjectSpec, point, direction,
                     rest: RestGeometry = DEFAULT_REST) -> np.ndarray:
-    """Base-frame position (m) of the surface point ``point`` = (s_a, s_z) (half extents) of
-    ``obj`` resting centred in the recess, ``direction`` the unit vector a."""
+    """Base-frame position (m) of the surface point ``point`` = (s_a, s_z) or (s_a, s_b, s_z)
+    (half extents) of ``obj`` resting centred in the recess, ``direction`` the unit vector a."""
     a = np.asarray(direction, dtype=float)
-    s_a, s_z = float(point[0]), float(point[1])
+    if len(point) == 3:
+        s_a, s_b, s_z = (float(v) for v in point)
+    else:
+        (s_a, s_z), s_b = (float(v) for v in point), 0.0
     c = np.array([0.0, 0.0, rest_centre_z(obj, rest)])
-    return c + s_a * half_width_m(obj, a) * a + np.array([0.0, 0.0, s_z * half_height_m(obj)])
+    p = c + s_a * half_width_m(obj, a) * a + np.array([0.0, 0.0, s_z * half_height_m(obj)])
+    if s_b:
+        b = across_hand(a)
+        p = p + s_b * half_width_m(obj, b) * b
+    return p
 
 
 def is_flat_topped(obj: ObjectSpec) -> bool:

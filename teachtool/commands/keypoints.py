@@ -320,8 +320,8 @@ def run_classes(args: argparse.Namespace) -> int:
         return 0
     print("dr = change of the object's radius (or half-width); the thumb direction is the "
           "template's thumb_axis (tool frame, default +y); surface points (s_a away from the "
-          "thumb, s_z up) in the object's half extents from its centre as it rests in the "
-          "recess")
+          "thumb, s_z up; with three numbers (s_a, s_b across the hand, s_z)) in the object's "
+          "half extents from its centre as it rests in the recess")
     for r in rows:
         src = "" if r["source"] == "built-in" else f"  [{r['source']}]"
         print(f"{r['name']:15} {r['effect']}{src}")

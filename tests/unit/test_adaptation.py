@@ -67,7 +67,8 @@ def test_surface_points_move_with_the_size():
 
 
 def _twin_template(classes):
-    """Keypoints at the identity rotation (palm down, fingers +x), thumb along tool -x (the twin)."""
+    """Keypoints at the identity rotation (palm down, fingers +x), thumb along tool -x (the
+    twin)."""
     kps = [TemplateKeypoint(i * 10, "test", c, c, "", np.array([-0.12, 0.0, 0.1 + 0.01 * i,
                                                                 0, 0, 0]))
            for i, c in enumerate(classes)]
@@ -79,6 +80,8 @@ def _twin_template(classes):
     ("[classes.grip]\n\nsurface_point = \"top\"\n", "surface_point must be a list of 2", 3),
     ("[classes.grip]\nholds = 1\n", "holds must be true or false", 2),
     ("[classes.grip]\nflat_round_points = [[1.0, 1.0]]\n", "flat_round_points must be two", 2),
+    ("[classes.grip]\ndescription = \"x\"\ncylinder_point = [0.8, 1.0]\n",
+     "cylinder_point must be a list of 3 numbers", 3),
 ])
 def test_bad_geometry_fields_name_the_line(tmp_path, text, match, line):
     f = tmp_path / "c.toml"
@@ -111,19 +114,23 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 # sphere 50 (dr = -5 mm, smaller: they follow (-1.5, 0), half a half width beyond the flank
 #   facing the thumb): Δx = -1.5 * -0.005 = +0.0075; Δz_c = 0.0368106442 - 0.042 = -0.0051893558
 # box 50x40x50 (flat-topped; half width along x 25 mm, 5 mm less; smaller):
-#   the finger classes go from the sphere's top (0, 0.072) to the box's top edge away
-#   from the thumb (0.025, 0.038 + 0.025): Δ = (+0.025, 0, -0.009);
-#   thumb_contact ((-1.5, 0)): x -0.0375 from -0.045, z 0.038 from 0.042: (+0.0075, 0, -0.004)
+#   every grasp class (thumb_contact too: the grasp keypoints move together) goes from the
+#   sphere's top (0, 0.072) to the box's top edge away from the thumb (0.025, 0.038 + 0.025):
+#   Δ = (+0.025, 0, -0.009)
+# cylinder 50x50 (flat-topped, round top edge: cylinder_point (0.8, -0.5, 1), b = z × a = +y):
+#   (0.8 * 0.025, -0.5 * 0.025, 0.038 + 0.025) - (0, 0, 0.072) = (+0.020, -0.0125, -0.009)
 FINGER_70 = [0.0, 0.0, -0.0048632698]
 THUMB_70 = [0.0, 0.0, -0.0048632698]
 FINGER_50 = [0.0075, 0.0, -0.0051893558]
 THUMB_50 = [0.0075, 0.0, -0.0051893558]
-FINGER_BOX = [0.025, 0.0, -0.009]
-THUMB_BOX = [0.0075, 0.0, -0.004]
+FINGER_BOX = THUMB_BOX = [0.025, 0.0, -0.009]
+CYL = ObjectSpec.parse("cylinder:50x50")
+FINGER_CYL = THUMB_CYL = [0.020, -0.0125, -0.009]
 
 
 @pytest.mark.parametrize("target,finger,thumb", [
     (S70, FINGER_70, THUMB_70), (S50, FINGER_50, THUMB_50), (BOX, FINGER_BOX, THUMB_BOX),
+    (CYL, FINGER_CYL, THUMB_CYL),
 ])
 def test_builtin_classes_against_hand_computed_values(target, finger, thumb):
     names = ["free", "approach", "finger_contact", "thumb_contact", "reorient", "lift",
@@ -143,6 +150,30 @@ def test_builtin_classes_against_hand_computed_values(target, finger, thumb):
     np.testing.assert_allclose(d[:, 3:], 0.0, atol=1e-12)  # no class turns the hand
     # The taught object: nothing moves.
     np.testing.assert_allclose(adapt(tpl, S60, S60), tpl.poses, atol=1e-12)
+
+
+def test_cylinder_point_moves_the_hand_across_only_for_an_upright_cylinder(tmp_path):
+    """cylinder_point replaces the flat-topped point for an upright cylinder (the sideways part
+    along b = ẑ × a), not for a box; a class naming its own surface point drops it, as it drops
+    flat_round_points; the words say which way it moves."""
+    tpl = _twin_template(["free", "finger_contact", "free"])
+    d_cyl = adapt(tpl, S60, CYL) - tpl.poses
+    np.testing.assert_allclose(d_cyl[1, :3], FINGER_CYL, atol=1e-9)
+    # Turned a quarter about z (fingertips along +y), across the hand is -x.
+    turned = _twin_template(["free", "finger_contact", "free"])
+    for kp in turned.keypoints:
+        kp.pose[3:] = [0.0, 0.0, math.pi / 2]
+    d_t = adapt(turned, S60, CYL) - turned.poses
+    np.testing.assert_allclose(d_t[1, :3], [0.0125, 0.020, -0.009], atol=1e-9)
+    # A cylinder taught, a sphere as the target: the move back.
+    tpl_c = _twin_template(["free", "finger_contact", "free"])
+    np.testing.assert_allclose((adapt(tpl_c, CYL, S60) - tpl_c.poses)[1, :3],
+                               -np.asarray(FINGER_CYL), atol=1e-9)
+    f = tmp_path / "c.toml"
+    f.write_text('[classes.own]\nlike = "finger_contact"\nsurface_point = [0.0, 1.0]\n')
+    assert load_classes(f)["own"].cylinder_point is None
+    words = builtin_classes()["finger_contact"].effect()
+    assert "upright cylinder" in words and "towards the middle finger" in words
 
 
 def test_suggestion_reasons_say_what_the_class_follows():
