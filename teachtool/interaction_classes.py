@@ -38,9 +38,9 @@ here a class is data, a handful of coefficients (all default 0):
   used instead when that object is an upright cylinder, whose top edge is round: s_b half widths
   across the hand (b = ẑ × a, on the twin's hand the index finger's side; negative: towards the
   middle finger). A hand whose index and middle finger sit either side of the thumb's plane
-  meets a round edge off its pinch line, where it is narrower and pushes the object sideways
-  between the two fingers; moved across, the index meets it near the pinch line and the middle
-  finger clears it (BENCHMARKS.md, "Template adaptation").
+  meets a round top off its pinch line, where it is shorter; moved across, the index presses
+  it near its middle and the middle finger passes beyond its rim (BENCHMARKS.md, "Template
+  adaptation").
 - ``holds``: the hand holds the object as it was holding it at the keypoint before: this
   keypoint starts from that keypoint's Δ for the object's size (position and rotation; not its
   offset and lift terms), then adds its own terms.
