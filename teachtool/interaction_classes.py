@@ -35,12 +35,15 @@ here a class is data, a handful of coefficients (all default 0):
   flat-topped object) and the second (on the round one) correspond, and Δp is the move from the
   taught object's point to the target's (instead of ``surface_point``).
 - ``cylinder_point`` [s_a, s_b, s_z] or absent: the flat-topped point of ``flat_round_points``
-  used instead when that object is an upright cylinder, whose top edge is round: s_b half widths
+  used instead when that object is an upright cylinder, whose top is round: s_b half widths
   across the hand (b = ẑ × a, on the twin's hand the index finger's side; negative: towards the
-  middle finger). A hand whose index and middle finger sit either side of the thumb's plane
-  meets a round top off its pinch line, where it is shorter; moved across, the index presses
-  it near its middle and the middle finger passes beyond its rim (BENCHMARKS.md, "Template
-  adaptation").
+  middle finger).
+- ``cylinder_pinch_point`` [s_a, s_b, s_z] and ``cylinder_pinch_below_m`` (m), or absent: the
+  point used instead of ``cylinder_point`` for a cylinder narrower than that diameter. A hand
+  whose index and middle finger sit either side of the thumb's plane meets a round top off
+  its pinch line, where it is shorter; on a narrow one too short for both, moved across the
+  hand, the index presses it near its middle and the middle finger passes beyond its rim: a
+  pinch between the thumb and the index (BENCHMARKS.md, "Template adaptation").
 - ``holds``: the hand holds the object as it was holding it at the keypoint before: this
   keypoint starts from that keypoint's Δ for the object's size (position and rotation; not its
   offset and lift terms), then adds its own terms.
@@ -70,7 +73,7 @@ from teachtool.errors import FileFormatError, UserError
 ALIASES = {"none": "free"}
 
 _VEC_FIELDS = ("offset_gain", "dr_tool", "dr_base", "rot_tool_per_m")
-_NUM_FIELDS = ("dr_thumb", "rot_thumb_per_m", "lift_gain")
+_NUM_FIELDS = ("dr_thumb", "rot_thumb_per_m", "lift_gain", "cylinder_pinch_below_m")
 _PAIR_FIELDS = ("surface_point", "surface_point_smaller")
 _BOOL_FIELDS = ("holds",)
 _NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -94,7 +97,23 @@ class InteractionClass:
     surface_point_smaller: tuple[float, float] | None = None
     flat_round_points: tuple[tuple[float, float], tuple[float, float]] | None = None
     cylinder_point: tuple[float, float, float] | None = None
+    cylinder_pinch_point: tuple[float, float, float] | None = None
+    cylinder_pinch_below_m: float = 0.0
     holds: bool = False
+
+    def flat_point_for(self, obj) -> tuple | None:
+        """The flat-topped point of ``flat_round_points`` for ``obj`` (an ObjectSpec): the
+        cylinder's own point on an upright cylinder (the pinch point below its diameter), else
+        the flat point."""
+        if self.flat_round_points is None:
+            return None
+        if obj.shape == "cylinder":
+            if (self.cylinder_pinch_point is not None
+                    and 2 * obj.radius_m < self.cylinder_pinch_below_m):
+                return self.cylinder_pinch_point
+            if self.cylinder_point is not None:
+                return self.cylinder_point
+        return self.flat_round_points[0]
     #: Where it was defined: "built-in" or "FILE:LINE".
     source: str = "built-in"
 
@@ -124,11 +143,14 @@ class InteractionClass:
             parts.append(f"round ↔ flat-topped object: the {_short(r)} ↔ the "
                          f"{_short(f, flat=True)}")
             if self.cylinder_point is not None:
-                s_a, s_b, s_z = self.cylinder_point
+                parts.append(f"upright cylinder: the point {_triple(self.cylinder_point)}")
+            if self.cylinder_pinch_point is not None:
+                s_b = self.cylinder_pinch_point[1]
                 side = "towards the middle finger" if s_b < 0 else "towards the index finger"
-                parts.append(f"upright cylinder: the point ({s_a:g}, {s_b:g}, {s_z:g}), "
-                             f"{abs(s_b):g} radius across the hand {side} (the index alone "
-                             f"meets its round top edge)")
+                parts.append(f"one under {1000 * self.cylinder_pinch_below_m:g} mm across: "
+                             f"{_triple(self.cylinder_pinch_point)}, {abs(s_b):g} radius "
+                             f"across the hand {side} (a pinch between the thumb and the "
+                             f"index)")
         if self.dr_thumb:
             sign = "toward" if self.dr_thumb > 0 else "away from"
             mag = abs(self.dr_thumb)
@@ -249,7 +271,7 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                                           f"[[s_a, s_z] on a flat-topped object, [s_a, s_z] on a "
                                           f"round one], got {val!r}", line=kline, column=key)
                 kw[key] = tuple((float(p[0]), float(p[1])) for p in val)
-            elif key == "cylinder_point":
+            elif key in ("cylinder_point", "cylinder_pinch_point"):
                 if (not isinstance(val, list) or len(val) != 3
                         or not all(_is_num(v) for v in val)):
                     raise FileFormatError(path, f"class {name!r}: {key} must be a list of 3 "
@@ -274,10 +296,16 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                 kw["surface_point_smaller"] = None
             if "flat_round_points" not in tab:
                 kw["flat_round_points"] = None
-            if "cylinder_point" not in tab:
-                kw["cylinder_point"] = None
+            for k in ("cylinder_point", "cylinder_pinch_point"):
+                if k not in tab:
+                    kw[k] = None
         out[name] = InteractionClass(name=name, source=f"{path}:{line}" if line else path, **kw)
     return out
+
+
+def _triple(point) -> str:
+    """(s_a, s_b, s_z) as text: '(0.5, 0, 1)'."""
+    return "(" + ", ".join(f"{v:g}" for v in point) + ")"
 
 
 def _short(point, flat: bool = False) -> str:

@@ -339,10 +339,9 @@ def adapt(template: Template, taught, target, *more, object_offset_m=(0.0, 0.0, 
         if (c.flat_round_points is not None
                 and is_flat_topped(taught) != is_flat_topped(target)):
             # Another kind of object: the corresponding points, each on its own object.
-            p_flat, p_round = c.flat_round_points
-            flat_obj = taught if is_flat_topped(taught) else target
-            if c.cylinder_point is not None and flat_obj.shape == "cylinder":
-                p_flat = c.cylinder_point  # a round top edge: see interaction_classes
+            p_round = c.flat_round_points[1]
+            # An upright cylinder's round top has a point of its own (interaction_classes).
+            p_flat = c.flat_point_for(taught if is_flat_topped(taught) else target)
             p_taught, p_target = ((p_flat, p_round) if is_flat_topped(taught)
                                   else (p_round, p_flat))
             dp = dp + (surface_point_m(target, p_target, a, support)

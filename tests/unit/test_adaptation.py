@@ -117,8 +117,11 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 #   every grasp class (thumb_contact too: the grasp keypoints move together) goes from the
 #   sphere's top (0, 0.072) to the box's top edge away from the thumb (0.025, 0.038 + 0.025):
 #   Δ = (+0.025, 0, -0.009)
-# cylinder 50x50 (flat-topped, round top edge: cylinder_point (0.8, -0.5, 1), b = z × a = +y):
+# cylinder 50x50 (flat-topped, round top, under 52.5 mm across: cylinder_pinch_point
+#   (0.8, -0.5, 1), b = z × a = +y):
 #   (0.8 * 0.025, -0.5 * 0.025, 0.038 + 0.025) - (0, 0, 0.072) = (+0.020, -0.0125, -0.009)
+# cylinder 60x50 (wider: cylinder_point (0.5, 0, 1)): (0.5 * 0.030, 0, 0.063) - (0, 0, 0.072)
+#   = (+0.015, 0, -0.009)
 FINGER_70 = [0.0, 0.0, -0.0048632698]
 THUMB_70 = [0.0, 0.0, -0.0048632698]
 FINGER_50 = [0.0075, 0.0, -0.0051893558]
@@ -152,13 +155,21 @@ def test_builtin_classes_against_hand_computed_values(target, finger, thumb):
     np.testing.assert_allclose(adapt(tpl, S60, S60), tpl.poses, atol=1e-12)
 
 
-def test_cylinder_point_moves_the_hand_across_only_for_an_upright_cylinder(tmp_path):
-    """cylinder_point replaces the flat-topped point for an upright cylinder (the sideways part
-    along b = ẑ × a), not for a box; a class naming its own surface point drops it, as it drops
-    flat_round_points; the words say which way it moves."""
+def test_cylinder_points_replace_the_top_edge_on_an_upright_cylinder(tmp_path):
+    """On an upright cylinder the cylinder's own point replaces the top edge, and below
+    cylinder_pinch_below_m across the pinch point (its sideways part along b = ẑ × a), not on
+    a box; a class naming its own surface point drops both, as it drops flat_round_points; the
+    words say which way the pinch moves."""
     tpl = _twin_template(["free", "finger_contact", "free"])
     d_cyl = adapt(tpl, S60, CYL) - tpl.poses
     np.testing.assert_allclose(d_cyl[1, :3], FINGER_CYL, atol=1e-9)
+    wide = adapt(tpl, S60, ObjectSpec.parse("cylinder:60x50")) - tpl.poses
+    np.testing.assert_allclose(wide[1, :3], [0.015, 0.0, -0.009], atol=1e-9)
+    c = builtin_classes()["finger_contact"]
+    assert c.cylinder_pinch_below_m == pytest.approx(0.0525)
+    assert c.flat_point_for(ObjectSpec.parse("cylinder:52x50")) == c.cylinder_pinch_point
+    assert c.flat_point_for(ObjectSpec.parse("cylinder:53x50")) == c.cylinder_point
+    assert c.flat_point_for(BOX) == c.flat_round_points[0]
     # Turned a quarter about z (fingertips along +y), across the hand is -x.
     turned = _twin_template(["free", "finger_contact", "free"])
     for kp in turned.keypoints:
@@ -171,9 +182,14 @@ def test_cylinder_point_moves_the_hand_across_only_for_an_upright_cylinder(tmp_p
                                -np.asarray(FINGER_CYL), atol=1e-9)
     f = tmp_path / "c.toml"
     f.write_text('[classes.own]\nlike = "finger_contact"\nsurface_point = [0.0, 1.0]\n')
-    assert load_classes(f)["own"].cylinder_point is None
+    own = load_classes(f)["own"]
+    assert own.cylinder_point is None and own.cylinder_pinch_point is None
     words = builtin_classes()["finger_contact"].effect()
-    assert "upright cylinder" in words and "towards the middle finger" in words
+    assert "upright cylinder" in words and "under 52.5 mm across" in words
+    assert "towards the middle finger" in words
+    f.write_text('[classes.p]\ncylinder_pinch_below_m = "wide"\n')
+    with pytest.raises(FileFormatError, match="cylinder_pinch_below_m must be a number"):
+        load_classes(f)
 
 
 def test_suggestion_reasons_say_what_the_class_follows():
