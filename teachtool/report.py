@@ -23,6 +23,11 @@ from teachtool.report_decisions import (  # noqa: F401 (re-exported: the report'
 from teachtool.types import is_success
 
 
+#: The failure mode the recovery shift is made for (paper: "the recovery strategy targeted"
+#: F1, the sphere trapped under the index); the report tests the others grouped, as the paper.
+TARGETED_MODE = "F1"
+
+
 @dataclass
 class TrialRow:
     """What the report needs from one trial."""
@@ -172,6 +177,18 @@ def success_rates(rows: list[TrialRow]) -> dict:
                 per[lab] = {"baseline": int(col[0]), "intervention": int(col[1]),
                             "chi2": float(c2), "p_two_sided": float(p2)}
         out["per_mode"] = per
+        # The paper's test of "the other modes": every failure but the recovery's target
+        # grouped ("The remaining failure modes are grouped and do not change significantly").
+        others = [lab for lab in per if not lab.startswith("S") and lab != TARGETED_MODE]
+        if others:
+            nb = sum(per[lab]["baseline"] for lab in others)
+            ni = sum(per[lab]["intervention"] for lab in others)
+            t2 = np.array([[nb, b["n"] - nb], [ni, i["n"] - ni]])
+            if (t2.sum(axis=0) > 0).all():
+                c2, p2, _, _ = chi2_contingency(t2, correction=False)
+                out["others_grouped"] = {"labels": others, "baseline": int(nb),
+                                         "intervention": int(ni), "chi2": float(c2),
+                                         "p_two_sided": float(p2)}
     if blind and blind["n"]:
         if b and b["n"]:
             out["blind_vs_baseline"] = _two_by_two(b, blind)
@@ -342,6 +359,11 @@ def render_text(rep: dict) -> str:
         lines.append("  each mode, baseline → intervention: " + ", ".join(
             f"{lab} {m['baseline']}→{m['intervention']} (p {m['p_two_sided']:.2g})"
             for lab, m in sr["per_mode"].items()))
+    if sr.get("others_grouped"):
+        g = sr["others_grouped"]
+        lines.append(f"  the failures other than {TARGETED_MODE}, grouped (as the paper tests "
+                     f"them): {'+'.join(g['labels'])} {g['baseline']}→{g['intervention']} "
+                     f"(p {g['p_two_sided']:.2g})")
     for key, name in (("blind_vs_baseline", "blind control against baseline"),
                       ("gated_vs_blind", "gated intervention against blind control")):
         c = sr.get(key)

@@ -237,6 +237,36 @@ def test_batch_summary_counts_by_group():
     assert j["by_group"]["intervention"]["success_rate"] == 1.0
 
 
+def test_report_groups_the_failures_other_than_the_recoverys_target():
+    """Besides each mode on its own, the failures other than F1 (the recovery's target) are
+    tested grouped, baseline against intervention, as the paper tests them; without another
+    failure mode there is no grouped test."""
+    from scipy.stats import chi2_contingency
+
+    from teachtool.report import decision_times, earliest_failure_decisions
+
+    labs_b = ["S1"] * 4 + ["F1"] * 10 + ["F2"] * 2 + ["F3"] * 3 + ["F4"] * 1
+    labs_i = ["S1"] * 12 + ["F1"] * 2 + ["F2"] * 1 + ["F3"] * 5
+    rows = [TrialRow(k, lab, "baseline", 1, 7.0, False, 0.0, 0.0) for k, lab in enumerate(labs_b)]
+    rows += [TrialRow(100 + k, lab, "intervention", 1, 7.0, True, 0.0, 0.0)
+             for k, lab in enumerate(labs_i)]
+    g = success_rates(rows)["others_grouped"]
+    assert g["labels"] == ["F2", "F3", "F4"]
+    assert (g["baseline"], g["intervention"]) == (6, 6)
+    want = chi2_contingency(np.array([[6, 14], [6, 14]]), correction=False)[1]
+    assert g["p_two_sided"] == pytest.approx(want)
+    text = render_text({"session": "s", "trials": 40, "labelled": 40,
+                        "outcome_by_prediction": outcome_by_prediction(rows),
+                        "success_rates": success_rates(rows), "prediction_accuracy": {},
+                        "decision_times": decision_times(rows),
+                        "earliest_failure_decisions": earliest_failure_decisions(rows, n=5),
+                        "recovery_by_decision_time": [],
+                        "outcome_by_perturbation": outcome_by_perturbation(rows)})
+    assert "the failures other than F1, grouped (as the paper tests them): F2+F3+F4 6→6" in text
+    only_f1 = [r for r in rows if r.label in ("S1", "F1")]
+    assert "others_grouped" not in success_rates(only_f1)
+
+
 def test_report_blind_group_and_earliest_failure_decisions():
     """A blind control group is compared with baseline and with the gated intervention; each
     outcome mode gets its own test; the earliest failure decisions are counted (paper: 34 of
