@@ -100,6 +100,8 @@ class InteractionClass:
     cylinder_pinch_point: tuple[float, float, float] | None = None
     cylinder_pinch_below_m: float = 0.0
     holds: bool = False
+    #: Where it was defined: "built-in" or "FILE:LINE".
+    source: str = "built-in"
 
     def flat_point_for(self, obj) -> tuple | None:
         """The flat-topped point of ``flat_round_points`` for ``obj`` (an ObjectSpec): the
@@ -114,8 +116,6 @@ class InteractionClass:
             if self.cylinder_point is not None:
                 return self.cylinder_point
         return self.flat_round_points[0]
-    #: Where it was defined: "built-in" or "FILE:LINE".
-    source: str = "built-in"
 
     def effect(self) -> str:
         """What the class does, in words (for ``teachtool classes``)."""
