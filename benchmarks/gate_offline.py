@@ -17,8 +17,10 @@ Prints, over all the draws of the DIRs:
   when the blind time is the warm-up's end;
 - for each gated group, its draws by first decision (failure at the earliest sample, failure
   later and shifted, failure too late to act, success at the earliest sample, success later,
-  none) with O's, the group's and B's S1 on them, and the outcomes of the would-be successes
-  that B spoils: where the group's lead over B comes from.
+  none) with O's, the group's and B's S1 on them, the outcomes of the would-be successes
+  that B spoils, and the group's own failures there by open-loop outcome (e.g. F1→F3: an index
+  trap the shift turned into a push-out): where the group's lead over B comes from, and what
+  its shift does not rescue.
 """
 
 from __future__ import annotations
@@ -133,6 +135,7 @@ def main(argv=None) -> int:
             continue
         cats: dict[str, Counter] = {}
         spoiled: dict[str, Counter] = {}  # B's labels where B spoils a would-be success
+        failed: dict[str, Counter] = {}  # "O's label→the group's" where the group failed
         for d, _ in draws:
             m = d[g]
             dec = m.get("decision") or {}
@@ -152,6 +155,8 @@ def main(argv=None) -> int:
             cnt["B"] += ok(d["B"])
             if ok(d["O"]) and not ok(d["B"]):
                 spoiled.setdefault(c, Counter())[d["B"]["label"]] += 1
+            if not ok(m):
+                failed.setdefault(c, Counter())[f"{d['O']['label']}→{m['label']}"] += 1
         print(f"\n{g} ({GATED[g]} rule), draws by its first decision: n, S1 of O / {g} / B")
         for c, cnt in sorted(cats.items(), key=lambda kv: -kv[1]["n"]):
             sp = spoiled.get(c, Counter())
@@ -160,6 +165,10 @@ def main(argv=None) -> int:
                   f"   ({g} − B {cnt[g] - cnt['B']:+d})"
                   + (f"; B spoils {sum(sp.values())} of O's {cnt['O']} S1 into {into}"
                      if sp else ""))
+            fl = failed.get(c)
+            if fl:
+                print(f"    {g}'s failures there, open-loop outcome → {g}'s: " + ", ".join(
+                    f"{k} {v}" for k, v in sorted(fl.items(), key=lambda kv: -kv[1])))
     return 0
 
 

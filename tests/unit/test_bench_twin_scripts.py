@@ -417,6 +417,8 @@ def test_gate_offline_takes_the_blind_outcome_where_z_is_above_the_threshold(tmp
     assert "0.50     3 ( 75.0 %)     2         1" in out
     assert "0.95     2 ( 50.0 %)     0         1" in out
     assert "failure later, shifted          1   O    0   G    0   B    1   (G − B -1)" in out
+    # ... and what the late shift made of that index trap
+    assert "    G's failures there, open-loop outcome → G's: F1→F3 1\n" in out
     assert ("success at 7.0 s                1   O    1   G    1   B    0   (G − B +1); "
             "B spoils 1 of O's 1 S1 into F4 1") in out
 
