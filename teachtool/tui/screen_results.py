@@ -16,6 +16,7 @@ from textual.binding import Binding
 from textual.containers import VerticalScroll
 from textual.widgets import Static
 
+from teachtool.report import TARGETED_MODE
 from teachtool.tui.base import TeachtoolScreen
 from teachtool.tui.messages import ReportBuilt
 from teachtool.tui.widgets_live import histogram_text, polar_map_text
@@ -114,6 +115,17 @@ def page_rates(rep: dict):
             m = sr["modes_chi2"]
             lines.append(f"outcome modes {'/'.join(m['labels'])}: χ² = {m['chi2']:.2f} "
                          f"(dof {m['dof']}), p = {m['p']:.3g}\n")
+        if sr.get("per_mode"):
+            lines.append("each mode, baseline → intervention: " + ", ".join(
+                f"{lab} {m['baseline']}→{m['intervention']} (p {m['p_two_sided']:.2g})"
+                for lab, m in sr["per_mode"].items()) + "\n")
+        g = sr.get("others_grouped")
+        if g:
+            # The paper's check that the recovery left the other modes alone.
+            lines.append(f"the failures other than {TARGETED_MODE} grouped, as the paper tests "
+                         f"them: "
+                         f"{'+'.join(g['labels'])} {g['baseline']}→{g['intervention']} "
+                         f"(p {g['p_two_sided']:.2g})\n")
     else:
         lines.append("χ² needs both a baseline and an intervention group (mode alternate).\n",
                      style="dim")

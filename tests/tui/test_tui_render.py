@@ -212,3 +212,22 @@ def test_the_legend_words_of_the_built_in_codes_say_what_the_codes_mean():
     assert meaning["F4"].startswith("miss") and SHORT["F4"] == "missed"
     assert BUILTIN_KEYS["F4"] == "m"
     assert not set(BUILTIN_KEYS.values()) & set(SPARE_KEYS)
+
+
+def test_results_rates_page_shows_each_mode_and_the_others_grouped():
+    """The Results screen's rates page gives what `teachtool report` does: each mode baseline →
+    intervention, and the failures other than F1 grouped, as the paper tests them."""
+    from rich.console import Console
+
+    from teachtool.report import TrialRow, success_rates
+    from teachtool.tui.screen_results import page_rates
+
+    labs = {"baseline": ["S1"] * 4 + ["F1"] * 10 + ["F3"] * 4 + ["F4"] * 2,
+            "intervention": ["S1"] * 13 + ["F1"] * 2 + ["F3"] * 5}
+    rows = [TrialRow(100 * j + k, lab, g, 1, 7.0, g == "intervention", 0.0, 0.0)
+            for j, (g, ls) in enumerate(labs.items()) for k, lab in enumerate(ls)]
+    con = Console(width=160, record=True)
+    con.print(page_rates({"success_rates": success_rates(rows)}))
+    text = con.export_text()
+    assert "each mode, baseline → intervention: S1 4→13" in text
+    assert "the failures other than F1 grouped, as the paper tests them: F3+F4 6→5" in text
