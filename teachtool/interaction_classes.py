@@ -143,7 +143,8 @@ class InteractionClass:
             parts.append(f"round ↔ flat-topped object: the {_short(r)} ↔ the "
                          f"{_short(f, flat=True)}")
             if self.cylinder_point is not None:
-                parts.append(f"upright cylinder: the point {_triple(self.cylinder_point)}")
+                parts.append(f"upright cylinder: the point {_triple(self.cylinder_point)} "
+                             f"(centre rest height, radius, half height)")
             if self.cylinder_pinch_point is not None:
                 s_b = self.cylinder_pinch_point[1]
                 side = "towards the middle finger" if s_b < 0 else "towards the index finger"
