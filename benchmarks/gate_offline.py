@@ -37,7 +37,7 @@ GATED = {"G": "lab", "P": "paper", "T": "threshold"}
 
 def load_group(path: Path) -> dict:
     """(batch, number in batch) -> (trial.toml dict, trial folder), finished and labelled
-    trials only (as ``paired_groups.trials_by_number``, which keys by number alone)."""
+    trials only (``paired_groups.trials_by_draw`` keys by draw seed)."""
     out = {}
     for d in sorted((path / "trials").iterdir()):
         meta = tomllib.loads((d / "trial.toml").read_text())

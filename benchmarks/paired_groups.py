@@ -13,7 +13,7 @@ would-be failures when the blind shift starts, rescuing them at the blind group'
   teachtool --sessions-dir /tmp/s trials ol$S --n 375 --seed $S          # open loop, same draws
   python benchmarks/paired_groups.py /tmp/s/exp$S /tmp/s/ol$S           # exp$S: --alternate-blind
 
-Both sessions must hold the batches' trials numbered from 0 (fresh copies of sessions/sample).
+Trials pair by their draw seed, so either session may hold other batches too.
 """
 
 from __future__ import annotations
@@ -27,11 +27,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def trials_by_number(path) -> dict[int, dict]:
-    """Finished, labelled trials of a session by their number in the batch (also used by
-    recovery_shifts.py). A session holding two batches has two trials of one number, which
-    would pair with the wrong draws: refused, naming both (``gate_offline.py`` keys by batch
-    too)."""
+def trials_by_draw(path) -> dict[int, dict]:
+    """Finished, labelled trials of a session by their draw seed (trial.toml ``seed``: trial k
+    of a batch with seed S always gets the same one, whatever else the session holds), so
+    sessions with several batches pair up draw by draw, as ``teachtool report A --compare B``
+    pairs them (also used by recovery_shifts.py). A draw seed twice in one session (the same
+    batch seed run twice) is refused, naming both trials."""
     from teachtool.session import Session
 
     s = Session.open(path)
@@ -39,10 +40,12 @@ def trials_by_number(path) -> dict[int, dict]:
     for i in s.trial_indices():
         m = s.load_trial_meta(i)
         if m.get("status", "done") == "done" and m.get("label"):
-            k = int(m.get("number_in_batch", i))
+            if not isinstance(m.get("seed"), int):
+                raise SystemExit(f"{path}: trial {i} records no draw seed: it cannot be paired")
+            k = int(m["seed"])
             if k in out:
-                raise SystemExit(f"{path}: trials {index_of[k]} and {i} are both number {k} of "
-                                 "their batches: use a session holding one batch")
+                raise SystemExit(f"{path}: trials {index_of[k]} and {i} replay the same draw "
+                                 f"(seed {k}): use a session that holds each draw once")
             out[k], index_of[k] = m, i
     return out
 
@@ -52,13 +55,12 @@ def main(argv=None) -> int:
     ap.add_argument("experiment", help="session of the --alternate or --alternate-blind batch")
     ap.add_argument("open_loop", help="session of the open-loop batch with the same seed")
     a = ap.parse_args(argv)
-    exp, ol = trials_by_number(a.experiment), trials_by_number(a.open_loop)
+    exp, ol = trials_by_draw(a.experiment), trials_by_draw(a.open_loop)
     common = sorted(set(exp) & set(ol))
-    bad = [k for k in common if exp[k]["seed"] != ol[k]["seed"]]
-    if not common or bad:
-        print(f"the sessions do not share draws ({len(common)} common trial numbers, "
-              f"{len(bad)} with other seeds): run the open-loop batch with the experiment's "
-              "--seed on a fresh copy", file=sys.stderr)
+    if not common:
+        print("the sessions do not share draws (no trial of one has the draw seed of a trial "
+              "of the other): run the open-loop batch with the experiment's --seed and --n",
+              file=sys.stderr)
         return 2
     print(f"{a.experiment} against {a.open_loop}: {len(common)} paired trials")
     p_ok = sum(ol[k]["label"].startswith("S") for k in common) / len(common)

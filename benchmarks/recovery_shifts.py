@@ -36,7 +36,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from paired_groups import trials_by_number as load  # noqa: E402 (after the path)
+from paired_groups import trials_by_draw as load  # noqa: E402 (after the path)
 
 MODES = ("S1", "F1", "F2", "F3", "F4", "X")
 

@@ -137,20 +137,32 @@ def test_paired_groups_refuses_sessions_without_shared_draws(tmp_path, capsys):
     assert "do not share draws" in capsys.readouterr().err
 
 
-def test_paired_groups_refuses_a_session_holding_two_batches(tmp_path):
-    # a second batch numbers its trials from 0 again: pairing by number would mix draws
+def test_paired_groups_pairs_by_draw_seed_across_batches(tmp_path, capsys):
+    """A second batch numbers its trials from 0 again: trials pair by draw seed, so a session
+    with two batches pairs with the right draws; one draw twice in a session is refused."""
     import numpy as np
 
     from teachtool.session import Session
     from teachtool.types import Sample
 
     pg = _load("paired_groups")
-    path = _session(tmp_path, "two", [("open-loop", 1, "S1", False)])
-    w = Session.open(path).new_trial({"seed": 2, "mode": "open-loop", "number_in_batch": 0})
+    ex = _session(tmp_path, "ex", [("blind", 11, "S1", True)])
+    w = Session.open(ex).new_trial({"seed": 12, "mode": "blind", "number_in_batch": 0})
+    w.append(Sample(0, 0.0, np.zeros(6), np.full(32, 6500.0)))
+    w.finish({"label": "F4", "label_source": "auto", "recovery": {"fired": True}})
+    ol = _session(tmp_path, "ol", [("open-loop", 12, "S1", False),
+                                   ("open-loop", 11, "F1", False)])
+    assert set(pg.trials_by_draw(ex)) == {11, 12}
+    assert pg.main([str(ex), str(ol)]) == 0
+    out = capsys.readouterr().out
+    # seed 11: F1 open loop, rescued; seed 12: S1 open loop, spoiled into F4
+    assert "blind: 2 trials, 1 S1 open loop; shifted 2; would-be successes spoiled 1 of 1; " \
+           "would-be failures rescued 1 of 1" in out
+    w = Session.open(ol).new_trial({"seed": 12, "mode": "open-loop", "number_in_batch": 2})
     w.append(Sample(0, 0.0, np.zeros(6), np.full(32, 6500.0)))
     w.finish({"label": "F1", "label_source": "auto"})
-    with pytest.raises(SystemExit, match="trials 0 and 1 are both number 0 of their batches"):
-        pg.trials_by_number(path)
+    with pytest.raises(SystemExit, match="trials 0 and 2 replay the same draw"):
+        pg.trials_by_draw(ol)
 
 
 def test_success_by_offset_bins_trials_by_dx_and_dy(tmp_path, capsys):
