@@ -10,7 +10,8 @@
 #
 # RULE: the decision rule (lab, the default, or paper: `teachtool trials --decision-rule`).
 # RECOVER_STEP_MM: the recovery shift per ramp step, "DX,DY" mm (`--recover-step-mm`; default
-# the trials command's). KEEP_SESSIONS: a directory to keep the sessions in (for
+# the trials command's); RECOVER_STEPS: the ramp's steps (`--recover-steps`; e.g.
+# RECOVER_STEP_MM=10,0 RECOVER_STEPS=1, the whole +10 mm in one step). KEEP_SESSIONS: a directory to keep the sessions in (for
 # benchmarks/paired_groups.py); by default they go in a temporary one, removed at the end.
 # The same seed gives the same draws under either rule (trial k's draw depends only on the seed
 # and k), so the baseline groups are the same trials and the rules compare directly.
@@ -25,9 +26,11 @@ W=${WORKERS:-2}
 MODEL=${MODEL:-models/sample.pt}
 mkdir -p "$OUT"
 STEP=${RECOVER_STEP_MM:-}
+STEPS=${RECOVER_STEPS:-}
 STEP_ARGS=()
 TAG=$RULE
 if [ -n "$STEP" ]; then STEP_ARGS=(--recover-step-mm "$STEP"); TAG="${RULE}_step$(echo "$STEP" | tr ",." "_p")"; fi
+if [ -n "$STEPS" ]; then STEP_ARGS+=(--recover-steps "$STEPS"); TAG="${TAG}_x$STEPS"; fi
 if [ -n "${KEEP_SESSIONS:-}" ]; then
   SD=$KEEP_SESSIONS; mkdir -p "$SD"
 else
