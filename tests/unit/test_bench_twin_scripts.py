@@ -469,3 +469,50 @@ def test_gate_offline_refuses_groups_without_the_same_draws(tmp_path, capsys):
     _gate_trial(tmp_path / "B" / "trials" / "0", 0, 1, "S1", 0.2)
     assert go.main([str(tmp_path)]) == 2
     assert "draw (0, 1) is missing from a group" in capsys.readouterr().err
+
+
+def test_object_motion_summarises_where_an_object_went_and_how_it_turned():
+    """object_motion.py: from 10 Hz frames and the 10 ms contact log, a failure's direction out
+    of the recess, its turn and tilt by then, the thumb's force, the hand's upward force and the
+    fingers' push direction; a lifted success has no 'left' entry; the report counts both."""
+    import math
+
+    import numpy as np
+
+    from teachtool.rig.twin.sim import PARTNERS, TrialLog
+
+    om = _load("object_motion")
+    t = np.arange(0.0, 2.0, 0.01)
+    n = len(t)
+    force = np.zeros((n, len(PARTNERS)))
+    force[50:, PARTNERS.index("thumb")] = 0.5  # the thumb presses from 0.5 s
+    # pushed out sideways (+y) from 1.0 s, reaching 20 mm; never lifted
+    pos = np.zeros((n, 3))
+    pos[:, 2] = 0.04
+    pos[100:, 1] = np.linspace(0.0, 0.02, n - 100)
+    log = TrialLog(t_s=t, obj_pos_m=pos, touch=force > 0, force_n=force,
+                   wrist_q=np.zeros((n, 6)), obj_rest_m=np.array([0.0, 0.0, 0.04]))
+    # turned 30° about z by 1.5 s; the index pushes at 30° off the pinch line with 1 N
+    q30 = [math.cos(math.radians(15)), 0.0, 0.0, math.sin(math.radians(15))]
+    frames = [(k / 10, pos[k * 10], np.array([1.0, 0, 0, 0] if k < 15 else q30), 0.1,
+               [(30.0, 1.0)]) for k in range(20)]
+    res = om.summarise("F3", frames, log)
+    assert res["left"]["direction_deg"] == pytest.approx(90.0)
+    assert res["left"]["yaw_deg"] == pytest.approx(30.0, abs=1e-6)
+    assert res["left"]["tilt_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert res["left"]["thumb_before"] is True
+    assert res["thumb_peak_n"] == pytest.approx(0.5)
+    assert res["hand_up_peak_n"] == pytest.approx(0.1)
+    assert res["finger_azimuth_deg"] == pytest.approx(30.0)
+    # a success lifted 50 mm before it moves sideways: no "left" entry
+    lifted = pos.copy()
+    lifted[60:, 2] = 0.09
+    log2 = TrialLog(t_s=t, obj_pos_m=lifted, touch=force > 0, force_n=force,
+                    wrist_q=np.zeros((n, 6)), obj_rest_m=np.array([0.0, 0.0, 0.04]))
+    ok = om.summarise("S1", frames, log2)
+    assert "left" not in ok and ok["max_rise_mm"] == pytest.approx(50.0)
+    for r in (res, ok):
+        r["weight_n"] = 0.33
+    lines = om.report("cylinder:50x50:34", [res, ok])
+    assert lines[0] == "cylinder:50x50:34: 2 trials, F3 1, S1 1"
+    assert "sideways (±y) 1" in lines[1] and "thumb had pressed it (≥ 0.2 N) in 1" in lines[1]
