@@ -314,7 +314,10 @@ def run_classes(args: argparse.Namespace) -> int:
                      "rot_thumb_per_m": c.rot_thumb_per_m, "lift_gain": c.lift_gain,
                      "surface_point": c.surface_point,
                      "surface_point_smaller": c.surface_point_smaller,
-                     "flat_round_points": c.flat_round_points, "holds": c.holds})
+                     "flat_round_points": c.flat_round_points,
+                     "cylinder_point": c.cylinder_point,
+                     "cylinder_pinch_point": c.cylinder_pinch_point,
+                     "cylinder_pinch_below_m": c.cylinder_pinch_below_m, "holds": c.holds})
     if args.json:
         emit_json({"classes": rows, "classes_file": args.classes})
         return 0

@@ -225,10 +225,16 @@ def test_tag_without_template(tmp_path, capsys):
 def test_classes_command_and_user_class_file(tmp_path, capsys):
     rc, out, _ = _run(capsys, "classes", "--json")
     assert rc == 0
-    names = [c["name"] for c in json.loads(out)["classes"]]
+    rows = {c["name"]: c for c in json.loads(out)["classes"]}
     for n in ("approach", "finger_contact", "thumb_contact", "reorient", "lift", "carry",
               "release", "free"):
-        assert n in names
+        assert n in rows
+    # every grasp class carries the same flat-topped and cylinder points
+    for n in ("approach", "finger_contact", "thumb_contact", "reorient"):
+        assert rows[n]["flat_round_points"] == [[1.0, 1.0], [0.0, 1.0]], n
+        assert rows[n]["cylinder_point"] == [0.5, 0.0, 1.0], n
+        assert rows[n]["cylinder_pinch_point"] == [0.8, -0.5, 1.0], n
+        assert rows[n]["cylinder_pinch_below_m"] == 0.0525, n
     rc, out, _ = _run(capsys, "classes")
     assert "thumb_contact" in out and "flank facing the thumb" in out
     f = tmp_path / "mine.toml"
