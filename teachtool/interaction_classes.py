@@ -289,6 +289,10 @@ def _parse_classes(text: str, path: str, base: Mapping[str, InteractionClass] | 
                 if not _is_num(val):
                     raise FileFormatError(path, f"class {name!r}: {key} must be a number, got "
                                           f"{val!r}", line=kline, column=key)
+                if key == "cylinder_pinch_below_m" and val < 0:
+                    raise FileFormatError(path, f"class {name!r}: {key} is a diameter in "
+                                          f"metres, 0 or more (0: no cylinder is pinched), got "
+                                          f"{val!r}", line=kline, column=key)
                 kw[key] = float(val)
         if "surface_point" in tab:
             # A class that names its own point follows it both ways and across shapes, not the

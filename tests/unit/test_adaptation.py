@@ -82,6 +82,8 @@ def _twin_template(classes):
     ("[classes.grip]\nflat_round_points = [[1.0, 1.0]]\n", "flat_round_points must be two", 2),
     ("[classes.grip]\ndescription = \"x\"\ncylinder_point = [0.8, 1.0]\n",
      "cylinder_point must be a list of 3 numbers", 3),
+    ("[classes.grip]\ncylinder_pinch_below_m = -0.05\n",
+     "cylinder_pinch_below_m is a diameter in metres, 0 or more", 2),
 ])
 def test_bad_geometry_fields_name_the_line(tmp_path, text, match, line):
     f = tmp_path / "c.toml"
