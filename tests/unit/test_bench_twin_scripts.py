@@ -5,6 +5,7 @@ No MuJoCo (nothing here runs a trial)."""
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
@@ -516,3 +517,20 @@ def test_object_motion_summarises_where_an_object_went_and_how_it_turned():
     lines = om.report("cylinder:50x50:34", [res, ok])
     assert lines[0] == "cylinder:50x50:34: 2 trials, F3 1, S1 1"
     assert "sideways (±y) 1" in lines[1] and "thumb had pressed it (≥ 0.2 N) in 1" in lines[1]
+
+
+def test_ensemble_probe_averages_z_and_scores_at_the_evaluation_threshold():
+    ep = _load("ensemble_probe")
+    fail = np.array([True, True, False, False])
+    # two models, two lengths; each wrong on a different trial at the first length
+    a = np.array([[0.9, 0.9], [0.4, 0.8], [0.1, 0.2], [0.3, 0.1]])
+    b = np.array([[0.7, 0.9], [0.8, 0.9], [0.6, 0.1], [0.2, 0.1]])
+    assert ep.accuracy(a, fail) == [0.75, 1.0]
+    assert ep.accuracy(b, fail) == [0.75, 1.0]
+    z = ep.ensemble_z([a, b])
+    assert z[1, 0] == pytest.approx(0.6) and z[2, 0] == pytest.approx(0.35)
+    assert ep.accuracy(z, fail) == [1.0, 1.0]
+    # Z of exactly 0.5 is not a failure (Z > 0.5, as teachtool eval); a row without skin is
+    # left out, not scored as a success
+    c = np.array([[0.5, 0.6], [np.nan, np.nan], [0.1, 0.1], [0.2, 0.2]])
+    assert ep.accuracy(c, fail) == pytest.approx([2 / 3, 1.0])
