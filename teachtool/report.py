@@ -18,6 +18,7 @@ import numpy as np
 
 from teachtool.report_decisions import (  # noqa: F401 (re-exported: the report's API)
     PRED_NAMES, decision_rules, decision_times, earliest_failure_decisions, earliest_failure_text,
+    failure_decisions_by_window, failure_window_lines,
     prediction_accuracy, recovery_by_decision_time, recovery_by_decision_time_lines,
 )
 from teachtool.types import is_success
@@ -288,6 +289,7 @@ def build_report(session) -> dict:
         "decision_rules": decision_rules(rows),
         "recovery_by_decision_time": recovery_by_decision_time(rows),
         "earliest_failure_decisions": earliest_failure_decisions(rows),
+        "failure_decisions_by_window": failure_decisions_by_window(rows),
         "outcome_by_perturbation": outcome_by_perturbation(rows),
         "by_object_and_adaptation": by_object_and_adaptation(rows),
     }
@@ -415,6 +417,9 @@ def render_text(rep: dict) -> str:
     rec = rep["recovery_by_decision_time"]
     if rec:
         lines += recovery_by_decision_time_lines(rec) + [""]
+    fw = rep.get("failure_decisions_by_window")
+    if fw:
+        lines += failure_window_lines(fw) + [""]
     pol = rep["outcome_by_perturbation"]
     if any(s["n"] for s in pol["sectors"]):
         lines.append("Success rate by perturbation direction θ (rows: r ring, mm)")

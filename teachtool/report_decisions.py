@@ -1,10 +1,10 @@
 """What the predictions decided, for the experiment report (``teachtool.report``): decision times
 by group, prediction and outcome (paper Figure 7C), which decision rule decided the trials, the
-earliest failure decisions and the recovery rate by how early failure was decided, and how often
-a decision matched the outcome.
+earliest failure decisions, the recovery rate by how early failure was decided (cumulative, and
+before and after the paper's 8.1 s), and how often a decision matched the outcome.
 
 Works on report rows (``report.TrialRow``, not imported here: ``report`` imports this
-module). Core module: numpy only.
+module). Core module: numpy, and scipy imported where a test needs it.
 """
 
 from __future__ import annotations
@@ -125,6 +125,68 @@ def recovery_by_decision_time_lines(rec: list[dict], most: int = 8) -> list[str]
     return ["Recovery by how early failure was decided (intervention group)"] + [
         f"  decided by {r['by_t_s']:5.1f} s: {r['succeeded']:>3} of {r['decided']:<3} succeeded "
         f"({100 * r['rate']:.1f} %)" for r in shown]
+
+
+#: The paper's last useful decision time (trajectory time): "after 8.1 s into the trajectory,
+#: there are no additional success outcomes. The failure decision has to come before this time
+#: for a chance of recovery."
+PAPER_LAST_RECOVERY_S = 8.1
+
+
+def failure_decisions_by_window(rows: list, split_s: float = PAPER_LAST_RECOVERY_S) -> dict | None:
+    """Failure decisions made by ``split_s`` and after it, per group: how many ended in success.
+
+    The baseline group's share is what those trials do with no shift, so the intervention's
+    share above it, in each window, is what the shift rescued there. The paper found none after
+    8.1 s: there the outcome was already settled. ``p_one_sided``: Fisher's exact test of
+    "intervention succeeded more often than baseline" in each window (None where a group has no
+    decision there). None when no group has a failure decision."""
+    out: dict = {"split_s": float(split_s), "groups": {}, "p_one_sided": {}}
+    for group in sorted({r.group for r in rows}):
+        fails = [r for r in rows if r.group == group and r.decision == 1
+                 and r.decision_t_s is not None and r.label]
+        if not fails:
+            continue
+        win = {}
+        for name, keep in (("by", lambda t: t <= split_s + 1e-9),
+                           ("after", lambda t: t > split_s + 1e-9)):
+            rs = [r for r in fails if keep(r.decision_t_s)]
+            win[name] = {"decided": len(rs), "succeeded": sum(is_success(r.label) for r in rs)}
+        out["groups"][group] = win
+    if not out["groups"]:
+        return None
+    b, i = out["groups"].get("baseline"), out["groups"].get("intervention")
+    for name in ("by", "after"):
+        p = None
+        if b and i and b[name]["decided"] and i[name]["decided"]:
+            from scipy.stats import fisher_exact
+
+            table = [[i[name]["succeeded"], i[name]["decided"] - i[name]["succeeded"]],
+                     [b[name]["succeeded"], b[name]["decided"] - b[name]["succeeded"]]]
+            p = float(fisher_exact(table, alternative="greater")[1])
+        out["p_one_sided"][name] = p
+    return out
+
+
+def failure_window_lines(fw: dict) -> list[str]:
+    """``failure_decisions_by_window``'s result as the report prints it."""
+    split = fw["split_s"]
+    lines = [f"Failure decisions by {split:.1f} s and after (paper: a failure decided after "
+             f"{split:.1f} s was not recovered)"]
+    for name, head in (("by", f"by {split:.1f} s"), ("after", f"after {split:.1f} s")):
+        cells = []
+        for group, win in fw["groups"].items():
+            w = win[name]
+            if not w["decided"]:
+                cells.append(f"{group} none decided")
+                continue
+            rate = 100 * w["succeeded"] / w["decided"]
+            cells.append(f"{group} {w['succeeded']} of {w['decided']} succeeded ({rate:.1f} %)")
+        p = fw["p_one_sided"].get(name)
+        tail = (f"; intervention above baseline: p = {p:.2g} (Fisher, one-sided)"
+                if p is not None else "")
+        lines.append(f"  {head + ':':<13} " + ", ".join(cells) + tail)
+    return lines
 
 
 def prediction_accuracy(rows: list) -> dict:

@@ -15,8 +15,9 @@ from teachtool.experiment import BatchSummary, trial_specs
 from teachtool.live import LiveHook
 from teachtool.recovery import RecoveryConfig, recovery_profile
 from teachtool.replay import ReplayPlan, StopRequested, run_trial
-from teachtool.report import (TrialRow, outcome_by_perturbation, outcome_by_prediction,
-                              recovery_by_decision_time, render_text, success_rates)
+from teachtool.report import (TrialRow, failure_window_lines, outcome_by_perturbation,
+                              outcome_by_prediction, recovery_by_decision_time, render_text,
+                              success_rates)
 
 from fakes import make_tick_rig
 
@@ -209,6 +210,49 @@ def test_report_statistics_match_hand_counts():
     # The experiment groups are "groups" (an "arm" here is the robot).
     assert "Success rate by group" in text and "  group        prediction" in text
     assert not re.search(r"\barms?\b", text)
+
+
+def test_failure_decisions_before_and_after_the_papers_8_1_s_against_hand_counts():
+    """Failure decisions split at 8.1 s (at 8.1 s counts as by it), per group; Fisher's exact
+    one-sided p of intervention above baseline in each window, computed by hand from the
+    hypergeometric law; success decisions, undecided and unlabelled trials left out."""
+    from teachtool.report import failure_decisions_by_window
+
+    def row(k, label, group, decision, t):
+        return TrialRow(k, label, group, decision, t, group == "intervention", 0.003, 0.0)
+
+    rows = [row(0, "S1", "baseline", 1, 7.5)] + [row(k, "F1", "baseline", 1, 7.5)
+                                                 for k in (1, 2, 3)]
+    rows += [row(4, "S1", "baseline", 1, 9.0), row(5, "F1", "baseline", 1, 9.0),
+             row(6, "F3", "baseline", 1, 9.0)]
+    rows += [row(10 + k, "S1", "intervention", 1, 7.5) for k in range(4)]
+    rows += [row(14, "S1", "intervention", 1, 8.1)]
+    rows += [row(15, "S1", "intervention", 1, 9.0), row(16, "F1", "intervention", 1, 9.0),
+             row(17, "F3", "intervention", 1, 9.2)]
+    rows += [row(20, "S1", "intervention", 0, 7.0), row(21, "F1", "intervention", -1, None),
+             row(22, None, "intervention", 1, 7.5), row(23, "S1", "blind", 1, 7.2)]
+    fw = failure_decisions_by_window(rows)
+    assert fw["split_s"] == 8.1
+    assert fw["groups"]["baseline"] == {"by": {"decided": 4, "succeeded": 1},
+                                        "after": {"decided": 3, "succeeded": 1}}
+    assert fw["groups"]["intervention"] == {"by": {"decided": 5, "succeeded": 5},
+                                            "after": {"decided": 3, "succeeded": 1}}
+    assert fw["groups"]["blind"]["by"] == {"decided": 1, "succeeded": 1}
+    # by: [[5, 0], [1, 3]]: 9 trials, 6 successes, 5 drawn: P(X = 5) = C(6,5) / C(9,5)
+    assert fw["p_one_sided"]["by"] == pytest.approx(6 / 126)
+    # after: [[1, 2], [1, 2]]: P(X >= 1) = 1 - C(4,3) / C(6,3)
+    assert fw["p_one_sided"]["after"] == pytest.approx(1 - 4 / 20)
+    lines = failure_window_lines(fw)
+    assert lines[1].startswith("  by 8.1 s:     baseline 1 of 4 succeeded (25.0 %), blind 1 of 1")
+    assert "intervention 5 of 5 succeeded (100.0 %); intervention above baseline: p = 0.048" \
+        in lines[1]
+    assert lines[2].startswith("  after 8.1 s:  baseline 1 of 3")
+    assert "blind none decided," in lines[2]
+    # no failure decision anywhere: nothing to report
+    assert failure_decisions_by_window([row(0, "S1", "baseline", 0, 7.0)]) is None
+    # no baseline decisions after 8.1 s: no test there
+    only = [r for r in rows if not (r.group == "baseline" and r.decision_t_s == 9.0)]
+    assert failure_decisions_by_window(only)["p_one_sided"]["after"] is None
 
 
 def test_recovery_by_decision_time_shows_its_last_row_once():
