@@ -169,23 +169,22 @@ def failure_decisions_by_window(rows: list, split_s: float = PAPER_LAST_RECOVERY
 
 
 def failure_window_lines(fw: dict) -> list[str]:
-    """``failure_decisions_by_window``'s result as the report prints it."""
+    """``failure_decisions_by_window``'s result as the report prints it (under 100 columns)."""
     split = fw["split_s"]
-    lines = [f"Failure decisions by {split:.1f} s and after (paper: a failure decided after "
-             f"{split:.1f} s was not recovered)"]
-    for name, head in (("by", f"by {split:.1f} s"), ("after", f"after {split:.1f} s")):
+    lines = [f"Failure decisions by {split:.1f} s and after, succeeded / decided (paper: none "
+             f"recovered after {split:.1f} s)"]
+    for name, head in (("by", f"by {split:.1f} s:"), ("after", f"after {split:.1f} s:")):
         cells = []
         for group, win in fw["groups"].items():
             w = win[name]
-            if not w["decided"]:
-                cells.append(f"{group} none decided")
-                continue
-            rate = 100 * w["succeeded"] / w["decided"]
-            cells.append(f"{group} {w['succeeded']} of {w['decided']} succeeded ({rate:.1f} %)")
+            cells.append(f"{group} {w['succeeded']}/{w['decided']} "
+                         f"({100 * w['succeeded'] / w['decided']:.1f} %)" if w["decided"]
+                         else f"{group} none decided")
+        lines.append(f"  {head:<13} " + ", ".join(cells))
         p = fw["p_one_sided"].get(name)
-        tail = (f"; intervention above baseline: p = {p:.2g} (Fisher, one-sided)"
-                if p is not None else "")
-        lines.append(f"  {head + ':':<13} " + ", ".join(cells) + tail)
+        if p is not None:
+            lines.append(" " * 16 + f"intervention above baseline: p = {p:.2g} (Fisher's exact, "
+                         "one-sided)")
     return lines
 
 

@@ -243,11 +243,11 @@ def test_failure_decisions_before_and_after_the_papers_8_1_s_against_hand_counts
     # after: [[1, 2], [1, 2]]: P(X >= 1) = 1 - C(4,3) / C(6,3)
     assert fw["p_one_sided"]["after"] == pytest.approx(1 - 4 / 20)
     lines = failure_window_lines(fw)
-    assert lines[1].startswith("  by 8.1 s:     baseline 1 of 4 succeeded (25.0 %), blind 1 of 1")
-    assert "intervention 5 of 5 succeeded (100.0 %); intervention above baseline: p = 0.048" \
-        in lines[1]
-    assert lines[2].startswith("  after 8.1 s:  baseline 1 of 3")
-    assert "blind none decided," in lines[2]
+    assert lines[1] == ("  by 8.1 s:     baseline 1/4 (25.0 %), blind 1/1 (100.0 %), "
+                        "intervention 5/5 (100.0 %)")
+    assert lines[2].strip() == "intervention above baseline: p = 0.048 (Fisher's exact, one-sided)"
+    assert lines[3].startswith("  after 8.1 s:  baseline 1/3 (33.3 %), blind none decided,")
+    assert all(len(ln) < 100 for ln in lines)
     # no failure decision anywhere: nothing to report
     assert failure_decisions_by_window([row(0, "S1", "baseline", 0, 7.0)]) is None
     # no baseline decisions after 8.1 s: no test there
