@@ -141,6 +141,27 @@ def page_rates(rep: dict):
             r.add_row(f"{x['by_t_s']:.1f} s", str(x["decided"]), str(x["succeeded"]),
                       _pct(x["rate"]))
         parts.append(_titled("Recovery by how early failure was decided (intervention)", r))
+    fw = rep.get("failure_decisions_by_window")
+    if fw:
+        split = fw["split_s"]
+        w = Table(pad_edge=False)
+        w.add_column("failure decided")
+        groups = list(fw["groups"])
+        for g in groups:
+            w.add_column(f"{g} succeeded", justify="right")
+        w.add_column("p (interv. > base.)", justify="right")
+        for name, head in (("by", f"by {split:.1f} s"), ("after", f"after {split:.1f} s")):
+            cells = []
+            for g in groups:
+                c = fw["groups"][g][name]
+                cells.append(f"{c['succeeded']}/{c['decided']}" if c["decided"] else "—")
+            p = fw["p_one_sided"].get(name)
+            w.add_row(head, *cells, "—" if p is None else f"{p:.2g}")
+        # The paper: no recovery from a failure decided after 8.1 s; the baseline column is
+        # what those trials do with no shift.
+        parts.append(Text(""))
+        parts.append(_titled(f"Failure decided by {split:.1f} s and after (paper: none "
+                             "recovered after)", w))
     return Group(*parts)
 
 

@@ -231,3 +231,24 @@ def test_results_rates_page_shows_each_mode_and_the_others_grouped():
     text = con.export_text()
     assert "each mode, baseline → intervention: S1 4→13" in text
     assert "the failures other than F1 grouped, as the paper tests them: F3+F4 6→5" in text
+
+
+def test_results_rates_page_splits_the_failure_decisions_at_the_papers_8_1_s():
+    from rich.console import Console
+
+    from teachtool.report import TrialRow, failure_decisions_by_window, success_rates
+    from teachtool.tui.screen_results import page_rates
+
+    rows = [TrialRow(k, "S1" if k < 3 else "F1", "intervention", 1, 7.0 if k < 4 else 9.0, True,
+                     0.0, 0.0) for k in range(6)]
+    rows += [TrialRow(10 + k, "S1" if k < 1 else "F1", "baseline", 1, 7.0, False, 0.0, 0.0)
+             for k in range(4)]
+    con = Console(width=120, record=True)
+    con.print(page_rates({"success_rates": success_rates(rows),
+                          "failure_decisions_by_window": failure_decisions_by_window(rows)}))
+    text = con.export_text()
+    assert "Failure decided by 8.1 s and after (paper: none recovered after)" in text
+    by = next(ln for ln in text.splitlines() if "by 8.1 s" in ln and "/" in ln)
+    after = next(ln for ln in text.splitlines() if "after 8.1 s" in ln and "/" in ln)
+    assert "1/4" in by and "3/4" in by        # baseline, intervention
+    assert "—" in after and "0/2" in after    # no baseline decision after 8.1 s: no test
