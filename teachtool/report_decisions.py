@@ -4,7 +4,7 @@ earliest failure decisions, the recovery rate by how early failure was decided (
 before and after the paper's 8.1 s), and how often a decision matched the outcome.
 
 Works on report rows (``report.TrialRow``, not imported here: ``report`` imports this
-module). Core module: numpy, and scipy imported where a test needs it.
+module). Core module: numpy; scipy is imported lazily, for Fisher's exact test.
 """
 
 from __future__ import annotations
@@ -185,6 +185,9 @@ def failure_window_lines(fw: dict) -> list[str]:
         if p is not None:
             lines.append(" " * 16 + f"intervention above baseline: p = {p:.2g} (Fisher's exact, "
                          "one-sided)")
+    if "blind" in fw["groups"]:
+        # Its decisions did not time its shift: not a test of lateness.
+        lines.append("  (the blind group was shifted at its fixed time, whatever was decided)")
     return lines
 
 

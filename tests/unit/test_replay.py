@@ -247,6 +247,7 @@ def test_failure_decisions_before_and_after_the_papers_8_1_s_against_hand_counts
                         "intervention 5/5 (100.0 %)")
     assert lines[2].strip() == "intervention above baseline: p = 0.048 (Fisher's exact, one-sided)"
     assert lines[3].startswith("  after 8.1 s:  baseline 1/3 (33.3 %), blind none decided,")
+    assert lines[-1] == "  (the blind group was shifted at its fixed time, whatever was decided)"
     assert all(len(ln) < 100 for ln in lines)
     # no failure decision anywhere: nothing to report
     assert failure_decisions_by_window([row(0, "S1", "baseline", 0, 7.0)]) is None
