@@ -63,6 +63,7 @@ def test_skin_by_outcome_without_trials_names_the_folder(tmp_path, capsys):
     ("demo_outcomes", ["--template-trials", "many"], "--template-trials"),
     ("sweep_adaptation", ["--masses", "heavy"], "--masses"),
     ("calibrate_adaptation", ["--masses", "heavy"], "--masses"),
+    ("outcome_contacts", ["--n", "0"], "--n 0"),
 ])
 def test_bad_options_are_usage_errors(script, args, needle, capsys):
     mod = _load(script)
@@ -534,3 +535,42 @@ def test_ensemble_probe_averages_z_and_scores_at_the_evaluation_threshold():
     # left out, not scored as a success
     c = np.array([[0.5, 0.6], [np.nan, np.nan], [0.1, 0.1], [0.2, 0.2]])
     assert ep.accuracy(c, fail) == pytest.approx([2 / 3, 1.0])
+
+
+def test_outcome_contacts_measures_the_press_and_the_thumb_by_the_decision_and_after():
+    """outcome_contacts.py, on a constructed 10 ms log in trajectory time (origin 1.0 s): the
+    index presses the object against the table from 5 s to 8 s, the thumb holds it from 7.5 s;
+    by 7 s that is 2 s pressed and no thumb, over the trial 3 s and a stable thumb; the medians
+    count the stable thumbs."""
+    from teachtool.rig.twin.sim import PARTNERS, TrialLog
+
+    oc = _load("outcome_contacts")
+    t = np.round(np.arange(0.0, 10.0, 0.01), 6)
+    tt = t - 1.0
+    n = len(t)
+    force = np.zeros((n, len(PARTNERS)))
+    force[:, PARTNERS.index("table")] = 0.3
+    force[(tt >= 5.0) & (tt < 8.0), PARTNERS.index("index")] = 1.0
+    force[(tt >= 7.5) & (tt < 9.0), PARTNERS.index("thumb")] = 0.5
+    pos = np.zeros((n, 3))
+    pos[:, 0] = np.clip(tt - 5.0, 0.0, 1.0) * 0.003  # 3 mm by 6 s
+    pos[tt >= 8.5, 2] = 0.02                         # lifted 20 mm
+    log = TrialLog(t_s=t, obj_pos_m=pos, touch=force > 0, force_n=force,
+                   wrist_q=np.zeros((n, 6)), obj_rest_m=np.zeros(3))
+    s = oc.contact_summary(log, t_origin_s=1.0, until_s=7.0)
+    assert s["by"]["pressed_s"] == pytest.approx(2.0, abs=0.011)
+    assert s["by"]["stable_thumb"] is False and s["by"]["thumb_peak_n"] == 0.0
+    assert s["by"]["finger_peak_n"] == 1.0 and s["by"]["moved_mm"] == pytest.approx(3.0)
+    assert s["whole"]["pressed_s"] == pytest.approx(3.0, abs=0.011)
+    assert s["whole"]["stable_thumb"] is True and s["whole"]["thumb_peak_n"] == 0.5
+    assert s["whole"]["rose_mm"] == pytest.approx(20.0)
+    # a thumb touch shorter than the judge's 0.3 s is not stable
+    force[(tt >= 7.5) & (tt < 9.0), PARTNERS.index("thumb")] = 0.0
+    force[(tt >= 6.0) & (tt < 6.2), PARTNERS.index("thumb")] = 0.5
+    short = oc.contact_summary(TrialLog(t_s=t, obj_pos_m=pos, touch=force > 0, force_n=force,
+                                        wrist_q=np.zeros((n, 6)), obj_rest_m=np.zeros(3)),
+                               t_origin_s=1.0, until_s=7.0)
+    assert short["whole"]["stable_thumb"] is False and short["by"]["thumb_peak_n"] == 0.5
+    m = oc.medians([s, short, s])
+    assert m["by"]["pressed_s"] == pytest.approx(2.0, abs=0.011)
+    assert m["whole"]["stable_thumb"] == 2 and m["by"]["stable_thumb"] == 0
