@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from machine import machine  # noqa: E402  (benchmarks/machine.py)
 
-THRESHOLD = 0.5
+THRESHOLD = 0.5  # as teachtool.predict.evaluate.THRESHOLD (a test holds them equal)
 
 
 def accuracy(z: np.ndarray, failure: np.ndarray) -> list[float]:

@@ -535,6 +535,10 @@ def test_ensemble_probe_averages_z_and_scores_at_the_evaluation_threshold():
     # left out, not scored as a success
     c = np.array([[0.5, 0.6], [np.nan, np.nan], [0.1, 0.1], [0.2, 0.2]])
     assert ep.accuracy(c, fail) == pytest.approx([2 / 3, 1.0])
+    # the threshold is teachtool eval's, so the probe's single-model column is eval's figure
+    from teachtool.predict.evaluate import THRESHOLD
+
+    assert ep.THRESHOLD == THRESHOLD
 
 
 def test_outcome_contacts_measures_the_press_and_the_thumb_by_the_decision_and_after():
