@@ -293,12 +293,12 @@ def test_twin_record_demo_offset(tmp_path, capsys):
     labels = {}
     for name, extra in (("nom", []), ("off", ["--demo-offset-mm", "0,2.5"])):
         assert main(["record", "--rig", "twin", "--demo", "scripted", "--session", name,
-                     "--seed", "2", "--json", "--sessions-dir", sd, *extra]) == 0
+                     "--seed", "4", "--json", "--sessions-dir", sd, *extra]) == 0
         out, err = capsys.readouterr()
         labels[name] = json.loads(out)["demo_outcome"]["label"]
         # a demonstration whose own grasp failed is kept, and the operator is told
         assert f"the demonstrated grasp did not succeed ({labels[name]})" in err
-    # seed 2's operator traps the sphere under the index and it is ejected before the thumb
+    # seed 4's operator traps the sphere under the index and it is ejected before the thumb
     # holds it (F1), from the nominal pose and taught 2.5 mm further along +y alike
     assert labels == {"nom": "F1", "off": "F1"}
     nom, off = (Session.open(tmp_path / n) for n in ("nom", "off"))

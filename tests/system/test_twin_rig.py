@@ -262,21 +262,33 @@ def _replay(rig, trial_seed, shift_xy=(0.0, 0.0), recovery=None):
 
 def test_scripted_demo_replay_succeeds_unperturbed(rig):
     """The demonstration, replayed without perturbation with trial seed 1 (posture variation
-    drawn from 1), is one of the successes (seed 0 unperturbed is one of the F1 trials)."""
+    drawn from 1), is one of the successes (seed 3 unperturbed is one of the F1 trials)."""
     code, reason, details = _replay(rig, 1)
     assert code == "S1", reason
     assert 9.0 < details["t_lift_s"] < details["t_dowel_s"]
 
 
 def test_recovery_shift_relieves_the_trapped_sphere(rig):
-    """Trial seed 4 unperturbed is an F1 (the index traps the sphere against the plate and it is
+    """Trial seed 3 unperturbed is an F1 (the index traps the sphere against the plate and it is
     ejected with no stable thumb contact); the recommended recovery shift (+10 mm x from 7.0 s,
     ``RecoveryConfig``'s default, BENCHMARKS.md) turns that same trial into a success: the outcome
     changes because of what the shift does to the contact."""
-    code, reason, _ = _replay(rig, 4)
+    code, reason, _ = _replay(rig, 3)
     assert code == "F1", reason
-    code, reason, _ = _replay(rig, 4, recovery=(0.010, 0.0, 7.0))
+    code, reason, _ = _replay(rig, 3, recovery=(0.010, 0.0, 7.0))
     assert code == "S1", reason
+
+
+def test_recovery_shift_spoils_a_grasp_that_was_going_to_succeed(rig):
+    """The other side of the shift (issue 10, item 5): trial seed 9 unperturbed succeeds, and the
+    same +10 mm from 7.0 s pushes the sphere that was rolling into the thumb on and out of the
+    recess (F3). On the stiffer-fingered twin since 2026-12-24 (evening) a blind shift spoils
+    about half the would-be successes (BENCHMARKS.md), so it cannot stand in for the
+    prediction."""
+    code, reason, _ = _replay(rig, 9)
+    assert code == "S1", reason
+    code, reason, _ = _replay(rig, 9, recovery=(0.010, 0.0, 7.0))
+    assert code == "F3", reason
 
 
 def _first_run(mask, n):
@@ -293,7 +305,7 @@ def _first_run(mask, n):
     (4, (0, 0), "F1"), (0, (-3, 0), "F1"),
     (1, (2, 4), "F3"),
     (3, (-3, 0), "F4"), (0, (-5, 0), "F4"),
-    (6, (0, 0), "F2"),
+    (25, (0, 0), "F2"),
 ])
 def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code):
     """Real twin trials, one or two fixed seeds per mode: the judge's label, and the definition

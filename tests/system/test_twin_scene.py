@@ -34,7 +34,7 @@ def test_tuned_hand_parameters_are_pinned():
     assert np.allclose(np.array(th.rest_rad) / DEG, [0, 55])
     assert np.allclose(np.array(ix.rest_rad) / DEG, [0, 65, 60])
     assert ix.rest_rad == mi.rest_rad
-    assert ix.stiffness_nm_per_rad == (0.315, 0.15, 0.075)
+    assert ix.stiffness_nm_per_rad == (0.41, 0.195, 0.0975)
     assert th.stiffness_nm_per_rad == (0.44, 0.22)
     assert th.base_m == (0.0396, 0.0, -0.0296)
     assert DEFAULT_SCENE.recess_ring_radius_m == pytest.approx(0.008)

@@ -90,11 +90,17 @@ def _default_fingers() -> tuple[FingerParams, ...]:
         FingerParams(
             name="index", base_m=(0.090, 0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
             segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
-            stiffness_nm_per_rad=(0.315, 0.15, 0.075), friction=(0.22, 0.005, 0.0002)),
+            # ×1.3 of the earlier (0.315, 0.15, 0.075) since 2026-12-24 (afternoon), the middle
+            # finger's too: with stiffer fingers a recovery shift applied to a grasp that was
+            # going to succeed often spoils it, as on the real hand (the blind shift spoils about
+            # half the would-be successes), while the gated one still rescues most index traps
+            # and leaves the other failure modes as they were (BENCHMARKS.md, "The twin since
+            # 2026-12-24 (afternoon)").
+            stiffness_nm_per_rad=(0.41, 0.195, 0.0975), friction=(0.22, 0.005, 0.0002)),
         FingerParams(
             name="middle", base_m=(0.090, -0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
             segments_m=(0.040, 0.035, 0.028), rest_rad=(0.0, 65 * DEG, 60 * DEG),
-            stiffness_nm_per_rad=(0.315, 0.15, 0.075), friction=(0.22, 0.005, 0.0002)),
+            stiffness_nm_per_rad=(0.41, 0.195, 0.0975), friction=(0.22, 0.005, 0.0002)),
     )
 
 
@@ -113,7 +119,7 @@ class HandParams:
         (joint and tendon friction make the real hand's starting posture vary; paper, Methods).
         1° since 2026-12-24 (2° before): with ±2° the taught pose's own unperturbed replay failed
         77 % of the time, the posture alone moving the fingertips' landing by up to ~3.4 mm
-        across the narrow S1 strip (BENCHMARKS.md, "The twin since 2026-12-24").
+        across the narrow S1 strip (BENCHMARKS.md, "The twin of 2026-12-24 (morning)").
     ``stiffness_jitter_frac``: half width of the uniform per-trial relative change of every
         finger joint's stiffness (0.2: each joint ×U(0.8, 1.2)). Unlike a rest-angle offset it
         leaves the unloaded posture, and so the first contact's place, as it is, and changes only
