@@ -27,10 +27,11 @@ the wrist towards +x before ~8 s moves the index beyond the top and the thumb up
 and rescues most traps; the same shift spoils many successes (the sphere already rolling into the
 thumb is pushed on, out of the pinch). The nominal wrist x offset (-123.9 mm from the object
 centre) is on the trap side of the boundary along x, and 2 mm along +y puts the grasp in a narrow
-S1 strip with index traps on both sides in y, so the paper's perturbation gives ~30-35 %
-successes and ~40 % index traps, and the unperturbed replay ~43 % successes (the hand's posture
-and stiffness vary per trial); further back the sphere is pressed into the recess and never
-leaves it (F4), further forward the thumb pushes it out of the recess (F3).
+S1 strip with index traps on both sides in y, so the paper's perturbation gives ~37 %
+successes and ~45 % index traps, and the unperturbed replay ~42 % successes (the hand's posture
+and stiffness vary per trial; BENCHMARKS.md, "The twin since 2026-12-24 (afternoon)"); further
+back the sphere is pressed into the recess and never leaves it (F4), further forward the thumb
+pushes it out of the recess (F3).
 
 Imports numpy, scipy and the twin's scene parameters (no MuJoCo).
 """
