@@ -104,7 +104,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=4, help="ramp-in steps, samples (default 4)")
     ap.add_argument("--blind-at", type=float, default=None,
                     help="trajectory time (s) the blind shift starts (default: the CLI's)")
-    ap.add_argument("--model", default=str(ROOT / "models" / "sample.pt"))
+    ap.add_argument("--model", default=str(ROOT / "models" / "sample.pt"),
+                    help="the predictor (default the shipped one); a relative path is taken "
+                         "from the current directory")
     ap.add_argument("--gated", action="store_true",
                     help="also run a gated (--recover) batch at the default shift and estimate "
                          "each shift's gated success rate")
@@ -120,6 +122,12 @@ def main(argv=None) -> int:
     shifts = [parse_shift(t) for t in a.shifts_mm.split()]
     if not shifts:
         raise SystemExit("--shifts-mm: no shift given")
+    # The batches run with the sessions directory as their working directory, where a relative
+    # model path would point elsewhere: resolve it here, and refuse a missing one before any
+    # trial runs.
+    model = Path(a.model).expanduser().resolve()
+    if not model.is_file():
+        raise SystemExit(f"--model: {model} not found")
     tmp = None
     if a.keep:
         sd = Path(a.keep).resolve()
@@ -128,7 +136,7 @@ def main(argv=None) -> int:
         tmp = tempfile.mkdtemp(prefix="recovery_shifts_")
         sd = Path(tmp)
     try:
-        base = ["--predict", a.model]
+        base = ["--predict", str(model)]
         ol = run_batch(sd, f"O{a.seed}", a.n, a.seed, [], a.workers)
         gated = None
         if a.gated:

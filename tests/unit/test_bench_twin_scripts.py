@@ -578,3 +578,31 @@ def test_outcome_contacts_measures_the_press_and_the_thumb_by_the_decision_and_a
     m = oc.medians([s, short, s])
     assert m["by"]["pressed_s"] == pytest.approx(2.0, abs=0.011)
     assert m["whole"]["stable_thumb"] == 2 and m["by"]["stable_thumb"] == 0
+
+
+
+def test_recovery_shifts_resolves_a_relative_model_path_and_refuses_a_missing_one(
+        tmp_path, monkeypatch):
+    """The batches run inside the sessions directory, so ``--model models/x.pt`` is resolved
+    from where the script was started; a missing model is refused before any trial runs."""
+    rs = _load("recovery_shifts")
+    calls = []
+
+    def fake_batch(sessions, name, n, seed, extra, workers):
+        calls.append(list(extra))
+        if extra:  # the gated batch: enough seen
+            raise SystemExit("stop")
+        return {}
+
+    monkeypatch.setattr(rs, "run_batch", fake_batch)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit, match="not found"):
+        rs.main(["--seed", "1", "--model", "models/none.pt", "--keep", "kept"])
+    assert calls == []
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "x.pt").write_bytes(b"")
+    with pytest.raises(SystemExit, match="stop"):
+        rs.main(["--seed", "1", "--model", "models/x.pt", "--keep", "kept", "--gated"])
+    # the open-loop batch gets no model, the gated one the absolute path
+    assert calls[0] == []
+    assert calls[1][:2] == ["--predict", str((tmp_path / "models" / "x.pt").resolve())]
