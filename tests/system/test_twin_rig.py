@@ -282,7 +282,7 @@ def test_recovery_shift_relieves_the_trapped_sphere(rig):
 def test_recovery_shift_spoils_a_grasp_that_was_going_to_succeed(rig):
     """The other side of the shift (issue 10, item 5): trial seed 9 unperturbed succeeds, and the
     same +10 mm from 7.0 s pushes the sphere that was rolling into the thumb on and out of the
-    recess (F3). On the stiffer-fingered twin since 2026-12-24 (evening) a blind shift spoils
+    recess (F3). On the stiffer-fingered twin since 2026-12-24 (afternoon) a blind shift spoils
     about half the would-be successes (BENCHMARKS.md), so it cannot stand in for the
     prediction."""
     code, reason, _ = _replay(rig, 9)
