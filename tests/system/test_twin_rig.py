@@ -301,11 +301,11 @@ def _first_run(mask, n):
 
 
 @pytest.mark.parametrize("seed,shift_mm,code", [
-    (1, (0, 0), "S1"), (8, (0, 0), "S1"),
+    (1, (0, 0), "S1"), (2, (0, 0), "S1"),
     (4, (0, 0), "F1"), (0, (-3, 0), "F1"),
     (1, (2, 4), "F3"),
     (3, (-3, 0), "F4"), (0, (-5, 0), "F4"),
-    (25, (0, 0), "F2"),
+    (19, (0, 0), "F2"),
 ])
 def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code):
     """Real twin trials, one or two fixed seeds per mode: the judge's label, and the definition
