@@ -31,10 +31,11 @@ class RecoveryConfig:
         shipped template ("The recovery shift measured on the template"): from 7.0 s it
         rescues 81 % of the would-be failures (8 mm 73 %, 12-16 mm 81-82 %); the larger
         shifts spoil fewer would-be successes, which helps a blind shift more than the gate.
-        On the stiffer-fingered twin since 2026-12-24 (afternoon), from 7.0 s, blind: it rescues
-        51 of 68 would-be failures (48 of 53 index traps) and spoils 27 of 52 would-be
-        successes; +10, −3 / +12, −2 / +14, 0 mm would lift the gated estimate by 1-2.5 points
-        only (``benchmarks/recovery_shifts.py --seed 3701 --n 120 --gated``).
+        On the twin since 2026-12-24 (evening), from 7.0 s, blind: it rescues 56 of 80
+        would-be failures (46 of 57 index traps) and spoils 18 of 40 would-be successes;
+        +12, −2 / +14, 0 mm would lift the gated estimate by 2.5 points only, and the blind
+        shift's more (``benchmarks/recovery_shifts.py --seed 3703 --n 120 --gated``; the
+        afternoon's twin, seed 3701: 51 of 68, 27 of 52, 1-2.5 points).
     steps: number of ramp-in samples (the full shift is ``steps * step_m``).
     ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
     max_shift_m: bound on the norm of the full shift; a config beyond it is refused (default:

@@ -95,7 +95,7 @@ def _default_fingers() -> tuple[FingerParams, ...]:
             # going to succeed often spoils it, as on the real hand (the blind shift spoils about
             # half the would-be successes), while the gated one still rescues most index traps
             # and leaves the other failure modes, grouped, as they were (BENCHMARKS.md, "The
-            # twin since 2026-12-24 (afternoon)").
+            # twin of 2026-12-24 (afternoon)").
             stiffness_nm_per_rad=(0.41, 0.195, 0.0975), friction=(0.22, 0.005, 0.0002)),
         FingerParams(
             name="middle", base_m=(0.090, -0.018, -0.010), base_pitch_rad=0.0, base_yaw_rad=0.0,
