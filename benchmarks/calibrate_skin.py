@@ -315,7 +315,6 @@ def main(argv: list[str] | None = None) -> int:
         ups.append(rs["max_up"])
         downs.append(rs["max_down"])
         over.append(rs["n_over_20"])
-        base = counts[rest].mean(axis=0)
         idx_j = [CHANNEL_MAP.index("index.joint2"), CHANNEL_MAP.index("index.joint3")]
         # Residual on the pressed channels while still holding: compare with just before the press.
         before = counts[(t > 9.0) & (t < 9.8)][:, idx_j].mean()

@@ -21,11 +21,9 @@ Modules: ``rtde`` (wire format), ``arm``, ``controller`` (state, program, faults
 
 from __future__ import annotations
 
-import os
 import selectors
 import subprocess
 import sys
-import time
 
 from teachtool.rig.ur_emulator.control import ControlClient, ControlOps
 from teachtool.rig.ur_emulator.controller import HOME_POSE, Controller
