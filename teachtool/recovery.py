@@ -42,10 +42,12 @@ class RecoveryConfig:
         the safety limits' ``max_recovery_shift_m``; a replay also checks it against the rig's
         own limits before the trial moves).
     latest_decision_s: a failure decided after this time (s since trial start) does not trigger
-        recovery: it is too late to help (paper: no recovery succeeded after ~8.1 s; the twin's
-        oracle rescues 76 % of index traps from 7.5 s and 66 % from 8.0 s, ``twin_windows.py``;
-        half the traps are ejected by ~8.5 s). None: no limit. ``teachtool trials
-        --recover-latest-s``.
+        recovery: it is too late to help (paper: no recovery succeeded after ~8.1 s). On the
+        twin since 2026-12-24 (evening) the tuning replay's oracle rescues 35 / 39 / 27 / 19 of
+        60 index traps with the shift from 7.0 / 7.5 / 8.0 / 8.5 s, and half the traps are
+        ejected by 8.46 s (``twin_windows.py --n 120 --start 2200 --times 7.0,7.5,8.0,8.5
+        --shift-mm 10,0``); 9.0 s lets the late decisions still try. None: no limit.
+        ``teachtool trials --recover-latest-s``.
     """
 
     step_m: tuple[float, float, float] = (0.0025, 0.0, 0.0)
