@@ -23,17 +23,12 @@ if [ -n "${PERTURB_MM:-}" ]; then PERTURB_ARGS=(--perturb-mm "$PERTURB_MM"); fi
 [ -f "$MODEL" ] || { echo "fresh_accuracy.sh: no model at $MODEL" >&2; exit 2; }
 [ -d sessions/sample ] || { echo "fresh_accuracy.sh: no sessions/sample here" >&2; exit 2; }
 mkdir -p "$OUT"
-if [ -n "${KEEP_SESSIONS:-}" ]; then
-  SD=$KEEP_SESSIONS; mkdir -p "$SD"
-else
-  SD=$(mktemp -d)
-  trap 'rm -rf "$SD"' EXIT
-fi
+# shellcheck source=benchmarks/fresh_copies.sh
+. benchmarks/fresh_copies.sh
+sessions_dir
 for S in $SEEDS; do
   name="fresh_eval_$S"
-  rm -rf "${SD:?}/$name"
-  cp -r sessions/sample "$SD/$name"
-  rm -rf "$SD/$name/trials" "$SD/$name/batches" "$SD/$name/.lock"
+  fresh_copy "$name"
   echo "[$(date -u +%H:%M:%S)] seed $S: $N trials" >&2
   teachtool --sessions-dir "$SD" trials "$name" --n "$N" --seed "$S" --workers "$W" \
     ${PERTURB_ARGS[@]+"${PERTURB_ARGS[@]}"} --json > "$OUT/fresh_trials_$S.json"

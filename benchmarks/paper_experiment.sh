@@ -31,17 +31,12 @@ STEP_ARGS=()
 TAG=$RULE
 if [ -n "$STEP" ]; then STEP_ARGS=(--recover-step-mm "$STEP"); TAG="${RULE}_step$(echo "$STEP" | tr ",." "_p")"; fi
 if [ -n "$STEPS" ]; then STEP_ARGS+=(--recover-steps "$STEPS"); TAG="${TAG}_x$STEPS"; fi
-if [ -n "${KEEP_SESSIONS:-}" ]; then
-  SD=$KEEP_SESSIONS; mkdir -p "$SD"
-else
-  SD=$(mktemp -d)
-  trap 'rm -rf "$SD"' EXIT
-fi
+# shellcheck source=benchmarks/fresh_copies.sh
+. benchmarks/fresh_copies.sh
+sessions_dir
 for S in $SEEDS; do
   name="exp_${TAG}_$S"
-  rm -rf "${SD:?}/$name"
-  cp -r sessions/sample "$SD/$name"
-  rm -rf "$SD/$name/trials" "$SD/$name/batches" "$SD/$name/.lock"
+  fresh_copy "$name"
   echo "[$(date -u +%H:%M:%S)] seed $S, rule $RULE: $N trials" >&2
   teachtool --sessions-dir "$SD" trials "$name" --n "$N" --seed "$S" --workers "$W" \
     --predict "$MODEL" --alternate-blind --decision-rule "$RULE" ${STEP_ARGS[@]+"${STEP_ARGS[@]}"} \

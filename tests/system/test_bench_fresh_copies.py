@@ -1,8 +1,9 @@
-"""benchmarks/fresh_accuracy.sh, the fresh-seed accuracy loop BENCHMARKS.md's accuracy tables
-come from, on a handful of trials: real `teachtool trials` and `teachtool eval` runs on a
-fresh copy of the shipped session, one summary line per seed whose outcome counts add up to
-the trials run, the shipped session left as it was, and a missing model refused before any
-trial."""
+"""The benchmark scripts that replay the shipped template on fresh copies of sessions/sample
+(benchmarks/fresh_copies.sh), on a handful of trials. fresh_accuracy.sh, the loop
+BENCHMARKS.md's accuracy tables come from: real `teachtool trials` and `teachtool eval` runs,
+one summary line per seed whose outcome counts add up to the trials run, the shipped session
+left as it was, and a missing model refused before any trial. paper_experiment.sh, the
+alternating experiment: its summary line per seed from real trials of all three groups."""
 
 from __future__ import annotations
 
@@ -21,10 +22,10 @@ ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "benchmarks" / "fresh_accuracy.sh"
 
 
-def _run(tmp_path: Path, **env: str) -> subprocess.CompletedProcess:
+def _run(tmp_path: Path, script: Path = SCRIPT, **env: str) -> subprocess.CompletedProcess:
     full = {**os.environ, "N_EVAL": "4", "WORKERS": "1", "OUT": str(tmp_path / "out"),
             "KEEP_SESSIONS": str(tmp_path / "sessions"), **env}
-    return subprocess.run(["bash", str(SCRIPT)], cwd=ROOT, env=full, capture_output=True,
+    return subprocess.run(["bash", str(script)], cwd=ROOT, env=full, capture_output=True,
                           text=True, timeout=600)
 
 
@@ -57,3 +58,17 @@ def test_a_missing_model_is_refused_before_any_trial(tmp_path):
     assert out.returncode == 2
     assert "no model at" in out.stderr and "nope.pt" in out.stderr
     assert not (tmp_path / "sessions").exists()
+
+
+def test_paper_experiment_runs_all_three_groups_on_a_fresh_copy(tmp_path):
+    before = _tree(ROOT / "sessions" / "sample")
+    out = _run(tmp_path, ROOT / "benchmarks" / "paper_experiment.sh", N_ALT="6", SEEDS="5")
+    assert out.returncode == 0, out.stderr[-2000:]
+    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("seed 5, rule lab:"))
+    for group in ("baseline", "intervention", "blind"):
+        m = re.search(group + r" (\d+)/(\d+) \(", line)
+        assert m and int(m.group(2)) == 2, line  # 6 trials in turn: 2 per group
+    trials = tmp_path / "sessions" / "exp_lab_5" / "trials"
+    assert len(list(trials.glob("*/trial.toml"))) == 6
+    assert (tmp_path / "out" / "experiment_lab_5.txt").read_text().startswith("Session exp_lab_5")
+    assert _tree(ROOT / "sessions" / "sample") == before
