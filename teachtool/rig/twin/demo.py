@@ -65,9 +65,9 @@ class DemoPlan:
     Since 2026-12-24 (evening) it is also taught 0.35 mm further back along x (``dx_m``): on the
     stiffer-fingered twin the open-loop replay succeeded at the top of the paper's 20-40 % band
     (above it on 4 of 14 batches, which left one experiment seed short of 2x); 0.35 mm back
-    lowers it, the recovery shift rescues as many trials, and the unperturbed replay still
-    succeeds more often than the perturbed one (0.5 mm back did not; BENCHMARKS.md, "The twin
-    since 2026-12-24 (evening)").
+    lowers it to ~33 %, the gated recovery still succeeds ~76 % of the time, and the unperturbed
+    replay still succeeds a little more often than the perturbed one, by about one standard
+    error (0.5 mm back did not; BENCHMARKS.md, "The twin since 2026-12-24 (evening)").
     """
 
     times_s: tuple[float, ...] = (0.0, 4.8, 7.8, 9.3, 11.8, 15.0, 17.5, 20.0)
