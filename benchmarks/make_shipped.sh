@@ -8,7 +8,8 @@
 # 400 (200 trials, never used in training or in choosing anything; seed 200 was used once to
 # compare training lengths, see BENCHMARKS.md); alternating experiment seed 300: 375 trials in
 # turn baseline / intervention / blind control (125 each: the paper's 250 plus the control).
-# Takes about 16 minutes on a quiet 2-core machine (2026-12-23). Run from the repository root.
+# Takes 7-16 minutes on a 2-core machine (16 on 2026-12-23, 7 on 2026-12-24 evening, a faster
+# host). Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}

@@ -6,7 +6,7 @@
 # when given); with more than one seed, also the seeds pooled (`teachtool report` of all the
 # sessions together) in $OUT/experiment_<tag>_pooled.txt.
 #
-#   SEEDS="300 301" RULE=lab benchmarks/paper_experiment.sh     # ~2 min 15 s per seed, 2 cores
+#   SEEDS="300 301" RULE=lab benchmarks/paper_experiment.sh     # 1-2 min 15 s per seed, 2 cores
 #
 # RULE: the decision rule (lab, the default, or paper: `teachtool trials --decision-rule`).
 # RECOVER_STEP_MM: the recovery shift per ramp step, "DX,DY" mm (`--recover-step-mm`; default
