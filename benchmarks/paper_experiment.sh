@@ -31,6 +31,10 @@ STEP_ARGS=()
 TAG=$RULE
 if [ -n "$STEP" ]; then STEP_ARGS=(--recover-step-mm "$STEP"); TAG="${RULE}_step$(echo "$STEP" | tr ",." "_p")"; fi
 if [ -n "$STEPS" ]; then STEP_ARGS+=(--recover-steps "$STEPS"); TAG="${TAG}_x$STEPS"; fi
+if [ -n "${WARMUP:-}" ]; then STEP_ARGS+=(--warmup "$WARMUP"); TAG="${TAG}_w$WARMUP"; fi
+if [ -n "${BLIND_AT:-}" ]; then
+  STEP_ARGS+=(--blind-at "$BLIND_AT"); TAG="${TAG}_b$(echo "$BLIND_AT" | tr "." "p")"
+fi
 # shellcheck source=benchmarks/fresh_copies.sh
 . benchmarks/fresh_copies.sh
 sessions_dir
