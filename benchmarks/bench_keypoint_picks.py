@@ -72,11 +72,13 @@ def main(argv=None) -> int:
         print(json.dumps(rows, indent=1))
         return 0
     print(f"{datetime.date.today().isoformat()}, {machine()}\n")
-    print("| recording | mode | matched (interior, ±3) | missed picks | unmatched keypoints | keypoints |")
+    print("| recording | mode | matched (interior, ±3) | missed picks | unmatched keypoints "
+          "| keypoints |")
     print("| --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(f"| {r['recording']} | `{r['mode']}` | {r['matched']} of {r['of']} | "
-              f"{','.join(map(str, r['missed'])) or '-'} | {','.join(map(str, r['extra'])) or '-'} | "
+              f"{','.join(map(str, r['missed'])) or '-'} | "
+              f"{','.join(map(str, r['extra'])) or '-'} | "
               f"{','.join(map(str, r['indices']))} |")
     return 0
 

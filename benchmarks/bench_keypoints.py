@@ -2,9 +2,9 @@
 
 Target: under 100 ms per proposal (the UI re-proposes when the operator changes the tolerance).
 The demo is ``teachtool.synthetic_demo`` (drift, per-channel offsets, noise, four
-contacts per grasp, a tool orientation near 180 degrees), one 25 s grasp repeated to N samples; the figure is the median
-of several repeats after one warm-up, for --k 7, automatic mode (2 mm / 2°), and the class
-suggestions that ``teachtool keypoints`` adds.
+contacts per grasp, a tool orientation near 180 degrees), one 25 s grasp repeated to N samples; the
+figure is the median of several repeats after one warm-up, for --k 7, automatic mode (2 mm / 2°),
+and the class suggestions that ``teachtool keypoints`` adds.
 
 Run: ``python benchmarks/bench_keypoints.py [--samples 6000] [--repeats 7]``
 """

@@ -4,9 +4,9 @@
     python benchmarks/bench_predict.py --skip-train          # streaming figures only (seconds)
 
 Training: 650 synthetic 19 s trials (``teachtool.predict.synthetic``), default ``TrainConfig``
-(40 held out, 80x augmentation, default epochs), one torch thread (the default). It also times a slice of one epoch
-of the literal one-forward-pass-per-clipped-copy scheme (``clips_per_draw=1``) and extrapolates,
-to show what reading ten clip points per pass saves.
+(40 held out, 80x augmentation, default epochs), one torch thread (the default). It also times a
+slice of one epoch of the literal one-forward-pass-per-clipped-copy scheme (``clips_per_draw=1``)
+and extrapolates, to show what reading ten clip points per pass saves.
 
 Streaming: one ``StreamingPredictor.step`` pinned to one core with torch at one thread, p50/p99
 over many steps, against re-running the network over a 150-sample prefix (what a non-streaming

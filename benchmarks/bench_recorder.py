@@ -146,7 +146,8 @@ def markdown(r: dict) -> str:
         f"(1-minute load average {r['loadavg_1min_start_end'][0]} at the start, "
         f"{r['loadavg_1min_start_end'][1]} at the end, on {os.cpu_count()} CPUs). The recorder's "
         "own allocations are checked flat by "
-        "`tests/unit/test_record.py::test_recorder_memory_is_flat` (tracemalloc over 1800 samples).",
+        "`tests/unit/test_record.py::test_recorder_memory_is_flat` "
+        "(tracemalloc over 1800 samples).",
         "",
     ])
 

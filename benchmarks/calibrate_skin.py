@@ -84,7 +84,8 @@ def block_stats(t: np.ndarray, skin: np.ndarray) -> dict:
     }
 
 
-def response_stats(skin: np.ndarray, rest: np.ndarray, t: np.ndarray, after_s: float | None) -> dict:
+def response_stats(skin: np.ndarray, rest: np.ndarray, t: np.ndarray,
+                   after_s: float | None) -> dict:
     """Largest rise and fall from the resting mean per channel, the channels that moved most,
     and the mean offset left over after ``after_s`` (the residual after unloading)."""
     base = skin[rest].mean(axis=0)
@@ -106,7 +107,8 @@ def response_stats(skin: np.ndarray, rest: np.ndarray, t: np.ndarray, after_s: f
 # ---------------------------------------------------------------------------------------------
 # Model runs
 
-def model_rest(seed: int, n_frames: int, params: SkinParams, temperature_c: float = 22.0) -> np.ndarray:
+def model_rest(seed: int, n_frames: int, params: SkinParams,
+               temperature_c: float = 22.0) -> np.ndarray:
     m = SkinModel(seed, temperature_c=temperature_c, params=params)
     z = np.zeros(N_CHANNELS)
     return np.array([m.step(z, z, i / RATE_HZ) for i in range(n_frames)], dtype=float)
@@ -145,7 +147,8 @@ def twin_bend_signs() -> np.ndarray:
     try:
         from teachtool.rig.twin.scene import receptor_layout
 
-        return np.array([s["bend_sign"] if s["joint"] else 0 for s in receptor_layout()], dtype=float)
+        return np.array([s["bend_sign"] if s["joint"] else 0 for s in receptor_layout()],
+                        dtype=float)
     except ImportError:
         return np.where(kind_index("joint"), np.tile([1.0, -1.0], N_CHANNELS // 2), 0.0)
 
@@ -170,9 +173,9 @@ def model_bend_response(params: SkinParams, seeds: range, flex_rad: float) -> np
 def model_demo(seed: int, params: SkinParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A stand-in for the real demonstration, 24.8 s: rest until 8 s, then the sphere is caged
     (one tip receptor per finger at 0.1-0.7 N, two joint receptors at 0.1-0.3 N, every joint
-    flexed 1-4 deg, signed per receptor as the twin reports it), the index presses it against the table for 1.2 s (2 N on index.joint2/3,
-    +6 deg on the index joints), then the hold goes on to the end. Returns
-    (t_s, force (N, 32), counts (N, 32))."""
+    flexed 1-4 deg, signed per receptor as the twin reports it), the index presses it against the
+    table for 1.2 s (2 N on index.joint2/3, +6 deg on the index joints), then the hold goes on to
+    the end. Returns (t_s, force (N, 32), counts (N, 32))."""
     rng = np.random.default_rng(seed + 1000)
     n = 248
     t = np.arange(1, n + 1) / RATE_HZ
@@ -185,7 +188,8 @@ def model_demo(seed: int, params: SkinParams) -> tuple[np.ndarray, np.ndarray, n
     force[:, tips] = hold[:, None] * rng.uniform(0.1, 0.7, size=len(tips))[None, :]
     force[:, touched] = hold[:, None] * rng.uniform(0.1, 0.3, size=len(touched))[None, :]
     signs = twin_bend_signs()
-    bend[:, joints] = hold[:, None] * (signs[joints] * np.deg2rad(rng.uniform(1.0, 4.0, size=len(joints))))[None, :]
+    bend[:, joints] = hold[:, None] * (
+        signs[joints] * np.deg2rad(rng.uniform(1.0, 4.0, size=len(joints))))[None, :]
     press = np.clip((t - 9.8) / 0.3, 0.0, 1.0) * ((t >= 9.8) & (t < 11.0))
     idx_j = [CHANNEL_MAP.index("index.joint2"), CHANNEL_MAP.index("index.joint3")]
     force[:, idx_j] += 2.0 * press[:, None]
@@ -225,7 +229,8 @@ def twin_trial_responses(path: Path, n: int = 40) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATA, help="folder with the legacy _data.csv files")
+    ap.add_argument("--data", type=Path, default=DEFAULT_DATA,
+                    help="folder with the legacy _data.csv files")
     ap.add_argument("--seeds", type=int, default=8, help="model trials (seeds) to average over")
     ap.add_argument("--twin-session", type=Path, default=None, metavar="PATH",
                     help="instead: the contact responses of the judged twin trials in PATH "
@@ -255,10 +260,13 @@ def main(argv: list[str] | None = None) -> int:
         rs = response_stats(skin, rest, t, after)
         slopes = drift_rates_counts_per_s(su, tu) if len(su) > 10 else None
         print(f"\n## real {path.name}: {len(t)} skin frames over {t[-1] - t[0]:.1f} s, "
-              f"{n_rep} repeated frames dropped, rest = first {rest.sum()} frames ({st['n']} distinct)")
-        print(f"  resting level: mean {st['level_mean']:.0f}, channel means {st['level_min']:.0f}..{st['level_max']:.0f}, "
+              f"{n_rep} repeated frames dropped, rest = first {rest.sum()} frames "
+              f"({st['n']} distinct)")
+        print(f"  resting level: mean {st['level_mean']:.0f}, channel means "
+              f"{st['level_min']:.0f}..{st['level_max']:.0f}, "
               f"pattern std {st['pattern_std']:.1f} counts")
-        print(f"  noise (diff std/sqrt2): median {st['noise_median']:.2f}, range {st['noise_min']:.1f}..{st['noise_max']:.1f}; "
+        print(f"  noise (diff std/sqrt2): median {st['noise_median']:.2f}, range "
+              f"{st['noise_min']:.1f}..{st['noise_max']:.1f}; "
               f"raw std median {st['raw_std_median']:.2f}; common mode {st['cm_noise']:.2f} counts")
         print(f"  structure sqrt(D(lag)): {fmt_lags(st['lags'])}")
         if slopes is not None:
@@ -266,44 +274,57 @@ def main(argv: list[str] | None = None) -> int:
         if len(t) > 200:
             quiet = np.ptp(skin, axis=0) < 45
             whole = drift_rates_counts_per_s(skin[:, quiet], t)
-            print(f"  drift whole recording ({quiet.sum()} quiet channels): median |slope| {np.median(np.abs(whole)):.2f} counts/s")
+            print(f"  drift whole recording ({quiet.sum()} quiet channels): median |slope| "
+                  f"{np.median(np.abs(whole)):.2f} counts/s")
         print(f"  contact: max rise {rs['max_up']:.0f}, max fall {rs['max_down']:.0f} counts; "
               f"{rs['n_over_20']} channels moved > 20 counts")
         print("  most moved: " + ", ".join(f"{n} {u:+.0f}/{d:+.0f}" for n, u, d in rs["top"]))
         if "residual" in rs:
-            print("  left after t > 13 s (residual): " + ", ".join(f"{n} {v:+.1f}" for n, v in rs["residual"].items()))
+            print("  left after t > 13 s (residual): "
+                  + ", ".join(f"{n} {v:+.1f}" for n, v in rs["residual"].items()))
 
     if len(real_rest) == 2:
-        print(f"\n  level ratio between recordings {max(r['level_mean'] for r in real_rest) / min(r['level_mean'] for r in real_rest):.3f} "
-              f"(ideal gas would need {(max(r['level_mean'] for r in real_rest) / min(r['level_mean'] for r in real_rest) - 1) * 295.15:.0f} K)")
+        ratio = (max(r['level_mean'] for r in real_rest)
+                 / min(r['level_mean'] for r in real_rest))
+        print(f"\n  level ratio between recordings {ratio:.3f} "
+              f"(ideal gas would need {(ratio - 1) * 295.15:.0f} K)")
 
     # ---- model at rest
     rest_blocks = [model_rest(s, 248, params) for s in seeds]
     sts = [block_stats(np.arange(248) / RATE_HZ, b) for b in rest_blocks]
-    slopes = np.concatenate([drift_rates_counts_per_s(b, np.arange(248) / RATE_HZ) for b in rest_blocks])
+    slopes = np.concatenate([drift_rates_counts_per_s(b, np.arange(248) / RATE_HZ)
+                             for b in rest_blocks])
     lags = {lag: float(np.mean([s["lags"][lag] for s in sts])) for lag in sts[0]["lags"]}
     print(f"\n## model at rest ({len(seeds)} trials x 24.8 s, 22 C, hand_seed {params.hand_seed})")
     print(f"  resting level: mean {np.mean([s['level_mean'] for s in sts]):.0f}, channel means "
           f"{min(s['level_min'] for s in sts):.0f}..{max(s['level_max'] for s in sts):.0f}, "
-          f"pattern std {np.mean([s['pattern_std'] for s in sts]):.1f}; trial-to-trial std of the mean "
+          f"pattern std {np.mean([s['pattern_std'] for s in sts]):.1f}; "
+          f"trial-to-trial std of the mean "
           f"{np.std([s['level_mean'] for s in sts]):.1f} counts")
-    print(f"  noise (diff std/sqrt2): median {np.mean([s['noise_median'] for s in sts]):.2f}, range "
-          f"{min(s['noise_min'] for s in sts):.1f}..{max(s['noise_max'] for s in sts):.1f}; raw std median "
-          f"{np.mean([s['raw_std_median'] for s in sts]):.2f}; common mode {np.mean([s['cm_noise'] for s in sts]):.2f} counts")
+    print(f"  noise (diff std/sqrt2): median "
+          f"{np.mean([s['noise_median'] for s in sts]):.2f}, range "
+          f"{min(s['noise_min'] for s in sts):.1f}..{max(s['noise_max'] for s in sts):.1f}; "
+          f"raw std median "
+          f"{np.mean([s['raw_std_median'] for s in sts]):.2f}; common mode "
+          f"{np.mean([s['cm_noise'] for s in sts]):.2f} counts")
     print(f"  structure sqrt(D(lag)): {fmt_lags(lags)}")
     print(f"  drift whole 24.8 s: median |slope| {np.median(np.abs(slopes)):.2f} counts/s")
 
     # ---- model responses
-    print("\n## model responses (counts above rest; median [5th..95th percentile] over receptors and trials)")
-    for kind, forces in (("tip", (0.1, 0.3, 0.7, 1.0, 2.0)), ("joint", (0.1, 0.7, 1.0, 2.0, 3.0)), ("palm", (0.3, 1.0, 2.0))):
+    print("\n## model responses (counts above rest; median [5th..95th percentile] over receptors "
+          "and trials)")
+    for kind, forces in (("tip", (0.1, 0.3, 0.7, 1.0, 2.0)), ("joint", (0.1, 0.7, 1.0, 2.0, 3.0)),
+                         ("palm", (0.3, 1.0, 2.0))):
         cells = []
         for f in forces:
             r = model_force_response(params, seeds, f, kind)
-            cells.append(f"{f:g} N: {np.median(r):.0f} [{np.percentile(r, 5):.0f}..{np.percentile(r, 95):.0f}]")
+            cells.append(f"{f:g} N: {np.median(r):.0f} "
+                         f"[{np.percentile(r, 5):.0f}..{np.percentile(r, 95):.0f}]")
         print(f"  {kind:5s} force  " + "; ".join(cells))
     for deg in (1.0, 4.0, 15.0):
         r = model_bend_response(params, seeds, math.radians(deg))
-        print(f"  joint flexion {deg:4.0f} deg (twin signs): palmar rise median {np.median(r[r > 0]):.0f}, dorsal fall median {np.median(r[r < 0]):.0f} "
+        print(f"  joint flexion {deg:4.0f} deg (twin signs): palmar rise median "
+              f"{np.median(r[r > 0]):.0f}, dorsal fall median {np.median(r[r < 0]):.0f} "
               f"(range {r.min():.0f}..{r.max():.0f})")
 
     # ---- model demo stand-in
@@ -316,20 +337,28 @@ def main(argv: list[str] | None = None) -> int:
         downs.append(rs["max_down"])
         over.append(rs["n_over_20"])
         idx_j = [CHANNEL_MAP.index("index.joint2"), CHANNEL_MAP.index("index.joint3")]
-        # Residual on the pressed channels while still holding: compare with just before the press.
+        # Residual on the pressed channels while still holding: compare with just before the
+        # press.
         before = counts[(t > 9.0) & (t < 9.8)][:, idx_j].mean()
         after = counts[(t > 12.0) & (t < 14.0)][:, idx_j].mean()
         resid.append(after - before)
-    print(f"\n## model demo stand-in (3 tips at 0.1-0.7 N, joints bent 1-4 deg, 2 N index press for 1.2 s), {len(seeds)} trials")
-    print(f"  contact: max rise {np.median(ups):.0f} [{min(ups):.0f}..{max(ups):.0f}], max fall {np.median(downs):.0f} "
-          f"[{min(downs):.0f}..{max(downs):.0f}] counts; channels moved > 20 counts: median {np.median(over):.0f}")
-    print(f"  pressed index joints, 1-3 s after release vs before the press: {np.mean(resid):+.1f} counts (creep residual)")
+    print(f"\n## model demo stand-in (3 tips at 0.1-0.7 N, joints bent 1-4 deg, 2 N index press "
+          f"for 1.2 s), {len(seeds)} trials")
+    print(f"  contact: max rise {np.median(ups):.0f} [{min(ups):.0f}..{max(ups):.0f}], max fall "
+          f"{np.median(downs):.0f} "
+          f"[{min(downs):.0f}..{max(downs):.0f}] counts; channels moved > 20 counts: median "
+          f"{np.median(over):.0f}")
+    print(f"  pressed index joints, 1-3 s after release vs before the press: "
+          f"{np.mean(resid):+.1f} counts (creep residual)")
 
     # ---- temperature
     a = model_rest(0, 50, params, 22.0).mean()
     b = model_rest(0, 50, params, 27.0).mean()
-    print(f"\n## temperature: 22 -> 27 C shifts the mean by {b - a:+.1f} counts ({(b - a) / 5:+.1f} counts/K; "
-          f"ideal gas predicts {(a + params.sensor_zero_offset_counts) / (params.reference_temperature_c + 273.15):+.1f})")
+    ideal_counts_per_k = ((a + params.sensor_zero_offset_counts)
+                          / (params.reference_temperature_c + 273.15))
+    print(f"\n## temperature: 22 -> 27 C shifts the mean by {b - a:+.1f} counts "
+          f"({(b - a) / 5:+.1f} counts/K; "
+          f"ideal gas predicts {ideal_counts_per_k:+.1f})")
     print(f"\n(ran in {time.perf_counter() - t0:.1f} s)")
     return 0
 

@@ -58,7 +58,8 @@ def text_plot(sig: dict[str, np.ndarray], out=sys.stdout) -> None:
     for i in range(len(sig["t_s"])):
         sk = "" if sig["valid"][i] else " (no skin)"
         out.write(f"{i:>4} {sig['t_s'][i]:6.2f} {sig['z_mm'][i]:7.1f} {sig['speed_mm_s'][i]:7.1f} "
-                  f"{sig['ang_deg_s'][i]:7.1f} {sig['skin_sum'][i]:8.0f} {sig['skin_max'][i]:8.0f}  "
+                  f"{sig['ang_deg_s'][i]:7.1f} {sig['skin_sum'][i]:8.0f} "
+                  f"{sig['skin_max'][i]:8.0f}  "
                   f"{_bar(sig['speed_mm_s'][i], top_v)} {_bar(sig['skin_sum'][i], top_s)}{sk}\n")
 
 

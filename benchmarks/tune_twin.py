@@ -218,7 +218,8 @@ def _override(obj, assignment: str, what: str):
 
 def _apply_overrides(hand: list[str], finger: list[str], scene: list[str],
                      plan: list[str]) -> None:
-    """Set the module's HAND / SCENE / PLAN from KEY=VALUE overrides (``finger``: NAME.KEY=VALUE)."""
+    """Set the module's HAND / SCENE / PLAN from KEY=VALUE overrides
+    (``finger``: NAME.KEY=VALUE)."""
     import dataclasses
 
     global HAND, SCENE, PLAN

@@ -77,8 +77,8 @@ def suggest_classes(t_s, pose, indices: Sequence[int], activity: SkinActivity, m
                     ) -> list[tuple[str, str]]:
     """A (class, reason) suggestion for each keypoint, from the contact state at the keypoint
     (finger groups of ``types.CHANNEL_GROUPS`` in contact) and the wrist motion that *arrives* at
-    it (the whole segment from the previous keypoint, at most ``settings.arrive_s``): a keypoint's class
-    says how its pose adapts, and the pose is where that motion ended. (The whole segment, not
+    it (the whole segment from the previous keypoint, at most ``settings.arrive_s``): a keypoint's
+    class says how its pose adapts, and the pose is where that motion ended. (The whole segment, not
     its last second: a hand-guided move slows down before each keypoint.)
 
     Contact is read in *episodes*: runs of any contact, gaps up to ``window_s`` bridged (a

@@ -250,7 +250,8 @@ def _write_trial(session, rf: ReplayFile, ld, cmd, row: LogRow | None, demo, war
             shift, how = row.shift_m, "log xshift,yshift"
         elif cmd is not None and len(cmd) and len(demo.pose):
             d = cmd[0, :2] - demo.pose[0, :2]
-            shift, how = (float(d[0]), float(d[1])), "replay trajectory's first pose minus the demo's"
+            shift, how = ((float(d[0]), float(d[1])),
+                          "replay trajectory's first pose minus the demo's")
         else:
             warnings.append(f"{rf.data}: a _shift replay without xshift,yshift in the log or a "
                             "trajectory file: its shift is unknown")

@@ -86,7 +86,8 @@ def synthetic_demo(n: int = 250, rate_hz: float = 10.0, seed: int = 0, drift_cou
     pose = np.hstack([pos, rot.as_rotvec()])
     offsets = rng.uniform(6300, 7900, N_CHANNELS)
     tt = (t - t[0]) / max(t[-1] - t[0], 1e-9)
-    drift = drift_counts * (tt + 0.3 * np.sin(2 * np.pi * tt))[:, None] * rng.uniform(0.5, 1.0, N_CHANNELS)
+    drift = (drift_counts * (tt + 0.3 * np.sin(2 * np.pi * tt))[:, None]
+             * rng.uniform(0.5, 1.0, N_CHANNELS))
     skin = offsets + drift + rng.normal(0.0, noise_counts, (n, N_CHANNELS))
     contacts = {}
     for c in range(cycles):

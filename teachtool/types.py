@@ -15,7 +15,8 @@ from teachtool.errors import SpecError
 
 #: Number of barometric receptors on the hand (10 thumb, 10 index, 10 middle, 2 palm).
 N_CHANNELS = 32
-#: Pose vector layout: UR tool pose, x, y, z in metres and a rotation vector in radians (base frame).
+#: Pose vector layout: UR tool pose, x, y, z in metres and a rotation vector in radians (base
+#: frame).
 POSE_FIELDS = ("x", "y", "z", "rx", "ry", "rz")
 #: Sampling rate of the paper's recorder (Hz).
 DEFAULT_RATE_HZ = 10.0

@@ -132,7 +132,8 @@ def run_import_experiment(args: argparse.Namespace) -> int:
         counts[t["label"] or "unlabelled"] = counts.get(t["label"] or "unlabelled", 0) + 1
         kinds[t["kind"]] = kinds.get(t["kind"], 0) + 1
     out = {"session": r.session.name, "path": str(r.session.path), "trials": len(r.trials),
-           "labels": dict(sorted(counts.items())), "perturbation_kinds": dict(sorted(kinds.items())),
+           "labels": dict(sorted(counts.items())),
+           "perturbation_kinds": dict(sorted(kinds.items())),
            "with_prediction": sum(1 for t in r.trials if t["prediction"]),
            "template": r.template_indices, "replays": r.trials, "warnings": r.warnings}
     if args.json:
@@ -140,7 +141,8 @@ def run_import_experiment(args: argparse.Namespace) -> int:
     else:
         print(f"imported {len(r.trials)} replays into {r.session.path}: "
               + ", ".join(f"{k} {v}" for k, v in out["labels"].items())
-              + "; perturbations " + ", ".join(f"{k} {v}" for k, v in out["perturbation_kinds"].items())
+              + "; perturbations "
+              + ", ".join(f"{k} {v}" for k, v in out["perturbation_kinds"].items())
               + (f"; template from the log: {r.template_indices}" if r.template_indices else "")
               + (f"; {len(r.warnings)} warning(s) above" if r.warnings else ""))
     return 0

@@ -62,6 +62,7 @@ __all__ = [
     "ProposalSettings", "SkinActivity", "sensor_events", "skin_activity", "motion_events",
     "wrist_motion", "angle_between", "continuous_rotvec", "interpolate", "interpolate_between",
     "quaternions", "slerp", "unwrap_rotvec", "interpolation_error", "max_error",
-    "compare_keypoints", "propose_keypoints", "score_keypoints", "add_keypoint", "nudge_keypoint", "remove_keypoint",
+    "compare_keypoints", "propose_keypoints", "score_keypoints", "add_keypoint", "nudge_keypoint",
+    "remove_keypoint",
     "set_keypoints", "validate_indices",
 ]

@@ -175,7 +175,8 @@ def _check_inputs(t_s, pose, skin=None):
         raise UserError("sample times and poses must be finite (no NaN)")
     if np.any(np.diff(t) < 0):
         i = int(np.argmax(np.diff(t) < 0)) + 1
-        raise UserError(f"sample times go backwards at sample {i} ({t[i - 1]:.3f} s -> {t[i]:.3f} s)")
+        raise UserError(
+            f"sample times go backwards at sample {i} ({t[i - 1]:.3f} s -> {t[i]:.3f} s)")
     if skin is None:
         return t, p, None
     s = np.asarray(skin, dtype=float)

@@ -36,10 +36,10 @@ def wrist_motion(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS) -> Mo
 
     Moving is hysteresis on the speed, with thresholds from the data where its jitter at rest
     is larger than the settings: motion starts once the wrist is faster than ``move_mm_s`` (or
-    ``move_deg_s``; or 6x the speed its noise alone would show, whichever is larger) for two samples in a
-    row, and extends before and after while it is faster than half that (or 3x the jitter), so
-    a start or stop lands where the wrist really leaves or reaches rest rather than where it
-    crosses one threshold. Stops shorter than ``min_still_samples`` are bridged."""
+    ``move_deg_s``; or 6x the speed its noise alone would show, whichever is larger) for two samples
+    in a row, and extends before and after while it is faster than half that (or 3x the jitter), so
+    a start or stop lands where the wrist really leaves or reaches rest rather than where it crosses
+    one threshold. Stops shorter than ``min_still_samples`` are bridged."""
     st = settings
     t, p, _ = _check_inputs(t_s, pose)
     n = len(t)
@@ -102,14 +102,16 @@ def motion_events(t_s, pose, settings: ProposalSettings = DEFAULT_SETTINGS,
 
     def peak(a, b):
         a, b = max(0, a), min(n, b)
-        return (1000 * float(mo.speed_m_s[a:b].max()), math.degrees(float(mo.ang_speed_rad_s[a:b].max()))) \
+        return (1000 * float(mo.speed_m_s[a:b].max()),
+                math.degrees(float(mo.ang_speed_rad_s[a:b].max()))) \
             if b > a else (0.0, 0.0)
 
     ev = []
     for i in np.flatnonzero(d == 1):
         v, w = peak(i + 1, i + 4)
         ev.append(Event(int(i), "wrist_starts",
-                        f"wrist starts (to {v:.0f} mm/s, {w:.0f}°/s within 3 samples; motion above {on})"))
+                        f"wrist starts (to {v:.0f} mm/s, {w:.0f}°/s within 3 samples; "
+                        f"motion above {on})"))
     for i in np.flatnonzero(d == -1):
         v, w = peak(i - 2, i + 1)
         ev.append(Event(int(i) + 1, "wrist_stops",

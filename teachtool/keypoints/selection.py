@@ -217,7 +217,8 @@ def propose_keypoints(t_s, pose, skin=None, k: int | None = None,
             raise UserError(f"k must be a whole number of segments >= 1, got {k}")
         k = int(k)
         if k > n - 1:
-            raise UserError(f"k={k} segments need at least {k + 1} samples; the demonstration has {n}")
+            raise UserError(
+                f"k={k} segments need at least {k + 1} samples; the demonstration has {n}")
     if st.tol_mm <= 0 or st.tol_deg <= 0:
         raise UserError("tolerances must be positive (--tol-mm, --tol-deg)")
     act = skin_activity(t, s, st)
@@ -313,7 +314,8 @@ def _with_reasons(trk: _Track, idx: list[int], n: int, events: list[Event],
                     continue
                 for e in by_index.get(jj, []):
                     if e.sensor:
-                        when = f"{d} sample{'s' if d > 1 else ''} {'later' if jj > i else 'earlier'}"
+                        when = (f"{d} sample{'s' if d > 1 else ''} "
+                                f"{'later' if jj > i else 'earlier'}")
                         near.setdefault(j, []).append(f"{e.reason} {when}")
     if plain:
         pj = np.asarray(plain)

@@ -32,7 +32,8 @@ def _ramp(t: np.ndarray, t0: float, width: float) -> np.ndarray:
 
 
 def synthetic_sequence(label: str, rng: np.random.Generator, duration_s: float = 19.0,
-                       rate_hz: float = 10.0, nan_rows: int = 0, name: str = "") -> LabelledSequence:
+                       rate_hz: float = 10.0, nan_rows: int = 0,
+                       name: str = "") -> LabelledSequence:
     """One synthetic trial with outcome ``label``; ``nan_rows`` leading rows carry no skin."""
     n = int(round(duration_s * rate_hz))
     t = np.arange(n) / rate_hz + rng.normal(0, 0.002, n)

@@ -133,7 +133,8 @@ def train_model(trials: Iterable, config: TrainConfig | None = None, seed: int =
                     loss = nn.functional.mse_loss(zc, target)
                     total_loss = loss
                     if logits is not None:
-                        lc = torch.gather(logits, 1, idx[..., None].expand(-1, -1, logits.shape[-1]))
+                        lc = torch.gather(logits, 1,
+                                          idx[..., None].expand(-1, -1, logits.shape[-1]))
                         code = torch.from_numpy(batch.code)[:, None].expand(-1, idx.shape[1])
                         total_loss = loss + cfg.mode_loss_weight * nn.functional.cross_entropy(
                             lc.reshape(-1, lc.shape[-1]), code.reshape(-1))

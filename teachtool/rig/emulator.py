@@ -10,8 +10,9 @@ checks (it never cuts a line inside its last number: see ``serial_protocol`` on 
 checksum).
 
 Sources: ``ArraySource`` (rows of counts, e.g. a session's demo.csv), ``TwinSource`` (the twin's
-skin during scripted grasps, stepped in simulated time). Pure standard library + numpy; the twin is imported only by
-``TwinSource``. Must not import pyserial (the emulator is the device side), torch or Textual.
+skin during scripted grasps, stepped in simulated time). Pure standard library + numpy; the twin is
+imported only by ``TwinSource``. Must not import pyserial (the emulator is the device side), torch
+or Textual.
 
 Reset behaviour: ``R0`` is answered with ``received``, then (as if the board had rebooted)
 streaming stops and ``Skin Sense`` is sent; there is no ``done`` for a reset.

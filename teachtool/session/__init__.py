@@ -29,11 +29,11 @@ Read-modify-writes of a session's files hold its lock (``Session.locked()``).
 
 Imports numpy, tomllib and tomli_w only (no mujoco, textual or torch).
 
-The package, by idea: ``recording`` (the layout's names, ``Recording``), ``writer`` (the
-crash-safe sample writer), ``lock`` (the session lock, whether a writer is alive), ``reader`` (the validating CSV reader), ``validation`` (what the TOML
-files may hold, names, labels), ``trials`` (``Trial``, ``TrialWriter``), ``store`` (``Session``,
-``list_sessions``). TOML reading and writing is ``teachtool.files``; the original lab's format is
-``teachtool.legacy``.
+The package, by idea: ``recording`` (the layout's names, ``Recording``), ``writer`` (the crash-safe
+sample writer), ``lock`` (the session lock, whether a writer is alive), ``reader`` (the validating
+CSV reader), ``validation`` (what the TOML files may hold, names, labels), ``trials`` (``Trial``,
+``TrialWriter``), ``store`` (``Session``, ``list_sessions``). TOML reading and writing is
+``teachtool.files``; the original lab's format is ``teachtool.legacy``.
 """
 
 from teachtool.session.reader import read_samples_csv

@@ -119,7 +119,8 @@ class TeachtoolApp(App):
         self.replay_rig_factory = replay_rig_factory
         self.replay_hook_factory = replay_hook_factory
         self.models_dir = models_dir
-        self.rigctl = RigController(rig_factory or default_rig_factory(settings), seed=settings.seed)
+        self.rigctl = RigController(rig_factory or default_rig_factory(settings),
+                                    seed=settings.seed)
         self.rigctl.on_recording_end = lambda summary: self.post_message(
             RecordingStopped(summary))
         self.session = None

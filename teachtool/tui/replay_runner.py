@@ -477,8 +477,9 @@ def stop_all_replays(reason: str = "quit", timeout: float = STOP_JOIN_S) -> int:
 
 
 def stop_background_work(reason: str = "quit") -> dict:
-    """Everything the experiment screens run in the background, stopped: replays (arm stopped, finished trials
-    kept) and training (cancelled). For the app's shutdown path (quit, SIGHUP, SIGTERM)."""
+    """Everything the experiment screens run in the background, stopped: replays (arm stopped,
+    finished trials kept) and training (cancelled). For the app's shutdown path (quit, SIGHUP,
+    SIGTERM)."""
     import sys
 
     train = sys.modules.get("teachtool.tui.train_job")  # never trained: nothing to cancel

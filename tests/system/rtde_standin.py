@@ -9,8 +9,9 @@ or a servo time out of range raises ``StandinArgumentError`` and is listed in ``
 
 Faults to inject: ``disconnect()`` (lost link), ``protective_stop()``, ``emergency_stop()``,
 ``freeze_timestamp()`` (controller timestamp stops advancing while the link stays up). The
-watchdog is modelled: once ``setWatchdog(f)`` was called, a gap of more than 1/f s between kicks
-(or other commands: each writes the watched register) stops the control script (``watchdog_tripped``), ending servo and teach mode.
+watchdog is modelled: once ``setWatchdog(f)`` was called, a gap of more than 1/f s between kicks (or
+other commands: each writes the watched register) stops the control script (``watchdog_tripped``),
+ending servo and teach mode.
 """
 
 from __future__ import annotations

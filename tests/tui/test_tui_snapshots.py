@@ -51,8 +51,8 @@ def _in_tmp(tmp_path, monkeypatch):
 def _app(tmp_path, recorded, session="sphere-60"):
     root = tmp_path / "sessions"
     shutil.copytree(recorded, root)
-    st = UiSettings(sessions_dir=Path("sessions"), realtime=False, session=session, now=lambda: FIXED_NOW,
-                    hangup_exit=False, cursor_blink=False)
+    st = UiSettings(sessions_dir=Path("sessions"), realtime=False, session=session,
+                    now=lambda: FIXED_NOW, hangup_exit=False, cursor_blink=False)
     return make_app(st)
 
 

@@ -24,7 +24,8 @@ def test_ids_options_status_and_a_bad_record(tmp_path):
     assert batches.load_batch(s, 0)["options"] == {"n": 4, "seed": 3}  # None left out
     for body, match in (('n = 2\nseed = "five"', r"options.seed must be an integer"),
                         ("n = 2", r"options.seed is missing"),
-                        ("n = 2\nseed = 1\nperturb_mm = \"5\"", r"options.perturb_mm must be a number"),
+                        ("n = 2\nseed = 1\nperturb_mm = \"5\"",
+                         r"options.perturb_mm must be a number"),
                         ("n = 2\nseed = 1\nsede = 1", r"unknown option 'sede'")):
         batches.batch_path(s, 1).write_text(f"id = 1\n[options]\n{body}\n")
         with pytest.raises(FileFormatError, match=r"1.toml: column 'options\.\w+': " + match):

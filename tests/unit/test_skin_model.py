@@ -35,7 +35,8 @@ def run(model: SkinModel, force, bend, t0: float = 0.0) -> np.ndarray:
     """Step ``model`` through (frames, 32) force and bend arrays at 10 Hz; (frames, 32) floats."""
     force = np.asarray(force, dtype=float)
     bend = np.asarray(bend, dtype=float)
-    return np.array([model.step(f, b, t0 + i / 10.0) for i, (f, b) in enumerate(zip(force, bend))], dtype=float)
+    return np.array([model.step(f, b, t0 + i / 10.0)
+                     for i, (f, b) in enumerate(zip(force, bend))], dtype=float)
 
 
 def rest(seed: int, n: int, **kw) -> np.ndarray:
@@ -53,7 +54,8 @@ def response(force_n: float, where: np.ndarray, seed: int = 3) -> np.ndarray:
     return (on[25:] - off[25:]).mean(axis=0)
 
 
-def response_bend(bend_rad: np.ndarray, seed: int = 3, params: SkinParams | None = None) -> np.ndarray:
+def response_bend(bend_rad: np.ndarray, seed: int = 3,
+                  params: SkinParams | None = None) -> np.ndarray:
     """Counts above rest per channel after a 1 s step of (32,) bending, noise cancelled."""
     n = 30
     b = np.zeros((n, N_CHANNELS))

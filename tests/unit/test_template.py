@@ -50,7 +50,8 @@ def test_builtin_classes_are_documented():
         assert cl[name].description and cl[name].effect()
     assert resolve_class("none", cl).name == "free"
     assert resolve_class("Thumb_Contact", cl).name == "thumb_contact"
-    with pytest.raises(UserError, match="unknown interaction class 'grab'.*approach.*thumb_contact"):
+    with pytest.raises(UserError,
+                       match="unknown interaction class 'grab'.*approach.*thumb_contact"):
         resolve_class("grab", cl)
 
 

@@ -352,7 +352,8 @@ def _nail_xml(f: FingerParams, hand: HandParams, j: int) -> str:
     r = hand.finger_radius_m
     L = f.segments_m[-1]
     z = -f.flex_sign * -1 * dors * r  # dorsal = away from the palmar side
-    return (f'<geom name="{f.name}_nail" type="capsule" fromto="{_f(0.5 * L, 0, z, L + end * r, 0, z)}"'
+    return (f'<geom name="{f.name}_nail" type="capsule"'
+            f' fromto="{_f(0.5 * L, 0, z, L + end * r, 0, z)}"'
             f' size="{rad * r:.10g}" mass="0" class="skin" friction="{_f(fr, 0.005, 0.0002)}"'
             f' rgba=".9 .85 .8 1"/>')
 
@@ -411,9 +412,10 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
     for k in range(nseg):
         a0 = 2 * math.pi * k / nseg
         a1 = 2 * math.pi * (k + 1) / nseg
+        ends = _f(rho * math.cos(a0), rho * math.sin(a0), top + rt,
+                  rho * math.cos(a1), rho * math.sin(a1), top + rt)
         ring.append(
-            f'<geom name="recess{k}" type="capsule" size="{rt:.10g}" fromto="'
-            f'{_f(rho * math.cos(a0), rho * math.sin(a0), top + rt, rho * math.cos(a1), rho * math.sin(a1), top + rt)}"'
+            f'<geom name="recess{k}" type="capsule" size="{rt:.10g}" fromto="{ends}"'
             f' class="static"/>'
         )
     dx, dy = scene.dowel_pos_m
@@ -483,7 +485,8 @@ def build_mjcf(obj: ObjectSpec = DEFAULT_OBJECT, hand: HandParams = DEFAULT_HAND
                 diaginertia="2e-4 2e-4 3e-4"/>
       <geom name="palm" type="box" size="{_f(hx, hy, hz)}" pos="{_f(hx, 0, -hz)}" class="skin"
             mass="0"/>
-      {''.join(f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.10g}" rgba="1 .3 .3 .3"/>' for s in sites.get("hand", []))}
+      {''.join(f'<site name="rx_{s["name"]}" pos="{_f(*s["pos"])}" size="{s["size"]:.10g}"'
+               ' rgba="1 .3 .3 .3"/>' for s in sites.get("hand", []))}
       {''.join(_finger_xml(f, hand, sites) for f in hand.fingers)}
     </body>
   </worldbody>

@@ -76,7 +76,8 @@ def kinds_from_channel_map(channel_map: tuple[str, ...] = CHANNEL_MAP) -> tuple[
         elif part.startswith("joint"):
             out.append("joint")
         else:
-            raise ValueError(f"channel name {name!r}: cannot tell whether it is a tip, joint or palm receptor")
+            raise ValueError(f"channel name {name!r}: cannot tell whether it is a tip, joint or "
+                             "palm receptor")
     return tuple(out)
 
 
@@ -223,12 +224,14 @@ class SkinParams:
                 raise ValueError(f"SkinParams.{name} must be > 0, got {getattr(self, name)!r}")
         for name in ("creep_fraction", "skin_play_fraction"):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"SkinParams.{name} must be in [0, 1], got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"SkinParams.{name} must be in [0, 1], got {getattr(self, name)!r}")
         if self.reference_temperature_c <= -_ZERO_C_K:
             raise ValueError("SkinParams.reference_temperature_c must be above absolute zero")
         if not self.adc_min_counts < self.adc_max_counts:
             raise ValueError("SkinParams.adc_min_counts must be below adc_max_counts")
-        if len(self.joint_bend_signs) == 0 or any(s not in (-1, 0, 1) for s in self.joint_bend_signs):
+        if len(self.joint_bend_signs) == 0 or any(s not in (-1, 0, 1)
+                                                  for s in self.joint_bend_signs):
             raise ValueError("SkinParams.joint_bend_signs must be a non-empty tuple of -1, 0 or +1")
         if self.channel_kinds is not None and any(k not in KINDS for k in self.channel_kinds):
             raise ValueError(f"SkinParams.channel_kinds entries must be one of {KINDS}")
@@ -256,7 +259,8 @@ class SkinModel:
         if p.channel_kinds is not None:
             if len(p.channel_kinds) != n_channels:
                 raise ValueError(
-                    f"SkinParams.channel_kinds has {len(p.channel_kinds)} entries but n_channels is {n_channels}"
+                    f"SkinParams.channel_kinds has {len(p.channel_kinds)} entries but "
+                    f"n_channels is {n_channels}"
                 )
             kinds = tuple(p.channel_kinds)
             # Without names, number the joint receptors in order for the bend-sign pattern.
@@ -297,7 +301,8 @@ class SkinModel:
         ], dtype=float)
         bend_mag = p.bend_gain_counts_per_rad * np.exp(p.gain_spread * hand.standard_normal(n))
         self.bend_gain_counts_per_rad = np.where(self._is_joint, signs * bend_mag, 0.0)
-        self.noise_std_counts = p.noise_std_counts * np.exp(p.noise_spread * hand.standard_normal(n))
+        self.noise_std_counts = p.noise_std_counts * np.exp(
+            p.noise_spread * hand.standard_normal(n))
 
         self.reset(seed)
 
@@ -311,7 +316,8 @@ class SkinModel:
     def temperature_c(self, value: float) -> None:
         value = float(value)
         if not math.isfinite(value) or value <= -_ZERO_C_K:
-            raise ValueError(f"temperature_c must be a finite temperature above absolute zero, got {value!r}")
+            raise ValueError("temperature_c must be a finite temperature above absolute zero, "
+                             f"got {value!r}")
         self._temperature_c = value
 
     def reset(self, seed: int) -> None:
@@ -355,8 +361,8 @@ class SkinModel:
         negative values from the solver are treated as 0). ``bend_rad``: (n,) bending of each
         joint receptor's joint from its rest angle as the receptor feels it, radians: positive
         squeezes the chamber (flexion on a palmar receptor, extension on a dorsal one), times
-        ``joint_bend_signs``; ignored for tip and palm receptors. ``t_s``: the frame's time on the rig clock, seconds; must not go
-        backwards. Returns (n,) int64 ADC counts.
+        ``joint_bend_signs``; ignored for tip and palm receptors. ``t_s``: the frame's time on the
+        rig clock, seconds; must not go backwards. Returns (n,) int64 ADC counts.
         """
         p = self.params
         n = self.n_channels
@@ -364,7 +370,8 @@ class SkinModel:
         bend = np.asarray(bend_rad, dtype=float)
         if force.shape != (n,) or bend.shape != (n,):
             raise ValueError(
-                f"SkinModel.step: force_n and bend_rad must have shape ({n},), got {force.shape} and {bend.shape}"
+                f"SkinModel.step: force_n and bend_rad must have shape ({n},), "
+                f"got {force.shape} and {bend.shape}"
             )
         if not (np.all(np.isfinite(force)) and np.all(np.isfinite(bend))):
             raise ValueError("SkinModel.step: force_n and bend_rad must be finite (got NaN or inf)")
@@ -377,7 +384,8 @@ class SkinModel:
         else:
             dt = t_s - self._t_last
             if dt < 0:
-                raise ValueError(f"SkinModel.step: time went backwards ({self._t_last} s -> {t_s} s)")
+                raise ValueError(
+                    f"SkinModel.step: time went backwards ({self._t_last} s -> {t_s} s)")
         self._t_last = t_s
 
         # Random numbers first, a fixed count per step, so the stream never depends on the inputs.
@@ -405,10 +413,12 @@ class SkinModel:
 
         # 4. Baseline: level, offsets, drift, wander.
         rho = math.exp(-dt / p.wander_tau_s)
-        self._wander = rho * self._wander + p.wander_std_counts * math.sqrt(1.0 - rho * rho) * z_wander
+        self._wander = (rho * self._wander
+                        + p.wander_std_counts * math.sqrt(1.0 - rho * rho) * z_wander)
         rho_s = math.exp(-dt / p.supply_wander_tau_s)
         self._supply_wander = (
-            rho_s * self._supply_wander + p.supply_wander_rel * math.sqrt(1.0 - rho_s * rho_s) * z_sup[0]
+            rho_s * self._supply_wander
+            + p.supply_wander_rel * math.sqrt(1.0 - rho_s * rho_s) * z_sup[0]
         )
         baseline = (
             p.rest_level_counts + self.hand_offset_counts + self.trial_offset_counts
