@@ -328,12 +328,17 @@ def surface_point_words(point, flat: bool = False) -> str:
     if flat and s_z == 1.0 and abs(s_a) == 1.0:
         return (f"its top edge {'away from' if s_a > 0 else 'towards'} the thumb "
                 f"({s_a:g}, {s_z:g})")
-    if s_a == 0.0 and s_z <= -1.0:
+    if s_z <= -1.0:
         # Below the object: calibrated points that move down by a multiple of the half height
-        # (the hand reaching lower on a larger object), not points of its surface.
-        where = ("the object's bottom" if s_z == -1.0 else
-                 f"the point {-s_z - 1:g} half height{'s' if -s_z - 1 != 1 else ''} below the "
+        # (the hand reaching lower on a larger object), not points of its surface; with s_a,
+        # also along the hand by a multiple of the half width.
+        below = -s_z - 1
+        where = ("the object's bottom" if below == 0 else
+                 f"the point {below:g} half height{'s' if below != 1 else ''} below the "
                  "object's bottom")
+        if s_a != 0.0:
+            where += (f", {abs(s_a):g} half width{'s' if abs(s_a) != 1 else ''} "
+                      f"{'away from' if s_a > 0 else 'towards'} the thumb")
         return f"{where} ({s_a:g}, {s_z:g})"
     if s_z == 0.0 and abs(s_a) > 1.0:
         flank = "the flank facing the thumb" if s_a < 0 else "the far flank"

@@ -110,9 +110,11 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 
 
 # Hand-computed Δ (m) of each built-in class, hand palm down (a = +x), thumb along tool -x:
-# sphere 70 (dr = +5 mm, larger: the grasp classes follow (0, -2), one half height below the
-#   object's bottom: the hand goes down by the radius change relative to the centre):
-#   Δz_c = 0.0471367302 - 0.042 = +0.0051367302; Δz = Δz_c - 2 * 0.005 = -0.0048632698
+# sphere 70 (dr = +5 mm, larger: the grasp classes follow (1.5, -2), one half height below the
+#   object's bottom and 1.5 half widths away from the thumb: the hand goes forward by 1.5·dr
+#   and down by the radius change relative to the centre):
+#   Δx = 1.5 * 0.005 = +0.0075; Δz_c = 0.0471367302 - 0.042 = +0.0051367302;
+#   Δz = Δz_c - 2 * 0.005 = -0.0048632698
 # sphere 50 (dr = -5 mm, smaller: they follow (-1.5, 0), half a half width beyond the flank
 #   facing the thumb): Δx = -1.5 * -0.005 = +0.0075; Δz_c = 0.0368106442 - 0.042 = -0.0051893558
 # box 50x40x50 (flat-topped; half width along x 25 mm, 5 mm less; smaller):
@@ -124,8 +126,8 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 #   (0.8 * 0.025, -0.5 * 0.025, 0.038 + 0.025) - (0, 0, 0.072) = (+0.020, -0.0125, -0.009)
 # cylinder 60x50 (wider: cylinder_point (0.5, 0, 1)): (0.5 * 0.030, 0, 0.063) - (0, 0, 0.072)
 #   = (+0.015, 0, -0.009)
-FINGER_70 = [0.0, 0.0, -0.0048632698]
-THUMB_70 = [0.0, 0.0, -0.0048632698]
+FINGER_70 = [0.0075, 0.0, -0.0048632698]
+THUMB_70 = [0.0075, 0.0, -0.0048632698]
 FINGER_50 = [0.0075, 0.0, -0.0051893558]
 THUMB_50 = [0.0075, 0.0, -0.0051893558]
 FINGER_BOX = THUMB_BOX = [0.025, 0.0, -0.009]

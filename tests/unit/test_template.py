@@ -168,7 +168,7 @@ def test_user_classes_from_toml(tmp_path):
         'offset_gain = [1.0, 1.0, 0.0]\n'
     )
     cl = load_classes(f)
-    assert cl["wrap"].surface_point == (0.0, -2.0) and cl["wrap"].dr_base == (0.0, 0.0, 1.0)
+    assert cl["wrap"].surface_point == (1.5, -2.0) and cl["wrap"].dr_base == (0.0, 0.0, 1.0)
     assert cl["wrap"].surface_point_smaller == (-1.5, 0.0)
     assert cl["wrap"].offset_gain == (1.0, 1.0, 1.0)
     assert cl["wrap"].source == f"{f}:1"
