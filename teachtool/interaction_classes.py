@@ -340,10 +340,17 @@ def surface_point_words(point, flat: bool = False) -> str:
             where += (f", {abs(s_a):g} half width{'s' if abs(s_a) != 1 else ''} "
                       f"{'away from' if s_a > 0 else 'towards'} the thumb")
         return f"{where} ({s_a:g}, {s_z:g})"
-    if s_z == 0.0 and abs(s_a) > 1.0:
-        flank = "the flank facing the thumb" if s_a < 0 else "the far flank"
-        return (f"the point {abs(s_a) - 1:g} half width{'s' if abs(s_a) - 1 != 1 else ''} "
-                f"beyond the object's {flank.removeprefix('the ')} ({s_a:g}, {s_z:g})")
+    if abs(s_a) > 1.0:
+        # Beside the object: a calibrated point beyond a flank (the hand reaching further for
+        # a smaller object), and above or below the centre's height.
+        flank = "flank facing the thumb" if s_a < 0 else "far flank"
+        beyond = abs(s_a) - 1
+        where = (f"the point {beyond:g} half width{'s' if beyond != 1 else ''} beyond the "
+                 f"object's {flank}")
+        if s_z:
+            where += (f", {abs(s_z):g} half height{'s' if abs(s_z) != 1 else ''} "
+                      f"{'below' if s_z < 0 else 'above'} its centre")
+        return f"{where} ({s_a:g}, {s_z:g})"
     ang = math.degrees(math.atan2(s_a, s_z))
     if abs(ang) < 0.5:
         where = "the object's top"

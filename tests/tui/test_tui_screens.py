@@ -419,9 +419,13 @@ def test_author_preview_shows_taught_adapted_and_delta():
     row = lines[2 + 2].split()  # keypoint 2, finger_contact
     assert row[1].startswith("finger_con")
     r_x, t_x = float(row[2]), float(row[5])
-    # a smaller sphere: (-1.5, 0), 1.5 * 5 mm away from the thumb, at the centre's height
-    assert t_x - r_x == pytest.approx(7.5, abs=0.11)
-    assert [float(v) for v in row[8:12]] == pytest.approx([7.5, 0.0, -5.2, 0.0], abs=0.06)
+    # a smaller sphere: (-2, -0.4), 2 * 5 mm away from the thumb, 0.4 * 5 mm above the centre's
+    # height (its rest height -5.19 mm)
+    assert t_x - r_x == pytest.approx(10.0, abs=0.11)
+    dx, dy, dz, drot = (float(v) for v in row[8:12])
+    # "away from the thumb" is the taught tool's axis in the plate plane, a fraction of a degree
+    # off base x: 10 mm along it may show as 0.1 mm in y
+    assert (dx, dz, drot) == pytest.approx((10.0, -3.2, 0.0), abs=0.06) and abs(dy) <= 0.15
     assert lines[2 + 6].split()[8:12] == ["0.0", "0.0", "0.0", "0.0"]  # release: fixed place
 
 

@@ -115,8 +115,9 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 #   and down by the radius change relative to the centre):
 #   Δx = 1.5 * 0.005 = +0.0075; Δz_c = 0.0471367302 - 0.042 = +0.0051367302;
 #   Δz = Δz_c - 2 * 0.005 = -0.0048632698
-# sphere 50 (dr = -5 mm, smaller: they follow (-1.5, 0), half a half width beyond the flank
-#   facing the thumb): Δx = -1.5 * -0.005 = +0.0075; Δz_c = 0.0368106442 - 0.042 = -0.0051893558
+# sphere 50 (dr = -5 mm, smaller: they follow (-2, -0.4), one half width beyond the flank
+#   facing the thumb, 0.4 half heights below the centre): Δx = -2 * -0.005 = +0.010;
+#   Δz_c = 0.0368106442 - 0.042 = -0.0051893558; Δz = Δz_c + -0.4 * -0.005 = -0.0031893558
 # box 50x40x50 (flat-topped; half width along x 25 mm, 5 mm less; smaller):
 #   every grasp class (thumb_contact too: the grasp keypoints move together) goes from the
 #   sphere's top (0, 0.072) to the box's top edge away from the thumb (0.025, 0.038 + 0.025):
@@ -128,8 +129,8 @@ def test_user_class_with_a_surface_point_and_holds(tmp_path):
 #   = (+0.015, 0, -0.009)
 FINGER_70 = [0.0075, 0.0, -0.0048632698]
 THUMB_70 = [0.0075, 0.0, -0.0048632698]
-FINGER_50 = [0.0075, 0.0, -0.0051893558]
-THUMB_50 = [0.0075, 0.0, -0.0051893558]
+FINGER_50 = [0.010, 0.0, -0.0031893558]
+THUMB_50 = [0.010, 0.0, -0.0031893558]
 FINGER_BOX = THUMB_BOX = [0.025, 0.0, -0.009]
 CYL = ObjectSpec.parse("cylinder:50x50")
 FINGER_CYL = THUMB_CYL = [0.020, -0.0125, -0.009]

@@ -98,11 +98,11 @@ def test_thumb_axis_of_the_template_is_used():
     d = adapt(tpl, S60, S70) - tpl.poses
     np.testing.assert_allclose(d[1, :3], [0.005, 0, 0], atol=1e-12)
     # A surface point's "away from the thumb" turns with the thumb axis too.
-    # A smaller object: thumb_contact keeps to (-1.5, 0), on the thumb's side (+y here), which
-    # moves away from the thumb (-y) by 1.5 * 5 mm.
+    # A smaller object: thumb_contact keeps to (-2, -0.4), on the thumb's side (+y here), which
+    # moves away from the thumb (-y) by 2 * 5 mm.
     tpl = _template(["free", "thumb_contact", "free"], [[0, 0, 0]] * 3, thumb_axis=(0, 1.0, 0))
     d = adapt(tpl, S60, S50) - tpl.poses
-    np.testing.assert_allclose(d[1, :2], [0, -0.0075], atol=1e-12)
+    np.testing.assert_allclose(d[1, :2], [0, -0.010], atol=1e-12)
 
 
 def test_offset_and_lift_follow_the_classes():
@@ -169,7 +169,7 @@ def test_user_classes_from_toml(tmp_path):
     )
     cl = load_classes(f)
     assert cl["wrap"].surface_point == (1.5, -2.0) and cl["wrap"].dr_base == (0.0, 0.0, 1.0)
-    assert cl["wrap"].surface_point_smaller == (-1.5, 0.0)
+    assert cl["wrap"].surface_point_smaller == (-2.0, -0.4)
     assert cl["wrap"].offset_gain == (1.0, 1.0, 1.0)
     assert cl["wrap"].source == f"{f}:1"
     assert cl["approach"].offset_gain == (1.0, 1.0, 0.0)  # a user file may override a built-in
@@ -177,9 +177,10 @@ def test_user_classes_from_toml(tmp_path):
     tpl = _template(["free", "wrap", "free"], [[0, 0, 0]] * 3)
     tpl.classes = cl
     d = adapt(tpl, S60, S50) - tpl.poses
-    # like thumb_contact on a smaller object ((-1.5, 0), at +y here: 7.5 mm away from the
-    # thumb, -y; the centre's rest height -5.1894 mm) plus its own dr_base (5 mm down).
-    np.testing.assert_allclose(d[1, :3], [0, -0.0075, -0.0051893558 - 0.005], atol=1e-9)
+    # like thumb_contact on a smaller object ((-2, -0.4), at +y here: 10 mm away from the
+    # thumb, -y; the centre's rest height -5.1894 mm, the point 0.4 * 5 mm up from it) plus its
+    # own dr_base (5 mm down).
+    np.testing.assert_allclose(d[1, :3], [0, -0.010, -0.0051893558 + 0.002 - 0.005], atol=1e-9)
 
 
 @pytest.mark.parametrize("text,match,line", [
