@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from teachtool.errors import FileFormatError
-from teachtool.interaction_classes import builtin_classes, load_classes
+from teachtool.interaction_classes import builtin_classes, load_classes, surface_point_words
 from teachtool.object_geometry import (
     DEFAULT_REST, away_from_thumb, half_width_m, rest_centre_z, surface_point_delta,
 )
@@ -210,3 +210,18 @@ def test_suggestion_reasons_say_what_the_class_follows():
         assert why.endswith("adapts: " + cl[c].effect()), (c, why)
     assert any("flank" in why for c, why in sug if c in ("approach", "finger_contact",
                                                            "thumb_contact"))
+
+
+@pytest.mark.parametrize("point,words", [
+    ((1.5, -2.0), "the point 1 half height below the object's bottom, 1.5 half widths away from "
+                  "the thumb (1.5, -2)"),
+    ((0.0, -2.0), "the point 1 half height below the object's bottom (0, -2)"),
+    ((-2.0, -0.4), "the point 1 half width beyond the object's flank facing the thumb, 0.4 half "
+                   "heights below its centre (-2, -0.4)"),
+    ((-1.5, 0.0), "the point 0.5 half widths beyond the object's flank facing the thumb (-1.5, 0)"),
+    ((0.0, 1.0), "the object's top (0, 1)"),
+])
+def test_calibrated_points_off_the_surface_are_named_as_such(point, words):
+    # The built-in rules' points lie below or beside the object, not on it: an angle "from the
+    # top" would misname them (the class's effect, and every suggestion reason, quote these).
+    assert surface_point_words(point) == words
