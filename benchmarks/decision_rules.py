@@ -28,6 +28,14 @@ from teachtool.predict.dataset import as_sequences  # noqa: E402
 from teachtool.predict.decision import RULES, DecisionConfig, filter_series  # noqa: E402
 
 
+def first_decisions(pred, seqs, config: DecisionConfig) -> list:
+    """Each sequence's first decision (``Decision`` or None) under ``config``: the model's Z
+    over its skin (NaN before the predictor has skin taken as 0), then the filter. Also used by
+    ``train_variants.sh``."""
+    return [filter_series(np.nan_to_num(pred.predict_sequence(q.skin), nan=0.0), config)[3]
+            for q in seqs]
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("sessions", nargs="+", help="session folders with labelled trials")
@@ -45,12 +53,11 @@ def main(argv=None) -> int:
             print(f"{path}: no labelled trials", file=sys.stderr)
             return 2
         fail = np.array([q.failure for q in seqs])
-        zs = [np.nan_to_num(pred.predict_sequence(q.skin), nan=0.0) for q in seqs]
         print(f"{path}: {len(seqs)} trials, {int(fail.sum())} failures"
               + (f" ({len(skipped)} skipped)" if skipped else ""))
         for rule in RULES:
             cfg = DecisionConfig(rule=rule, warmup_samples=a.warmup)
-            dec = [filter_series(z, cfg)[3] for z in zs]
+            dec = first_decisions(pred, seqs, cfg)
             v = np.array([-1 if d is None else d.value for d in dec])
             t = np.array([np.nan if d is None else d.index / pred.config.rate_hz for d in dec])
             fd = v == 1

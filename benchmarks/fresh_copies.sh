@@ -1,5 +1,6 @@
 # Sourced (not run) by the benchmark scripts that replay the shipped template on fresh copies of
-# sessions/sample: fresh_accuracy.sh and paper_experiment.sh. Run from the repository root.
+# sessions/sample: fresh_accuracy.sh, paper_experiment.sh and train_variants.sh (its validation
+# batch). Run from the repository root.
 
 # sessions_dir: SD becomes $KEEP_SESSIONS (created if missing), where the sessions are kept for
 # later `teachtool report` or paired_groups.py, or else a temporary folder removed on exit.

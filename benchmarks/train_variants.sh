@@ -9,9 +9,10 @@
 #   TRAIN=sessions/train650 VARIANTS="|--seed 1" benchmarks/train_variants.sh   # 650 trials only
 #
 # VARIANTS: '|'-separated extra `teachtool train` arguments ('' = the shipped recipe, 4 epochs,
-# seed 0). ~30 s per variant plus ~1 min for the validation batch on 2 cores. Models go to a
-# temporary folder (KEEP=DIR keeps them there, m1.pt, m2.pt, ... in the order of VARIANTS, with
-# the validation session DIR/val); nothing shipped is touched. Do not edit while it runs.
+# seed 0). Training takes about 10 s per epoch on 1300 trials (37 s for the shipped 4 epochs),
+# plus ~1 min for the validation batch on 2 cores. Models go to a temporary folder (KEEP=DIR
+# keeps them there, m1.pt, m2.pt, ... in the order of VARIANTS, with the validation session
+# DIR/val); nothing shipped is touched. Do not edit while it runs.
 #
 # Besides accuracy, each row gives how the lab's decision rule would act on the validation
 # trials at the first sample it may (7.0 s, no recovery acting: benchmarks/decision_rules.py):
@@ -38,8 +39,9 @@ fi
 for t in "${TRAINS[@]}"; do
   [ -d "$t/trials" ] || { echo "no trials in $t: run benchmarks/make_shipped.sh first" >&2; exit 2; }
 done
-cp -r sessions/sample "$TMP/val"
-rm -rf "$TMP/val/trials" "$TMP/val/batches" "$TMP/val/.lock"
+# shellcheck source=benchmarks/fresh_copies.sh
+. benchmarks/fresh_copies.sh
+SD=$TMP fresh_copy val
 echo "[$(date -u +%H:%M:%S)] validation batch: $VAL_N trials, seed $VAL_SEED" >&2
 teachtool --sessions-dir "$TMP" trials val --n "$VAL_N" --seed "$VAL_SEED" --workers "$W" > /dev/null
 echo "| variant (teachtool train ...) | accuracy at 5 / 6 / 7 / 8 / 9 / 10 / 15 s | lab rule: failure decisions at 7.0 s on failures / successes; by 9.0 s | held-out loss by epoch |"
@@ -53,15 +55,15 @@ for v in "${vs[@]}"; do
   teachtool --models-dir "$TMP" --sessions-dir "$TMP" eval "$TMP/m$i.pt" val --json > "$TMP/eval$i.json"
   python - "$TMP/eval$i.json" "$TMP/m$i.toml" "${v:-(shipped recipe)}" "$TMP/m$i.pt" "$TMP/val" <<'PY'
 import json, sys, tomllib
-import numpy as np
+sys.path.insert(0, "benchmarks")
+from decision_rules import first_decisions
 from teachtool.predict.dataset import as_sequences
-from teachtool.predict.decision import DecisionConfig, filter_series
+from teachtool.predict.decision import DecisionConfig
 from teachtool.predict.io import load_model
 from teachtool.session import Session
 pred = load_model(sys.argv[4])
 seqs, _ = as_sequences(list(Session.open(sys.argv[5]).trials()), pred.config.n_skin_channels)
-first = [filter_series(np.nan_to_num(pred.predict_sequence(q.skin), nan=0.0),
-                       DecisionConfig(rule="lab"))[3] for q in seqs]
+first = first_decisions(pred, seqs, DecisionConfig(rule="lab"))
 rate = pred.config.rate_hz
 def count(at_s, failures):
     return sum(1 for q, d in zip(seqs, first) if d is not None and d.failure
