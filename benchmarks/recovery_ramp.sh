@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # How fast the recovery shift should come in: the same draws replayed open loop (O) and gated
 # with the shipped model, under the lab's rule (G) and the threshold rule (T), each with the
-# default ramp (4 steps of 2.5 mm: +10 mm over 0.4 s; G4, T4) and with the whole +10 mm in one
-# step (G1, T1), then `teachtool report A --compare B` of the pairs (paired by draw, split by
+# ramp that was the default until 2026-12-24 (4 steps of 2.5 mm: +10 mm over 0.4 s; G4, T4)
+# and with the whole +10 mm in one step (G1, T1, the default since), then `teachtool report A --compare B` of the pairs (paired by draw, split by
 # A's first decision). Sessions are fresh copies of sessions/sample in $KEEP (default a
 # temporary folder, removed at the end).
 #
@@ -28,12 +28,13 @@ for g in O G4 G1 T4 T1; do
 done
 C=(--n "$N" --seed "$SEED" --workers "$W" --json)
 ONE=(--recover-step-mm 10,0 --recover-steps 1)
+FOUR=(--recover-step-mm 2.5,0 --recover-steps 4)
 run() { local g=$1; shift; echo "[$(date -u +%H:%M:%S)] $g: trials $*" >&2
         teachtool --sessions-dir "$R" trials "$g" "${C[@]}" "$@" > /dev/null; }
 run O
-run G4 --predict "$MODEL" --recover
+run G4 --predict "$MODEL" --recover "${FOUR[@]}"
 run G1 --predict "$MODEL" --recover "${ONE[@]}"
-run T4 --predict "$MODEL" --recover --decision-rule threshold
+run T4 --predict "$MODEL" --recover --decision-rule threshold "${FOUR[@]}"
 run T1 --predict "$MODEL" --recover --decision-rule threshold "${ONE[@]}"
 for pair in "G1 G4" "T1 T4" "G4 O" "T1 G1"; do
   read -r a b <<< "$pair"

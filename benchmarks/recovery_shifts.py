@@ -37,6 +37,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from paired_groups import trials_by_draw as load  # noqa: E402 (after the path)
+from teachtool.recovery import RecoveryConfig  # noqa: E402
+
+DEFAULT_STEPS = RecoveryConfig().steps
 
 MODES = ("S1", "F1", "F2", "F3", "F4", "X")
 
@@ -101,7 +104,9 @@ def main(argv=None) -> int:
     ap.add_argument("--shifts-mm", default="8,0 10,0 12,0 14,0",
                     help="total shifts to try, space separated: 'DX,DY[,DZ]' mm each, "
                          "'/S' after one sets its ramp-out (s; default the CLI's)")
-    ap.add_argument("--steps", type=int, default=4, help="ramp-in steps, samples (default 4)")
+    ap.add_argument("--steps", type=int, default=DEFAULT_STEPS,
+                    help=f"ramp-in steps, samples (default {DEFAULT_STEPS}, the CLI's; 4 was the "
+                         "default until 2026-12-24)")
     ap.add_argument("--blind-at", type=float, default=None,
                     help="trajectory time (s) the blind shift starts (default: the CLI's)")
     ap.add_argument("--model", default=str(ROOT / "models" / "sample.pt"),

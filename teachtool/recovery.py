@@ -2,9 +2,9 @@
 
 The paper's heuristic (and the original lab code): when the predictor is certain of failure, add
 a planar shift to the wrist that relieves the sphere trapped under the index finger and rolls it
-into the thumb; ramp it in over a few samples (−5 mm x and +1 mm y per step, up to 4 steps in the
-original) and ramp it out before the release so the hand still meets the dowel where it was
-taught. Direction, size and ramps are configurable and bounded.
+into the thumb; apply it at once or ramp it in over a few samples (−5 mm x and +1 mm y per step,
+up to 4 steps in the original) and ramp it out before the release so the hand still meets the
+dowel where it was taught. Direction, size and ramps are configurable and bounded.
 
 Core module: numpy and the safety limits only.
 """
@@ -23,19 +23,19 @@ class RecoveryConfig:
     """How the recovery shift is shaped.
 
     step_m: shift added per ramp-in step, base frame (x, y, z) in metres. The original lab code
-        used (−0.005, +0.001, 0) in its robot's base frame; the default, +2.5 mm x per step
-        (+10 mm in all, towards the fingertips: it brings the thumb to the sphere and moves the
-        index beyond its top, so the trapped sphere rolls back into the thumb), is the shift the
-        twin's recovery oracle found to rescue most index traps (BENCHMARKS.md, "Twin
-        outcomes": 10 mm rescued 21 of 32 from 7.0 s where 8 mm rescued 18). Measured on the
-        shipped template ("The recovery shift measured on the template"): from 7.0 s it
-        rescues 81 % of the would-be failures (8 mm 73 %, 12-16 mm 81-82 %); the larger
-        shifts spoil fewer would-be successes, which helps a blind shift more than the gate.
-        On the twin since 2026-12-24 (evening), from 7.0 s, blind: it rescues 56 of 80
-        would-be failures (46 of 57 index traps) and spoils 18 of 40 would-be successes;
-        +12, −2 / +14, 0 mm would lift the gated estimate by 2.5 points only, and the blind
-        shift's more (``benchmarks/recovery_shifts.py --seed 3703 --n 120 --gated``; the
-        afternoon's twin, seed 3701: 51 of 68, 27 of 52, 1-2.5 points).
+        used (−0.005, +0.001, 0) in its robot's base frame. The default, +10 mm x in one step
+        (towards the fingertips: it brings the thumb to the sphere and moves the index beyond
+        its top, so the trapped sphere rolls back into the thumb), is the size the twin's
+        recovery oracle found to rescue most index traps (BENCHMARKS.md, "Twin outcomes": 10 mm
+        rescued 21 of 32 from 7.0 s where 8 mm rescued 18), applied at once: the sooner the
+        index is relieved, the more traps roll into the thumb and the fewer freed spheres are
+        pushed out of the recess. The alternating experiment on the twin since 2026-12-24
+        (evening), the same draws with one step and with the 4 × 2.5 mm ramp that shipped
+        before: gated 198 against 177 of 250, blind 178 against 166 (seeds 611, 612; four fresh
+        seeds in BENCHMARKS.md, "The recovery shift in one step, adopted"). The lab's step
+        (5 mm per 0.1 s sample) asks the arm for 0.05 m/s on top of the trajectory; this one
+        for 0.1 m/s, and about 1 m/s² for one sample, inside the default limits (0.5 m/s,
+        3 m/s²); every trial's plan is checked with the shift before it moves.
     steps: number of ramp-in samples (the full shift is ``steps * step_m``).
     ramp_out_s: seconds over which the shift returns to zero, ending at the release sample.
     max_shift_m: bound on the norm of the full shift; a config beyond it is refused (default:
@@ -50,8 +50,8 @@ class RecoveryConfig:
         ``teachtool trials --recover-latest-s``.
     """
 
-    step_m: tuple[float, float, float] = (0.0025, 0.0, 0.0)
-    steps: int = 4
+    step_m: tuple[float, float, float] = (0.010, 0.0, 0.0)
+    steps: int = 1
     ramp_out_s: float = 0.4
     max_shift_m: float = DEFAULT_LIMITS.max_recovery_shift_m
     latest_decision_s: float | None = 9.0

@@ -63,11 +63,12 @@ def register(sub) -> None:
                    help="trajectory time (s) at which the blind control group's recovery starts")
     p.add_argument("--recover-step-mm", default=argparse.SUPPRESS, metavar="DX,DY[,DZ]",
                    type=numbers(ranges.RECOVER_STEP_MM, (2, 3), "DX,DY[,DZ]", "2,0"),
-                   help="recovery shift per ramp step in mm, base frame (default 2.5,0: "
-                        "+10 mm in x over 4 steps; BENCHMARKS.md, 'The recovery shift measured "
-                        "on the template')")
+                   help="recovery shift per ramp step in mm, base frame (default 10,0: "
+                        "+10 mm in x in one step; BENCHMARKS.md, 'The recovery shift in one "
+                        "step, adopted'; 2.5,0 with --recover-steps 4 is the ramp of before)")
     p.add_argument("--recover-steps", type=number(ranges.RECOVER_STEPS), default=argparse.SUPPRESS,
-                   help="ramp-in steps, samples (default 4)")
+                   help="ramp-in steps, samples (default 1: the whole shift at the sample after "
+                        "the decision)")
     p.add_argument("--recover-ramp-out-s", type=number(ranges.RECOVER_RAMP_OUT_S),
                    default=argparse.SUPPRESS, metavar="S",
                    help="seconds over which the recovery shift returns to zero, ending where "

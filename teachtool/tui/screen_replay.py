@@ -394,7 +394,7 @@ class ReplayScreen(TeachtoolScreen):
 
 
 def recovery_text(cfg) -> str:
-    """The recovery shift in a few words, its full length first: ``10 mm (4 × 2.5,0,0 mm, out
+    """The recovery shift in a few words, its full length first: ``10 mm (1 × 10,0,0 mm, out
     0.4 s)``, and ``, decided by 7.5 s`` when the latest failure decision that still recovers
     is not the default."""
     from teachtool.recovery import RecoveryConfig

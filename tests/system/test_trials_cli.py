@@ -118,8 +118,11 @@ def test_trials_refuses_bad_arguments(base_session, tmp_path, capsys):
     assert "object spec" in capsys.readouterr().err
     # a recovery shift beyond its bound, or not numbers, is refused before any trial runs
     assert main(["--sessions-dir", str(root), "trials", "s", "--n", "1", "--recover-step-mm",
-                 "10,0"]) == 2
+                 "10,0", "--recover-steps", "4"]) == 2
     assert "exceeds the bound" in capsys.readouterr().err
+    assert main(["--sessions-dir", str(root), "trials", "s", "--n", "1", "--recover-step-mm",
+                 "15,15"]) == 2  # one step (the default), each component in range: 21.2 mm
+    assert "recovery shift 21.2 mm exceeds the bound" in capsys.readouterr().err
     assert main(["--sessions-dir", str(root), "trials", "s", "--n", "1", "--recover-step-mm",
                  "a,b"]) == 2
     assert "DX,DY" in capsys.readouterr().err
@@ -354,7 +357,8 @@ def test_trials_refuses_a_recovery_beyond_the_limits_before_anything_moves(
         capsys.readouterr()
         rc = main(["--sessions-dir", str(root), "trials", "s", "--n", "3", "--workers", "1",
                    "--perturb-mm", "0", "--predict", str(tiny_model), mode,
-                   "--recover-step-mm", "0,0,2", "--rig-config", str(cfg)])
+                   "--recover-step-mm", "0,0,2", "--recover-steps", "4",
+                   "--rig-config", str(cfg)])
         err = capsys.readouterr().err
         assert rc == 2 and err.count("\n") == 1 and re.search(match, err), err
         assert calls == []

@@ -783,7 +783,7 @@ def test_replay_screen_refuses_a_recovery_whose_envelope_leaves_the_limits(tmp_p
             await pilot.press("m", "2")  # the tiny model: mode becomes recover
             await pilot.pause()
             assert scr.setup.mode == "recover"
-            scr.setup.recovery = RecoveryConfig(step_m=(0.0, 0.0, 0.002))  # no field for it
+            scr.setup.recovery = RecoveryConfig(step_m=(0.0, 0.0, 0.002), steps=4)  # no z field
             before = scr.runner
             await pilot.press("g")
             await wait_for(pilot, lambda: scr.runner is not before

@@ -67,7 +67,9 @@ REPLAY_CASES = [
     ({"rlate": "-1"}, "latest failure decision that still recovers: must be a finite number in "
                       "[0, 60] s (got -1)"),
     # each step in range, the whole shift beyond the safety limits' 20 mm
-    ({"rstep": "10,0"}, "recovery shift 40.0 mm exceeds the bound 20.0 mm (step 10,0,0 mm × 4)"),
+    ({"rstep": "10,0", "rsteps": "4"},
+     "recovery shift 40.0 mm exceeds the bound 20.0 mm (step 10,0,0 mm × 4)"),
+    ({"rstep": "15,15"}, "recovery shift 21.2 mm exceeds the bound 20.0 mm (step 15,15,0 mm × 1)"),
 ]
 
 
@@ -295,10 +297,10 @@ def test_replay_settings_take_the_recovery_shift_and_the_batch_records_it(tmp_pa
             assert scr.setup.recovery is None
             await fill(pilot, app, {"rlate": "7.5"})
             assert scr.setup.recovery.latest_decision_s == 7.5
-            assert scr.setup.recovery.steps == 4  # the rest the defaults
+            assert scr.setup.recovery.steps == 1  # the rest the defaults
             scr._refresh_setup()
             await pilot.pause()
-            assert "recovery 10 mm (4 × 2.5,0,0 mm, out 0.4 s, decided by 7.5 s)" in line()
+            assert "recovery 10 mm (1 × 10,0,0 mm, out 0.4 s, decided by 7.5 s)" in line()
 
     asyncio.run(run())
     from teachtool.recovery import RecoveryConfig

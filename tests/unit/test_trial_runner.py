@@ -63,7 +63,7 @@ def test_a_batch_within_the_limits_runs_and_releases_its_rig(session):
 ])
 def test_every_limit_is_checked_before_the_first_motion(session, limits, mode, match):
     runner, rig = runner_for(session, limits, model_path="m.pt" if mode != "open-loop" else None,
-                             recovery=RecoveryConfig(step_m=(0.0, 0.0, 0.002)))
+                             recovery=RecoveryConfig(step_m=(0.0, 0.0, 0.002), steps=4))
     specs = trial_specs(3, 0, 0.005, mode)
     with pytest.raises(SafetyLimitError) as err:
         runner.run(session, specs)
