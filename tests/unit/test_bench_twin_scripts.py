@@ -378,7 +378,7 @@ def test_recovery_shifts_pairs_blind_batches_with_the_open_loop_and_estimates_th
              3: gate(1, 7.0, "F3"), 4: gate(1, 8.2, "S1")}
     b10 = {k: {"label": lab} for k, lab in enumerate(["F4", "F4", "S1", "F3", "F3"])}
     b14 = {k: {"label": lab} for k, lab in enumerate(["S1", "S1", "S1", "S1", "F3"])}
-    a = argparse.Namespace(seed=1, steps=4)
+    a = argparse.Namespace(seed=1, steps=rs.DEFAULT_STEPS)  # the gate's own ramp: checked
     rs.report(ol, gated, {(10.0, 0.0, 0.0, None): b10, (14.0, 0.0, 0.0, None): b14}, 7.0, a)
     out = capsys.readouterr().out
     assert "5 draws paired; open loop S1 2, F1 2, F3 1" in out
@@ -393,7 +393,7 @@ def test_recovery_shifts_pairs_blind_batches_with_the_open_loop_and_estimates_th
     b10[3]["judge_reason"] = "never lifted: pushed out of the recess at 8.10 s by the thumb"
     b10[4]["judge_reason"] = "never lifted: pushed out of the recess at 9.35 s by the thumb"
     rs.report(ol, None, {(10.0, 0.0, 0.0, None): b10}, 7.0, argparse.Namespace(
-        seed=1, steps=4, why=True))
+        seed=1, steps=rs.DEFAULT_STEPS, why=True))
     out = capsys.readouterr().out
     assert "not rescued at +10, +0, +0: 2\n     2  never lifted: pushed out of the recess at T " \
            "by the thumb" in out
