@@ -155,6 +155,34 @@ def test_the_recovery_envelope_covers_every_decision(session):
     assert recovery_envelope(cfg, 1, 30, 10.0).shape == (0, 30, 3)
 
 
+def test_the_default_shift_on_the_shipped_template_fits_the_arms_limits():
+    """The default recovery (+10 mm in one 0.1 s sample) on the shipped template, every possible
+    decision sample, passes the default limits of a UR5; an arm configured just slower than the
+    step needs on top of the trajectory refuses it, by the envelope, not by the plan."""
+    from pathlib import Path
+
+    from teachtool.experiment import check_trial
+    from teachtool.replay import make_plan
+    from teachtool.session import Session
+
+    sample = Session.open(Path(__file__).resolve().parents[2] / "sessions" / "sample")
+    cfg = BatchConfig(plan_inputs=plan_inputs_from_session(sample), model_path="m.pt")
+    assert cfg.recovery.steps == 1 and cfg.recovery.full_shift_m.tolist() == [0.01, 0.0, 0.0]
+    for spec in trial_specs(6, 0, 0.005, "alternate-blind"):
+        plan = make_plan(cfg.plan_inputs, spec.perturbation)
+        check_trial(DEFAULT_LIMITS, cfg, spec, plan)
+    spec = next(s for s in trial_specs(3, 0, 0.005, "alternate-blind") if s.group == "blind")
+    plan = make_plan(cfg.plan_inputs, spec.perturbation)
+    v_plan = float(np.max(np.linalg.norm(np.diff(plan.poses[:, :3], axis=0), axis=1)
+                          / np.diff(plan.times_s)))
+    slow = SafetyLimits(max_speed_m_s=v_plan + 0.05)  # the plan fits, +0.1 m/s does not
+    with pytest.raises(SafetyLimitError, match=r"with the recovery shift decided at sample "
+                       r"\d+: max_speed_m_s limit"):
+        check_trial(slow, cfg, spec, plan)
+    open_loop = trial_specs(1, 0, 0.005, "open-loop")[0]
+    check_trial(slow, cfg, open_loop, make_plan(cfg.plan_inputs, open_loop.perturbation))
+
+
 def test_the_base_arm_checks_a_whole_move_before_its_first_command():
     """``safety.CheckedMoves`` (the twin's move_waypoints, and the fakes'): long segments eased
     in sub-steps, and a plan beyond a limit refused before the first ``servo``."""
