@@ -3,8 +3,8 @@
 # with the shipped model, under the lab's rule (G) and the threshold rule (T), each with the
 # ramp that was the default until 2026-12-24 (4 steps of 2.5 mm: +10 mm over 0.4 s; G4, T4)
 # and with the whole +10 mm in one step (G1, T1, the default since), then `teachtool report A
-# --compare B` of the pairs (paired by draw, split by A's first decision). Sessions are fresh copies of sessions/sample in $KEEP (default a
-# temporary folder, removed at the end).
+# --compare B` of the pairs (paired by draw, split by A's first decision). Sessions are fresh
+# copies of sessions/sample in $KEEP (default a temporary folder, removed at the end).
 #
 #   SEED=906 N=250 benchmarks/recovery_ramp.sh        # ~8 min on 2 cores
 #
