@@ -131,6 +131,40 @@ def test_paired_groups_counts_spoiled_and_rescued_trials(tmp_path, capsys):
     assert "(oracle gate − blind): +50.0 points; the gate adds +50.0 (100 % of it)" in out
 
 
+def test_compare_experiments_pairs_two_settings_group_by_group(tmp_path, capsys):
+    """Two runs of one alternating experiment (same draws), per group: successes under each,
+    the draws only one turned into a success, the exact McNemar p; pooled over the pairs; a
+    draw whose group differs is refused, and a baseline that differs is warned about."""
+    ce = _load("compare_experiments")
+    assert ce.mcnemar_one_sided(0, 0) == 1.0
+    assert ce.mcnemar_one_sided(3, 0) == pytest.approx(1 / 8)
+    assert ce.mcnemar_one_sided(1, 1) == pytest.approx(3 / 4)
+    groups = ["baseline", "intervention", "blind"] * 2
+    a = _session(tmp_path, "a", [(g, 20 + k, lab, False) for k, (g, lab) in
+                                 enumerate(zip(groups, ["S1", "S1", "S1", "F1", "S1", "F3"]))])
+    b = _session(tmp_path, "b", [(g, 20 + k, lab, False) for k, (g, lab) in
+                                 enumerate(zip(groups, ["S1", "F1", "F3", "F1", "S1", "S1"]))])
+    res = ce.compare(a, b)
+    assert res["baseline"] == [1, 1, 0, 0, 2]
+    assert res["intervention"] == [2, 1, 1, 0, 2]
+    assert res["blind"] == [1, 1, 1, 1, 2]
+    assert ce.main([str(a), str(b), str(a), str(b)]) == 0
+    out = capsys.readouterr().out
+    assert "pooled over 2 pairs" in out
+    assert ("  intervention    4 draws: A    4 S1, B    2 S1; only A 2, only B 0; exact McNemar "
+            "p (one-sided, A better) = 0.25") in out
+    assert ce.main([str(a)]) == 2 and "in pairs" in capsys.readouterr().err
+    c = _session(tmp_path, "c", [("blind", 20, "S1", False)])
+    with pytest.raises(SystemExit, match="draw 20: group 'baseline'.*'blind'"):
+        ce.compare(a, c)
+    d = _session(tmp_path, "d", [("baseline", 20, "F1", False)])
+    assert ce.main([str(a), str(d)]) == 0
+    assert "did not replay the same simulation" in capsys.readouterr().err
+    e = _session(tmp_path, "e", [("baseline", 99, "S1", False)])
+    with pytest.raises(SystemExit, match="share no draws"):
+        ce.compare(a, e)
+
+
 def test_paired_groups_refuses_sessions_without_shared_draws(tmp_path, capsys):
     pg = _load("paired_groups")
     a = _session(tmp_path, "a", [("baseline", 1, "S1", False)])
