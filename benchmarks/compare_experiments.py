@@ -19,21 +19,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-from math import comb
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from paired_groups import trials_by_draw  # noqa: E402 (after the path)
+from paired_groups import trials_by_draw  # noqa: E402 (after the path; it puts the repo on it)
+
+from teachtool.report_compare import mcnemar_one_sided  # noqa: E402 (report --compare's test)
 
 GROUPS = ("baseline", "intervention", "blind")
-
-
-def mcnemar_one_sided(only_a: int, only_b: int) -> float:
-    """Exact McNemar p that A is better: P(X >= only_a), X ~ Binomial(only_a + only_b, 1/2)."""
-    n = only_a + only_b
-    if n == 0:
-        return 1.0
-    return sum(comb(n, k) for k in range(only_a, n + 1)) / 2 ** n
 
 
 def compare(a_path, b_path) -> dict[str, list[int]]:
@@ -63,7 +56,7 @@ def compare(a_path, b_path) -> dict[str, list[int]]:
 def _line(name: str, r: list[int]) -> str:
     return (f"  {name:12s} {r[4]:4d} draws: A {r[0]:4d} S1, B {r[1]:4d} S1; only A {r[2]}, "
             f"only B {r[3]}; exact McNemar p (one-sided, A better) = "
-            f"{mcnemar_one_sided(r[2], r[3]):.2g}")
+            f"{mcnemar_one_sided(r[2], r[3]) or 1.0:.2g}")
 
 
 def main(argv=None) -> int:

@@ -136,9 +136,6 @@ def test_compare_experiments_pairs_two_settings_group_by_group(tmp_path, capsys)
     the draws only one turned into a success, the exact McNemar p; pooled over the pairs; a
     draw whose group differs is refused, and a baseline that differs is warned about."""
     ce = _load("compare_experiments")
-    assert ce.mcnemar_one_sided(0, 0) == 1.0
-    assert ce.mcnemar_one_sided(3, 0) == pytest.approx(1 / 8)
-    assert ce.mcnemar_one_sided(1, 1) == pytest.approx(3 / 4)
     groups = ["baseline", "intervention", "blind"] * 2
     a = _session(tmp_path, "a", [(g, 20 + k, lab, False) for k, (g, lab) in
                                  enumerate(zip(groups, ["S1", "S1", "S1", "F1", "S1", "F3"]))])
