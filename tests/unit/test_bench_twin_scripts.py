@@ -64,6 +64,9 @@ def test_skin_by_outcome_without_trials_names_the_folder(tmp_path, capsys):
     ("sweep_adaptation", ["--masses", "heavy"], "--masses"),
     ("calibrate_adaptation", ["--masses", "heavy"], "--masses"),
     ("outcome_contacts", ["--n", "0"], "--n 0"),
+    ("prefix_probe", ["S", "--times", "soon"], "--times"),
+    ("prefix_probe", ["S", "--times", "12"], "[2, 9] s"),
+    ("prefix_probe", ["S", "--probes", "gru,svm"], "unknown probe svm"),
 ])
 def test_bad_options_are_usage_errors(script, args, needle, capsys):
     mod = _load(script)
@@ -637,3 +640,29 @@ def test_recovery_shifts_resolves_a_relative_model_path_and_refuses_a_missing_on
     # the open-loop batch gets no model, the gated one the absolute path
     assert calls[0] == []
     assert calls[1][:2] == ["--predict", str((tmp_path / "models" / "x.pt").resolve())]
+
+
+def test_prefix_probe_prefixes_remove_the_baseline_and_hold_a_missing_reading():
+    pp = _load("prefix_probe")
+    skin = np.full((30, 32), 6500.0)
+    skin[:20, 3] = 6400.0       # channel 3 rests 100 counts lower for the baseline's 20 samples
+    skin[25:, 5] += 80.0        # a contact on channel 5 from sample 25
+    skin[26, 5] = np.nan        # one reading lost: held at its previous value
+    other = np.full((40, 32), 7000.0)
+    x = pp.prefixes([skin, other], 28)
+    assert x.shape == (2, 28, 32)
+    assert x[0, 0, 0] == 0.0 and x[1, 27, 31] == 0.0  # the resting level is removed per trial
+    assert x[0, 24, 3] == pytest.approx(100.0)          # the baseline is the first 20 samples'
+    assert x[0, 25, 5] == pytest.approx(80.0)
+    assert x[0, 26, 5] == pytest.approx(80.0)           # NaN held, not zero
+    assert np.isfinite(x).all()
+    # only the prefix is used: nothing after sample 28 enters
+    late = skin.copy()
+    late[28:, :] += 1000.0
+    assert np.array_equal(pp.prefixes([late, other], 28), x)
+
+
+def test_prefix_probe_names_a_missing_session(tmp_path, capsys):
+    pp = _load("prefix_probe")
+    assert pp.main([str(tmp_path / "nope"), "--probes", "cnn"]) == 2
+    assert "nope: no such session folder" in capsys.readouterr().err
