@@ -13,7 +13,8 @@
   model (``train_tiny_model``), scripted live hooks (``scripted_hooks``), legacy CSV rows.
 - A refusing disk (``FakeDisk``): writes fail with ENOSPC, EROFS or EACCES from the first byte or
   after a budget of bytes, the way a full, read-only or forbidden file system fails them.
-- Paths: ``REPO``, and ``REAL_DATA``, the real recordings in ``../shared/data/sensing_hand``.
+- Paths: ``REPO``, and ``REAL_DATA``, the real recordings in ``../shared/data/sensing_hand``;
+  ``load_bench(name)`` imports ``benchmarks/<name>.py`` as a module for its tests.
 """
 
 from __future__ import annotations
@@ -32,6 +33,17 @@ from teachtool.types import N_CHANNELS, PoseReading, Sample, SkinCounters, SkinF
 #: The repository, and the real recordings of the original rig beside it (may be absent).
 REPO = Path(__file__).resolve().parents[1]
 REAL_DATA = REPO.parent / "shared" / "data" / "sensing_hand"
+
+
+def load_bench(name: str):
+    """``benchmarks/<name>.py`` as a fresh module (benchmarks are scripts, not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"{name}_under_test",
+                                                  REPO / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 # =========================================================================== recorder rig

@@ -2,22 +2,14 @@
 a channel that rises before the cut-off for the successes only is found; labels unrelated to
 the skin stay near chance. Small synthetic data, fixed seeds (torch on CPU, a few seconds)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from fakes import load_bench
 
 pytest.importorskip("torch")
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
 
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"{name}_under_test", BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+_load = load_bench
 
 
 def _skins(rng, ok, rise_at, n=24, channels=8):

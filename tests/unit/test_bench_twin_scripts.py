@@ -2,20 +2,13 @@
 naming the option, and skin_by_outcome.py's table is computed from the trials it is given.
 No MuJoCo (nothing here runs a trial)."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
+from fakes import load_bench
 
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
-
-
-def _load(name):
-    spec = importlib.util.spec_from_file_location(f"{name}_under_test", BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+_load = load_bench
 
 
 def _trial(folder: Path, label: str, thumb_rise: float, at_sample: int, n: int = 90):
