@@ -659,3 +659,28 @@ def test_prefix_probe_names_a_missing_session(tmp_path, capsys):
     pp = _load("prefix_probe")
     assert pp.main([str(tmp_path / "nope"), "--probes", "cnn"]) == 2
     assert "nope: no such session folder" in capsys.readouterr().err
+
+
+def test_prefix_probe_counts_the_linear_probes_success_calls_by_outcome():
+    pp = _load("prefix_probe")
+    labels = ["S1"] * 30 + ["F1"] * 30 + ["F3"] * 20
+    ok = np.array([lab == "S1" for lab in labels])
+    folds = np.arange(len(ok)) % 5
+
+    def skins(rise_at):
+        rng = np.random.default_rng(0)
+        out = []
+        for lab in labels:
+            s = 6500.0 + rng.normal(0.0, 3.0, (40, 32))
+            if lab == "S1":
+                s[rise_at:, 4] += 50.0  # the successes rise on one channel
+            out.append(s)
+        return out
+
+    # the rise before the 3 s cut-off: every trial is called right
+    calls = pp.logistic_calls_by_label(skins(22), ok, labels, 3.0, folds)
+    assert calls == {"F1": {"n": 30, "called_success": 0}, "F3": {"n": 20, "called_success": 0},
+                     "S1": {"n": 30, "called_success": 30}}
+    # the same rise after it tells the probe nothing: the successes are not found
+    assert pp.logistic_calls_by_label(skins(35), ok, labels, 3.0, folds)["S1"][
+        "called_success"] < 15  # 7 of 30 measured
