@@ -221,6 +221,10 @@ def by_object_and_adaptation(rows: list[TrialRow]) -> dict:
     return out
 
 
+#: The experiment groups in which no recovery ever acts (``experiment.trial_specs``).
+UNSHIFTED_GROUPS = ("open-loop", "baseline")
+
+
 def outcome_by_perturbation(rows: list[TrialRow], n_sectors: int = 8,
                             r_edges_m=(0.0, 0.00167, 0.00333, 0.0051)) -> dict:
     """Success rate by perturbation direction sector (θ) and size ring (r) — the polar map.
@@ -246,6 +250,16 @@ def outcome_by_perturbation(rows: list[TrialRow], n_sectors: int = 8,
     for s in sectors + rings:
         s["success_rate"] = s["successes"] / s["n"] if s["n"] else None
     return {"sectors": sectors, "rings": rings, "grid_n_successes": grid}
+
+
+def outcome_by_perturbation_unshifted(rows: list[TrialRow]) -> dict | None:
+    """The polar map of the trials where no recovery acted (open loop, baseline), when the rows
+    also hold trials where one did (intervention, blind); None otherwise. The whole session's
+    map mixes the shifted trials in, and the direction a grasp fails in is an open-loop
+    property (paper, Figure 6C)."""
+    if not any(r.group not in UNSHIFTED_GROUPS for r in rows):
+        return None
+    return outcome_by_perturbation([r for r in rows if r.group in UNSHIFTED_GROUPS])
 
 
 def build_report(session) -> dict:
@@ -291,6 +305,7 @@ def build_report(session) -> dict:
         "earliest_failure_decisions": earliest_failure_decisions(rows),
         "failure_decisions_by_window": failure_decisions_by_window(rows),
         "outcome_by_perturbation": outcome_by_perturbation(rows),
+        "outcome_by_perturbation_nothing_acted": outcome_by_perturbation_unshifted(rows),
         "by_object_and_adaptation": by_object_and_adaptation(rows),
     }
 
@@ -422,13 +437,21 @@ def render_text(rep: dict) -> str:
         lines += failure_window_lines(fw) + [""]
     pol = rep["outcome_by_perturbation"]
     if any(s["n"] for s in pol["sectors"]):
-        lines.append("Success rate by perturbation direction θ (rows: r ring, mm)")
+        quiet = rep.get("outcome_by_perturbation_nothing_acted")
+        lines.append("Success rate by perturbation direction θ" + (", every group together"
+                                                                 if quiet else "")
+                     + " (rows: r ring, mm)")
         lines.append("  " + " " * 14 + "".join(f"{s['from_deg']:>+7.0f}°" for s in pol["sectors"]))
         for ring, row in zip(pol["rings"], pol["grid_n_successes"]):
             cells = "".join(f"{(100 * s / n):>7.0f}%" if n else "       ." for n, s in row)
             lines.append(f"  {ring['from_mm']:4.1f}-{ring['to_mm']:3.1f} mm  " + cells)
         cells = "".join(f"{_pct(s['success_rate']):>8}" for s in pol["sectors"])
         lines.append(f"  {'all':<14}" + cells)
+        if quiet and any(s["n"] for s in quiet["sectors"]):
+            cells = "".join(f"{_pct(s['success_rate']):>8}" for s in quiet["sectors"])
+            n = sum(s["n"] for s in quiet["sectors"])
+            lines.append(f"  {'unshifted':<14}" + cells
+                         + f"   (baseline and open-loop trials, no recovery acted; n {n})")
         lines.append("Outcomes by perturbation direction θ (counts by code)")
         for sct in pol["sectors"]:
             if sct["n"]:
@@ -500,7 +523,13 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         width = 2 * math.pi / len(secs)
         theta = [math.radians(s["from_deg"]) + width / 2 for s in secs]
         ax.bar(theta, [100 * (s["success_rate"] or 0) for s in secs], width=width * 0.9,
-               color="#5cb85c")
+               color="#5cb85c", label="every group")
+        quiet = rep.get("outcome_by_perturbation_nothing_acted")
+        if quiet and any(s["n"] for s in quiet["sectors"]):
+            ax.bar(theta, [100 * (s["success_rate"] or 0) for s in quiet["sectors"]],
+                   width=width * 0.6, fill=False, edgecolor="#333333", linewidth=1.2,
+                   label="unshifted (no recovery acted)")
+            ax.legend(loc="upper center", fontsize=7, bbox_to_anchor=(0.5, -0.1), ncol=2)
         ax.set_title("success rate (%) by perturbation direction")
         p = os.path.join(out_dir, "outcome_by_direction.png")
         fig.tight_layout()

@@ -132,7 +132,9 @@ def register(sub) -> None:
                                    "outcome × prediction split by baseline/intervention, success "
                                    "rates with a χ² test, decision times by prediction and "
                                    "outcome, recovery rate by decision time, and outcome against "
-                                   "perturbation direction and size.")
+                                   "perturbation direction and size (every group together and, "
+                                   "where a recovery acted on some trials, the unshifted "
+                                   "baseline and open-loop trials alone).")
     r.add_argument("session", metavar="SESSION", nargs="+",
                    help="one or more sessions, reported together (e.g. real and twin trials)")
     r.add_argument("--compare", metavar="OTHER", default=None,

@@ -176,23 +176,37 @@ def page_times(rep: dict, width: int = 76):
     return Group(head, histogram_text(dt["bins_s"], dt["counts"], height=8, width=width))
 
 
-def page_map(rep: dict, radius: int = 7):
-    """Success rate by perturbation direction and size: the disc and the sector table."""
+def page_map(rep: dict, radius: int = 7, width: int = 76):
+    """Success rate by perturbation direction and size: the disc and the sector table; with
+    recoveries in the session and ``width`` (characters) for it, a column of the unshifted
+    trials' success per sector."""
     pol = rep.get("outcome_by_perturbation") or {}
     secs = pol.get("sectors") or []
     if not any(s.get("n") for s in secs):
         return Text("No labelled trials yet.", style="dim")
     edges = [r["from_mm"] for r in pol["rings"]] + [pol["rings"][-1]["to_mm"]]
-    head = Text("Outcome against perturbation direction θ and size r (seen from above)\n",
-                style="bold")
+    # With recoveries in the session, the disc mixes every group; the direction a grasp fails
+    # in shows in the trials where nothing acted (report.outcome_by_perturbation_nothing_acted).
+    quiet = (rep.get("outcome_by_perturbation_nothing_acted") or {}).get("sectors") or []
+    mixed = any(q.get("n") for q in quiet)
+    quiet = quiet if mixed and width >= 96 else []  # beside the disc: 80 columns have no room
+    head = Text("Outcome against perturbation direction θ and size r (seen from above)"
+                + ((", every group together; unshifted: the baseline and open-loop trials, "
+                    "where no recovery acted" if quiet else
+                    ", every group together (`teachtool report` maps the unshifted trials too)")
+                   if mixed else "") + "\n", style="bold")
     disc = polar_map_text(pol["grid_n_successes"], edges, radius_chars=radius)
     t = Table(pad_edge=False, box=None)
     t.add_column("θ sector", justify="right")
     t.add_column("n", justify="right")
     t.add_column("success", justify="right")
-    for s in secs:
-        t.add_row(f"{s['from_deg']:+.0f}…{s['to_deg']:+.0f}°", str(s["n"]),
-                  _pct(s["success_rate"]))
+    if quiet:
+        t.add_column("unshifted (n)", justify="right")
+    for k, s in enumerate(secs):
+        row = [f"{s['from_deg']:+.0f}…{s['to_deg']:+.0f}°", str(s["n"]), _pct(s["success_rate"])]
+        if quiet:
+            row.append(f"{_pct(quiet[k]['success_rate'])} ({quiet[k]['n']})")
+        t.add_row(*row)
     rings = Table(pad_edge=False, box=None)
     rings.add_column("r ring", justify="right")
     rings.add_column("n", justify="right")
@@ -298,7 +312,7 @@ class ResultsScreen(TeachtoolScreen):
             radius = max(5, min(12, ((self.size.height or 24) - 9) // 2))
             body.update({"outcome": page_outcome, "rates": page_rates,
                          "times": lambda r: page_times(r, w),
-                         "map": lambda r: page_map(r, radius)}[self.page](rep))
+                         "map": lambda r: page_map(r, radius, w)}[self.page](rep))
 
     def action_page(self, pid: str) -> None:
         self.page = pid

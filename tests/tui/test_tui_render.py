@@ -76,6 +76,35 @@ def test_polar_map_colours_the_right_sector():
         assert row > 6 and col >= 12, (row, col, lines[row])
 
 
+def test_map_page_shows_the_unshifted_trials_where_the_screen_has_room():
+    from rich.console import Console
+
+    from teachtool.report import (TrialRow, outcome_by_perturbation,
+                                  outcome_by_perturbation_unshifted)
+    from teachtool.tui.screen_results import page_map
+
+    rows = [TrialRow(k, "S1" if k % 4 else "F1", "baseline", -1, None, False, 0.003,
+                     -3.0 + 0.3 * k) for k in range(20)]
+    rows += [TrialRow(20 + k, "S1", "intervention", 1, 7.0, True, 0.003, 0.5) for k in range(10)]
+
+    def shown(rep, width):
+        con = Console(width=width + 2, color_system=None, record=True)
+        con.print(page_map(rep, 7, width))
+        return " ".join(con.export_text().split())  # the title wraps
+
+    rep = {"outcome_by_perturbation": outcome_by_perturbation(rows),
+           "outcome_by_perturbation_nothing_acted": outcome_by_perturbation_unshifted(rows)}
+    wide = shown(rep, 116)
+    assert "every group together; unshifted: the baseline and open-loop trials" in wide
+    assert "unshifted (n)" in wide and "+y (θ 90°)" in wide
+    narrow = shown(rep, 76)  # 80 columns: no room beside the disc, the title says where it is
+    assert "unshifted (n)" not in narrow and "+y (θ 90°)" in narrow
+    assert "`teachtool report` maps the unshifted trials too" in narrow
+    only = {"outcome_by_perturbation": outcome_by_perturbation(rows[:20]),
+            "outcome_by_perturbation_nothing_acted": None}
+    assert "every group together" not in shown(only, 116)
+
+
 def test_trial_row_and_judge():
     meta = {"index": 3, "mode": "intervention", "status": "done",
             "perturbation": {"r_m": 0.0021, "theta_rad": math.pi / 4},

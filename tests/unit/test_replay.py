@@ -16,6 +16,7 @@ from teachtool.live import LiveHook
 from teachtool.recovery import RecoveryConfig, recovery_profile
 from teachtool.replay import ReplayPlan, StopRequested, run_trial
 from teachtool.report import (TrialRow, failure_window_lines, outcome_by_perturbation,
+                              outcome_by_perturbation_unshifted,
                               outcome_by_prediction, recovery_by_decision_time, render_text,
                               success_rates)
 
@@ -210,6 +211,30 @@ def test_report_statistics_match_hand_counts():
     # The experiment groups are "groups" (an "arm" here is the robot).
     assert "Success rate by group" in text and "  group        prediction" in text
     assert not re.search(r"\barms?\b", text)
+
+
+def test_the_direction_map_of_the_unshifted_trials_leaves_out_the_recovered_ones():
+    rows = _rows()  # baseline spread over θ, the intervention all at θ 0.5 rad
+    quiet = outcome_by_perturbation_unshifted(rows)
+    assert sum(s["n"] for s in quiet["sectors"]) == 10  # the baseline's 10 only
+    assert sum(s["successes"] for s in quiet["sectors"]) == 2
+    k = int((0.5 + np.pi) / (2 * np.pi) * 8)  # the sector where the shifted ones sit
+    assert outcome_by_perturbation(rows)["sectors"][k]["n"] == quiet["sectors"][k]["n"] + 10
+    base = {"session": "x", "trials": 20, "labelled": 20,
+            "outcome_by_prediction": outcome_by_prediction(rows),
+            "success_rates": success_rates(rows), "prediction_accuracy": {},
+            "decision_times": {"counts": {}}, "recovery_by_decision_time": [],
+            "outcome_by_perturbation": outcome_by_perturbation(rows)}
+    text = render_text({**base, "outcome_by_perturbation_nothing_acted": quiet})
+    assert "perturbation direction θ, every group together" in text
+    line = next(x for x in text.splitlines() if x.strip().startswith("unshifted"))
+    assert "(baseline and open-loop trials, no recovery acted; n 10)" in line
+    # a session where nothing ever acted has one map, as before
+    only = [r for r in rows if r.group == "baseline"]
+    assert outcome_by_perturbation_unshifted(only) is None
+    text = render_text({**base, "outcome_by_perturbation": outcome_by_perturbation(only),
+                        "outcome_by_perturbation_nothing_acted": None})
+    assert "every group together" not in text and "unshifted" not in text
 
 
 def test_failure_decisions_before_and_after_the_papers_8_1_s_against_hand_counts():
