@@ -42,6 +42,13 @@ swings). A turn is applied in the world frame, W = Rz(yaw)·Ry(pitch)·Rx_tool(r
 R' = W·R, p' = c + W·(p − c), c the pivot. The start, carry, release and end keypoints are not
 turned: the hand turns on the way to the approach and back during the carry.)
 
+A scoop (issue 15: can the fingers, once down, drag a small sphere into the thumb?):
+  nice -n 10 python benchmarks/calibrate_adaptation.py --band --objects sphere:40:11.5 \
+      --dx-mm=-4,0,4,8,12,16,20 --dz-mm=-12,-6,0,6 --drag-mm=-12,-6,0,6,12
+(``--drag-mm``: the thumb-contact and lift keypoints (3, 4) shifted in x on top of the grasp's
+dx, the approach and finger contacts (1, 2) not: negative drags the hand back toward the thumb
+after the fingers land. A "drag mm" column appears when one is non-zero.)
+
 Skin model off (outcomes do not depend on it), as in ``tune_twin.py``.
 """
 
@@ -132,11 +139,13 @@ def _trial(job):
     spec, dx_mm, ts, dz_mm = job[:4]
     pitch, roll, yaw, pivot = job[4] if len(job) > 4 else NO_TURN
     dy_mm = job[5] if len(job) > 5 else 0.0
+    drag_mm = job[6] if len(job) > 6 else 0.0
     st = _load()
     obj, taught = ObjectSpec.parse(spec), ObjectSpec.parse(st["taught"])
     kp = st["R0"].copy()
     kp[1:5, 0] += dx_mm / 1000.0
     kp[1:5, 1] += dy_mm / 1000.0
+    kp[3:5, 0] += drag_mm / 1000.0  # the thumb contact and the lift, apart from the fingers'
     kp[1:5, 2] += rest_centre_z(obj) - rest_centre_z(taught) + dz_mm / 1000.0
     if (pitch, roll, yaw) != (0.0, 0.0, 0.0):
         centre = None if pivot == "wrist" else (0.0, 0.0, rest_centre_z(obj))
@@ -144,7 +153,7 @@ def _trial(job):
     plan = make_plan({"template": st["tpl"], "t_s": st["t_s"], "keypoint_poses": kp.tolist(),
                       "rate_hz": 10.0, "taper_s": 1.0}, ts.perturbation)
     label = run_trial(_rig(spec), plan, seed=ts.seed).meta.get("label")
-    return spec, dx_mm, dz_mm, (pitch, roll, yaw, pivot, dy_mm), label
+    return spec, dx_mm, dz_mm, (pitch, roll, yaw, pivot, dy_mm, drag_mm), label
 
 
 def _floats(text: str) -> list[float]:
@@ -162,9 +171,11 @@ def _turns(a) -> list[tuple]:
             for r in _floats(a.roll_deg):
                 for y in _floats(a.yaw_deg):
                     for dy in _floats(a.dy_mm):
-                        t = (p, r, y, pivot if (p, r, y) != (0.0, 0.0, 0.0) else "-", dy)
-                        if t not in out:
-                            out.append(t)
+                        for drag in _floats(a.drag_mm):
+                            t = (p, r, y, pivot if (p, r, y) != (0.0, 0.0, 0.0) else "-", dy,
+                                 drag)
+                            if t not in out:
+                                out.append(t)
     return out
 
 
@@ -203,8 +214,8 @@ def band(a) -> int:
     objs, turns = _objects(a), _turns(a)
     specs = ([TrialSpec(0, 0, Perturbation(), "open-loop")] if a.band
              else trial_specs(a.n, a.seed, 0.005, "open-loop"))
-    jobs = [(o, dx, s, dz, t[:4], t[4]) for o in objs for t in turns for dz in dzs for dx in dxs
-            for s in specs]
+    jobs = [(o, dx, s, dz, t[:4], t[4], t[5]) for o in objs for t in turns for dz in dzs
+            for dx in dxs for s in specs]
     t0 = time.perf_counter()
     with mp.get_context("fork").Pool(a.workers) as pool:
         res = pool.map(_trial, jobs, chunksize=2)
@@ -214,9 +225,10 @@ def band(a) -> int:
     print(f"{time.strftime('%Y-%m-%d %H:%M')}, {machine()}; {how}; {len(jobs)} trials in "
           f"{wall:.0f} s wall, {a.workers} worker(s)")
     print()
-    turned = len(turns) > 1 or turns[0] != (0.0, 0.0, 0.0, "-", 0.0)
-    head = ("| object | pivot | pitch° | roll° | yaw° | dy mm | dz mm | " if turned
-            else "| object | dz mm | ")
+    turned = len(turns) > 1 or turns[0] != (0.0, 0.0, 0.0, "-", 0.0, 0.0)
+    dragged = any(t[5] != 0.0 for t in turns)  # a column only then: older tables stay as they were
+    head = ("| object | pivot | pitch° | roll° | yaw° | dy mm | "
+            + ("drag mm | " if dragged else "") + "dz mm | " if turned else "| object | dz mm | ")
     print(head + " | ".join(f"dx {dx:+g}" for dx in dxs) + " |")
     print("|" + " --- |" * (head.count("|") - 1 + len(dxs)))
     best = (-1, None, None)
@@ -232,14 +244,16 @@ def band(a) -> int:
                         best = (k, (o, t, dz, dx), labs)
                     cells.append(labs[0] if a.band else f"{k}/{len(labs)}")
                 lead = (f"| {o} | {t[3]} | {t[0]:+g} | {t[1]:+g} | {t[2]:+g} | {t[4]:+g} | "
-                        f"{dz:+g} | " if turned else f"| {o} | {dz:+g} | ")
+                        + (f"{t[5]:+g} | " if dragged else "") + f"{dz:+g} | "
+                        if turned else f"| {o} | {dz:+g} | ")
                 print(lead + " | ".join(cells) + " |")
     if not a.band and best[1] is not None:
         k, (o, t, dz, dx), labs = best
         counts = ", ".join(f"{c} {labs.count(c)}" for c in sorted(set(labs)))
         print()
         print(f"best cell: {o}, pivot {t[3]}, pitch {t[0]:+g}°, roll {t[1]:+g}°, yaw {t[2]:+g}°, "
-              f"dy {t[4]:+g} mm, dz {dz:+g} mm, dx {dx:+g} mm: {k}/{len(labs)} S1 ({counts})")
+              f"dy {t[4]:+g} mm, " + (f"drag {t[5]:+g} mm, " if dragged else "")
+              + f"dz {dz:+g} mm, dx {dx:+g} mm: {k}/{len(labs)} S1 ({counts})")
     return 0
 
 
@@ -276,12 +290,16 @@ def main(argv=None) -> int:
     ap.add_argument("--dy-mm", default="0",
                     help="with --band / --cells: sideways wrist shifts (base y), mm; "
                          "negative puts the object nearer the index")
+    ap.add_argument("--drag-mm", default="0",
+                    help="with --band / --cells: x shifts of the thumb-contact and lift "
+                         "keypoints (3, 4) on top of the grasp's, mm; negative drags the "
+                         "hand back toward the thumb after the fingers land (a scoop)")
     ap.add_argument("--pivot", default="wrist",
                     help="wrist, object or both (wrist,object): the point the turn is about")
     a = ap.parse_args(argv)
     if a.band or a.cells:
         return band(a)
-    if a.objects or _turns(a) != [(0.0, 0.0, 0.0, "-", 0.0)]:
+    if a.objects or _turns(a) != [(0.0, 0.0, 0.0, "-", 0.0, 0.0)]:
         raise SystemExit("--objects and turns are for --band (or --cells)")
     sizes = [float(v) for v in a.sizes.split(",")]
     dxs = [float(v) for v in a.dx_mm.split(",")]

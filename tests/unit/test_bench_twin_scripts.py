@@ -684,3 +684,36 @@ def test_prefix_probe_counts_the_linear_probes_success_calls_by_outcome():
     # the same rise after it tells the probe nothing: the successes are not found
     assert pp.logistic_calls_by_label(skins(35), ok, labels, 3.0, folds)["S1"][
         "called_success"] < 15  # 7 of 30 measured
+
+
+def test_calibration_drag_moves_the_thumb_contact_and_lift_apart_from_the_fingers(monkeypatch):
+    """--drag-mm shifts keypoints 3 and 4 (thumb contact, lift) in x on top of the grasp's dx;
+    keypoints 1 and 2 (approach, finger contacts) get the dx alone; nothing else moves."""
+    import argparse
+
+    import teachtool.replay as replay
+    from teachtool.experiment import TrialSpec
+    from teachtool.types import Perturbation
+
+    cal = _load("calibrate_adaptation")
+    seen = {}
+
+    def fake_plan(d, pert):
+        seen["kp"] = np.asarray(d["keypoint_poses"])
+        return "plan"
+
+    class Done:
+        meta = {"label": "S1"}
+
+    monkeypatch.setattr(replay, "make_plan", fake_plan)
+    monkeypatch.setattr(replay, "run_trial", lambda rig, plan, seed: Done())
+    monkeypatch.setattr(cal, "_rig", lambda spec: None)
+    spec = TrialSpec(0, 0, Perturbation(), "open-loop")
+    out = cal._trial(("sphere:60:34", 4.0, spec, 0.0, cal.NO_TURN, 0.0, -6.0))
+    assert out[3] == (0.0, 0.0, 0.0, "wrist", 0.0, -6.0) and out[4] == "S1"
+    d = (seen["kp"] - cal._load()["R0"]) * 1000.0  # mm
+    assert d[1:3, 0] == pytest.approx([4.0, 4.0]) and d[3:5, 0] == pytest.approx([-2.0, -2.0])
+    assert np.abs(d[[0, 5, 6, 7]]).max() == 0.0 and np.abs(d[1:5, 1:]).max() < 1e-9
+    a = argparse.Namespace(pivot="wrist", pitch_deg="0", roll_deg="0", yaw_deg="0", dy_mm="0",
+                           drag_mm="-6,0")
+    assert cal._turns(a) == [(0.0, 0.0, 0.0, "-", 0.0, -6.0), (0.0, 0.0, 0.0, "-", 0.0, 0.0)]
