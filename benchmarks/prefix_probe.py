@@ -54,7 +54,9 @@ INPUT_CLIP = 10.0
 
 
 def prefixes(skins: list[np.ndarray], n: int) -> np.ndarray:
-    """(trials, n, 32): the first n samples of each trial, baseline removed (NaN rows held)."""
+    """(trials, n, 32): the first n samples of each trial, baseline removed (NaN rows held):
+    what the eval's "accuracy at n / 10 Hz" reads. (``info_probe.py``'s features also take
+    sample n itself, one more.)"""
     out = np.empty((len(skins), n, skins[0].shape[1]))
     for i, s in enumerate(skins):
         x = np.array(s[:n], dtype=float)
@@ -66,6 +68,7 @@ def prefixes(skins: list[np.ndarray], n: int) -> np.ndarray:
 
 
 def _net(kind: str, channels: int):
+    import torch
     import torch.nn as nn
 
     class GRUProbe(nn.Module):
@@ -88,9 +91,8 @@ def _net(kind: str, channels: int):
             self.out = nn.Linear(64, 1)
 
         def forward(self, x):
-            h = self.conv(x.transpose(1, 2))
-            z = self.drop(nn.functional.relu(
-                __import__("torch").cat([h.mean(dim=2), h.amax(dim=2)], dim=1)))
+            h = self.conv(x.transpose(1, 2))  # (batch, 32, time/4), after a ReLU
+            z = self.drop(torch.cat([h.mean(dim=2), h.amax(dim=2)], dim=1))
             return self.out(z).squeeze(-1)
 
     return {"gru": GRUProbe, "cnn": CNNProbe}[kind]()
