@@ -305,7 +305,7 @@ def build_report(session) -> dict:
         "earliest_failure_decisions": earliest_failure_decisions(rows),
         "failure_decisions_by_window": failure_decisions_by_window(rows),
         "outcome_by_perturbation": outcome_by_perturbation(rows),
-        "outcome_by_perturbation_nothing_acted": outcome_by_perturbation_unshifted(rows),
+        "outcome_by_perturbation_unshifted": outcome_by_perturbation_unshifted(rows),
         "by_object_and_adaptation": by_object_and_adaptation(rows),
     }
 
@@ -437,7 +437,7 @@ def render_text(rep: dict) -> str:
         lines += failure_window_lines(fw) + [""]
     pol = rep["outcome_by_perturbation"]
     if any(s["n"] for s in pol["sectors"]):
-        quiet = rep.get("outcome_by_perturbation_nothing_acted")
+        quiet = rep.get("outcome_by_perturbation_unshifted")
         lines.append("Success rate by perturbation direction θ" + (", every group together"
                                                                  if quiet else "")
                      + " (rows: r ring, mm)")
@@ -524,7 +524,7 @@ def write_plots(rep: dict, out_dir) -> list[str]:
         theta = [math.radians(s["from_deg"]) + width / 2 for s in secs]
         ax.bar(theta, [100 * (s["success_rate"] or 0) for s in secs], width=width * 0.9,
                color="#5cb85c", label="every group")
-        quiet = rep.get("outcome_by_perturbation_nothing_acted")
+        quiet = rep.get("outcome_by_perturbation_unshifted")
         if quiet and any(s["n"] for s in quiet["sectors"]):
             ax.bar(theta, [100 * (s["success_rate"] or 0) for s in quiet["sectors"]],
                    width=width * 0.6, fill=False, edgecolor="#333333", linewidth=1.2,

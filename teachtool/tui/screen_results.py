@@ -186,8 +186,8 @@ def page_map(rep: dict, radius: int = 7, width: int = 76):
         return Text("No labelled trials yet.", style="dim")
     edges = [r["from_mm"] for r in pol["rings"]] + [pol["rings"][-1]["to_mm"]]
     # With recoveries in the session, the disc mixes every group; the direction a grasp fails
-    # in shows in the trials where nothing acted (report.outcome_by_perturbation_nothing_acted).
-    quiet = (rep.get("outcome_by_perturbation_nothing_acted") or {}).get("sectors") or []
+    # in shows in the trials where nothing acted (report.outcome_by_perturbation_unshifted).
+    quiet = (rep.get("outcome_by_perturbation_unshifted") or {}).get("sectors") or []
     mixed = any(q.get("n") for q in quiet)
     quiet = quiet if mixed and width >= 96 else []  # beside the disc: 80 columns have no room
     head = Text("Outcome against perturbation direction θ and size r (seen from above)"

@@ -93,7 +93,7 @@ def test_map_page_shows_the_unshifted_trials_where_the_screen_has_room():
         return " ".join(con.export_text().split())  # the title wraps
 
     rep = {"outcome_by_perturbation": outcome_by_perturbation(rows),
-           "outcome_by_perturbation_nothing_acted": outcome_by_perturbation_unshifted(rows)}
+           "outcome_by_perturbation_unshifted": outcome_by_perturbation_unshifted(rows)}
     wide = shown(rep, 116)
     assert "every group together; unshifted: the baseline and open-loop trials" in wide
     assert "unshifted (n)" in wide and "+y (θ 90°)" in wide
@@ -101,7 +101,7 @@ def test_map_page_shows_the_unshifted_trials_where_the_screen_has_room():
     assert "unshifted (n)" not in narrow and "+y (θ 90°)" in narrow
     assert "`teachtool report` maps the unshifted trials too" in narrow
     only = {"outcome_by_perturbation": outcome_by_perturbation(rows[:20]),
-            "outcome_by_perturbation_nothing_acted": None}
+            "outcome_by_perturbation_unshifted": None}
     assert "every group together" not in shown(only, 116)
 
 

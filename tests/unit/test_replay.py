@@ -225,7 +225,7 @@ def test_the_direction_map_of_the_unshifted_trials_leaves_out_the_recovered_ones
             "success_rates": success_rates(rows), "prediction_accuracy": {},
             "decision_times": {"counts": {}}, "recovery_by_decision_time": [],
             "outcome_by_perturbation": outcome_by_perturbation(rows)}
-    text = render_text({**base, "outcome_by_perturbation_nothing_acted": quiet})
+    text = render_text({**base, "outcome_by_perturbation_unshifted": quiet})
     assert "perturbation direction θ, every group together" in text
     line = next(x for x in text.splitlines() if x.strip().startswith("unshifted"))
     assert "(baseline and open-loop trials, no recovery acted; n 10)" in line
@@ -233,7 +233,7 @@ def test_the_direction_map_of_the_unshifted_trials_leaves_out_the_recovered_ones
     only = [r for r in rows if r.group == "baseline"]
     assert outcome_by_perturbation_unshifted(only) is None
     text = render_text({**base, "outcome_by_perturbation": outcome_by_perturbation(only),
-                        "outcome_by_perturbation_nothing_acted": None})
+                        "outcome_by_perturbation_unshifted": None})
     assert "every group together" not in text and "unshifted" not in text
 
 
