@@ -130,10 +130,9 @@ def cv_network(X: np.ndarray, y: np.ndarray, kind: str, folds: np.ndarray, epoch
 
 
 def cv_predictor(skins: list[np.ndarray], labels: list[str], ok: np.ndarray, t_s: float,
-                 folds: np.ndarray, seed: int, clips_s: tuple[float, float] | None = None
-                 ) -> float:
+                 folds: np.ndarray, seed: int, as_shipped: bool = False) -> float:
     """5-fold CV accuracy at ``t_s`` of the shipped predictor trained on clips of exactly
-    ``t_s`` (or of ``clips_s`` = (shortest, longest) s, e.g. the shipped 5-15 s)."""
+    ``t_s`` (``as_shipped``: on the shipped clip lengths, ``TrainConfig``'s 5-15 s)."""
     import dataclasses
 
     import torch
@@ -146,8 +145,9 @@ def cv_predictor(skins: list[np.ndarray], labels: list[str], ok: np.ndarray, t_s
     torch.set_num_threads(1)  # train's own default on a shared 2-core machine
     seqs = [LabelledSequence(skin=np.asarray(s, dtype=float), t_s=np.arange(len(s)) / 10.0,
                              label=lab) for s, lab in zip(skins, labels)]
-    lo, hi = clips_s or (t_s, t_s)
-    cfg = dataclasses.replace(TrainConfig(), clip_min_s=lo, clip_max_s=hi, held_out=0.0)
+    cfg = dataclasses.replace(TrainConfig(), held_out=0.0)
+    if not as_shipped:
+        cfg = dataclasses.replace(cfg, clip_min_s=t_s, clip_max_s=t_s)
     right = 0
     for f in np.unique(folds):
         train = [q for q, g in zip(seqs, folds) if g != f]
@@ -181,7 +181,9 @@ def main(argv=None) -> int:
     ap.add_argument("--times", default="6,7,8", help="prefix lengths, s of trajectory time")
     ap.add_argument("--probes", default="gru,cnn,lstm",
                     help="which networks: gru, cnn, lstm, shipped")
-    ap.add_argument("--epochs", type=int, default=40)
+    ap.add_argument("--epochs", type=int, default=40,
+                    help="passes over the training folds for gru and cnn (lstm and shipped "
+                         "train as TrainConfig says, 4 epochs of the 80x augmented set)")
     ap.add_argument("--seed", type=int, default=0, help="fold assignment and network seeds")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -218,11 +220,7 @@ def main(argv=None) -> int:
         for k in kinds:
             t0 = time.monotonic()
             if k in ("lstm", "shipped"):
-                from teachtool.predict.config import TrainConfig
-
-                shipped = (TrainConfig().clip_min_s, TrainConfig().clip_max_s)
-                row[k] = cv_predictor(skins, labels, ok, t, folds, a.seed,
-                                      shipped if k == "shipped" else None)
+                row[k] = cv_predictor(skins, labels, ok, t, folds, a.seed, k == "shipped")
             else:
                 row[k] = cv_network(X, ok.astype(float), k, folds, a.epochs, a.seed)
             print(f"  {t:g} s {k}: {row[k]:.3f} ({time.monotonic() - t0:.0f} s)", file=sys.stderr)

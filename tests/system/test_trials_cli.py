@@ -170,6 +170,9 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
     rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json", "--plot",
                             str(tmp_path / "plots")])
     assert rep["plots"] and all((tmp_path / "plots").exists() for _ in rep["plots"])
+    # the intervention trial is in the whole map, not in the unshifted one (the rest are)
+    unshifted = sum(x["n"] for x in rep["outcome_by_perturbation_unshifted"]["sectors"])
+    assert unshifted == sum(x["n"] for x in rep["outcome_by_perturbation"]["sectors"]) - 1
 
 
 def test_a_closed_pipe_is_not_a_traceback(tmp_path):
