@@ -10,8 +10,9 @@ tests use (+10 mm x ramped in from 7.0 s), and prints one row per seed:
 
 What the tests need: an unperturbed S1 (seed 1, and a second one), an unperturbed F1 that the
 recovery turns into S1 (the trap), an unperturbed S1 that the recovery spoils (F3), and one
-seed per label at some shift. Run from the repository root (or with PYTHONPATH set to a
-worktree, to pin a twin variant before it lands):
+seed per label at some shift (or with the recovery shift: since 2026-12-25 the only F2 among
+seeds 0-39 is seed 14's, in the "+10 mm @ 7 s" column). Run from the repository root (or with
+PYTHONPATH set to a worktree, to pin a twin variant before it lands):
 
     python benchmarks/repin_twin_tests.py --n 40 --workers 2      # ~30 s on 2 cores
 """

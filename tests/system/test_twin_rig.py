@@ -300,19 +300,26 @@ def _first_run(mask, n):
     return None
 
 
-@pytest.mark.parametrize("seed,shift_mm,code", [
-    (1, (0, 0), "S1"), (2, (0, 0), "S1"),
-    (4, (0, 0), "F1"), (0, (-3, 0), "F1"),
-    (1, (2, 4), "F3"),
-    (3, (-3, 0), "F4"), (0, (-5, 0), "F4"),
-    (19, (0, 0), "F2"),
+# The recovery tests' shift (+10 mm x from 7.0 s), for the one case that needs it.
+_RECOVER = (0.010, 0.0, 7.0)
+
+
+@pytest.mark.parametrize("seed,shift_mm,recovery,code", [
+    (1, (0, 0), None, "S1"), (2, (0, 0), None, "S1"),
+    (4, (0, 0), None, "F1"), (0, (-3, 0), None, "F1"),
+    (1, (2, 4), None, "F3"),
+    (3, (-3, 0), None, "F4"), (0, (-5, 0), None, "F4"),
+    # Since the grasp is taught 3 mm along +y (2026-12-25) no trial seed of 0-39 drops the
+    # sphere at the repin script's shifts; seed 14 does with the recovery shift (its "+10 mm @
+    # 7 s" column): lifted, then lost before the dowel, which is all F2 asks.
+    (14, (0, 0), _RECOVER, "F2"),
 ])
-def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, code):
+def test_real_twin_trials_meet_their_label_definitions(rig, seed, shift_mm, recovery, code):
     """Real twin trials, one or two fixed seeds per mode: the judge's label, and the definition
     of that label checked directly on the physical log (judge.py's module docstring)."""
     from teachtool.rig.twin import judge as J
 
-    got, reason, det = _replay(rig, seed, (shift_mm[0] / 1000, shift_mm[1] / 1000))
+    got, reason, det = _replay(rig, seed, (shift_mm[0] / 1000, shift_mm[1] / 1000), recovery)
     assert got == code, reason
     log = rig.sim.trial_log()
     col = {p: i for i, p in enumerate(PARTNERS)}

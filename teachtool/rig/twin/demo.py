@@ -26,10 +26,10 @@ comes down until it is ejected, at ~8-9 s, with no stable thumb contact (F1). A 
 the wrist towards +x before ~8 s moves the index beyond the top and the thumb up to the sphere,
 and rescues most traps; the same shift spoils many successes (the sphere already rolling into the
 thumb is pushed on, out of the pinch). The nominal wrist x offset (-124.25 mm from the object
-centre) is on the trap side of the boundary along x, and 2 mm along +y puts the grasp in a narrow
-S1 strip with index traps on both sides in y, so the paper's perturbation gives ~33 %
-successes and ~50 % index traps, and the unperturbed replay ~35 % successes (the hand's posture
-and stiffness vary per trial; BENCHMARKS.md, "The twin since 2026-12-24 (evening)"); further
+centre) is on the trap side of the boundary along x, and 3 mm along +y puts the grasp in a narrow
+S1 strip with index traps on both sides in y, so the paper's perturbation gives ~32 %
+successes and ~50 % index traps, and the unperturbed replay ~46 % successes (the hand's posture
+and stiffness vary per trial; BENCHMARKS.md, "The grasp taught 1 mm further along +y"); further
 back the sphere is pressed into the recess and never leaves it (F4), further forward the thumb
 pushes it out of the recess (F3).
 
@@ -68,12 +68,16 @@ class DemoPlan:
     lowers it to ~33 %, the gated recovery still succeeds ~76 % of the time, and the unperturbed
     replay still succeeds a little more often than the perturbed one, by about one standard
     error (0.5 mm back did not; BENCHMARKS.md, "The twin since 2026-12-24 (evening)").
+    Since 2026-12-25 it is taught 3 mm along +y, 1 mm further (every keypoint alike): nearer the
+    middle of the strip, the unperturbed replay succeeds ~46 % of the time against ~32 %
+    perturbed, where at 2 mm the two were within a standard error (BENCHMARKS.md, "The grasp
+    taught 1 mm further along +y").
     """
 
     times_s: tuple[float, ...] = (0.0, 4.8, 7.8, 9.3, 11.8, 15.0, 17.5, 20.0)
     dx_m: tuple[float, ...] = (-0.12725, -0.12425, -0.12425, -0.12425, -0.12425, -0.12425,
                                -0.12425, -0.12725)
-    y_m: tuple[float, ...] = (0.002, 0.002, 0.002, 0.002, 0.002, 0.024, 0.087, 0.087)
+    y_m: tuple[float, ...] = (0.003, 0.003, 0.003, 0.003, 0.003, 0.025, 0.088, 0.088)
     dz_m: tuple[float, ...] = (0.158, 0.094, 0.0784, 0.0484, 0.108, 0.108, 0.108, 0.158)
     pitch_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
     roll_rad: tuple[float, ...] = tuple(a * DEG for a in (0, 0, 0, 0, 0, 0, 0, 0))
