@@ -152,6 +152,25 @@ def test_free_drive_jog_and_stop(rig):
     assert not rig.arm.free_drive_active
 
 
+def test_shipped_sample_is_the_scripted_demonstration_of_todays_plan():
+    """sessions/sample is make_shipped.sh's recording of operator seed 1 on the current
+    ``DemoPlan``: its wrist positions follow ``scripted_demo(1)`` to a fraction of a millimetre
+    (the recorder reads the twin's wrist, which tracks the plan). A change of the taught pose
+    without a remake (the figures in BENCHMARKS.md come from the remade files) fails here: the
+    1 mm y step of 2026-12-25 moves every sample by 0.8-1.0 mm."""
+    import csv
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "sessions" / "sample" / "demo.csv"
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    col = {name: i for i, name in enumerate(rows[0])}
+    xyz = np.array([[float(r[col[k]]) for k in ("x", "y", "z")] for r in rows[1:]])
+    plan = scripted_demo(1).poses[:, :3]
+    assert len(xyz) == len(plan)
+    assert np.abs(xyz - plan).max() < 0.0005
+
+
 def test_scripted_demo_shape():
     d = scripted_demo(0)
     assert d.rate_hz == 10.0 and d.duration_s >= 15.0
