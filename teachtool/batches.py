@@ -82,9 +82,11 @@ def batch_path(session, batch_id: int) -> Path:
     return _dir(session) / f"{int(batch_id)}.toml"
 
 
-def new_batch(session, options: dict) -> int:
-    """Record a new batch with ``options`` (None values left out); returns its id (the next
-    free number; claimed by an exclusive create, so two batches never share one)."""
+def new_batch(session, options: dict, plan_sha1: str | None = None) -> int:
+    """Record a new batch with ``options`` (None values left out) and ``plan_sha1``
+    (``replay.plan_fingerprint`` of what its trials replay, kept beside the options: it is
+    not a command-line option); returns its id (the next free number; claimed by an exclusive
+    create, so two batches never share one)."""
     d = _dir(session)
     d.mkdir(exist_ok=True)
     ids = batch_ids(session)
@@ -97,9 +99,35 @@ def new_batch(session, options: dict) -> int:
             break
         except FileExistsError:
             bid += 1
-    write_toml_atomic(p, {"id": bid, "status": "running", "started": now_iso(),
-                          "options": {k: v for k, v in options.items() if v is not None}})
+    rec = {"id": bid, "status": "running", "started": now_iso()}
+    if plan_sha1:
+        rec["plan_sha1"] = str(plan_sha1)
+    rec["options"] = {k: v for k, v in options.items() if v is not None}
+    write_toml_atomic(p, rec)
     return bid
+
+
+def check_resumed_plan(session, batch_id: int, rec: dict, plan_sha1: str) -> str | None:
+    """Before a batch is resumed: its trials must replay what the batch's first ones did.
+    UserError when the record's ``plan_sha1`` differs from ``plan_sha1`` (the template or the
+    demonstration changed since the batch started); a warning (returned) when the record
+    predates the fingerprint and nothing can be checked; None when it matches."""
+    old = rec.get("plan_sha1")
+    p = batch_path(session, batch_id)
+    if old is None:
+        return (f"{p} has no plan fingerprint (recorded before teachtool kept one): whether "
+                "the template and the demonstration are the ones its first trials replayed "
+                "cannot be checked")
+    if not isinstance(old, str):
+        raise FileFormatError(p, f"plan_sha1 must be a string, got {old!r}", column="plan_sha1")
+    if old != plan_sha1:
+        raise UserError(
+            f"--resume: batch {batch_id} was started with another template or demonstration "
+            f"(plan {old[:12]}, now {plan_sha1[:12]}: {session.template_path.name} or the "
+            f"recording changed since, e.g. keypoints moved or re-tagged), so the rest of it "
+            "would be another experiment under the same batch; start a new batch (without "
+            "--resume), or put the template back as it was")
+    return None
 
 
 def load_batch(session, batch_id: int) -> dict:
@@ -173,14 +201,16 @@ def numbers(options: dict) -> range:
 
 
 @contextlib.contextmanager
-def recorded(session, options: dict, batch_id: int | None = None):
+def recorded(session, options: dict, batch_id: int | None = None,
+             plan_sha1: str | None = None):
     """Record a batch for the ``with`` block, which runs its trials; yields the batch id (to be
     put in ``BatchConfig.batch``, so each trial.toml names it). ``batch_id`` None: a new record
-    with ``options`` (``new_batch``); else the batch being resumed. On leaving, however the
+    with ``options`` and ``plan_sha1`` (``new_batch``); else the batch being resumed (checked
+    with ``check_resumed_plan`` before). On leaving, however the
     block ends, the record is marked "done" when every one of its trial numbers has a finished
     trial on disk, else "interrupted" (best effort: a process that dies leaves it "running",
     and ``--resume`` goes by the trials on disk either way)."""
-    bid = new_batch(session, options) if batch_id is None else int(batch_id)
+    bid = new_batch(session, options, plan_sha1) if batch_id is None else int(batch_id)
     try:
         yield bid
     finally:

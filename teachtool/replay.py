@@ -252,6 +252,44 @@ def plan_inputs_from_session(session, target=None, object_offset_m=(0.0, 0.0, 0.
     return out
 
 
+def plan_fingerprint(plan_inputs: dict) -> str:
+    """A fingerprint (40 hex digits, SHA-1) of what every trial's commanded trajectory is made
+    of before its perturbation: the keypoints' sample indices and classes, their (adapted)
+    poses, the demonstration's sample times, the samples replayed as recorded after ``until``,
+    the taper, the objects and the twin registration. A batch records it, so that ``--resume``
+    refuses to go on under the same batch with another template or demonstration (a keypoint
+    moved or re-tagged in between would make the batch's trials two experiments in one).
+
+    Free text (a keypoint's reason) is left out: it moves nothing. Poses are rounded to 1 nm /
+    1 nrad and times to 1 ns first, so the last-bit differences of another machine's arithmetic
+    in the adaptation do not count as a change."""
+    import hashlib
+    import json
+
+    def r(v):
+        return [round(float(x), 9) for x in np.asarray(v, dtype=float).reshape(-1)]
+
+    tpl: Template = plan_inputs["template"]
+    reg = plan_inputs.get("registration")
+    content = {
+        "indices": [int(i) for i in tpl.indices],
+        "classes": [kp.class_name for kp in tpl.keypoints],
+        "until": tpl.until,
+        "keypoint_poses": r(plan_inputs["keypoint_poses"]),
+        "t_s": r(plan_inputs["t_s"]),
+        "demo_pose": r(plan_inputs["demo_pose"]) if plan_inputs.get("demo_pose") is not None
+        else None,
+        "taper_s": round(float(plan_inputs.get("taper_s", 0.0)), 9),
+        "taught_object": plan_inputs.get("taught_object"),
+        "target_object": plan_inputs.get("target_object"),
+        "adapted": bool(plan_inputs.get("adapted", True)),
+        "registration": json.loads(json.dumps(reg, sort_keys=True, default=str))
+        if reg is not None else None,
+    }
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha1(text.encode("utf-8")).hexdigest()
+
+
 def make_plan(plan_inputs: dict, perturbation) -> ReplayPlan:
     """The trial's commanded trajectory: linear interpolation between the (adapted) keypoint
     poses at the demonstration's sample times, plus the planar perturbation up to the last

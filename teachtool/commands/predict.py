@@ -274,9 +274,39 @@ def _session_kinds(names, args, trials) -> list[dict]:
         seen.add(path.resolve())
         s = Session.open(path)
         rig = s.meta.get("rig")
-        out.append({"name": s.name, "rig": str(rig), "kind": session_kind(rig),
-                    "trials": sum(1 for t in trials if _session_of(t) == s.name)})
+        used = [t for t in trials if _session_of(t) == s.name]
+        entry = {"name": s.name, "rig": str(rig), "kind": session_kind(rig),
+                 "trials": len(used)}
+        entry.update(_plans_of(s, used))
+        out.append(entry)
     return out
+
+
+def _plans_of(session, trials) -> dict:
+    """What the card says of the plans the trials replayed: ``plans``, the first 12 hex digits
+    of each batch's ``plan_sha1`` (``replay.plan_fingerprint``: the template and demonstration
+    as replayed), and ``trials_without_plan``, those of no batch or of one recorded before the
+    fingerprint (synthetic, imported or older trials). Two models whose plans differ were
+    trained on different templates."""
+    from teachtool.batches import load_batch
+
+    plans, without, records = set(), 0, {}
+    for t in trials:
+        bid = t.meta.get("batch")
+        if not isinstance(bid, int) or isinstance(bid, bool):
+            without += 1
+            continue
+        if bid not in records:
+            try:
+                records[bid] = load_batch(session, bid).get("plan_sha1")
+            except (OSError, UserError):  # a missing or unreadable record: nothing to say
+                records[bid] = None
+        sha = records[bid]
+        if isinstance(sha, str):
+            plans.add(sha[:12])
+        else:
+            without += 1
+    return {"plans": sorted(plans), "trials_without_plan": without}
 
 
 def _session_of(trial) -> str:

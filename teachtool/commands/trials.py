@@ -261,6 +261,9 @@ def cmd_trials(args) -> int:
     on_twin = (args.arm or args.rig or "twin").partition(":")[0].strip().lower() == "twin"
     plan_inputs = plan_inputs_from_session(session, target, on_twin=on_twin,
                                            adapt_to_target=not getattr(args, "no_adapt", False))
+    from teachtool.replay import plan_fingerprint
+
+    plan_sha1 = plan_fingerprint(plan_inputs)
     model_path = None
     if args.predict:
         mp = resolve_model(args.predict, getattr(args, "models_dir", None))
@@ -318,6 +321,10 @@ def cmd_trials(args) -> int:
     warnings: list[str] = []
     n_already = 0
     if resume is not None:
+        # Before any motion: the rest of the batch must replay what its first trials did.
+        w = batches.check_resumed_plan(session, resume[0], resume[1], plan_sha1)
+        if w:
+            warnings.append(w)
         n_all = len(specs)
         specs, done = batches.remaining(session, resume[0], specs)
         n_already = n_all - len(specs)
@@ -362,8 +369,8 @@ def cmd_trials(args) -> int:
                                                     f"{info['label'] or '?'}")
 
         # The same record as a batch started from the UI's Replay screen (batches.recorded).
-        with batches.recorded(session, options,
-                              resume[0] if resume is not None else None) as batch_id:
+        with batches.recorded(session, options, resume[0] if resume is not None else None,
+                              plan_sha1=plan_sha1) as batch_id:
             cfg.batch = batch_id
             summary = run_batch(session, cfg, specs, workers=max(1, args.workers),
                                 progress=progress, stop_event=stop)

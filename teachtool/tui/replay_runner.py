@@ -312,7 +312,10 @@ class ReplayRunner:
                 self._state.rig_kind = str(getattr(runner.built_rig, "kind", self._rig_spec))
                 if self._state.status == "starting":
                     self._state.status = "running"
-            with batches.recorded(self.session, options) as bid:
+            from teachtool.replay import plan_fingerprint
+
+            with batches.recorded(self.session, options,
+                                  plan_sha1=plan_fingerprint(pi)) as bid:
                 cfg.batch = self.batch_id = bid
                 runner.run(self.session, specs, stop_event=self.stop_event, events=TrialEvents(
                     trial_started=self._trial_started, tick=self._on_tick,

@@ -48,6 +48,9 @@ def test_train_then_eval(sessions, tmp_path, capsys):
     import tomllib
     card = tomllib.loads(out.with_suffix(".toml").read_text())
     assert card["training"]["sources"] == ["synthA"]
+    # synthetic trials come from no batch: the card says it has no plan for them
+    [entry] = card["training"]["sessions"]
+    assert entry["plans"] == [] and entry["trials_without_plan"] == entry["trials"] > 0
     assert card["inputs"]["n_skin_channels"] == 32
 
     rc = main(["eval", str(out), str(b), "--json"])

@@ -156,6 +156,13 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
     model = tmp_path / "m.pt"
     run_json(capsys, ["--sessions-dir", str(root), "train", "s", "--out", str(model), "--epochs",
                       "1", "--held-out", "2", "--seed", "0", "--json"])
+    # the card names the plan (template and demonstration, as replayed) its trials came from
+    import tomllib
+
+    rec = tomllib.loads((root / "s" / "batches" / "0.toml").read_text())
+    card = tomllib.loads(model.with_suffix(".toml").read_text())
+    [entry] = card["training"]["sessions"]
+    assert entry["plans"] == [rec["plan_sha1"][:12]] and entry["trials_without_plan"] == 0
     out = run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "2", "--seed",
                             "7", "--predict", str(model), "--alternate", "--warmup", "10",
                             "--json"])
@@ -502,6 +509,37 @@ def test_resume_continues_an_interrupted_batch_with_the_same_draws(base_session,
     assert Session.open(root / "s").trial_indices() == [0, 1, 2, 3]
 
 
+def test_resume_refuses_a_batch_whose_template_changed_since(base_session, tmp_path, capsys,
+                                                            monkeypatch):
+    """A batch records the fingerprint of what its trials replay; a keypoint moved between the
+    interruption and --resume would make the batch two experiments in one: refused with one
+    line, nothing run. The template put back, the resume goes on."""
+    root = clone(base_session, tmp_path)
+    argv = ["--sessions-dir", str(root), "trials", "s", "--workers", "1"]
+    _interrupt_after(monkeypatch, 1)
+    assert main(argv + ["--n", "3", "--seed", "3"]) == 130
+    monkeypatch.undo()
+    rec = tomllib_load(root / "s" / "batches" / "0.toml")
+    assert isinstance(rec["plan_sha1"], str) and len(rec["plan_sha1"]) == 40
+
+    s = Session.open(root / "s")
+    original = s.template_path.read_bytes()
+    tpl = s.load_template()
+    tpl["keypoints"][2]["index"] += 1  # the operator nudged one keypoint
+    s.save_template(tpl)
+    capsys.readouterr()
+    assert main(argv + ["--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert "batch 0 was started with another template or demonstration" in err
+    assert rec["plan_sha1"][:12] in err
+    assert Session.open(root / "s").trial_indices() == [0]
+
+    s.template_path.write_bytes(original)
+    out = run_json(capsys, argv + ["--resume", "--json"])
+    assert out["trials"] == 2 and out["already_done"] == 1 and out["warnings"] == []
+
+
 def test_a_new_batch_that_repeats_existing_draws_is_warned_about(base_session, tmp_path, capsys):
     root = clone(base_session, tmp_path)
     argv = ["--sessions-dir", str(root), "trials", "s", "--workers", "1", "--json"]
@@ -562,6 +600,8 @@ def test_resume_of_a_batch_recorded_before_the_decision_rule_keeps_the_printed_r
     argv = ["--sessions-dir", str(root), "trials", "s", "--workers", "1"]
     out = run_json(capsys, argv + ["--resume", "--json"])
     assert out["trials"] == 1
+    # an old record has no plan fingerprint: said, not refused
+    assert len(out["warnings"]) == 1 and "has no plan fingerprint" in out["warnings"][0]
     s = Session.open(root / "s")
     assert s.load_trial_meta(0)["decision_rule"] == "paper"
     run_json(capsys, argv + ["--n", "1", "--seed", "2", "--predict", str(tiny_model), "--json"])

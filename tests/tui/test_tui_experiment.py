@@ -865,7 +865,14 @@ def test_a_replay_screen_batch_is_recorded_and_resumed_by_the_cli(tmp_path, twin
     sess = Session.open(root / "tw")
     rec = tomllib.loads((sess.path / "batches" / "0.toml").read_text())
     assert rec["id"] == 0 and rec["status"] == "interrupted"
-    assert set(rec) == {"id", "status", "started", "updated", "options"}
+    assert set(rec) == {"id", "status", "started", "updated", "plan_sha1", "options"}
+    # the fingerprint of what it replayed is the one the command line computes from the
+    # session's files (else the resume below would be refused)
+    from teachtool.replay import plan_fingerprint, plan_inputs_from_session
+    from teachtool.types import ObjectSpec
+
+    assert rec["plan_sha1"] == plan_fingerprint(plan_inputs_from_session(
+        sess, ObjectSpec.parse(obj), on_twin=True))
     # what 'teachtool trials tw --n 3 --seed 7 --perturb-mm 4 --object OBJ' records, and where
     # its trial numbers start (after the session's trials: none here)
     want = _cli_record(["tw", "--n", "3", "--seed", "7", "--perturb-mm", "4", "--object", obj])

@@ -654,3 +654,38 @@ def test_the_batch_decision_rule_reaches_the_live_hook_and_the_trial_record(rule
     assert runner.make_hook(cfg, "open-loop") is None
     meta = trial_meta(TrialSpec(0, 1, Perturbation(), "baseline"), cfg)
     assert meta["decision_rule"] == rule
+
+
+def test_plan_fingerprint_follows_what_moves_and_ignores_last_bits_and_free_text():
+    """The fingerprint a batch records for --resume: the same for the same plan (a reason
+    edited, or the adaptation's last bits on another machine), different when a keypoint pose
+    moves by 1 µm, a keypoint moves to another sample or is re-tagged."""
+    import copy
+
+    from teachtool.replay import plan_fingerprint
+    from teachtool.template import Template, TemplateKeypoint
+
+    n = 30
+    kps = [TemplateKeypoint(index=i, reason="r", class_name="free") for i in (0, 10, 29)]
+    pi = {"template": Template(n_samples=n, keypoints=kps),
+          "t_s": [0.1 * i for i in range(n)],
+          "keypoint_poses": [[0.1, 0.2, 0.3 - 0.01 * j, 3.1, 0.0, 0.0] for j in range(3)],
+          "taper_s": 1.0, "taught_object": "sphere:60:34", "target_object": "sphere:60:34",
+          "registration": None, "adapted": True}
+    base = plan_fingerprint(pi)
+    assert len(base) == 40 and base == plan_fingerprint(copy.deepcopy(pi))
+
+    same = copy.deepcopy(pi)
+    same["template"].keypoints[1].reason = "contact onset, edited"
+    same["keypoint_poses"][1][0] += 1e-12  # another machine's rounding
+    assert plan_fingerprint(same) == base
+
+    for change in ("pose", "index", "class"):
+        other = copy.deepcopy(pi)
+        if change == "pose":
+            other["keypoint_poses"][1][0] += 1e-6
+        elif change == "index":
+            other["template"].keypoints[1].index = 11
+        else:
+            other["template"].keypoints[1].class_name = "lift"
+        assert plan_fingerprint(other) != base, change
