@@ -8,7 +8,9 @@ resumed from the command line.
 Trial k of a batch with seed S always gets the same draw (``experiment.trial_specs``: its seed
 and perturbation come from (S, k)), so running a batch again with the same seed recreates
 identical trials. Each trial's trial.toml says which batch it belongs to (``batch``) and its
-``number_in_batch``; the record says what the batch was asked to do.
+``number_in_batch``; the record says what the batch was asked to do, and ``plan_sha1`` what it
+replayed (``replay.plan_fingerprint``), so that a resume after the template changed is refused
+(``check_resumed_plan``) rather than making one batch of two experiments.
 
 Core module: plain Python and the session files (no numpy, torch, Textual or MuJoCo).
 """
