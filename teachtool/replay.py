@@ -266,8 +266,8 @@ def plan_fingerprint(plan_inputs: dict) -> str:
     import hashlib
     import json
 
-    def r(v):
-        return [round(float(x), 9) for x in np.asarray(v, dtype=float).reshape(-1)]
+    def r(v):  # + 0.0: a -0.0 from rounding a tiny negative is the same as 0.0
+        return [round(float(x), 9) + 0.0 for x in np.asarray(v, dtype=float).reshape(-1)]
 
     tpl: Template = plan_inputs["template"]
     reg = plan_inputs.get("registration")

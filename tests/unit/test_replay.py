@@ -678,6 +678,7 @@ def test_plan_fingerprint_follows_what_moves_and_ignores_last_bits_and_free_text
     same = copy.deepcopy(pi)
     same["template"].keypoints[1].reason = "contact onset, edited"
     same["keypoint_poses"][1][0] += 1e-12  # another machine's rounding
+    same["keypoint_poses"][1][4] -= 1e-13  # ... on a zero: -0.0 after rounding
     assert plan_fingerprint(same) == base
 
     for change in ("pose", "index", "class"):
