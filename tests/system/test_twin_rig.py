@@ -171,6 +171,26 @@ def test_shipped_sample_is_the_scripted_demonstration_of_todays_plan():
     assert np.abs(xyz - plan).max() < 0.0005
 
 
+def test_shipped_model_was_trained_on_trials_of_the_shipped_template():
+    """models/sample.toml names the plan (``replay.plan_fingerprint``: the keypoints, classes,
+    poses and demo times as replayed) of every batch its training trials came from; it is the
+    plan of sessions/sample's template. A template edited or re-keypointed without retraining
+    (the accuracy and experiment figures in BENCHMARKS.md are this model's) fails here."""
+    import tomllib
+    from pathlib import Path
+
+    from teachtool.replay import plan_fingerprint, plan_inputs_from_session
+    from teachtool.session import Session
+
+    root = Path(__file__).resolve().parents[2]
+    card = tomllib.loads((root / "models" / "sample.toml").read_text())
+    plan = plan_fingerprint(plan_inputs_from_session(Session.open(root / "sessions" / "sample"),
+                                                     on_twin=True))
+    entries = card["training"]["sessions"]
+    assert sum(e["trials"] for e in entries) == 1300
+    assert all(e["plans"] == [plan[:12]] and e["trials_without_plan"] == 0 for e in entries)
+
+
 def test_scripted_demo_shape():
     d = scripted_demo(0)
     assert d.rate_hz == 10.0 and d.duration_s >= 15.0
