@@ -384,6 +384,7 @@ def cmd_trials(args) -> int:
     out["perturb_mm"] = args.perturb_mm
     out["object"] = cfg.object_spec
     out["adapted"] = plan_inputs["adapted"]
+    out["plan_sha1"] = plan_sha1  # what the batch replayed, as its record keeps it
     if args.json:
         emit_json(out)
     else:

@@ -538,6 +538,7 @@ def test_resume_refuses_a_batch_whose_template_changed_since(base_session, tmp_p
     s.template_path.write_bytes(original)
     out = run_json(capsys, argv + ["--resume", "--json"])
     assert out["trials"] == 2 and out["already_done"] == 1 and out["warnings"] == []
+    assert out["plan_sha1"] == rec["plan_sha1"]
 
 
 def test_a_new_batch_that_repeats_existing_draws_is_warned_about(base_session, tmp_path, capsys):
