@@ -235,7 +235,7 @@ def _resume_options(args, session) -> tuple[int, dict]:
 def cmd_trials(args) -> int:
     from teachtool.config import resolve_model
     from teachtool.experiment import BatchConfig, batch_specs, run_batch
-    from teachtool.replay import plan_inputs_from_session
+    from teachtool.replay import plan_fingerprint, plan_inputs_from_session
 
     resume = None
     if getattr(args, "resume", False):
@@ -261,8 +261,6 @@ def cmd_trials(args) -> int:
     on_twin = (args.arm or args.rig or "twin").partition(":")[0].strip().lower() == "twin"
     plan_inputs = plan_inputs_from_session(session, target, on_twin=on_twin,
                                            adapt_to_target=not getattr(args, "no_adapt", False))
-    from teachtool.replay import plan_fingerprint
-
     plan_sha1 = plan_fingerprint(plan_inputs)
     model_path = None
     if args.predict:
