@@ -229,9 +229,12 @@ def cmd_eval(args) -> int:
                         "evaluate")
     check_rate(seqs, pred.config.rate_hz)
     rep = evaluate(pred, seqs)
+    plans = _plan_comparison(mp, names, args, trials)
+    if plans["note"]:
+        print(f"teachtool: note: {plans['note']}", file=sys.stderr)
     rep = {"model": str(mp), "session": "+".join(sources), "sessions": sources,
            "n_skipped": len(skipped), "skipped": skipped_why, "warnings": warnings,
-           **rep}
+           "plans": plans, **rep}
     if len(sources) > 1:
         # Each session alone too, so real and twin trials can be compared.
         per = {}
@@ -251,6 +254,37 @@ def cmd_eval(args) -> int:
             print(f"{name}: {r['n_trials']} trials")
             print(_length_table({k: v for k, v in r.items() if k != "by_label"}))
     return 0
+
+
+def _plan_comparison(model_path, names, args, trials) -> dict:
+    """The plans (``replay.plan_fingerprint``, 12 hex) the model was trained on, per its card,
+    against those the evaluated trials replayed, and a ``note`` when some of the latter are not
+    among the former. A model scored on another template's trials measures how it carries over,
+    not how it does on what it was trained for: a sweep may do that on purpose, a user should
+    know. No note when either side has no fingerprints (older cards, imported or synthetic
+    trials)."""
+    from teachtool.predict.card import read_card
+
+    try:
+        card = read_card(model_path) or {}
+    except UserError as e:  # a broken card does not stop the evaluation; say why nothing is said
+        return {"trained": [], "evaluated": {}, "not_trained": [],
+                "note": f"cannot compare the plans: {e}"}
+    trained = sorted({p for d in card.get("training", {}).get("sessions", []) or []
+                      if isinstance(d, dict) for p in d.get("plans", []) or []
+                      if isinstance(p, str)})
+    evaluated = {d["name"]: d["plans"] for d in _session_kinds(names, args, trials)}
+    not_trained = sorted({p for ps in evaluated.values() for p in ps} - set(trained))
+    note = None
+    if trained and not_trained:
+        where = "; ".join(f"the trials of {n} (plan {'/'.join(p for p in ps if p in not_trained)})"
+                          for n, ps in evaluated.items() if set(ps) & set(not_trained))
+        note = (f"{Path(model_path).name} was trained on trials of plan "
+                f"{'/'.join(trained)}; {where} replay another template, demonstration or "
+                "adaptation to another object (plan_sha1 in the batch records): the accuracy "
+                "measures how the model carries over")
+    return {"trained": trained, "evaluated": evaluated, "not_trained": not_trained,
+            "note": note}
 
 
 def session_kind(rig: str | None) -> str:

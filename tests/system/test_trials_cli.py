@@ -180,6 +180,24 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
     # the intervention trial is in the whole map, not in the unshifted one (the rest are)
     unshifted = sum(x["n"] for x in rep["outcome_by_perturbation_unshifted"]["sectors"])
     assert unshifted == sum(x["n"] for x in rep["outcome_by_perturbation"]["sectors"]) - 1
+    # eval on the template the model was trained on: nothing to note; on trials of a nudged
+    # template: a note naming the session and the plan the model never saw
+    capsys.readouterr()
+    assert main(["--sessions-dir", str(root), "eval", str(model), "s"]) == 0
+    assert "note:" not in capsys.readouterr().err
+    tpl = s.load_template()
+    tpl["keypoints"][2]["index"] += 1
+    s.save_template(tpl)
+    run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "1", "--seed", "8",
+                      "--json"])
+    new_sha = tomllib.loads((root / "s" / "batches" / "2.toml").read_text())["plan_sha1"][:12]
+    assert main(["--sessions-dir", str(root), "eval", str(model), "s", "--json"]) == 0
+    cap = capsys.readouterr()
+    plans = json.loads(cap.out)["plans"]
+    assert plans["trained"] == [rec["plan_sha1"][:12]] and plans["not_trained"] == [new_sha]
+    assert sorted(plans["evaluated"]["s"]) == sorted([rec["plan_sha1"][:12], new_sha])
+    [note] = [ln for ln in cap.err.splitlines() if "note:" in ln]
+    assert f"the trials of s (plan {new_sha}) replay another template" in note and "m.pt" in note
 
 
 def test_a_closed_pipe_is_not_a_traceback(tmp_path):
