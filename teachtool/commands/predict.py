@@ -270,9 +270,11 @@ def _plan_comparison(model_path, names, args, trials) -> dict:
     except UserError as e:  # a broken card does not stop the evaluation; say why nothing is said
         return {"trained": [], "evaluated": {}, "not_trained": [],
                 "note": f"cannot compare the plans: {e}"}
-    trained = sorted({p for d in card.get("training", {}).get("sessions", []) or []
-                      if isinstance(d, dict) for p in d.get("plans", []) or []
-                      if isinstance(p, str)})
+    training = card.get("training")
+    entries = training.get("sessions") if isinstance(training, dict) else None
+    lists = [d["plans"] for d in (entries if isinstance(entries, list) else [])
+             if isinstance(d, dict) and isinstance(d.get("plans"), list)]
+    trained = sorted({p for ps in lists for p in ps if isinstance(p, str)})
     evaluated = {d["name"]: d["plans"] for d in _session_kinds(names, args, trials)}
     not_trained = sorted({p for ps in evaluated.values() for p in ps} - set(trained))
     note = None

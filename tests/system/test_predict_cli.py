@@ -60,11 +60,24 @@ def test_train_then_eval(sessions, tmp_path, capsys):
     assert rep["n_trials"] == 30 and rep["lengths_s"][0] == 5.0 and rep["lengths_s"][-1] == 15.0
     assert len(rep["accuracy"]) == 11 and set(rep["by_label"]) <= {"S1", "F1", "F2", "F4"}
     assert sum(r["n"] for r in rep["by_label"].values()) == 30
+    # no fingerprints on either side (synthetic trials): nothing to compare, no note
+    assert rep["plans"] == {"trained": [], "evaluated": {"synthB": []}, "not_trained": [],
+                            "note": None}
 
     # text output
     rc = main(["eval", str(out), str(b)])
     cap = capsys.readouterr()
     assert rc == 0 and "data length s" in cap.out and "accuracy" in cap.out
+    assert "note:" not in cap.err
+
+    # a card that is not TOML does not stop the evaluation; the note says why nothing is compared
+    card_text = out.with_suffix(".toml").read_text()
+    out.with_suffix(".toml").write_text("[training\n")
+    rc = main(["eval", str(out), str(b)])
+    cap = capsys.readouterr()
+    assert rc == 0 and "accuracy" in cap.out
+    assert "note: cannot compare the plans" in cap.err and "synth.toml" in cap.err
+    out.with_suffix(".toml").write_text(card_text)
 
     # an existing model is not overwritten without --force
     rc = main(["train", str(a), "--out", str(out), "--epochs", "1"])
