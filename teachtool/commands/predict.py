@@ -263,18 +263,14 @@ def _plan_comparison(model_path, names, args, trials) -> dict:
     not how it does on what it was trained for: a sweep may do that on purpose, a user should
     know. No note when either side has no fingerprints (older cards, imported or synthetic
     trials)."""
-    from teachtool.predict.card import read_card
+    from teachtool.predict.card import read_card, trained_plans
 
     try:
-        card = read_card(model_path) or {}
+        card = read_card(model_path)
     except UserError as e:  # a broken card does not stop the evaluation; say why nothing is said
         return {"trained": [], "evaluated": {}, "not_trained": [],
                 "note": f"cannot compare the plans: {e}"}
-    training = card.get("training")
-    entries = training.get("sessions") if isinstance(training, dict) else None
-    lists = [d["plans"] for d in (entries if isinstance(entries, list) else [])
-             if isinstance(d, dict) and isinstance(d.get("plans"), list)]
-    trained = sorted({p for ps in lists for p in ps if isinstance(p, str)})
+    trained = trained_plans(card)
     evaluated = {d["name"]: d["plans"] for d in _session_kinds(names, args, trials)}
     not_trained = sorted({p for ps in evaluated.values() for p in ps} - set(trained))
     note = None

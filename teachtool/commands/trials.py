@@ -349,6 +349,12 @@ def cmd_trials(args) -> int:
                         "registration: its poses are replayed in the twin's world as recorded "
                         f"(a real robot's base frame?); see 'teachtool register-twin "
                         f"{session.name}'")
+    if model_path is not None:
+        from teachtool.predict.card import untrained_plan_warning
+
+        w = untrained_plan_warning(model_path, plan_sha1)
+        if w:
+            warnings.append(w)
     for w in warnings:
         print(f"teachtool: warning: {w}", file=sys.stderr)
     stop = threading.Event()

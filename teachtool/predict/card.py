@@ -174,3 +174,34 @@ def read_card(path: str | os.PathLike) -> dict | None:
         return tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise FileFormatError(p, f"model card is not valid TOML ({e})") from None
+
+
+def trained_plans(card: dict | None) -> list[str]:
+    """The plans (``replay.plan_fingerprint``, first 12 hex digits) a card says its training
+    trials replayed: ``plans`` of each ``training.sessions`` entry, sorted. Empty for a card
+    written before cards listed them, for synthetic or imported trials, and for a card that is
+    not shaped as ``build_card`` writes it (nothing to compare is not an error)."""
+    training = (card or {}).get("training")
+    entries = training.get("sessions") if isinstance(training, dict) else None
+    lists = [d["plans"] for d in (entries if isinstance(entries, list) else [])
+             if isinstance(d, dict) and isinstance(d.get("plans"), list)]
+    return sorted({p for ps in lists for p in ps if isinstance(p, str)})
+
+
+def untrained_plan_warning(model_path: str | os.PathLike, plan_sha1: str) -> str | None:
+    """A warning when the card beside ``model_path`` lists the plans its training trials
+    replayed and ``plan_sha1`` (``replay.plan_fingerprint`` of a batch about to run) is not one
+    of them: the predictor would gate grasps of another template, demonstration or object than
+    it learnt from, and what the skin shows of a grasp changes with all three, so a recovery
+    would fire on untested guesses. None when the card lists no plans or cannot be read (the
+    weights are checked elsewhere; the card is for people)."""
+    try:
+        trained = trained_plans(read_card(model_path))
+    except FileFormatError:
+        return None
+    if not trained or plan_sha1[:12] in trained:
+        return None
+    return (f"{Path(model_path).name} was trained on trials of plan {'/'.join(trained)}; this "
+            f"batch replays plan {plan_sha1[:12]} (another template, demonstration or "
+            "adaptation to another object), so its predictions here are untested: check it "
+            "first with 'teachtool eval' on a batch of these trials, or train on them")

@@ -138,6 +138,9 @@ class ReplayLive:
     error: str | None = None
     rig_kind: str = ""
     stop_reason: str | None = None
+    #: Said once on the screen when the batch starts: the model was trained on another plan
+    #: (``predict.card.untrained_plan_warning``).
+    warning: str | None = None
 
 
 def group_rates(lines: list[TrialLine]) -> dict[str, dict]:
@@ -314,8 +317,16 @@ class ReplayRunner:
                     self._state.status = "running"
             from teachtool.replay import plan_fingerprint
 
-            with batches.recorded(self.session, options,
-                                  plan_sha1=plan_fingerprint(pi)) as bid:
+            plan_sha1 = plan_fingerprint(pi)
+            if cfg.model_path:
+                from teachtool.predict.card import untrained_plan_warning
+
+                w = untrained_plan_warning(cfg.model_path, plan_sha1)
+                if w:
+                    log.warning("replay: %s", w)
+                    with self._changing():
+                        self._state.warning = w
+            with batches.recorded(self.session, options, plan_sha1=plan_sha1) as bid:
                 cfg.batch = self.batch_id = bid
                 runner.run(self.session, specs, stop_event=self.stop_event, events=TrialEvents(
                     trial_started=self._trial_started, tick=self._on_tick,

@@ -81,6 +81,7 @@ class ReplayScreen(TeachtoolScreen):
         self._timer = None
         self._tpl_info = ""
         self._drawn = None
+        self._warned = None  # the runner whose plan warning was shown
 
     # --- context -----------------------------------------------------------------------------
 
@@ -179,6 +180,9 @@ class ReplayScreen(TeachtoolScreen):
                 return
             self._drawn = key
         live = runner.live() if runner is not None else ReplayLive()
+        if live.warning and runner is not None and runner is not self._warned:
+            self._warned = runner  # once per batch, not at every redraw
+            self.notify(live.warning, severity="warning", timeout=15)
         self.query_one("#replay-status", Static).update(status_text(live))
         self.query_one("#replay-pred", Static).update(prediction_text(live))
         self.query_one(ZPlot).show(live.z, live.zf, n_expected=live.n_samples or None,

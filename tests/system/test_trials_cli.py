@@ -167,6 +167,7 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
                             "7", "--predict", str(model), "--alternate", "--warmup", "10",
                             "--json"])
     assert out["mode"] == "alternate"
+    assert not any("was trained on trials of plan" in w for w in out["warnings"])
     assert set(out["by_group"]) == {"baseline", "intervention"}
     s = Session.open(root / "s")
     new = [s.load_trial(i) for i in s.trial_indices()[-2:]]
@@ -188,9 +189,12 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
     tpl = s.load_template()
     tpl["keypoints"][2]["index"] += 1
     s.save_template(tpl)
-    run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "1", "--seed", "8",
-                      "--json"])
+    # gating with it on the nudged template: the batch warns before it runs, and goes on
+    out = run_json(capsys, ["--sessions-dir", str(root), "trials", "s", "--n", "1", "--seed",
+                            "8", "--predict", str(model), "--warmup", "10", "--json"])
     new_sha = tomllib.loads((root / "s" / "batches" / "2.toml").read_text())["plan_sha1"][:12]
+    [w] = [w for w in out["warnings"] if "was trained on trials of plan" in w]
+    assert f"this batch replays plan {new_sha}" in w and out["trials"] == 1
     assert main(["--sessions-dir", str(root), "eval", str(model), "s", "--json"]) == 0
     cap = capsys.readouterr()
     plans = json.loads(cap.out)["plans"]

@@ -119,6 +119,41 @@ def test_replay_five_trials_with_model_and_recovery(tmp_path, tiny_model):
             assert rates["intervention"]["s"] == sum(lab.startswith("S") for lab in labels)
             rig = app.replay_rig_factory.made[0]
             assert rig.disconnected_count == 1  # the replay's own rig is let go at the end
+            # the tiny model's card lists no plans (synthetic trials): no plan warning
+            assert scr.runner.live().warning is None
+
+    asyncio.run(run())
+
+
+def test_replay_warns_once_when_the_model_was_trained_on_another_plan(tmp_path, tiny_model):
+    """A model whose card lists the plans its training trials replayed, none of them this
+    batch's: the screen says so once when the batch starts (a toast), the batch still runs. The
+    tiny model's card lists no plans (synthetic trials): nothing is said for it."""
+    import shutil
+    import tomllib
+
+    import tomli_w
+
+    models = tmp_path / "models"
+    models.mkdir()
+    shutil.copy(tiny_model, models / "other.pt")
+    card = tomllib.loads(tiny_model.with_suffix(".toml").read_text())
+    card["training"]["sessions"] = [{"name": "elsewhere", "plans": ["0123456789ab"]}]
+    (models / "other.toml").write_text(tomli_w.dumps(card))
+
+    async def run():
+        app = build_app(tmp_path, models=models)
+        async with app.run_test(size=(100, 30)) as pilot:
+            scr = await open_replay(pilot, app, trials="2", model_key="2")
+            assert scr.setup.model_path == str(models / "other.pt")
+            await pilot.press("g")
+            await wait_for(pilot, lambda: scr.runner is not None and scr.runner.summary)
+            await pilot.pause(0.1)
+            assert scr.runner.summary["done"] == 2
+            notes = [n.message for n in app._notifications
+                     if "was trained on trials of plan 0123456789ab" in n.message]
+            assert len(notes) == 1 and "this batch replays plan" in notes[0]
+            assert scr.runner.live().warning == notes[0]
 
     asyncio.run(run())
 
