@@ -267,7 +267,9 @@ def _plan_comparison(model_path, names, args, trials) -> dict:
 
     try:
         card = read_card(model_path)
-    except UserError as e:  # a broken card does not stop the evaluation; say why nothing is said
+    except (UserError, OSError, ValueError) as e:  # not TOML, unreadable, not UTF-8
+        # A broken card does not stop the evaluation (the weights carry what it needs); the
+        # note says why nothing is compared.
         return {"trained": [], "evaluated": {}, "not_trained": [],
                 "note": f"cannot compare the plans: {e}"}
     trained = trained_plans(card)

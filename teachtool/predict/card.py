@@ -197,7 +197,7 @@ def untrained_plan_warning(model_path: str | os.PathLike, plan_sha1: str) -> str
     weights are checked elsewhere; the card is for people)."""
     try:
         trained = trained_plans(read_card(model_path))
-    except FileFormatError:
+    except (FileFormatError, OSError, ValueError):  # not TOML, unreadable, not UTF-8
         return None
     if not trained or plan_sha1[:12] in trained:
         return None
