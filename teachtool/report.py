@@ -21,6 +21,7 @@ from teachtool.report_decisions import (  # noqa: F401 (re-exported: the report'
     failure_decisions_by_window, failure_window_lines,
     prediction_accuracy, recovery_by_decision_time, recovery_by_decision_time_lines,
 )
+from teachtool.errors import UserError
 from teachtool.types import is_success
 
 
@@ -262,6 +263,33 @@ def outcome_by_perturbation_unshifted(rows: list[TrialRow]) -> dict | None:
     return outcome_by_perturbation([r for r in rows if r.group in UNSHIFTED_GROUPS])
 
 
+def _gating_warnings(session, trials) -> list[str]:
+    """One line per batch of ``trials`` that a model gated although its card lists training
+    plans and the batch's ``plan_sha1`` is not among them (``predict.card``): its prediction
+    table then measures a model on a template, demonstration or object it never learnt from.
+    Nothing for open-loop batches, records without a fingerprint, or a model file that has
+    moved (no card to read)."""
+    from teachtool.batches import load_batch
+    from teachtool.predict.card import untrained_plan_warning
+
+    out = []
+    ids = sorted({b for t in trials if isinstance(b := t.meta.get("batch"), int)
+                  and not isinstance(b, bool)})
+    for bid in ids:
+        try:
+            rec = load_batch(session, bid)
+        except (OSError, UserError):  # a missing or unreadable record: nothing to say here
+            continue
+        opts = rec.get("options")
+        model = opts.get("predict") if isinstance(opts, dict) else None
+        sha = rec.get("plan_sha1")
+        if isinstance(model, str) and model and isinstance(sha, str):
+            w = untrained_plan_warning(model, sha)
+            if w:
+                out.append(f"batch {bid}: {w}")
+    return out
+
+
 def build_report(session) -> dict:
     """The whole report for a session (or a list of sessions, reported together: real and twin
     trials side by side), as a JSON-able dict. ``skipped`` says which trials were left out and
@@ -272,6 +300,7 @@ def build_report(session) -> dict:
     sessions = list(session) if isinstance(session, (list, tuple)) else [session]
     rows: list[TrialRow] = []
     skipped: list[str] = []
+    warnings: list[str] = []
     many = len(sessions) > 1
     for s in sessions:
         trials = s.trials()
@@ -285,9 +314,11 @@ def build_report(session) -> dict:
             else:
                 usable.append(t)
         rows += rows_from_trials(usable, s.name)
+        warnings += [pre + w for w in _gating_warnings(s, usable)]
     names = [s.name for s in sessions]
     return {
         "session": "+".join(names),
+        "warnings": warnings,
         "sessions": {s.name: {"rig": s.meta.get("rig"), "trials": sum(r.session == s.name
                                                                       for r in rows)}
                      for s in sessions},
@@ -324,6 +355,8 @@ def render_text(rep: dict) -> str:
     if sk:
         lines.append(f"  {len(sk)} left out: " + "; ".join(sk[:5])
                      + (f"; and {len(sk) - 5} more (see --json)" if len(sk) > 5 else ""))
+    for w in rep.get("warnings") or []:
+        lines.append(f"  warning: {w}")
     oc = rep.get("outcome_counts") or {}
     if oc:
         lines.append("Outcomes by code: " + ", ".join(f"{k} {v}" for k, v in oc.items()))

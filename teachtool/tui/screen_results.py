@@ -244,6 +244,8 @@ class ResultsScreen(TeachtoolScreen):
         self.report: dict | None = None
         self._error: str | None = None
         self._built_for = None
+        #: The report warnings last shown (a toast each), so a refresh does not repeat them.
+        self._warned: tuple = ()
 
     @property
     def session(self):
@@ -289,6 +291,11 @@ class ResultsScreen(TeachtoolScreen):
 
     def on_report_built(self, msg: ReportBuilt) -> None:
         self.report, self._error = msg.report, msg.error
+        warnings = tuple((msg.report or {}).get("warnings") or ())
+        if warnings != self._warned:
+            self._warned = warnings
+            for w in warnings:  # e.g. a batch gated by a model trained on another plan
+                self.notify(w, severity="warning", timeout=15)
         self._draw()
 
     def _draw(self) -> None:

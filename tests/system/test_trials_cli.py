@@ -202,6 +202,12 @@ def test_alternating_trials_with_a_tiny_model(base_session, tmp_path, capsys):
     assert sorted(plans["evaluated"]["s"]) == sorted([rec["plan_sha1"][:12], new_sha])
     [note] = [ln for ln in cap.err.splitlines() if "note:" in ln]
     assert f"the trials of s (plan {new_sha}) replay another template" in note and "m.pt" in note
+    # the report says which gated batch ran on a plan the model never saw (batch 2, not 1)
+    rep = run_json(capsys, ["--sessions-dir", str(root), "report", "s", "--json"])
+    [w] = rep["warnings"]
+    assert w.startswith("batch 2: m.pt was trained on trials of plan") and new_sha in w
+    assert main(["--sessions-dir", str(root), "report", "s"]) == 0
+    assert "  warning: batch 2: m.pt" in capsys.readouterr().out
 
 
 def test_a_closed_pipe_is_not_a_traceback(tmp_path):

@@ -127,8 +127,9 @@ def test_replay_five_trials_with_model_and_recovery(tmp_path, tiny_model):
 
 def test_replay_warns_once_when_the_model_was_trained_on_another_plan(tmp_path, tiny_model):
     """A model whose card lists the plans its training trials replayed, none of them this
-    batch's: the screen says so once when the batch starts (a toast), the batch still runs. The
-    tiny model's card lists no plans (synthetic trials): nothing is said for it."""
+    batch's: the screen says so once when the batch starts (a toast), the batch still runs, and
+    Results says it of the recorded batch once. The tiny model's card lists no plans (synthetic
+    trials): nothing is said for it."""
     import shutil
     import tomllib
 
@@ -154,6 +155,17 @@ def test_replay_warns_once_when_the_model_was_trained_on_another_plan(tmp_path, 
                      if "was trained on trials of plan 0123456789ab" in n.message]
             assert len(notes) == 1 and "this batch replays plan" in notes[0]
             assert scr.runner.live().warning == notes[0]
+            # Results (7) says it of the recorded batch once, not again at each refresh
+            await pilot.press("7")
+            res = app.screen
+            await wait_for(pilot, lambda: getattr(res, "report", None) is not None)
+            first = res.report
+            assert first["warnings"] and first["warnings"][0].startswith("batch 0: other.pt")
+            await pilot.press("2", "7")  # away and back: the report is built again
+            await wait_for(pilot, lambda: app.screen is res and res.report is not first)
+            await pilot.pause(0.1)
+            said = [n.message for n in app._notifications if n.message.startswith("batch 0: ")]
+            assert said == first["warnings"]
 
     asyncio.run(run())
 
