@@ -253,6 +253,7 @@ class ResultsScreen(TeachtoolScreen):
 
     def session_changed(self, session) -> None:
         self._built_for = None
+        self._warned = ()  # another session's report says its own warnings
 
     def compose(self):
         yield from self.compose_tabs()
