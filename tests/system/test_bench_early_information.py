@@ -1,0 +1,82 @@
+"""The two benchmarks of what is known early on the twin. outcome_sensitivity.py: its trials
+are the product's (the drawn runs end as the same trials of ``teachtool trials`` do), and its
+parting time reads the physics logs as it says (the sphere's gap or a contact force, whichever
+parts first). skin_ideal_probe.py: its calibrated reading is the trial loop's own, the
+noise-free one has no noise, the receptors' one is the physics' inputs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tomllib
+
+import numpy as np
+from fakes import REPO, load_bench
+
+from teachtool.cli import main
+
+
+def _log(t, obj, force):
+    return {"t_s": np.asarray(t, float), "obj_m": np.asarray(obj, float),
+            "force_n": np.asarray(force, float)}
+
+
+def test_parting_time_is_the_first_sample_where_position_or_force_differ():
+    os_ = load_bench("outcome_sensitivity")
+    t = np.arange(6) * 0.5
+    still = np.zeros((6, 3))
+    none = np.zeros((6, 7))
+    a = _log(t, still, none)
+    moved = still.copy()
+    moved[4:, 0] = 0.003  # 3 mm from t = 2.0 s
+    assert os_.parting_time_s(a, _log(t, moved, none), 0.002, 0.02) == 2.0
+    assert os_.parting_time_s(a, _log(t, moved, none), 0.004, 0.02) is None
+    pressed = none.copy()
+    pressed[2:, 3] = 0.05  # 0.05 N more on one partner from t = 1.0 s
+    assert os_.parting_time_s(a, _log(t, moved, pressed), 0.002, 0.02) == 1.0
+    assert os_.parting_time_s(a, _log(t, still, pressed), 0.002, 0.1) is None
+    # a shorter log is compared over its length only
+    assert os_.parting_time_s(a, _log(t[:3], moved[:3], none[:3]), 0.002, 0.02) is None
+
+
+def test_drawn_runs_end_as_the_trials_command_ends_them(tmp_path, capsys):
+    os_ = load_bench("outcome_sensitivity")
+    sessions = tmp_path / "sessions"
+    (sessions / "chk").mkdir(parents=True)
+    for f in ("session.toml", "template.toml", "demo.csv"):
+        shutil.copy(REPO / "sessions" / "sample" / f, sessions / "chk" / f)
+    assert main(["--sessions-dir", str(sessions), "trials", "chk", "--n", "3", "--seed", "950",
+                 "--workers", "1", "--json"]) == 0
+    capsys.readouterr()
+    labels = sorted(tomllib.loads((d / "trial.toml").read_text())["label"]
+                    for d in (sessions / "chk" / "trials").iterdir())
+    out = tmp_path / "s.json"
+    assert os_.main([str(REPO / "sessions" / "sample"), "--n", "3", "--seed", "950",
+                     "--nudges-mm", "0.001", "--workers", "1", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    drawn = sorted(k for k, v in r["drawn"].items() for _ in range(v))
+    assert drawn == labels
+    assert [n["nudge_mm"] for n in r["nudges"]] == [0.001]
+    assert "| 0.001 |" in capsys.readouterr().out
+
+
+def test_skin_read_many_ways_from_one_trial():
+    sp = load_bench("skin_ideal_probe")
+    from teachtool.experiment import trial_specs
+
+    spec = trial_specs(1, 950, 0.005, "open-loop")[0]
+    sp._init(str(REPO / "sessions" / "sample"))
+    t = sp._one((spec.seed, spec.perturbation))  # raises if a sample's counts are not its frame's
+    assert set(sp.READINGS) <= set(t)
+    n = len(t["calibrated"])
+    assert n > 150 and all(len(t[k]) == n for k in sp.READINGS)
+    assert t["receptors"].shape[1] == 64 and t["calibrated"].shape[1] == 32
+    rest = slice(0, 20)  # the first 2 s: the hand still in the air
+    assert np.abs(t["receptors"][rest]).max() < 1e-3  # no load, next to no bending (N, rad)
+    assert np.abs(np.diff(t["noise-free"][rest], axis=0)).max() <= 1.0  # only rounding is left
+    step = np.std(np.diff(t["calibrated"][rest], axis=0))
+    assert step > 3.0  # ~3.5 counts of white noise, sqrt(2) more in a difference
+    assert np.std(np.diff(t["without white"][rest], axis=0)) < 0.5 * step  # wander is slow
+    # the contact shows in every reading
+    assert np.abs(t["noise-free"] - t["noise-free"][0]).max() > 50
+    assert t["label"] in ("S1", "F1", "F2", "F3", "F4", "X")
