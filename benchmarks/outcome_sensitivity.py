@@ -167,7 +167,8 @@ def main(argv=None) -> int:
     base = runs[: a.n]
     out = {"session": a.session, "n": a.n, "seed": a.seed, "perturb_mm": a.perturb_mm,
            "part_mm": a.part_mm, "part_n": a.part_n, "wall_s": round(wall, 1), "machine": machine(),
-           "drawn": dict(Counter(r["code"] for r in base)), "nudges": []}
+           "drawn": dict(Counter(r["code"] for r in base)),
+           "drawn_codes": [r["code"] for r in base], "nudges": []}
     print(f"# outcome sensitivity: {a.session}, trials 0..{a.n - 1} of seed {a.seed}, "
           f"r <= {a.perturb_mm:g} mm; {wall:.0f} s wall; {machine()}")
     print(f"drawn: {', '.join(f'{k} {v}' for k, v in sorted(out['drawn'].items()))}")
@@ -184,7 +185,8 @@ def main(argv=None) -> int:
                if known.size else [])
         after = [int(np.sum(known > t)) for t in (7.0, 8.0, 9.0)]
         ceiling = 1.0 - (after[1] + sum(p is None for p in parts)) / (2.0 * a.n)
-        out["nudges"].append({"nudge_mm": d, "code_flips": flips, "s_flips": len(sflip),
+        out["nudges"].append({"nudge_mm": d, "codes": [r["code"] for r in runs_d],
+                              "code_flips": flips, "s_flips": len(sflip),
                               "ceiling_8s": round(ceiling, 4), "parting_pct_10_50_90_s": pct,
                               "never_parted": sum(p is None for p in parts),
                               "parted_after_7_8_9_s": after})

@@ -48,14 +48,15 @@ def test_drawn_runs_end_as_the_trials_command_ends_them(tmp_path, capsys):
     assert main(["--sessions-dir", str(sessions), "trials", "chk", "--n", "3", "--seed", "950",
                  "--workers", "1", "--json"]) == 0
     capsys.readouterr()
-    labels = sorted(tomllib.loads((d / "trial.toml").read_text())["label"]
-                    for d in (sessions / "chk" / "trials").iterdir())
+    trials = sessions / "chk" / "trials"
+    labels = [tomllib.loads((d / "trial.toml").read_text())["label"]
+              for d in sorted(trials.iterdir(), key=lambda d: int(d.name))]
     out = tmp_path / "s.json"
     assert os_.main([str(REPO / "sessions" / "sample"), "--n", "3", "--seed", "950",
                      "--nudges-mm", "0.001", "--workers", "1", "--json", str(out)]) == 0
     r = json.loads(out.read_text())
-    drawn = sorted(k for k, v in r["drawn"].items() for _ in range(v))
-    assert drawn == labels
+    assert r["drawn_codes"] == labels  # trial by trial
+    assert len(r["nudges"][0]["codes"]) == 3
     assert [n["nudge_mm"] for n in r["nudges"]] == [0.001]
     assert "| 0.001 |" in capsys.readouterr().out
 
