@@ -231,6 +231,29 @@ def remaining(session, batch_id: int, specs) -> tuple[list, dict[int, int]]:
     return [sp for sp in specs if sp.number not in done], done
 
 
+def trial_batch(meta: dict) -> int | None:
+    """The batch id a trial's ``trial.toml`` names (``batch``), or None (a trial of no batch:
+    synthetic, imported, older, or run directly by a test)."""
+    bid = meta.get("batch")
+    return bid if isinstance(bid, int) and not isinstance(bid, bool) else None
+
+
+def records_of(session, trials) -> dict[int, dict | None]:
+    """The record of every batch that ``trials`` (loaded trials, ``.meta``) belong to, by id;
+    None for a record that is missing or unreadable (a caller that reports on trials has
+    nothing to say of its batch then, and goes on)."""
+    out: dict[int, dict | None] = {}
+    for t in trials:
+        bid = trial_batch(t.meta)
+        if bid is None or bid in out:
+            continue
+        try:
+            out[bid] = load_batch(session, bid)
+        except (OSError, UserError):
+            out[bid] = None
+    return out
+
+
 def latest_batch(session) -> tuple[int, dict]:
     """The session's last batch (id, record), or UserError when it has none."""
     ids = batch_ids(session)

@@ -21,7 +21,6 @@ from teachtool.report_decisions import (  # noqa: F401 (re-exported: the report'
     failure_decisions_by_window, failure_window_lines,
     prediction_accuracy, recovery_by_decision_time, recovery_by_decision_time_lines,
 )
-from teachtool.errors import UserError
 from teachtool.types import is_success
 
 
@@ -269,16 +268,12 @@ def _gating_warnings(session, trials) -> list[str]:
     table then measures a model on a template, demonstration or object it never learnt from.
     Nothing for open-loop batches, records without a fingerprint, or a model file that has
     moved (no card to read)."""
-    from teachtool.batches import load_batch
+    from teachtool.batches import records_of
     from teachtool.predict.card import untrained_plan_warning
 
     out = []
-    ids = sorted({b for t in trials if isinstance(b := t.meta.get("batch"), int)
-                  and not isinstance(b, bool)})
-    for bid in ids:
-        try:
-            rec = load_batch(session, bid)
-        except (OSError, UserError):  # a missing or unreadable record: nothing to say here
+    for bid, rec in sorted(records_of(session, trials).items()):
+        if rec is None:  # a missing or unreadable record: nothing to say here
             continue
         opts = rec.get("options")
         model = opts.get("predict") if isinstance(opts, dict) else None

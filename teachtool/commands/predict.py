@@ -322,20 +322,13 @@ def _plans_of(session, trials) -> dict:
     as replayed), and ``trials_without_plan``, those of no batch or of one recorded before the
     fingerprint (synthetic, imported or older trials). Two models whose plans differ were
     trained on different templates."""
-    from teachtool.batches import load_batch
+    from teachtool.batches import records_of, trial_batch
 
-    plans, without, records = set(), 0, {}
+    records = records_of(session, trials)
+    plans, without = set(), 0
     for t in trials:
-        bid = t.meta.get("batch")
-        if not isinstance(bid, int) or isinstance(bid, bool):
-            without += 1
-            continue
-        if bid not in records:
-            try:
-                records[bid] = load_batch(session, bid).get("plan_sha1")
-            except (OSError, UserError):  # a missing or unreadable record: nothing to say
-                records[bid] = None
-        sha = records[bid]
+        rec = records.get(trial_batch(t.meta))
+        sha = rec.get("plan_sha1") if rec else None
         if isinstance(sha, str):
             plans.add(sha[:12])
         else:

@@ -80,3 +80,25 @@ def test_recorded_marks_the_batch_by_the_trials_on_disk(tmp_path):
             raise RuntimeError("after the last trial")
     assert batches.load_batch(s, bid)["status"] == "done"
     assert batches.remaining(s, bid, batch_specs(opts)) == ([], {4: 0, 5: 1})
+
+
+def test_records_of_the_trials_batches_each_read_once_a_bad_one_none(tmp_path, monkeypatch):
+    s = Session.create(tmp_path, "s", {"rig": "twin"})
+    assert batches.new_batch(s, {"n": 2, "seed": 3}, plan_sha1="ab" * 20) == 0
+    assert batches.new_batch(s, {"n": 1, "seed": 4}) == 1
+    batches.batch_path(s, 1).write_text("id = 1\n[options]\nn = 1\n")  # seed missing
+
+    class T:
+        def __init__(self, meta):
+            self.meta = meta
+
+    trials = [T({"batch": 0}), T({"batch": 0}), T({"batch": 1}), T({"batch": 7}), T({}),
+              T({"batch": True}), T({"batch": "0"})]
+    assert [batches.trial_batch(t.meta) for t in trials] == [0, 0, 1, 7, None, None, None]
+    reads = []
+    load = batches.load_batch
+    monkeypatch.setattr(batches, "load_batch", lambda ss, b: reads.append(b) or load(ss, b))
+    recs = batches.records_of(s, trials)
+    assert sorted(recs) == [0, 1, 7] and reads == [0, 1, 7]  # each batch read once
+    assert recs[0]["plan_sha1"] == "ab" * 20
+    assert recs[1] is None and recs[7] is None  # unreadable, missing
