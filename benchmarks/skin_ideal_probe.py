@@ -132,6 +132,20 @@ def _one(job) -> dict:
             **{k: np.asarray(v) for k, v in rows.items()}}
 
 
+def causal_mean(x: np.ndarray, window: int) -> np.ndarray:
+    """Each sample replaced by the mean of it and the ``window - 1`` before it (fewer at the
+    start; missing samples, NaN, left out of the mean): causal, as a live predictor needs."""
+    ok = np.isfinite(x)
+    c = np.cumsum(np.where(ok, x, 0.0), axis=0)
+    n = np.cumsum(ok, axis=0)
+    c = np.vstack([np.zeros((1, x.shape[1])), c])
+    n = np.vstack([np.zeros((1, x.shape[1])), n])
+    i = np.arange(1, len(x) + 1)
+    lo = np.maximum(i - window, 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (c[i] - c[lo]) / (n[i] - n[lo])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("session", help="a session with a template (e.g. sessions/sample)")
@@ -142,11 +156,21 @@ def main(argv=None) -> int:
     ap.add_argument("--l2", type=float, default=3.0, help="logistic L2 penalty (info_probe's)")
     ap.add_argument("--fold-seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--smooth-s", default="",
+                    help="also probe the calibrated skin through a causal moving mean over each "
+                    "of these windows, s (e.g. 0.5,1): what a smoothing front end gives a "
+                    "learner of the skin the predictor sees")
     ap.add_argument("--json", default=None, help="also write the figures to this file")
     a = ap.parse_args(argv)
     if a.n < 20:
         ap.error("--n: at least 20 trials for a 5-fold probe")
     times = [float(v) for v in a.times.split(",") if v.strip()]
+    try:
+        smooth_s = [float(v) for v in a.smooth_s.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"--smooth-s: expected comma-separated seconds (got {a.smooth_s!r})")
+    if any(not 0.1 <= w <= 5.0 for w in smooth_s):
+        ap.error("--smooth-s: each window must be 0.1-5 s")
 
     from teachtool.experiment import trial_specs
 
@@ -175,20 +199,27 @@ def main(argv=None) -> int:
            "success_rate": float(ok.mean()), "base_rate": float(max(ok.mean(), 1 - ok.mean())),
            "truth_logistic": IP.cv_accuracy(IP.with_products(truth), ok, "logistic", folds, 1.0),
            "truth_knn": IP.cv_accuracy(truth, ok, "knn", folds),
-           "probe": {k: {} for k in READINGS}, "machine": machine()}
-    for k in READINGS:
+           "probe": {}, "machine": machine()}
+    readings = list(READINGS)
+    for w in smooth_s:
+        name = f"calibrated, causal mean over {w:g} s"
+        for t in trials:
+            t[name] = causal_mean(t["calibrated"], int(round(w * 10.0)))
+        readings.insert(1 + smooth_s.index(w), name)
+    for k in readings:
+        res["probe"][k] = {}
         skins = [t[k] for t in trials]
         for ts in times:
             res["probe"][k][f"{ts:g}"] = IP.cv_accuracy(IP.skin_features(skins, ts), ok,
                                                         "logistic", folds, l2=a.l2)
-    print(f"# skin read {len(READINGS)} ways: {a.session}, trials 0..{a.n - 1} of seed {a.seed}, "
+    print(f"# skin read {len(readings)} ways: {a.session}, trials 0..{a.n - 1} of seed {a.seed}, "
           f"r <= {a.perturb_mm:g} mm; {wall:.0f} s wall; {res['machine']}")
     print(f"success {100 * ok.mean():.1f} %, base rate {res['base_rate']:.3f}; true starting "
           f"conditions: logistic with products {res['truth_logistic']:.3f}, 9-NN "
           f"{res['truth_knn']:.3f}")
     print("| skin read as | " + " | ".join(f"{t:g} s" for t in times) + " |")
     print("| --- |" + " --- |" * len(times))
-    for k in READINGS:
+    for k in readings:
         print(f"| {k} | " + " | ".join(f"{res['probe'][k][f'{t:g}']:.3f}" for t in times) + " |")
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=1) + "\n")

@@ -81,3 +81,13 @@ def test_skin_read_many_ways_from_one_trial():
     # the contact shows in every reading
     assert np.abs(t["noise-free"] - t["noise-free"][0]).max() > 50
     assert t["label"] in ("S1", "F1", "F2", "F3", "F4", "X")
+
+
+def test_causal_mean_uses_only_the_past_and_skips_missing_samples():
+    sp = load_bench("skin_ideal_probe")
+    x = np.array([[0.0, 1.0], [2.0, 3.0], [np.nan, 5.0], [6.0, 7.0], [8.0, 9.0]])
+    assert np.array_equal(sp.causal_mean(x, 2), [[0, 1], [1, 2], [2, 4], [6, 6], [7, 8]])
+    y = x.copy()
+    y[4] = 1000.0  # the future does not move the past
+    assert np.array_equal(sp.causal_mean(y, 3)[:4], sp.causal_mean(x, 3)[:4])
+    assert np.array_equal(sp.causal_mean(x, 1), x, equal_nan=True)
