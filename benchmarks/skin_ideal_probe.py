@@ -15,7 +15,7 @@ ways at every 10 Hz frame:
   readout of these receptors would give;
 * receptors: the physics' own receptor inputs, the load on each of the 32 receptors (N) and the
   bending its joint feels (rad), 64 numbers a frame: what receptors placed as the twin's are
-  could at best report.
+  could at best report; and its two halves apart (loads alone, bendings alone).
 
 For each, the logistic probe of ``info_probe.py`` (baseline-removed features up to t, 5-fold CV,
 success against failure) at 6, 7 and 8 s of trajectory time (t = sample index / 10 Hz from the
@@ -201,6 +201,10 @@ def main(argv=None) -> int:
            "truth_knn": IP.cv_accuracy(truth, ok, "knn", folds),
            "probe": {}, "machine": machine()}
     readings = list(READINGS)
+    for t in trials:  # the receptors' two kinds of input apart
+        t["receptor loads (N)"] = t["receptors"][:, :32]
+        t["receptor bendings (rad)"] = t["receptors"][:, 32:]
+    readings += ["receptor loads (N)", "receptor bendings (rad)"]
     for w in smooth_s:
         name = f"calibrated, causal mean over {w:g} s"
         for t in trials:
