@@ -345,10 +345,21 @@ def _fmt(v) -> str:
     return "  -  " if v is None or v != v else f"{v:5.2f}"
 
 
+def _accuracy_se(rep: dict) -> float:
+    """Binomial standard error of an accuracy near the report's mean one, over its trials."""
+    vals = [v for v in rep["accuracy"] if v is not None]
+    p = sum(vals) / len(vals) if vals else 0.5
+    return (p * (1.0 - p) / max(1, rep["n_trials"])) ** 0.5
+
+
 def _length_table(rep: dict) -> str:
     lens = rep["lengths_s"]
     lines = ["data length s " + " ".join(f"{s:5.0f}" for s in lens),
              "accuracy      " + " ".join(_fmt(v) for v in rep["accuracy"])]
+    if rep.get("majority_class"):
+        lines.append(f"  (always guessing {rep['majority_class']} would score "
+                     f"{rep['majority_accuracy']:.2f}; the standard error of each accuracy is "
+                     f"about {_accuracy_se(rep):.2f} with {rep['n_trials']} trials)")
     for code, r in rep.get("by_label", {}).items():
         lines.append(f"  {code:<4} n={r['n']:<4} " + " ".join(_fmt(v) for v in r["accuracy"]))
     for code, r in rep.get("by_label", {}).items():

@@ -44,7 +44,8 @@ def evaluate(pred: Predictor, seqs: Sequence[LabelledSequence],
              lengths_s: Sequence[float] = tuple(float(s) for s in range(5, 16))) -> dict:
     """A report dict (JSON/TOML-ready): ``lengths_s``, ``accuracy`` per length, ``by_label``
     {code: {n, accuracy per length, mean_z per length}}, confusion counts at the longest
-    length, and ``mode_accuracy`` per length when the model has a mode head.
+    length, ``majority_class`` / ``majority_accuracy`` (what always guessing the commoner
+    outcome would score), and ``mode_accuracy`` per length when the model has a mode head.
     ``legacy_mode_code`` is the original lab's class number (0 success, 1 rolling, 2 grip
     failure; -1 for codes it had none for)."""
     lengths_s = [float(s) for s in lengths_s]
@@ -60,6 +61,11 @@ def evaluate(pred: Predictor, seqs: Sequence[LabelledSequence],
         "accuracy": [_frac(correct[ok, j]) for j in range(len(lengths_s))],
         "by_label": {},
     }
+    if ok.any():
+        # What always guessing the commoner outcome scores: the accuracy to beat.
+        share = float(np.mean(fail[ok]))
+        rep["majority_class"] = "failure" if share >= 0.5 else "success"
+        rep["majority_accuracy"] = max(share, 1.0 - share)
     labels = np.array([s.label for s in seqs])
     for code in sorted(set(labels[ok])):
         m = ok & (labels == code)

@@ -60,6 +60,11 @@ def test_train_then_eval(sessions, tmp_path, capsys):
     assert rep["n_trials"] == 30 and rep["lengths_s"][0] == 5.0 and rep["lengths_s"][-1] == 15.0
     assert len(rep["accuracy"]) == 11 and set(rep["by_label"]) <= {"S1", "F1", "F2", "F4"}
     assert sum(r["n"] for r in rep["by_label"].values()) == 30
+    # the accuracy to beat: always guessing the commoner outcome
+    n_fail = sum(r["n"] for r in rep["by_label"].values() if r["failure"])
+    share = n_fail / 30
+    assert rep["majority_class"] == ("failure" if share >= 0.5 else "success")
+    assert rep["majority_accuracy"] == pytest.approx(max(share, 1 - share))
     # no fingerprints on either side (synthetic trials): nothing to compare, no note
     assert rep["plans"] == {"trained": [], "evaluated": {"synthB": []}, "not_trained": [],
                             "note": None}
@@ -68,6 +73,10 @@ def test_train_then_eval(sessions, tmp_path, capsys):
     rc = main(["eval", str(out), str(b)])
     cap = capsys.readouterr()
     assert rc == 0 and "data length s" in cap.out and "accuracy" in cap.out
+    assert (f"always guessing {rep['majority_class']} would score "
+            f"{rep['majority_accuracy']:.2f}") in cap.out
+    p = sum(rep["accuracy"]) / len(rep["accuracy"])
+    assert f"about {(p * (1 - p) / 30) ** 0.5:.2f} with 30 trials" in cap.out
     assert "note:" not in cap.err
 
     # a card that is not TOML does not stop the evaluation; the note says why nothing is compared
