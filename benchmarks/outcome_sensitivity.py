@@ -67,16 +67,22 @@ class _NoSkin:
         return np.zeros(32, dtype=np.int64)
 
 
-def _init(session_path: str, object_spec: str | None) -> None:
+def _plan_inputs(session_path: str, object_spec: str | None):
+    """(plan inputs, target object or None); UserError naming a bad session or object."""
     from teachtool.commands.common import object_option
     from teachtool.replay import plan_inputs_from_session
-    from teachtool.rig.base import RigOptions
-    from teachtool.rig.twin.rig import make_twin_rig
     from teachtool.session import Session
-    from teachtool.types import DEFAULT_OBJECT
 
     target = object_option(object_spec)
-    plan_inputs = plan_inputs_from_session(Session.open(session_path), target, on_twin=True)
+    return plan_inputs_from_session(Session.open(session_path), target, on_twin=True), target
+
+
+def _init(session_path: str, object_spec: str | None) -> None:
+    from teachtool.rig.base import RigOptions
+    from teachtool.rig.twin.rig import make_twin_rig
+    from teachtool.types import DEFAULT_OBJECT
+
+    plan_inputs, target = _plan_inputs(session_path, object_spec)
     rig = make_twin_rig(RigOptions(object=target or DEFAULT_OBJECT), skin_model=_NoSkin())
     rig.connect()
     _STATE.update(rig=rig, plan_inputs=plan_inputs)
@@ -139,7 +145,14 @@ def main(argv=None) -> int:
     if not nudges_mm or any(not math.isfinite(v) or v <= 0 for v in nudges_mm):
         ap.error("--nudges-mm: each nudge must be a finite number above 0")
 
+    from teachtool.errors import UserError
     from teachtool.experiment import trial_specs
+
+    try:  # a bad session or object is said here, once, not by every worker
+        _plan_inputs(a.session, a.object)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
     specs = trial_specs(a.n, a.seed, a.perturb_mm / 1000.0, "open-loop")
     rng = np.random.default_rng([a.seed, 0x5E75])

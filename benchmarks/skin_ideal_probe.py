@@ -89,13 +89,19 @@ class _ManyWaySkin:
         return out["calibrated"].astype(np.int64)
 
 
-def _init(session_path: str) -> None:
+def _plan_inputs(session_path: str) -> dict:
+    """The session's plan inputs for the twin; UserError naming a bad session."""
     from teachtool.replay import plan_inputs_from_session
-    from teachtool.rig.base import RigOptions
-    from teachtool.rig.twin.rig import make_twin_rig
     from teachtool.session import Session
 
-    plan_inputs = plan_inputs_from_session(Session.open(session_path), None, on_twin=True)
+    return plan_inputs_from_session(Session.open(session_path), None, on_twin=True)
+
+
+def _init(session_path: str) -> None:
+    from teachtool.rig.base import RigOptions
+    from teachtool.rig.twin.rig import make_twin_rig
+
+    plan_inputs = _plan_inputs(session_path)
     holder = {}
     skin = _ManyWaySkin(lambda: holder["rig"].sim.t_s)
     rig = make_twin_rig(RigOptions(), skin_model=skin)
@@ -176,6 +182,13 @@ def main(argv=None) -> int:
 
     specs = trial_specs(a.n, a.seed, a.perturb_mm / 1000.0, "open-loop")
     jobs = [(s.seed, s.perturbation) for s in specs]
+    from teachtool.errors import UserError
+
+    try:  # a bad session is said here, once, not by every worker
+        _plan_inputs(a.session)
+    except UserError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     print(f"{a.n} twin trials, {a.workers} workers", file=sys.stderr)
     if a.workers > 1:

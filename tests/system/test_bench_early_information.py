@@ -91,3 +91,16 @@ def test_causal_mean_uses_only_the_past_and_skips_missing_samples():
     y[4] = 1000.0  # the future does not move the past
     assert np.array_equal(sp.causal_mean(y, 3)[:4], sp.causal_mean(x, 3)[:4])
     assert np.array_equal(sp.causal_mean(x, 1), x, equal_nan=True)
+
+
+def test_a_bad_session_or_object_is_one_clear_error(tmp_path, capsys):
+    os_ = load_bench("outcome_sensitivity")
+    sp = load_bench("skin_ideal_probe")
+    missing = str(tmp_path / "nope")
+    assert os_.main([missing, "--n", "2", "--seed", "1", "--workers", "2"]) == 2
+    assert "no such session folder" in capsys.readouterr().err
+    assert sp.main([missing, "--n", "20", "--seed", "1", "--workers", "2"]) == 2
+    assert "no such session folder" in capsys.readouterr().err
+    sample = str(REPO / "sessions" / "sample")
+    assert os_.main([sample, "--n", "2", "--seed", "1", "--object", "cube:3"]) == 2
+    assert "--object: bad object spec 'cube:3'" in capsys.readouterr().err
