@@ -27,6 +27,7 @@ the variation's draw).
 
 Usage:
   python benchmarks/info_probe.py sessions/train650 [more sessions] [--json]
+  python benchmarks/info_probe.py S/train650 S/train650b --test S/fresh400   # (b) held out too
 """
 
 from __future__ import annotations
@@ -143,6 +144,14 @@ def cv_accuracy(X: np.ndarray, y: np.ndarray, kind: str, folds: np.ndarray,
     return right / len(y)
 
 
+def held_out_accuracy(Xtr: np.ndarray, ytr: np.ndarray, Xte: np.ndarray, yte: np.ndarray,
+                      l2: float) -> float:
+    """The logistic probe fitted on (Xtr, ytr), its accuracy on (Xte, yte)."""
+    Xtr, Xte = _standardise(Xtr, Xte)
+    pred = logistic_predict(logistic_fit(Xtr, ytr.astype(float), l2), Xte)
+    return float(np.mean(pred == yte))
+
+
 def with_products(X: np.ndarray) -> np.ndarray:
     cols = [X]
     n = X.shape[1]
@@ -171,6 +180,10 @@ def main(argv=None) -> int:
     ap.add_argument("sessions", nargs="+", help="session folders with judged trials")
     ap.add_argument("--seed", type=int, default=0, help="seed of the fold assignment")
     ap.add_argument("--l2", type=float, default=3.0, help="logistic L2 penalty (skin probe)")
+    ap.add_argument("--test", nargs="+", default=None, metavar="SESSION",
+                    help="also fit the skin probe on all of SESSIONS and score it on these "
+                    "sessions' trials (held out, e.g. fresh seeds), as 'teachtool eval' scores "
+                    "a model")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     cond, seeds, skins, ok, labels = load_trials(a.sessions)
@@ -193,6 +206,17 @@ def main(argv=None) -> int:
     for t in TIMES_S:
         res["skin"][f"{t:g}"] = cv_accuracy(skin_features(skins, t), ok, "logistic", folds,
                                             l2=a.l2)
+    if a.test:
+        _, _, t_skins, t_ok, _ = load_trials(a.test)
+        if len(t_ok) == 0:
+            print(f"error: no judged trials with at least 9 s of samples in {a.test}",
+                  file=sys.stderr)
+            return 2
+        res["test"] = {"sessions": a.test, "trials": int(len(t_ok)),
+                       "base_rate": float(max(t_ok.mean(), 1 - t_ok.mean())), "skin": {}}
+        for t in TIMES_S:
+            res["test"]["skin"][f"{t:g}"] = held_out_accuracy(
+                skin_features(skins, t), ok, skin_features(t_skins, t), t_ok, a.l2)
     res["posture"] = {}
     for j, name in enumerate(names):
         x, med = jit[:, j], np.median(jit[:, j])
@@ -214,6 +238,12 @@ def main(argv=None) -> int:
     print("(b) skin probe (logistic on baseline-removed channel features up to t):")
     for t, v in res["skin"].items():
         print(f"    {t} s: {v:.3f}")
+    if "test" in res:
+        r = res["test"]
+        print(f"(b') the skin probe fitted on all {n} trials, scored on the {r['trials']} of "
+              f"{', '.join(r['sessions'])} (base rate {r['base_rate']:.3f}):")
+        for t, v in r["skin"].items():
+            print(f"    {t} s: {v:.3f}")
     print("(c) success by the hand's variation (joint 0 = proximal; + offset = more flexion):")
     for name, d in res["posture"].items():
         print(f"    {name:18s} below median {100 * d['success_below_median']:5.1f} %, "

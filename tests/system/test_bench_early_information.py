@@ -104,3 +104,52 @@ def test_a_bad_session_or_object_is_one_clear_error(tmp_path, capsys):
     sample = str(REPO / "sessions" / "sample")
     assert os_.main([sample, "--n", "2", "--seed", "1", "--object", "cube:3"]) == 2
     assert "--object: bad object spec 'cube:3'" in capsys.readouterr().err
+
+
+def test_quiet_skin_sessions_are_the_trials_commands_but_for_the_skin(tmp_path, capsys):
+    qs = load_bench("quiet_skin_sessions")
+    from teachtool.session import Session
+
+    sessions = tmp_path / "sessions"
+    (sessions / "chk").mkdir(parents=True)
+    for f in ("session.toml", "template.toml", "demo.csv"):
+        shutil.copy(REPO / "sessions" / "sample" / f, sessions / "chk" / f)
+    assert main(["--sessions-dir", str(sessions), "trials", "chk", "--n", "2", "--seed", "950",
+                 "--workers", "1", "--json"]) == 0
+    capsys.readouterr()
+    sample = str(REPO / "sessions" / "sample")
+    for skin in ("calibrated", "quiet"):
+        assert qs.main([sample, "--sessions-dir", str(sessions), "--batches", "950:2",
+                        "--skin", skin, "--workers", "1"]) == 0
+    chk, cal, quiet = (Session.open(sessions / n) for n in ("chk", "calibrated950", "quiet950"))
+    for k in range(2):
+        want = (sessions / "chk" / "trials" / str(k) / "samples.csv").read_bytes()
+        # the control is the trials command's, to the byte
+        assert (sessions / "calibrated950" / "trials" / str(k) / "samples.csv").read_bytes() \
+            == want
+    a, b, c = (s.trials() for s in (chk, cal, quiet))
+    assert [t.label for t in a] == [t.label for t in b] == [t.label for t in c]
+    assert [t.meta["batch"] for t in c] == [0, 0]  # recorded as a batch, with the plan
+    from teachtool.batches import load_batch
+    assert load_batch(quiet, 0)["plan_sha1"] == load_batch(chk, 0)["plan_sha1"]
+    assert load_batch(quiet, 0)["status"] == "done"
+    # the quiet skin: no noise while the hand is in the air, the same contacts later
+    rest_q = np.asarray(c[0].recording.skin)[:20]
+    rest_c = np.asarray(a[0].recording.skin)[:20]
+    assert np.abs(np.diff(rest_q, axis=0)).max() <= 1.0 < np.abs(np.diff(rest_c, axis=0)).max()
+    # a session is never added to or overwritten
+    assert qs.main([sample, "--sessions-dir", str(sessions), "--batches", "950:2"]) == 2
+    assert "exists" in capsys.readouterr().err
+    assert len(quiet.trials()) == 2
+
+
+def test_info_probe_held_out_scores_the_probe_fitted_on_other_trials():
+    ip = load_bench("info_probe")
+    rng = np.random.default_rng(0)
+    y = rng.random(300) < 0.4
+    X = rng.normal(0.0, 1.0, (300, 5))
+    X[:, 2] += 3.0 * y  # one feature tells the class
+    acc = ip.held_out_accuracy(X[:200], y[:200], X[200:], y[200:], 3.0)
+    assert acc > 0.9
+    noise = rng.normal(0.0, 1.0, (300, 5))  # nothing tells it
+    assert ip.held_out_accuracy(noise[:200], y[:200], noise[200:], y[200:], 3.0) < 0.72
