@@ -184,8 +184,16 @@ def main(argv=None) -> int:
                     help="also fit the skin probe on all of SESSIONS and score it on these "
                     "sessions' trials (held out, e.g. fresh seeds), as 'teachtool eval' scores "
                     "a model")
+    ap.add_argument("--times", default="6,7,8",
+                    help="probe times, s of trajectory time (default 6,7,8); the features use "
+                    "samples 0..round(10 t), so 7.9 matches 'teachtool eval' at 8 s (its first "
+                    "80 samples)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
+    try:
+        times = [float(v) for v in a.times.split(",") if v.strip()]
+    except ValueError:
+        ap.error(f"--times: expected comma-separated seconds (got {a.times!r})")
     cond, seeds, skins, ok, labels = load_trials(a.sessions)
     n = len(ok)
     if n < 20:
@@ -203,7 +211,7 @@ def main(argv=None) -> int:
         "perturbation_only_knn": cv_accuracy(cond, ok, "knn", folds),
         "skin": {},
     }
-    for t in TIMES_S:
+    for t in times:
         res["skin"][f"{t:g}"] = cv_accuracy(skin_features(skins, t), ok, "logistic", folds,
                                             l2=a.l2)
     if a.test:
@@ -214,7 +222,7 @@ def main(argv=None) -> int:
             return 2
         res["test"] = {"sessions": a.test, "trials": int(len(t_ok)),
                        "base_rate": float(max(t_ok.mean(), 1 - t_ok.mean())), "skin": {}}
-        for t in TIMES_S:
+        for t in times:
             res["test"]["skin"][f"{t:g}"] = held_out_accuracy(
                 skin_features(skins, t), ok, skin_features(t_skins, t), t_ok, a.l2)
     res["posture"] = {}
