@@ -41,7 +41,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing as mp
 import sys
 import time
 from collections import Counter
@@ -51,6 +50,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from job_pool import run_jobs  # noqa: E402  (benchmarks/job_pool.py)
 from machine import machine  # noqa: E402  (benchmarks/machine.py)
 
 APPROACH_S = 1.0  # replay.run_trial's approach: the judge's log clock includes it
@@ -165,17 +165,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     print(f"{len(jobs)} twin trials ({a.n} drawn, {len(nudges_mm)} nudges), "
           f"{a.workers} workers", file=sys.stderr)
-    args = (a.session, a.object)
-    if a.workers > 1:
-        with mp.get_context("spawn").Pool(a.workers, initializer=_init, initargs=args) as pool:
-            runs = []
-            for i, r in enumerate(pool.imap(_one, jobs, chunksize=4)):
-                runs.append(r)
-                if (i + 1) % 100 == 0:
-                    print(f"  {i + 1}/{len(jobs)}", file=sys.stderr)
-    else:
-        _init(*args)
-        runs = [_one(j) for j in jobs]
+    runs = list(run_jobs(_one, jobs, workers=a.workers, init=_init,
+                         initargs=(a.session, a.object)))
     wall = time.perf_counter() - t0
     base = runs[: a.n]
     out = {"session": a.session, "n": a.n, "seed": a.seed, "perturb_mm": a.perturb_mm,

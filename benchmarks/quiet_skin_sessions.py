@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import multiprocessing as mp
 import shutil
 import sys
 import time
@@ -37,6 +36,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from job_pool import run_jobs  # noqa: E402  (benchmarks/job_pool.py)
 from skin_ideal_probe import NOISE_PARTS  # noqa: E402  (benchmarks/skin_ideal_probe.py)
 
 COPIED = ("session.toml", "template.toml", "demo.csv")
@@ -115,7 +115,6 @@ def main(argv=None) -> int:
                   "--sessions-dir", file=sys.stderr)
             return 2
     sha = plan_fingerprint(plan_inputs)
-    ctx = mp.get_context("spawn")
     for seed, n in batches_:
         dst = root / f"{prefix}{seed}"
         dst.mkdir(parents=True)
@@ -129,20 +128,10 @@ def main(argv=None) -> int:
             cfg = BatchConfig(plan_inputs=plan_inputs, object_spec=plan_inputs["target_object"],
                               batch=bid)
             specs = trial_specs(n, seed, 0.005, "open-loop")
-            if a.workers > 1:
-                with ctx.Pool(a.workers, initializer=_init, initargs=(cfg, a.skin)) as pool:
-                    done = pool.imap(_run, specs)
-                    for i, (spec, data) in enumerate(done):
-                        write_trial(session, spec, cfg, data)
-                        labels[data.meta.get("label")] += 1
-                        if (i + 1) % 100 == 0:
-                            print(f"  {dst.name}: {i + 1}/{n}", file=sys.stderr)
-            else:  # in this process (and importable under any module name, as tests load it)
-                _init(cfg, a.skin)
-                for spec in specs:
-                    _, data = _run(spec)
-                    write_trial(session, spec, cfg, data)
-                    labels[data.meta.get("label")] += 1
+            for spec, data in run_jobs(_run, specs, workers=a.workers, init=_init,
+                                       initargs=(cfg, a.skin), what=f"{dst.name}: "):
+                write_trial(session, spec, cfg, data)
+                labels[data.meta.get("label")] += 1
         print(f"{dst}: {n} trials, {a.skin} skin, {time.perf_counter() - t0:.0f} s; "
               + ", ".join(f"{k} {v}" for k, v in sorted(labels.items(), key=str)))
     return 0

@@ -33,7 +33,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
@@ -43,6 +42,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import info_probe as IP  # noqa: E402  (benchmarks/info_probe.py)
+from job_pool import run_jobs  # noqa: E402  (benchmarks/job_pool.py)
 from machine import machine  # noqa: E402
 
 APPROACH_S = 1.0  # replay.run_trial's approach before the first sample
@@ -191,17 +191,8 @@ def main(argv=None) -> int:
         return 2
     t0 = time.perf_counter()
     print(f"{a.n} twin trials, {a.workers} workers", file=sys.stderr)
-    if a.workers > 1:
-        with mp.get_context("spawn").Pool(a.workers, initializer=_init,
-                                          initargs=(a.session,)) as pool:
-            trials = []
-            for i, r in enumerate(pool.imap(_one, jobs, chunksize=4)):
-                trials.append(r)
-                if (i + 1) % 50 == 0:
-                    print(f"  {i + 1}/{a.n}", file=sys.stderr)
-    else:
-        _init(a.session)
-        trials = [_one(j) for j in jobs]
+    trials = list(run_jobs(_one, jobs, workers=a.workers, init=_init, initargs=(a.session,),
+                           every=50))
     wall = time.perf_counter() - t0
     ok = np.array([t["label"] == "S1" for t in trials])
     folds = np.random.default_rng(a.fold_seed).permutation(len(ok)) % 5

@@ -39,18 +39,24 @@ def test_parting_time_is_the_first_sample_where_position_or_force_differ():
     assert os_.parting_time_s(a, _log(t[:3], moved[:3], none[:3]), 0.002, 0.02) is None
 
 
-def test_drawn_runs_end_as_the_trials_command_ends_them(tmp_path, capsys):
-    os_ = load_bench("outcome_sensitivity")
+def _trials_command(tmp_path, capsys, n: int):
+    """A fresh copy "chk" of sessions/sample with ``teachtool trials chk --n N --seed 950``
+    run in it: (the sessions folder, the labels in trial order)."""
     sessions = tmp_path / "sessions"
     (sessions / "chk").mkdir(parents=True)
     for f in ("session.toml", "template.toml", "demo.csv"):
         shutil.copy(REPO / "sessions" / "sample" / f, sessions / "chk" / f)
-    assert main(["--sessions-dir", str(sessions), "trials", "chk", "--n", "3", "--seed", "950",
-                 "--workers", "1", "--json"]) == 0
+    assert main(["--sessions-dir", str(sessions), "trials", "chk", "--n", str(n), "--seed",
+                 "950", "--workers", "1", "--json"]) == 0
     capsys.readouterr()
     trials = sessions / "chk" / "trials"
-    labels = [tomllib.loads((d / "trial.toml").read_text())["label"]
-              for d in sorted(trials.iterdir(), key=lambda d: int(d.name))]
+    return sessions, [tomllib.loads((d / "trial.toml").read_text())["label"]
+                      for d in sorted(trials.iterdir(), key=lambda d: int(d.name))]
+
+
+def test_drawn_runs_end_as_the_trials_command_ends_them(tmp_path, capsys):
+    os_ = load_bench("outcome_sensitivity")
+    _, labels = _trials_command(tmp_path, capsys, 3)
     out = tmp_path / "s.json"
     assert os_.main([str(REPO / "sessions" / "sample"), "--n", "3", "--seed", "950",
                      "--nudges-mm", "0.001", "--workers", "1", "--json", str(out)]) == 0
@@ -110,13 +116,7 @@ def test_quiet_skin_sessions_are_the_trials_commands_but_for_the_skin(tmp_path, 
     qs = load_bench("quiet_skin_sessions")
     from teachtool.session import Session
 
-    sessions = tmp_path / "sessions"
-    (sessions / "chk").mkdir(parents=True)
-    for f in ("session.toml", "template.toml", "demo.csv"):
-        shutil.copy(REPO / "sessions" / "sample" / f, sessions / "chk" / f)
-    assert main(["--sessions-dir", str(sessions), "trials", "chk", "--n", "2", "--seed", "950",
-                 "--workers", "1", "--json"]) == 0
-    capsys.readouterr()
+    sessions, _ = _trials_command(tmp_path, capsys, 2)
     sample = str(REPO / "sessions" / "sample")
     for skin in ("calibrated", "quiet"):
         assert qs.main([sample, "--sessions-dir", str(sessions), "--batches", "950:2",
