@@ -23,10 +23,10 @@ reports, per nudge size:
   (approximate: the hand's contacts with the table and its bending are not compared), not an
   estimate of what one reaches.
 
-A UR5 repeats a pose to about ±0.03 mm (its datasheet) and a lab places a sphere in a recess to
-a fraction of a millimetre: an outcome that flips at a nudge of 0.05 mm is not decided by
-anything a sensor could measure beforehand. One time base: trajectory time (t = the twin's
-simulated time since the trial's reset, minus the 1 s approach).
+A UR5 repeats a pose to about ±0.1 mm (its datasheet; a UR5e ±0.03 mm) and a lab places a
+sphere in a recess to a fraction of a millimetre: an outcome that flips at a nudge of 0.05 mm
+is not decided by anything a sensor could measure beforehand. One time base: trajectory time
+(t = the twin's simulated time since the trial's reset, minus the 1 s approach).
 
 The skin model is off (outcomes come from the physics; the skin does not act on it), so a
 trial costs about 0.2 s of one core.
