@@ -29,7 +29,9 @@ is not decided by anything a sensor could measure beforehand. One time base: tra
 (t = the twin's simulated time since the trial's reset, minus the 1 s approach).
 
 The skin model is off (outcomes come from the physics; the skin does not act on it), so a
-trial costs about 0.2 s of one core.
+trial costs about 0.3 s of one core. Every run's physics log (100 Hz: the sphere's centre and
+its 7 contact forces) is kept until the end to compare the pairs, about 0.2 MB a run: 1200
+runs hold about 230 MB.
 
 Usage:
   python benchmarks/outcome_sensitivity.py sessions/sample --n 200 --seed 950 \\

@@ -346,9 +346,10 @@ def _fmt(v) -> str:
 
 
 def _accuracy_se(rep: dict) -> float:
-    """Binomial standard error of an accuracy near the report's mean one, over its trials."""
+    """The largest binomial standard error of the table's accuracies over its trials (the one
+    nearest 0.5): one bound for the row, since the error differs by data length."""
     vals = [v for v in rep["accuracy"] if v is not None]
-    p = sum(vals) / len(vals) if vals else 0.5
+    p = min(vals, key=lambda v: abs(v - 0.5)) if vals else 0.5
     return (p * (1.0 - p) / max(1, rep["n_trials"])) ** 0.5
 
 
@@ -358,8 +359,8 @@ def _length_table(rep: dict) -> str:
              "accuracy      " + " ".join(_fmt(v) for v in rep["accuracy"])]
     if rep.get("majority_class"):
         lines.append(f"  (always guessing {rep['majority_class']} would score "
-                     f"{rep['majority_accuracy']:.2f}; the standard error of each accuracy is "
-                     f"about {_accuracy_se(rep):.2f} with {rep['n_trials']} trials)")
+                     f"{rep['majority_accuracy']:.2f}; with {rep['n_trials']} trials each accuracy "
+                     f"has a standard error of at most {_accuracy_se(rep):.2f})")
     for code, r in rep.get("by_label", {}).items():
         lines.append(f"  {code:<4} n={r['n']:<4} " + " ".join(_fmt(v) for v in r["accuracy"]))
     for code, r in rep.get("by_label", {}).items():

@@ -75,8 +75,7 @@ def test_train_then_eval(sessions, tmp_path, capsys):
     assert rc == 0 and "data length s" in cap.out and "accuracy" in cap.out
     assert (f"always guessing {rep['majority_class']} would score "
             f"{rep['majority_accuracy']:.2f}") in cap.out
-    p = sum(rep["accuracy"]) / len(rep["accuracy"])
-    assert f"about {(p * (1 - p) / 30) ** 0.5:.2f} with 30 trials" in cap.out
+    assert "with 30 trials each accuracy has a standard error of at most" in cap.out
     assert "note:" not in cap.err
 
     # a card that is not TOML does not stop the evaluation; the note says why nothing is compared
@@ -161,3 +160,13 @@ def test_a_trial_marked_done_but_cut_short_is_left_out_with_a_warning(sessions, 
     assert f"cut: {why}" in rep["warnings"] and f"cut: {why}" in cap.err
     assert rep["skipped"] == [f"cut trial 3: marked done but cut short: 49 of {n} rows "
                               "(trial.toml's samples)"]
+
+
+def test_eval_standard_error_is_the_largest_of_the_row():
+    from teachtool.commands.predict import _accuracy_se
+
+    # 0.6 is nearest 0.5: sqrt(0.6 * 0.4 / 100) = 0.049; the 0.95 column's would be 0.022
+    assert _accuracy_se({"accuracy": [0.95, 0.6, None, 0.8], "n_trials": 100}) \
+        == pytest.approx(0.04899, abs=1e-4)
+    assert _accuracy_se({"accuracy": [1.0, 1.0], "n_trials": 10}) == 0.0
+    assert _accuracy_se({"accuracy": [None], "n_trials": 4}) == pytest.approx(0.25)
