@@ -46,6 +46,9 @@ def register(sub) -> None:
                         "(the paper kept 40 of 650)")
     p.add_argument("--mode-head", action="store_true",
                    help="also train a small head that classifies the outcome code")
+    p.add_argument("--running-extrema", action="store_true",
+                   help="also feed the network each channel's largest and smallest value so far "
+                        "in the trial (causal; 3 inputs per channel)")
     p.add_argument("--threads", type=number(ranges.THREADS), default=1,
                    help="torch CPU threads (0 = all cores; 1 is usually fastest on a shared "
                         "2-core machine)")
@@ -146,6 +149,7 @@ def cmd_train(args) -> int:
     if args.held_out is not None:
         cfg.held_out = args.held_out
     cfg.model.mode_head = bool(args.mode_head)
+    cfg.model.running_extrema = bool(args.running_extrema)
 
     from rich.console import Console
     from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,

@@ -63,13 +63,15 @@ def build_card(pred, cfg, seed: int, train, test, skipped: list[str], held: dict
             "scale_counts": [round(float(v), 4) for v in pred.norm.scale_counts],
         },
         "architecture": {
-            "layers": f"LSTM({m.n_inputs}->{m.hidden1}, sequence) -> dropout({m.dropout}) -> "
+            "layers": ("channels, running max, running min -> " if m.running_extrema else "")
+                      + f"LSTM({m.n_net_inputs}->{m.hidden1}, sequence) -> dropout({m.dropout}) -> "
                       f"LSTM({m.hidden2}, last output) -> Linear(1)"
                       + (f" + mode head Linear({len(pred.codes)})" if pred.codes else ""),
             "hidden1": m.hidden1,
             "hidden2": m.hidden2,
             "dropout": m.dropout,
             "mode_head": bool(pred.codes),
+            "running_extrema": bool(m.running_extrema),
             "mode_codes": list(pred.codes),
         },
         "training": {

@@ -61,6 +61,14 @@ class ModelConfig:
     """Add a small second head that classifies the outcome code (S1, F1, F2, ...) from the same
     last LSTM output. Off by default: the paper's network has only the failure regression."""
 
+    running_extrema: bool = False
+    """Also feed the network, beside each normalised channel, its largest and smallest value so
+    far in the trial (a causal running max and min: 3 inputs per channel). The linear probe of
+    ``benchmarks/info_probe.py`` reads these features; a small LSTM does not build them from a
+    few thousand noisy trials by itself. Off by default (the paper's network reads the channels
+    alone); computed inside the network from the normalised channels, so the augmentation
+    noise passes through them as through the channels."""
+
     baseline_samples: int = 20
     """Per-trial baseline: each channel's mean over the first this-many samples is subtracted
     (the original lab code used 20). Before that many samples exist, the running mean of the
@@ -76,16 +84,23 @@ class ModelConfig:
 
     @property
     def n_inputs(self) -> int:
+        """Skin channels the network reads (and the normalisation scales)."""
         return len(self.channels)
+
+    @property
+    def n_net_inputs(self) -> int:
+        """Inputs of the first LSTM: the channels, and their running max and min when on."""
+        return self.n_inputs * (3 if self.running_extrema else 1)
 
     def validate(self, where: str = "model_config") -> None:
         """Refuse a number outside ``MODEL_RANGES`` or a channel outside the skin: RangeError
         (a UserError and a ValueError) naming ``where.field``."""
         for name, rng in MODEL_RANGES.items():
             setattr(self, name, rng.check(getattr(self, name), f"{where}.{name}"))
-        if not isinstance(self.mode_head, bool):
-            raise RangeError(f"{where}.mode_head", f"must be true or false (got "
-                                                   f"{self.mode_head!r})")
+        for flag in ("mode_head", "running_extrema"):
+            if not isinstance(getattr(self, flag), bool):
+                raise RangeError(f"{where}.{flag}", f"must be true or false (got "
+                                                    f"{getattr(self, flag)!r})")
         chans = Range(0, self.n_skin_channels - 1, integer=True)
         if not self.channels:
             raise RangeError(f"{where}.channels", "needs at least one channel")

@@ -3,6 +3,7 @@ input normalisation. Imports torch; nothing outside ``teachtool.predict`` may im
 at import time (the UI and the replay import it lazily).
 
 Network: LSTM(hidden1=60, sequence output) -> dropout(0.2) -> LSTM(hidden2=15) -> Linear -> Z.
+With ``running_extrema`` the first LSTM also reads each input's running max and min.
 The paper's second LSTM is "sequence-to-one": only its last output feeds the regression. The
 forward pass here returns Z at *every* step because the LSTM is causal: Z at step k is exactly the
 sequence-to-one output of the sequence clipped after sample k. Training reads several clip points
@@ -27,13 +28,17 @@ class FailureNet(nn.Module):
     def __init__(self, cfg: ModelConfig, n_codes: int = 0):
         super().__init__()
         self.cfg = cfg
-        self.lstm1 = nn.LSTM(cfg.n_inputs, cfg.hidden1, batch_first=True)
+        self.lstm1 = nn.LSTM(cfg.n_net_inputs, cfg.hidden1, batch_first=True)
         self.drop = nn.Dropout(cfg.dropout)
         self.lstm2 = nn.LSTM(cfg.hidden1, cfg.hidden2, batch_first=True)
         self.fc = nn.Linear(cfg.hidden2, 1)
         self.mode = nn.Linear(cfg.hidden2, n_codes) if (cfg.mode_head and n_codes) else None
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        if self.cfg.running_extrema:
+            # causal: the max / min over samples 0..k only (padding after a short copy's end
+            # only reaches outputs that are never read)
+            x = torch.cat([x, torch.cummax(x, dim=1).values, torch.cummin(x, dim=1).values], -1)
         h, _ = self.lstm1(x)
         h, _ = self.lstm2(self.drop(h))
         z = self.fc(h).squeeze(-1)

@@ -60,6 +60,7 @@ class StreamingPredictor:
         self._scale = np.asarray(model.norm.scale_counts, dtype=np.float64)
         self._nbase = int(model.norm.baseline_samples)
         self._clip = float(model.norm.input_clip)
+        self._extrema = bool(cfg.running_extrema)
         self._wx1, self._wh1, self._b1, self._m1, self._a1, self._h1n = _lstm_params(net.lstm1)
         self._wx2, self._wh2, self._b2, self._m2, self._a2, self._h2n = _lstm_params(net.lstm2)
         self._wf = net.fc.weight.detach().double().numpy()[0].copy()
@@ -77,6 +78,8 @@ class StreamingPredictor:
         self._sum = np.zeros(c)
         self._base = np.zeros(c)
         self._last = np.zeros(c)
+        self._max = np.full(c, -np.inf)
+        self._min = np.full(c, np.inf)
         self.n = 0  # valid samples consumed
         self._h1 = np.zeros(self._h1n)
         self._c1 = np.zeros(self._h1n)
@@ -120,6 +123,10 @@ class StreamingPredictor:
         self.n += 1
         u = (x - self._base) / self._scale
         np.clip(u, -self._clip, self._clip, out=u)
+        if self._extrema:
+            np.maximum(self._max, u, out=self._max)
+            np.minimum(self._min, u, out=self._min)
+            u = np.concatenate([u, self._max, self._min])
         self._h1, self._c1 = self._cell(u, self._h1, self._c1, self._wx1, self._wh1, self._b1,
                                         self._m1, self._a1)
         self._h2, self._c2 = self._cell(self._h1, self._h2, self._c2, self._wx2, self._wh2,

@@ -56,6 +56,29 @@ def test_save_load_roundtrip(tmp_path):
     assert [f.name for f in (tmp_path / "m").iterdir()] == ["x.pt"]  # no temp file left
 
 
+def test_running_extrema_inputs_are_causal_and_saved(tmp_path):
+    """The option feeds the first LSTM each channel, its max so far and its min so far: three
+    inputs per channel, computed from samples 0..k only; a file keeps the option, and a file
+    written before it existed (no key) reads as off."""
+    p = _predictor(seed=3, cfg=ModelConfig(running_extrema=True))
+    assert p.net.lstm1.input_size == 96 and p.config.n_inputs == 32
+    x = torch.randn(2, 30, 32)
+    z, _ = p.net(x)
+    y = x.clone()
+    y[:, 20:] += 5.0          # a later change cannot move an earlier output
+    z2, _ = p.net(y)
+    assert torch.equal(z[:, :20], z2[:, :20]) and not torch.allclose(z[:, 20:], z2[:, 20:])
+    q = load_model(save_model(p, tmp_path / "e.pt"))
+    assert q.config.running_extrema is True
+    s = synthetic_dataset(1, seed=5)[0]
+    assert np.array_equal(p.predict_sequence(s.skin), q.predict_sequence(s.skin))
+    d = ModelConfig().to_dict()
+    del d["running_extrema"]
+    assert ModelConfig.from_dict(d).running_extrema is False
+    with pytest.raises(UserError, match="running_extrema"):
+        ModelConfig(running_extrema="yes").validate()
+
+
 def test_missing_corrupt_and_truncated_files_are_refused(tmp_path):
     with pytest.raises(UserError, match="no such model file"):
         load_model(tmp_path / "nope.pt")
@@ -135,9 +158,10 @@ def _stream_all(sp, skin):
     return np.array([sp.step(r) for r in skin])
 
 
-@pytest.mark.parametrize("mode_head", [False, True])
-def test_streaming_equals_batch_on_every_prefix(mode_head):
-    cfg = ModelConfig(mode_head=mode_head)
+@pytest.mark.parametrize("mode_head,extrema", [(False, False), (True, False), (False, True),
+                                               (True, True)])
+def test_streaming_equals_batch_on_every_prefix(mode_head, extrema):
+    cfg = ModelConfig(mode_head=mode_head, running_extrema=extrema)
     p = _predictor(seed=2, cfg=cfg, codes=("F1", "S1") if mode_head else ())
     s = synthetic_dataset(1, seed=11)[0]
     skin = s.skin[:160].copy()
