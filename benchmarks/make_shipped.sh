@@ -2,20 +2,24 @@
 # Remake the shipped sample session (sessions/sample) and model (models/sample.pt + .toml), and
 # run the paper's experiments on the twin, printing the figures BENCHMARKS.md quotes.
 #
-# Seeds: demonstration 1; training trials seeds 100 and 101 (650 trials each: the paper trained on
-# 650 real trials; on the twin twice as many gave +0.05 accuracy at 8 s on two validation seeds
-# and two training seeds, BENCHMARKS.md "More training trials"); fresh evaluation trials seed
-# 400 (200 trials, never used in training or in choosing anything; seed 200 was used once to
-# compare training lengths, see BENCHMARKS.md); alternating experiment seed 300: 375 trials in
-# turn baseline / intervention / blind control (125 each: the paper's 250 plus the control).
-# Takes 7-16 minutes on a 2-core machine (16 on 2026-12-23, 7 on 2026-12-24 evening, a faster
-# host). Run from the repository root.
+# Seeds: demonstration 1; training trials seeds 100 and 101 (TRAIN_SEEDS; 650 trials each: the
+# paper trained on 650 real trials; on the twin twice as many gave +0.05 accuracy at 8 s on two
+# validation seeds and two training seeds, BENCHMARKS.md "More training trials"; TRAIN_SEEDS="100
+# 101 102 103 104 105 106 107", 5200 trials, is the model of "5200 training trials and the
+# threshold rule", measured, not shipped); fresh evaluation trials seed 400 (200 trials, never
+# used in training or in choosing anything; seed 200 was used once to compare training lengths,
+# see BENCHMARKS.md); alternating experiment seed 300: 375 trials in turn baseline /
+# intervention / blind control (125 each: the paper's 250 plus the control). Takes 7-16 minutes
+# on a 2-core machine (16 on 2026-12-23, 7 on 2026-12-24 evening, a faster host; with 5200
+# training trials about 35). REUSE_TRAIN=1 keeps training sessions that exist. Run from the
+# repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}
 mkdir -p "$OUT"
 W=${WORKERS:-2}
 N_TRAIN=${N_TRAIN:-650}
+TRAIN_SEEDS=${TRAIN_SEEDS:-"100 101"}
 N_EVAL=${N_EVAL:-200}
 N_ALT=${N_ALT:-375}
 EPOCHS_ARG=${EPOCHS:+--epochs $EPOCHS}
@@ -36,24 +40,27 @@ if [ ! -d "$SD/sample" ]; then
   teachtool --sessions-dir "$SD" tag sample 5 carry > /dev/null
 fi
 
-if [ -z "${REUSE_TRAIN:-}" ] || [ ! -d "$SD/train650/trials" ]; then
-  log "$N_TRAIN training trials (seed 100)"
-  rm -rf "$SD/train650"
-  teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session train650 --seed 1 --json > /dev/null
-  cp "$SD/sample/template.toml" "$SD/train650/template.toml"
-  /usr/bin/time -v teachtool --sessions-dir "$SD" trials train650 --n "$N_TRAIN" --seed 100 --workers "$W" --json > "$OUT/trials650.json" 2> "$OUT/trials650.time"
-fi
+# Training batches: seed 100 is train650, 101 train650b, 102 train650c, ... (the names of the
+# first two are those of every earlier section of BENCHMARKS.md).
+TRAIN_SESSIONS=()
+suffixes=("" b c d e f g h i j)
+k=0
+for S in $TRAIN_SEEDS; do
+  name="train650${suffixes[$k]}"
+  k=$((k + 1))
+  TRAIN_SESSIONS+=("$name")
+  if [ -z "${REUSE_TRAIN:-}" ] || [ ! -d "$SD/$name/trials" ]; then
+    log "$N_TRAIN training trials (seed $S) into $name"
+    rm -rf "${SD:?}/$name"
+    teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session "$name" --seed 1 --json > /dev/null
+    cp "$SD/sample/template.toml" "$SD/$name/template.toml"
+    /usr/bin/time -v teachtool --sessions-dir "$SD" trials "$name" --n "$N_TRAIN" --seed "$S" --workers "$W" --json > "$OUT/trials_$name.json" 2> "$OUT/trials_$name.time"
+  fi
+done
 
-if [ -z "${REUSE_TRAIN:-}" ] || [ ! -d "$SD/train650b/trials" ]; then
-  log "$N_TRAIN more training trials (seed 101)"
-  rm -rf "$SD/train650b"
-  teachtool --sessions-dir "$SD" record --rig twin --demo scripted --session train650b --seed 1 --json > /dev/null
-  cp "$SD/sample/template.toml" "$SD/train650b/template.toml"
-  teachtool --sessions-dir "$SD" trials train650b --n "$N_TRAIN" --seed 101 --workers "$W" --json > "$OUT/trials650b.json"
-fi
-
-log "training (seed 0) on both training sessions"
-/usr/bin/time -v teachtool --sessions-dir "$SD" --models-dir "$MD" train train650 train650b --out "$MD/sample.pt" --seed 0 --force $EPOCHS_ARG --json > "$OUT/train.json" 2> "$OUT/train.time"
+log "training (seed 0) on the ${#TRAIN_SESSIONS[@]} training sessions"
+# shellcheck disable=SC2086
+/usr/bin/time -v teachtool --sessions-dir "$SD" --models-dir "$MD" train "${TRAIN_SESSIONS[@]}" --out "$MD/sample.pt" --seed 0 --force $EPOCHS_ARG --json > "$OUT/train.json" 2> "$OUT/train.time"
 
 log "$N_EVAL fresh evaluation trials (seed 400)"
 rm -rf "$SD/eval200"
