@@ -36,8 +36,9 @@ from machine import machine  # noqa: E402  (benchmarks/machine.py)
 LENGTHS_S = (6.0, 7.0, 8.0, 9.0, 15.0)
 
 
-def focus_clips(lo_s: float, hi_s: float, share: float) -> None:
-    """Patch the augmenter so ``share`` of the clip points fall in lo_s..hi_s (this process)."""
+def focus_clips(lo_s: float, hi_s: float, share: float):
+    """Patch the augmenter so ``share`` of the clip points fall in lo_s..hi_s (this process).
+    Returns a function that undoes the patch."""
     import teachtool.predict.dataset as dataset
 
     make = dataset.Augmenter._make
@@ -54,6 +55,11 @@ def focus_clips(lo_s: float, hi_s: float, share: float) -> None:
         return b
 
     dataset.Augmenter._make = _make
+
+    def undo() -> None:
+        dataset.Augmenter._make = make
+
+    return undo
 
 
 def main(argv=None) -> int:
