@@ -63,11 +63,12 @@ class ModelConfig:
 
     running_extrema: bool = False
     """Also feed the network, beside each normalised channel, its largest and smallest value so
-    far in the trial (a causal running max and min: 3 inputs per channel). The linear probe of
-    ``benchmarks/info_probe.py`` reads these features; a small LSTM does not build them from a
-    few thousand noisy trials by itself. Off by default (the paper's network reads the channels
-    alone); computed inside the network from the normalised channels, so the augmentation
-    noise passes through them as through the channels."""
+    far in the trial (a causal running max and min: 3 inputs per channel), the features the
+    linear probe of ``benchmarks/info_probe.py`` reads. Off by default (the paper's network reads
+    the channels alone): on 1300 and 2600 twin trials it moved the 8 s accuracy by no more than
+    the training seed does (BENCHMARKS.md, "5200 training trials"). Computed inside the network
+    from the normalised channels, so the augmentation noise passes through them as through the
+    channels."""
 
     baseline_samples: int = 20
     """Per-trial baseline: each channel's mean over the first this-many samples is subtracted
