@@ -5,14 +5,14 @@
 # Seeds: demonstration 1; training trials seeds 100 and 101 (TRAIN_SEEDS; 650 trials each: the
 # paper trained on 650 real trials; on the twin twice as many gave +0.05 accuracy at 8 s on two
 # validation seeds and two training seeds, BENCHMARKS.md "More training trials"; TRAIN_SEEDS="100
-# 101 102 103 104 105 106 107", 5200 trials, is the model of "5200 training trials and the
-# threshold rule", measured, not shipped); fresh evaluation trials seed 400 (200 trials, never
-# used in training or in choosing anything; seed 200 was used once to compare training lengths,
-# see BENCHMARKS.md); alternating experiment seed 300: 375 trials in turn baseline /
-# intervention / blind control (125 each: the paper's 250 plus the control). Takes 7-16 minutes
-# on a 2-core machine (16 on 2026-12-23, 7 on 2026-12-24 evening, a faster host; with 5200
-# training trials about 35). REUSE_TRAIN=1 keeps training sessions that exist. Run from the
-# repository root.
+# 101 102 103 104 105 106 107", 5200 trials, is the model of "5200 training trials, and the
+# decision rule they need", measured, not shipped); fresh evaluation trials seed 400 (200
+# trials, never used in training or in choosing anything; seed 200 was used once to compare
+# training lengths, see BENCHMARKS.md); alternating experiment seed 300: 375 trials in turn
+# baseline / intervention / blind control (125 each: the paper's 250 plus the control). Takes
+# 7-16 minutes on a 2-core machine (16 on 2026-12-23, 7 on 2026-12-24 evening, a faster host;
+# with 5200 training trials 10 min 19 s once they exist, each 650 of them 2.5-3.5 min more on
+# 2026-12-25). REUSE_TRAIN=1 keeps training sessions that exist. Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}
@@ -20,6 +20,13 @@ mkdir -p "$OUT"
 W=${WORKERS:-2}
 N_TRAIN=${N_TRAIN:-650}
 TRAIN_SEEDS=${TRAIN_SEEDS:-"100 101"}
+# checked before anything runs: each seed's session name takes one of these suffixes
+suffixes=("" b c d e f g h i j)
+read -r -a _seeds <<< "$TRAIN_SEEDS"
+if [ "${#_seeds[@]}" -gt "${#suffixes[@]}" ]; then
+  echo "make_shipped.sh: TRAIN_SEEDS takes at most ${#suffixes[@]} seeds (got ${#_seeds[@]})" >&2
+  exit 2
+fi
 N_EVAL=${N_EVAL:-200}
 N_ALT=${N_ALT:-375}
 EPOCHS_ARG=${EPOCHS:+--epochs $EPOCHS}
@@ -43,7 +50,6 @@ fi
 # Training batches: seed 100 is train650, 101 train650b, 102 train650c, ... (the names of the
 # first two are those of every earlier section of BENCHMARKS.md).
 TRAIN_SESSIONS=()
-suffixes=("" b c d e f g h i j)
 k=0
 for S in $TRAIN_SEEDS; do
   name="train650${suffixes[$k]}"

@@ -93,6 +93,27 @@ def test_train_then_eval(sessions, tmp_path, capsys):
     assert rc == 2 and "exists" in cap.err
 
 
+def test_running_extrema_reaches_the_file_and_the_card(sessions, tmp_path, capsys):
+    """``train --running-extrema``: the model file and its card say so, the network reads three
+    inputs per channel, and ``eval`` reads the file back."""
+    import tomllib
+
+    from teachtool.predict.io import load_model
+
+    root, a, b = sessions
+    out = tmp_path / "ext.pt"
+    assert main(["train", "synthB", "--sessions-dir", str(root), "--out", str(out), "--epochs",
+                 "1", "--held-out", "0", "--running-extrema"]) == 0, capsys.readouterr().err
+    pred = load_model(out)
+    assert pred.config.running_extrema is True and pred.net.lstm1.input_size == 96
+    arch = tomllib.loads(out.with_suffix(".toml").read_text())["architecture"]
+    assert arch["running_extrema"] is True and arch["layers"].startswith("channels, running max")
+    assert "LSTM(96->60" in arch["layers"]
+    capsys.readouterr()
+    assert main(["eval", str(out), str(b), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_trials"] == 30
+
+
 def test_user_errors(sessions, tmp_path, capsys):
     root, a, b = sessions
     assert main(["train", "nosuch", "--sessions-dir", str(root), "--out",
