@@ -89,6 +89,16 @@ def main(argv=None) -> int:
         return 2
     model_kw = recipe.pop("model", {})
     focus = recipe.pop("focus", None)
+    if not isinstance(model_kw, dict):
+        print("--recipe: \"model\" must be an object of ModelConfig fields", file=sys.stderr)
+        return 2
+    if focus is not None and not (
+            isinstance(focus, list) and len(focus) == 3
+            and all(isinstance(v, (int, float)) for v in focus)
+            and 0 < focus[0] <= focus[1] and 0 <= focus[2] <= 1):
+        print("--recipe: \"focus\" must be [lo_s, hi_s, share] with 0 < lo_s <= hi_s and "
+              "share in 0..1", file=sys.stderr)
+        return 2
     try:
         cfg = TrainConfig(**recipe)
         for k, v in model_kw.items():

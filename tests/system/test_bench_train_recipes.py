@@ -89,3 +89,6 @@ def test_bad_recipe_and_session_are_refused(tmp_path):
     out = _recipes("--train", str(tmp_path), "--val", str(tmp_path), "--recipe",
                    '{"model": {"no_such": 1}}')
     assert out.returncode == 2 and "no_such" in out.stderr
+    for bad in ('{"focus": [10, 6, 0.5]}', '{"focus": [6, 10]}', '{"model": [1]}'):
+        out = _recipes("--train", str(tmp_path), "--val", str(tmp_path), "--recipe", bad)
+        assert out.returncode == 2 and "--recipe" in out.stderr, bad
