@@ -2,24 +2,25 @@
 # Remake the shipped sample session (sessions/sample) and model (models/sample.pt + .toml), and
 # run the paper's experiments on the twin, printing the figures BENCHMARKS.md quotes.
 #
-# Seeds: demonstration 1; training trials seeds 100 and 101 (TRAIN_SEEDS; 650 trials each: the
-# paper trained on 650 real trials; on the twin twice as many gave +0.05 accuracy at 8 s on two
-# validation seeds and two training seeds, BENCHMARKS.md "More training trials"; TRAIN_SEEDS="100
-# 101 102 103 104 105 106 107", 5200 trials, is the model of "5200 training trials, and the
-# decision rule they need", measured, not shipped); fresh evaluation trials seed 400 (200
-# trials, never used in training or in choosing anything; seed 200 was used once to compare
-# training lengths, see BENCHMARKS.md); alternating experiment seed 300: 375 trials in turn
-# baseline / intervention / blind control (125 each: the paper's 250 plus the control). Takes
-# 7-16 minutes on a 2-core machine (16 on 2026-12-23, 7 on 2026-12-24 evening, a faster host;
-# with 5200 training trials 10 min 19 s once they exist, each 650 of them 2.5-3.5 min more on
-# 2026-12-25). REUSE_TRAIN=1 keeps training sessions that exist. Run from the repository root.
+# Seeds: demonstration 1; training trials seeds 100-107 (TRAIN_SEEDS; 650 trials each, 5200 in
+# all: the paper trained on 650 real trials; on the twin 5200 gave +0.045 accuracy at 8 s over
+# 1300 on three validation seeds and two training seeds, BENCHMARKS.md "5200 training trials,
+# and the decision rule they need"; TRAIN_SEEDS="100 101" is the 1300-trial model shipped until
+# 2026-12-25); fresh evaluation trials seed 400 (200 trials, never used in training or in
+# choosing anything; seed 200 was used once to compare training lengths, see BENCHMARKS.md);
+# alternating experiment seed 300: 375 trials in turn baseline / intervention / blind control
+# (125 each: the paper's 250 plus the control), under the default decision rule (threshold,
+# `teachtool trials --decision-rule`). Takes about 35 min on a 2-core machine from nothing
+# (each batch of 650 training trials 2.5-3.5 min, training 3 min 19 s and 1.0 GB peak on
+# 2026-12-25); 10-11 min with the training sessions there (REUSE_TRAIN=1 keeps training
+# sessions that exist). Run from the repository root.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}
 mkdir -p "$OUT"
 W=${WORKERS:-2}
 N_TRAIN=${N_TRAIN:-650}
-TRAIN_SEEDS=${TRAIN_SEEDS:-"100 101"}
+TRAIN_SEEDS=${TRAIN_SEEDS:-"100 101 102 103 104 105 106 107"}
 # checked before anything runs: each seed's session name takes one of these suffixes
 suffixes=("" b c d e f g h i j)
 read -r -a _seeds <<< "$TRAIN_SEEDS"

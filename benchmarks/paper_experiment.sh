@@ -6,9 +6,10 @@
 # when given); with more than one seed, also the seeds pooled (`teachtool report` of all the
 # sessions together) in $OUT/experiment_<tag>_pooled.txt.
 #
-#   SEEDS="300 301" RULE=lab benchmarks/paper_experiment.sh     # 1-2 min 15 s per seed, 2 cores
+#   SEEDS="300 301" RULE=lab benchmarks/paper_experiment.sh     # about 2-2.5 min per seed, 2 cores
 #
-# RULE: the decision rule (lab, the default, or paper: `teachtool trials --decision-rule`).
+# RULE: the decision rule (threshold, the default, lab or paper: `teachtool trials
+# --decision-rule`).
 # RECOVER_STEP_MM: the recovery shift per ramp step, "DX,DY" mm (`--recover-step-mm`; default
 # the trials command's); RECOVER_STEPS: the ramp's steps (`--recover-steps`; e.g.
 # RECOVER_STEP_MM=10,0 RECOVER_STEPS=1, the whole +10 mm in one step). KEEP_SESSIONS: a directory to keep the sessions in (for
@@ -20,7 +21,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-benchmarks/out}
 SEEDS=${SEEDS:-300 301}
-RULE=${RULE:-lab}
+RULE=${RULE:-threshold}
 N=${N_ALT:-375}
 W=${WORKERS:-2}
 MODEL=${MODEL:-models/sample.pt}

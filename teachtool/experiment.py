@@ -109,7 +109,7 @@ class BatchConfig:
     model_path: str | None = None
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     warmup_samples: int | None = None
-    #: How the prediction becomes a decision: "lab" or "paper" (``predict.decision``).
+    #: How the prediction becomes a decision: "threshold", "lab" or "paper" (``predict.decision``).
     decision_rule: str = DEFAULT_RULE
     rig_config: str | None = None
     #: Who resets and judges a real rig's trials: None/"person" or "emulator:HOST[:PORT]".

@@ -631,7 +631,9 @@ def scripted_hooks(warmup: int = 30):
         if arm == "open-loop":
             return None
         return LiveHook(ScriptedPredictor(failing=(arm == "intervention")),
-                        DecisionFilter(warmup_samples=warmup), cfg.recovery,
+                        # the band rule, so the scripted Z's ramp decides a few samples
+                        # after the warm-up (the tests' decision times were written for it)
+                        DecisionFilter(rule="lab", warmup_samples=warmup), cfg.recovery,
                         intervene=(arm == "intervention"))
 
     return make

@@ -13,6 +13,7 @@ from teachtool.commands.argtypes import number, numbers
 from teachtool.commands.common import add_common, add_rig_options, emit_json, object_option
 from teachtool.errors import UserError
 from teachtool.files import check_writable
+from teachtool.predict.decision import DEFAULT_RULE
 
 
 def register(sub) -> None:
@@ -80,15 +81,16 @@ def register(sub) -> None:
                         "why not)")
     p.add_argument("--warmup", type=number(ranges.WARMUP_SAMPLES), default=None, metavar="SAMPLES",
                    help="samples before any decision (default: the filter's default)")
-    p.add_argument("--decision-rule", type=_decision_rule, default="lab",
+    p.add_argument("--decision-rule", type=_decision_rule, default=DEFAULT_RULE,
                    metavar="{lab,paper,threshold}",
-                   help="how the prediction becomes a decision: 'lab', the "
-                        "original lab code's rule (Z within 0.2 of a class while its filtered "
-                        "derivative is within 0.2 of 0; taps sum to 1); 'paper', equation 5 as "
-                        "printed (the filtered Z within 0.2 of a class; its taps sum to 0.869, "
-                        "so a failure needs Z >= 0.92); 'threshold', one decision at the end "
-                        "of the warm-up, failure when Z > 0.5 (on the twin it beats the blind "
-                        "shift where the lab's rule does not: BENCHMARKS.md)")
+                   help="how the prediction becomes a decision: 'threshold' (the default), "
+                        "one decision at the end of the warm-up, failure when Z > 0.5; 'lab', "
+                        "the original lab code's rule (Z within 0.2 of a class while its "
+                        "filtered derivative is within 0.2 of 0; taps sum to 1), which waits "
+                        "until the network is 0.8 sure; 'paper', equation 5 as printed (the "
+                        "filtered Z within 0.2 of a class; its taps sum to 0.869, so a failure "
+                        "needs Z >= 0.92). Why the default: BENCHMARKS.md, 'The 5200-trial "
+                        "model and the threshold rule'")
     p.add_argument("--no-adapt", action="store_true",
                    help="replay the taught keypoints unchanged, whatever --object (the control "
                         "that shows what adaptation T = R + Δ adds); each trial records "

@@ -4,13 +4,19 @@ near a class. numpy only — must NOT import torch (the replay loop imports it d
 
 Three rules, chosen by ``DecisionConfig.rule``:
 
-``"lab"`` (the default): what the original lab's replay code ran (``../shared/notes/
-lab-code-facts.md``, "Decision and recovery"), the rule behind the paper's measured decision
-times (7.3-8.6 s in its recorded recovery trials). The per-sample derivative of Z is filtered
-with the six taps LAB_TAPS = [0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125] (newest first; they
-sum to 1), and class k is chosen when Z itself is within the band of k and the filtered
-derivative is within the slope band of 0. Filtering the derivative is the same as taking the
-derivative of the filtered Z (both are linear), so with Zf the FIR sum below under these taps:
+``"threshold"`` (the default since 2026-12-25): one decision, at the first sample the warm-up
+allows (sample 70, 7.0 s): failure if Z > threshold (0.5, the threshold of every accuracy figure:
+``teachtool eval``'s "predicted failure when Z > 0.5"), success otherwise. No filter, no
+steadiness test: the network's output at that sample is the decision, so its accuracy is the
+model's accuracy at that data length. Later samples report the same test on their own Z.
+
+``"lab"``: what the original lab's replay code ran (``../shared/notes/lab-code-facts.md``,
+"Decision and recovery"), the rule behind the paper's measured decision times (7.3-8.6 s in its
+recorded recovery trials). The per-sample derivative of Z is filtered with the six taps
+LAB_TAPS = [0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125] (newest first; they sum to 1), and class
+k is chosen when Z itself is within the band of k and the filtered derivative is within the
+slope band of 0. Filtering the derivative is the same as taking the derivative of the filtered Z
+(both are linear), so with Zf the FIR sum below under these taps:
 
     Zf(i) = sum_{j=0..5} a_j Z(i - j),   dZf(i) = Zf(i) - Zf(i - 1),   dZf(0) = 0
     Zd(i) = k  if |Z(i) - k| < 0.2 and |dZf(i)| < 0.2
@@ -23,21 +29,22 @@ tested on the filtered value:
     dZf(i) = Zf(i) - Zf(i - 1),   dZf(0) = 0
     Zd(i) = k  if |Zf(i) - k| < 0.2 and |dZf(i)| < 0.2
 
-``"threshold"``: one decision, at the first sample the warm-up allows (sample 70, 7.0 s): failure
-if Z > threshold (0.5, the threshold of every accuracy figure: ``teachtool eval``'s "predicted
-failure when Z > 0.5"), success otherwise. No filter, no steadiness test: the network's output at
-that sample is the decision, so its accuracy is the model's accuracy at that data length. Later
-samples report the same test on their own Z. Why it exists: under the band rules a trial whose Z
-is not yet near a class at 7.0 s waits, and on the twin those undecided trials are mostly
-failures whose later shift rescues fewer of them than a shift at 7.0 s (BENCHMARKS.md, "Which
-decision rule lets the prediction beat the blind shift").
+Why the threshold rule is the default: the band 0.2 asks the network to be at least 0.8 sure
+before a failure decision. The shipped model (trained on 5200 twin trials) is better calibrated
+than the earlier ones and less often that sure at 7.0 s; under the lab's rule its failure
+decisions wait (mean 7.4-7.6 s), and on the twin a later shift rescues fewer trapped spheres, so
+it gated no better than the blind shift; at the warm-up's end it gates ahead of the blind shift
+on every seed measured (BENCHMARKS.md, "5200 training trials, and the decision rule they
+need" and "The 5200-trial model and the threshold rule: what ships"). The lab's rule with its
+band widened to 0.5 (``band=0.5``) made the same decisions as the threshold rule on the
+trials measured there: the slope test never held a decision back. The cost: every failure
+decision falls at the warm-up's end, so the decision times describe the warm-up, not the
+predictor; ``--decision-rule lab`` gives the lab's timing with the same model.
 
-Why the lab rule is the default: the printed taps break the halving sequence the lab's code
-used (0.025 where it had 0.125, 0.03125 where it had 0.0625) and sum to 0.86875, so a steady
-Z = 1 gives Zf = 0.869 and a failure decision needs the network at least 0.92 sure (0.8 /
-0.869) and steady for six samples. On the twin that alone makes the mean failure decision ~1.3 s
-later than under the lab rule, with the same network (BENCHMARKS.md, "Shipped model"). The
-printed rule stays available (``--decision-rule paper``) to compare.
+The printed rule stays available (``--decision-rule paper``) to compare: its taps break the
+halving sequence the lab's code used (0.025 where it had 0.125, 0.03125 where it had 0.0625)
+and sum to 0.86875, so a steady Z = 1 gives Zf = 0.869 and a failure decision needs the network
+at least 0.92 sure (0.8 / 0.869) and steady for six samples.
 
 Samples before the first one are taken equal to the first (Z(-1) = Z(-2) = ... = Z(0)), so a
 filter starts settled instead of ramping up from zero.
@@ -69,9 +76,10 @@ from teachtool.types import DEFAULT_RATE_HZ
 PAPER_TAPS: tuple[float, ...] = (0.5, 0.25, 0.025, 0.03125, 0.03125, 0.03125)
 #: The original lab code's taps on the derivative, newest first (sum 1).
 LAB_TAPS: tuple[float, ...] = (0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125)
-#: The decision rules (see the module docstring), the default first.
+#: The decision rules (see the module docstring).
 RULES: tuple[str, ...] = ("lab", "paper", "threshold")
-DEFAULT_RULE = RULES[0]
+#: The rule used when none is named (see the module docstring for why).
+DEFAULT_RULE = "threshold"
 
 FAILURE = 1
 SUCCESS = 0
@@ -82,8 +90,8 @@ class DecisionConfig:
     """Settings of the decision filter."""
 
     rule: str = DEFAULT_RULE
-    """``"lab"`` (the original lab code's rule), ``"paper"`` (equation 5 as printed) or
-    ``"threshold"`` (Z > ``threshold`` at the first sample after the warm-up)."""
+    """``"threshold"`` (the default: Z > ``threshold`` at the first sample after the warm-up),
+    ``"lab"`` (the original lab code's rule) or ``"paper"`` (equation 5 as printed)."""
 
     taps: tuple[float, ...] | None = None
     """FIR coefficients a_0..a_n, newest first; None: the rule's own (LAB_TAPS, PAPER_TAPS)."""

@@ -24,6 +24,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
+from teachtool.predict.decision import DEFAULT_RULE
 from teachtool.ranges import BLIND_AT_DEFAULT_S
 
 log = logging.getLogger("teachtool.tui")
@@ -42,7 +43,7 @@ class ReplaySetup:
     n_trials: trials in the batch. seed: batch seed (trial k always gets the same draw).
     model_path: predictor file (None: open loop). mode: one of ``experiment.MODES``.
     warmup_samples: samples before any decision (None: the filter's default, 70).
-    decision_rule: how Z becomes a decision, "lab" (the default), "paper" or "threshold"
+    decision_rule: how Z becomes a decision, "threshold" (the default), "lab" or "paper"
         (``predict.decision``; ``teachtool trials --decision-rule``).
     blind_at_s: when a blind control's recovery starts, trajectory time in s (the modes with
         blind controls; ``teachtool trials --blind-at``).
@@ -56,7 +57,7 @@ class ReplaySetup:
     mode: str = "open-loop"
     warmup_samples: int | None = None
     recovery: object | None = None  # teachtool.recovery.RecoveryConfig; None: its defaults
-    decision_rule: str = "lab"
+    decision_rule: str = DEFAULT_RULE
     blind_at_s: float = BLIND_AT_DEFAULT_S
 
     def validate(self, limits=None) -> None:

@@ -20,6 +20,7 @@ from textual.binding import Binding
 from textual.widgets import Static
 
 from teachtool.predict.catalog import list_models, models_folder
+from teachtool.predict.decision import DEFAULT_RULE
 from teachtool.tui.base import TeachtoolScreen
 from teachtool.tui.dialogs import AskDialog, ChoiceDialog, FormDialog
 from teachtool.tui.messages import ReplayFinished
@@ -154,7 +155,7 @@ class ReplayScreen(TeachtoolScreen):
         model = Path(st.model_path).stem if st.model_path else "none"
         t.append(f"{st.object_spec} · R {st.perturb_mm:g} mm · {st.n_trials} trials · seed "
                  f"{st.seed} · model {model} · {st.mode} · {self._rig_label()}")
-        if st.model_path and st.decision_rule != "lab":  # the default is not repeated
+        if st.model_path and st.decision_rule != DEFAULT_RULE:  # the default is not repeated
             t.append(f" · decision rule {st.decision_rule}")
         if st.mode in ("alternate-blind", "blind"):
             t.append(f" · blind at {st.blind_at_s:g} s")
@@ -189,7 +190,9 @@ class ReplayScreen(TeachtoolScreen):
                                    decision_sample=live.decision_sample,
                                    decision_value=live.decision_value,
                                    recovery_sample=live.recovery_sample,
-                                   warmup_samples=live.warmup)
+                                   warmup_samples=live.warmup,
+                                   rule=(runner.setup if runner is not None
+                                         else self._ensure_setup()).decision_rule)
         self.query_one("#replay-rates", Static).update(rates_text(live.finished))
         log_box = self.query_one("#replay-log", Static)
         rows = max(1, log_box.size.height or 3)
@@ -331,7 +334,7 @@ class ReplayScreen(TeachtoolScreen):
                     if ans.get("blind") else ranges.BLIND_AT_DEFAULT_S
                 rec = _recovery_from_fields(ans)
                 new = ReplaySetup(obj, r, n, seed, st.model_path, st.mode, warm, rec,
-                                  decision_rule=(ans.get("rule") or "lab").strip().lower(),
+                                  decision_rule=(ans.get("rule") or DEFAULT_RULE).strip().lower(),
                                   blind_at_s=blind)
                 new.validate(self.settings.safety_limits())
                 self.setup = new
@@ -344,8 +347,8 @@ class ReplayScreen(TeachtoolScreen):
             ("seed", "batch seed", str(st.seed)),
             ("warmup", "warm-up samples before a decision (blank: 70)",
              "" if st.warmup_samples is None else str(st.warmup_samples)),
-            ("rule", "decision rule: lab (the lab code's), paper (eq. 5 as printed) or "
-                      "threshold (Z > 0.5 at the warm-up's end)",
+            ("rule", "decision rule: threshold (Z > 0.5 at the warm-up's end), lab (the "
+                      "lab code's) or paper (eq. 5 as printed)",
              st.decision_rule),
             ("blind", "blind control's recovery at (s of trajectory; blank: "
                       f"{ranges.BLIND_AT_DEFAULT_S:g})",

@@ -17,10 +17,21 @@ import numpy as np
 from rich.text import Text
 from textual.widget import Widget
 
-#: The decision bands of equation 6: Z (the lab's rule, the default) or Zf (the printed rule)
-#: inside these, with Zf steady, means the class.
+#: The decision bands of equation 6: Z (the lab's rule) or Zf (the printed rule) inside these,
+#: with Zf steady, means the class.
 FAILURE_BAND = (0.8, 1.2)
 SUCCESS_BAND = (-0.2, 0.2)
+#: The threshold rule's sides of Z = 0.5 (``predict.decision``), shaded the same way up to the
+#: plot's class-band edges.
+THRESHOLD_BANDS = ((0.5, 1.2), (-0.2, 0.5))
+
+
+def decision_bands(rule: str | None) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(failure band, success band) the plot shades for a decision rule: the threshold rule's
+    two sides of 0.5 (the default rule, also for None), or the band rules' ±0.2 of a class."""
+    if rule in ("lab", "paper"):
+        return FAILURE_BAND, SUCCESS_BAND
+    return THRESHOLD_BANDS
 
 _BAND_BG = {"fail": "on rgb(70,20,20)", "ok": "on rgb(20,60,25)"}
 
@@ -47,11 +58,13 @@ def _columns(n: int, width: int) -> np.ndarray:
 def zplot_text(z: Sequence[float], zf: Sequence[float], width: int, height: int,
                n_expected: int | None = None, decision_sample: int | None = None,
                decision_value: int | None = None, recovery_sample: int | None = None,
-               warmup_samples: int | None = None, y_range: tuple[float, float] = (-0.4, 1.4)
-               ) -> Text:
+               warmup_samples: int | None = None, y_range: tuple[float, float] = (-0.4, 1.4),
+               rule: str | None = None) -> Text:
     """The prediction of one trial: raw Z as ``·``, filtered Zf as ``●``, over the failure band
-    (0.8-1.2, red background) and the success band (−0.2-0.2, green background), the rows of the
-    class levels labelled ``F 1`` and ``S 0``; the decision
+    (red background) and the success band (green background) of decision rule ``rule``
+    (``decision_bands``: Z above / below 0.5 for the threshold rule, the default; 0.8-1.2 and
+    −0.2-0.2 for the lab's and the printed rule), the rows of the class levels labelled ``F 1``
+    and ``S 0``; the decision
     sample as a yellow ``│`` column, the recovery start as ``R`` on the bottom row and the end of
     the warm-up as ``┊``. ``width`` includes the 5-column axis label. ``n_expected``: samples the
     trial will have (so the plot does not rescale as it grows)."""
@@ -66,12 +79,13 @@ def zplot_text(z: Sequence[float], zf: Sequence[float], width: int, height: int,
     used_w = int(cols[-1]) + 1 if len(cols) else w
     grid = [[" "] * used_w for _ in range(h)]
     style = [[""] * used_w for _ in range(h)]
+    fail_band, ok_band = decision_bands(rule)
     for r in range(h):
         v_top = hi - (hi - lo) * r / (h - 1)
         band = ""
-        if FAILURE_BAND[0] - 1e-9 <= v_top <= FAILURE_BAND[1] + 1e-9:
+        if fail_band[0] - 1e-9 <= v_top <= fail_band[1] + 1e-9:
             band = _BAND_BG["fail"]
-        elif SUCCESS_BAND[0] - 1e-9 <= v_top <= SUCCESS_BAND[1] + 1e-9:
+        elif ok_band[0] - 1e-9 <= v_top <= ok_band[1] + 1e-9:
             band = _BAND_BG["ok"]
         for c in range(used_w):
             style[r][c] = band

@@ -619,8 +619,9 @@ def test_resume_checks_the_recorded_numbers_like_typed_ones(base_session, tmp_pa
 def test_resume_of_a_batch_recorded_before_the_decision_rule_keeps_the_printed_rule(
         base_session, tmp_path, capsys, tiny_model):
     """A batch record without ``decision_rule`` was started when equation 5 as printed decided:
-    its resume goes on deciding that way. A new batch decides by the lab's rule, and a record
-    with an unknown rule is refused with the field named."""
+    its resume goes on deciding that way. A new batch decides by the default rule (threshold,
+    since 2026-12-25), a batch recorded under the lab's rule (the default before) resumes under
+    it, and a record with an unknown rule is refused with the field named."""
     root = clone(base_session, tmp_path)
     d = root / "s" / "batches"
     d.mkdir()
@@ -634,9 +635,14 @@ def test_resume_of_a_batch_recorded_before_the_decision_rule_keeps_the_printed_r
     s = Session.open(root / "s")
     assert s.load_trial_meta(0)["decision_rule"] == "paper"
     run_json(capsys, argv + ["--n", "1", "--seed", "2", "--predict", str(tiny_model), "--json"])
-    assert Session.open(root / "s").load_trial_meta(1)["decision_rule"] == "lab"
-    assert tomllib_load(d / "1.toml")["options"]["decision_rule"] == "lab"
-    (d / "2.toml").write_text("id = 2\nstatus = \"running\"\n[options]\nn = 1\nseed = 3\n"
+    assert Session.open(root / "s").load_trial_meta(1)["decision_rule"] == "threshold"
+    assert tomllib_load(d / "1.toml")["options"]["decision_rule"] == "threshold"
+    (d / "2.toml").write_text("id = 2\nstatus = \"running\"\n[options]\nn = 1\nseed = 4\n"
+                              f"perturb_mm = 0.0\npredict = {json.dumps(str(tiny_model))}\n"
+                              "decision_rule = \"lab\"\n")
+    run_json(capsys, argv + ["--resume", "--json"])
+    assert Session.open(root / "s").load_trial_meta(2)["decision_rule"] == "lab"
+    (d / "3.toml").write_text("id = 3\nstatus = \"running\"\n[options]\nn = 1\nseed = 3\n"
                               "decision_rule = \"matlab\"\n")
     capsys.readouterr()
     assert main(argv + ["--resume"]) == 2

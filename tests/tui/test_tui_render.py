@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from teachtool.session import Session
 from teachtool.tui.replay_render import trace_columns
@@ -13,8 +14,8 @@ from teachtool.tui.replay_runner import TrialLine, group_rates
 from teachtool.tui.screen_label import (BUILTIN_KEYS, SPARE_KEYS, judge_of, outcome_keys,
                                         trial_row, unkeyed_codes)
 from teachtool.tui.train_job import accuracy_curve, dataset_summary
-from teachtool.tui.widgets_live import (histogram_text, line_plot_text, polar_map_text,
-                                        zplot_text)
+from teachtool.tui.widgets_live import (decision_bands, histogram_text, line_plot_text,
+                                        polar_map_text, zplot_text)
 
 
 def rows_of(text) -> list[str]:
@@ -36,6 +37,33 @@ def test_zplot_marks_decision_recovery_and_levels():
     # the failure band row carries the band's background
     band = [s for s in t.spans if "rgb(70,20,20)" in str(s.style)]
     assert band
+
+
+def _shaded_rows(t) -> dict[str, set[int]]:
+    """Which rows of a Z plot carry the failure / success band's background."""
+    rows: dict[str, set[int]] = {"fail": set(), "ok": set()}
+    starts = [0] + [i + 1 for i, ch in enumerate(t.plain) if ch == "\n"]
+    for sp in t.spans:
+        row = max(i for i, st in enumerate(starts) if st <= sp.start)
+        if "rgb(70,20,20)" in str(sp.style):
+            rows["fail"].add(row)
+        elif "rgb(20,60,25)" in str(sp.style):
+            rows["ok"].add(row)
+    return rows
+
+
+@pytest.mark.parametrize("rule,fail_rows,ok_rows", [
+    # 19 rows over -0.4..1.4: row r shows 1.4 - 0.1 r
+    (None, range(2, 10), range(10, 17)),            # the default: threshold, Z above / below 0.5
+    ("threshold", range(2, 10), range(10, 17)),
+    ("lab", range(2, 7), range(12, 17)),            # within 0.2 of a class
+    ("paper", range(2, 7), range(12, 17)),
+])
+def test_zplot_shades_the_decision_rules_bands(rule, fail_rows, ok_rows):
+    t = zplot_text([0.3] * 10, [0.3] * 10, width=20, height=19, rule=rule)
+    got = _shaded_rows(t)
+    assert got["fail"] == set(fail_rows) and got["ok"] == set(ok_rows)
+    assert decision_bands(rule)[0][0] == (0.8 if rule in ("lab", "paper") else 0.5)
 
 
 def test_zplot_bins_long_trials_and_ignores_nan():

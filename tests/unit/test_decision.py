@@ -5,8 +5,8 @@ values."""
 import numpy as np
 import pytest
 
-from teachtool.predict.decision import (LAB_TAPS, PAPER_TAPS, DecisionConfig, DecisionFilter,
-                                        filter_series)
+from teachtool.predict.decision import (DEFAULT_RULE, LAB_TAPS, PAPER_TAPS, DecisionConfig,
+                                        DecisionFilter, filter_series)
 
 
 def test_taps_are_the_papers():
@@ -100,8 +100,9 @@ def test_filter_series_matches_stepping():
 # --------------------------------------------------------------------------- the lab's rule
 
 
-def test_lab_rule_is_the_default_and_its_taps_sum_to_one():
-    assert DecisionConfig().rule == "lab"
+def test_threshold_rule_is_the_default_and_the_lab_taps_sum_to_one():
+    assert DecisionConfig().rule == "threshold" == DEFAULT_RULE
+    assert DecisionFilter().config.rule == "threshold"
     assert LAB_TAPS == (0.5, 0.25, 0.125, 0.0625, 0.03125, 0.03125)
     assert sum(LAB_TAPS) == pytest.approx(1.0)
 
@@ -109,7 +110,7 @@ def test_lab_rule_is_the_default_and_its_taps_sum_to_one():
 def test_lab_rule_step_response_by_hand():
     # Z: three zeros then ones. dZ = 0 0 0 1 0 0 ...; its filtered value is the taps in turn,
     # and Zf (unit gain) climbs to 1.
-    f = DecisionFilter(warmup_samples=0)
+    f = DecisionFilter(rule="lab", warmup_samples=0)
     got = [f.step(v) for v in [0, 0, 0] + [1] * 8]
     zf = [g[0] for g in got]
     slope = [g[1] for g in got]
@@ -125,7 +126,7 @@ def test_lab_rule_step_response_by_hand():
 def test_lab_rule_decides_a_steady_082_as_failure_where_the_paper_rule_cannot():
     # A network 0.82 sure: inside the band under the lab's rule (the bands test Z); Zf = 0.712
     # under the printed taps, never a failure.
-    lab = DecisionFilter(warmup_samples=0)
+    lab = DecisionFilter(rule="lab", warmup_samples=0)
     paper = DecisionFilter(rule="paper", warmup_samples=0)
     for _ in range(20):
         _, _, d_lab = lab.step(0.82)
@@ -135,7 +136,7 @@ def test_lab_rule_decides_a_steady_082_as_failure_where_the_paper_rule_cannot():
 
 
 def test_lab_rule_warmup_nan_and_slope_block():
-    f = DecisionFilter(warmup_samples=3)
+    f = DecisionFilter(rule="lab", warmup_samples=3)
     assert f.step(float("nan"))[2] is None
     out = [f.step(v) for v in (0.0, 1.0, 1.0, 1.0, 1.0)]
     # index 1: Z 0 (first finite, dZ 0); index 2: jump, slope 0.5; index 3: slope 0.25 (blocked,
@@ -148,7 +149,7 @@ def test_lab_rule_warmup_nan_and_slope_block():
 def test_lab_filter_series_matches_stepping_and_direct_sum():
     rng = np.random.default_rng(4)
     z = np.clip(np.cumsum(rng.normal(0, 0.1, 200)), -0.5, 1.5)
-    lvl, slope, zd, first = filter_series(z, DecisionConfig(warmup_samples=10))
+    lvl, slope, zd, first = filter_series(z, DecisionConfig(rule="lab", warmup_samples=10))
     pad_z = np.concatenate([np.full(5, z[0]), z])
     assert np.allclose(lvl, [sum(LAB_TAPS[j] * pad_z[5 + i - j] for j in range(6))
                              for i in range(len(z))], atol=1e-12)
@@ -157,7 +158,7 @@ def test_lab_filter_series_matches_stepping_and_direct_sum():
     pad = np.concatenate([np.zeros(5), dz])
     direct = np.array([sum(LAB_TAPS[j] * pad[5 + i - j] for j in range(6)) for i in range(len(z))])
     assert np.allclose(slope, direct, atol=1e-12)
-    f = DecisionFilter(warmup_samples=10)
+    f = DecisionFilter(rule="lab", warmup_samples=10)
     for i, v in enumerate(z):
         a, b, d = f.step(v)
         assert a == lvl[i] and b == slope[i]
@@ -185,7 +186,7 @@ def test_threshold_rule_decides_once_at_the_first_sample_after_the_warmup():
     assert got == [None, None, None, 1, 1, 0, 1]
     assert f.decision.value == 1 and f.decision.index == 3
     assert f.decision.t_s == pytest.approx(0.3)
-    lab = DecisionFilter(warmup_samples=3)
+    lab = DecisionFilter(rule="lab", warmup_samples=3)
     for v in z:
         lab.step(v)
     assert lab.decision is None  # never within 0.2 of a class while steady
