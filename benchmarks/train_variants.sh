@@ -3,14 +3,14 @@
 # the quoted evaluations use: accuracy by data length (trajectory time) on VAL_N fresh trials of
 # the shipped template (batch seed VAL_SEED), for each variant trained on TRAIN (one or more
 # space-separated sessions; default the shipped training set, sessions/train650 and
-# sessions/train650b, which benchmarks/make_shipped.sh makes).
+# sessions/train650b ... train650h, which benchmarks/make_shipped.sh makes).
 #
 #   VARIANTS="|--epochs 1|--epochs 2|--seed 1|--mode-head" benchmarks/train_variants.sh
 #   TRAIN=sessions/train650 VARIANTS="|--seed 1" benchmarks/train_variants.sh   # 650 trials only
 #
 # VARIANTS: '|'-separated extra `teachtool train` arguments ('' = the shipped recipe, 4 epochs,
-# seed 0). Training takes about 10 s per epoch per 1300 trials (40 s for the shipped 4
-# epochs on 1300), plus ~1 min for the validation batch on 2 cores. Models go to a temporary
+# seed 0). Training takes about 10 s per epoch per 1300 trials (3 min 6 s for the shipped 4
+# epochs on 5200), plus ~1 min for the validation batch on 2 cores. Models go to a temporary
 # folder (KEEP=DIR keeps them there, m1.pt, m2.pt, ... in the order of VARIANTS, with the
 # validation session DIR/val); nothing shipped is touched. Do not edit while it runs.
 #
@@ -22,7 +22,7 @@
 # 2026-12-24 (evening)", the 2600-trial model).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-TRAIN=${TRAIN:-"sessions/train650 sessions/train650b"}
+TRAIN=${TRAIN:-"sessions/train650 sessions/train650b sessions/train650c sessions/train650d sessions/train650e sessions/train650f sessions/train650g sessions/train650h"}
 read -r -a TRAINS <<< "$TRAIN"
 VAL_SEED=${VAL_SEED:-600}
 VAL_N=${VAL_N:-200}

@@ -65,13 +65,14 @@ def test_paper_experiment_runs_all_three_groups_on_a_fresh_copy(tmp_path):
     before = _tree(ROOT / "sessions" / "sample")
     out = _run(tmp_path, ROOT / "benchmarks" / "paper_experiment.sh", N_ALT="6", SEEDS="5")
     assert out.returncode == 0, out.stderr[-2000:]
-    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("seed 5, rule lab:"))
+    line = next(ln for ln in out.stdout.splitlines() if ln.startswith("seed 5, rule threshold:"))
     for group in ("baseline", "intervention", "blind"):
         m = re.search(group + r" (\d+)/(\d+) \(", line)
         assert m and int(m.group(2)) == 2, line  # 6 trials in turn: 2 per group
-    trials = tmp_path / "sessions" / "exp_lab_5" / "trials"
+    trials = tmp_path / "sessions" / "exp_threshold_5" / "trials"
     assert len(list(trials.glob("*/trial.toml"))) == 6
-    assert (tmp_path / "out" / "experiment_lab_5.txt").read_text().startswith("Session exp_lab_5")
+    assert (tmp_path / "out" / "experiment_threshold_5.txt").read_text().startswith(
+        "Session exp_threshold_5")
     assert _tree(ROOT / "sessions" / "sample") == before
 
 
@@ -126,8 +127,8 @@ def test_paper_experiment_passes_the_warm_up_and_blind_time_to_the_trials(tmp_pa
     out = _run(tmp_path, ROOT / "benchmarks" / "paper_experiment.sh", N_ALT="6", SEEDS="5",
                WARMUP="75", BLIND_AT="7.5")
     assert out.returncode == 0, out.stderr[-2000:]
-    assert any(ln.startswith("seed 5, rule lab_w75_b7p5:") for ln in out.stdout.splitlines())
-    s = Session.open(tmp_path / "sessions" / "exp_lab_w75_b7p5_5")
+    assert any(ln.startswith("seed 5, rule threshold_w75_b7p5:") for ln in out.stdout.splitlines())
+    s = Session.open(tmp_path / "sessions" / "exp_threshold_w75_b7p5_5")
     (b,) = batch_ids(s)
     rec = load_batch(s, b)
     opts = rec["options"]

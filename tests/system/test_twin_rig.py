@@ -187,7 +187,7 @@ def test_shipped_model_was_trained_on_trials_of_the_shipped_template():
     plan = plan_fingerprint(plan_inputs_from_session(Session.open(root / "sessions" / "sample"),
                                                      on_twin=True))
     entries = card["training"]["sessions"]
-    assert sum(e["trials"] for e in entries) == 1300
+    assert sum(e["trials"] for e in entries) == 5200
     assert all(e["plans"] == [plan[:12]] and e["trials_without_plan"] == 0 for e in entries)
 
 
