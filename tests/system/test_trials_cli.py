@@ -448,9 +448,13 @@ def test_a_blind_batch_shifts_every_trial_at_blind_at_with_the_draws_of_its_seed
     cmp_ = run_json(capsys, ["--sessions-dir", str(root), "report", "g", "--compare", "s",
                              "--json"])
     assert cmp_["a_vs_b"]["paired"]["pairs"] == 2
-    # These trials end before the decision warm-up: no decision, so no split by decision.
-    assert gated.load_trial_meta(0)["decision"]["value"] == -1
-    assert cmp_["a_vs_b"]["paired_by_decision"] is None
+    # The default rule (threshold) decides every trial at the end of the warm-up (sample 70),
+    # so the comparison splits the pairs by that decision; the split's pairs are all the pairs.
+    for k in range(2):
+        dec = gated.load_trial_meta(k)["decision"]
+        assert dec["value"] in (0, 1) and dec["sample"] == 70
+    cats = cmp_["a_vs_b"]["paired_by_decision"]
+    assert cats and sum(c["pairs"] for c in cats) == 2
 
 
 def test_recover_latest_s_reaches_each_trials_recovery_config_and_the_batch_record(
