@@ -81,14 +81,19 @@ def test_focus_puts_the_share_of_clip_points_in_its_window():
     assert (plain.clip_idx + 1).max() > 100
 
 
-def test_bad_recipe_and_session_are_refused(tmp_path):
-    out = _recipes("--train", str(tmp_path), "--val", str(tmp_path), "--recipe", "[1]")
-    assert out.returncode == 2 and "not a JSON object" in out.stderr
-    out = _recipes("--train", str(tmp_path / "none"), "--val", str(tmp_path))
-    assert out.returncode == 2 and "none" in out.stderr
-    out = _recipes("--train", str(tmp_path), "--val", str(tmp_path), "--recipe",
-                   '{"model": {"no_such": 1}}')
-    assert out.returncode == 2 and "no_such" in out.stderr
+def test_bad_recipe_and_session_are_refused(tmp_path, capsys):
+    """In-process (the script's main; a subprocess per case would spend its time importing
+    torch): each bad input exits 2 with the field or folder named, before any training."""
+    import train_recipes
+
+    def refused(*args) -> str:
+        capsys.readouterr()
+        assert train_recipes.main(list(args)) == 2, args
+        return capsys.readouterr().err
+
+    d = str(tmp_path)
+    assert "not a JSON object" in refused("--train", d, "--val", d, "--recipe", "[1]")
+    assert "none" in refused("--train", str(tmp_path / "none"), "--val", d)
+    assert "no_such" in refused("--train", d, "--val", d, "--recipe", '{"model": {"no_such": 1}}')
     for bad in ('{"focus": [10, 6, 0.5]}', '{"focus": [6, 10]}', '{"model": [1]}'):
-        out = _recipes("--train", str(tmp_path), "--val", str(tmp_path), "--recipe", bad)
-        assert out.returncode == 2 and "--recipe" in out.stderr, bad
+        assert "--recipe" in refused("--train", d, "--val", d, "--recipe", bad), bad

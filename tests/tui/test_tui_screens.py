@@ -379,19 +379,21 @@ def test_free_drive_toggle_and_quit_while_recording_asks(tmp_path):
             assert not arm.free_drive_active
             await pilot.press("r")
             await wait_for(pilot, lambda: app.rigctl.live().samples > 10)
+            # While the recorder runs the process is never idle, so a bare pause() waits its
+            # whole second-long cap: short fixed pauses and conditions instead.
             await pilot.press("f")  # refused while recording: free drive stays on
-            await pilot.pause()
+            await pilot.pause(0.2)
             assert arm.free_drive_active
             await pilot.press("q")
-            await pilot.pause()
-            assert type(app.screen).__name__ == "AskDialog" and app.rigctl.recording
+            await wait_for(pilot, lambda: type(app.screen).__name__ == "AskDialog")
+            assert app.rigctl.recording
             await pilot.press("n")
-            await pilot.pause()
+            await wait_for(pilot, lambda: type(app.screen).__name__ != "AskDialog")
             assert app.rigctl.recording
             await pilot.press("q")
-            await pilot.pause()
+            await wait_for(pilot, lambda: type(app.screen).__name__ == "AskDialog")
             await pilot.press("y")  # quit: the recording is stopped and kept
-            await pilot.pause()
+            await pilot.pause(0.2)
             path = app.session.path
         meta = Session.open(path).meta
         assert meta["status"] == "stopped" and meta["ui_exit"]["reason"] == "quit"
