@@ -106,6 +106,12 @@ class ReplayScreen(TeachtoolScreen):
             self.setup = ReplaySetup(object_spec=str(obj), seed=int(self.settings.seed))
         return self.setup
 
+    def _shown_rule(self, runner) -> str | None:
+        """The decision rule whose bands the Z plot shades: the running batch's, else the
+        settings' (None before any: the default rule's)."""
+        st = runner.setup if runner is not None else self.setup
+        return st.decision_rule if st is not None else None
+
     def _template_info(self) -> str:
         sess = self.session
         if sess is None:
@@ -191,8 +197,7 @@ class ReplayScreen(TeachtoolScreen):
                                    decision_value=live.decision_value,
                                    recovery_sample=live.recovery_sample,
                                    warmup_samples=live.warmup,
-                                   rule=(runner.setup if runner is not None
-                                         else self._ensure_setup()).decision_rule)
+                                   rule=self._shown_rule(runner))
         self.query_one("#replay-rates", Static).update(rates_text(live.finished))
         log_box = self.query_one("#replay-log", Static)
         rows = max(1, log_box.size.height or 3)
