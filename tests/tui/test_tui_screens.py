@@ -366,7 +366,9 @@ def test_an_error_in_a_key_action_is_a_notification(tmp_path, monkeypatch):
 
 def test_free_drive_toggle_and_quit_while_recording_asks(tmp_path):
     async def run():
-        app = make_app(settings(tmp_path))
+        # Paced like the real rig (the UI's default): an unpaced twin recorder holds the GIL,
+        # and every key press then waits seconds for the UI to catch up.
+        app = make_app(settings(tmp_path, realtime=True))
         async with app.run_test(size=(80, 24)) as pilot:
             await pilot.press("n")
             await pilot.pause()
