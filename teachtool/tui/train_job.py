@@ -188,33 +188,72 @@ def cancel_all_training(timeout: float = 2.0) -> int:
     return len(running)
 
 
+#: Per session folder: the stat of every trial.toml when it was last read, and what was read
+#: (its name, the labels of its finished trials, how many finished trials had none). Picking
+#: sessions on the Train screen re-summarises all of them at each key, in the UI thread; parsing
+#: 5200 trial.toml files takes over a second (BENCHMARKS.md, "Train screen preview").
+_SESSION_LABELS: dict[str, tuple[tuple, str, list[str], int]] = {}
+
+
+def _trial_file_stats(s) -> tuple:
+    """(index, inode, mtime ns, size) of each trial.toml of session ``s``: trial.toml is
+    rewritten by rename, so a label change gives a new inode even where mtime is coarse."""
+    from teachtool.session.recording import TRIAL_FILE
+
+    out = []
+    for i in s.trial_indices():
+        try:
+            st = (s.trial_path(i) / TRIAL_FILE).stat()
+            out.append((i, st.st_ino, st.st_mtime_ns, st.st_size))
+        except OSError:
+            out.append((i, None, None, None))
+    return tuple(out)
+
+
+def _session_labels(path: Path) -> tuple[str, list[str], int]:
+    """(name, labels of its finished labelled trials, finished trials without a label), read
+    from trial metadata, or from the cache while no trial.toml changed."""
+    from teachtool.session import Session
+
+    s = Session.open(path)
+    key = (s.schema_version, _trial_file_stats(s))
+    where = str(Path(path).resolve())
+    hit = _SESSION_LABELS.get(where)
+    if hit is not None and hit[0] == key:
+        return hit[1], hit[2], hit[3]
+    labels: list[str] = []
+    unlabelled = 0
+    for i, *_ in key[1]:
+        try:
+            m = s.load_trial_meta(i)
+        except Exception:  # noqa: BLE001 - broken trials are skipped by training too
+            continue
+        if m.get("status") != "done":
+            continue
+        if m.get("label"):
+            labels.append(str(m["label"]))
+        else:
+            unlabelled += 1
+    _SESSION_LABELS[where] = (key, s.name, labels, unlabelled)
+    return s.name, labels, unlabelled
+
+
 def dataset_summary(session_paths: list[Path], held_out: float, seed: int) -> dict:
     """What training would see, read from trial metadata only (no samples, no torch): labelled
     trials per outcome code, per session, and the planned stratified held-out split; when
-    training would refuse that split, ``held_out_refused`` is its message (else None)."""
+    training would refuse that split, ``held_out_refused`` is its message (else None). Each
+    session's trial metadata is read again only when one of its trial.toml files changed."""
     from teachtool.errors import UserError
     from teachtool.predict.dataset import check_held_out, split_held_out
-    from teachtool.session import Session
 
     labels: list[str] = []
     per_session: dict[str, int] = {}
     unlabelled = 0
     for p in session_paths:
-        s = Session.open(p)
-        n = 0
-        for i in s.trial_indices():
-            try:
-                m = s.load_trial_meta(i)
-            except Exception:  # noqa: BLE001 - broken trials are skipped by training too
-                continue
-            if m.get("status") != "done":
-                continue
-            if m.get("label"):
-                labels.append(str(m["label"]))
-                n += 1
-            else:
-                unlabelled += 1
-        per_session[s.name] = n
+        name, lab, unl = _session_labels(Path(p))
+        labels += lab
+        per_session[name] = len(lab)
+        unlabelled += unl
     counts: dict[str, int] = {}
     for lab in labels:
         counts[lab] = counts.get(lab, 0) + 1

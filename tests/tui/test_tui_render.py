@@ -205,6 +205,34 @@ def test_dataset_summary_and_accuracy_curve(tmp_path):
     assert accuracy_curve(None) == ([], [])
 
 
+def test_dataset_summary_reads_a_session_again_only_when_a_trial_changed(tmp_path, monkeypatch):
+    """Picking sessions on the Train screen re-summarises every picked one at each key: trial
+    metadata already read is not parsed again, and a relabel, a new trial or a trial that
+    finished is seen at once."""
+    s = Session.create(tmp_path, "d")
+    for k, lab in enumerate(["S1", "F1", "F1", None]):
+        s.new_trial({"seed": k}).finish({} if lab is None else {"label": lab})
+    reads = []
+    real = Session.load_trial_meta
+
+    def counted(self, i):
+        reads.append(i)
+        return real(self, i)
+
+    monkeypatch.setattr(Session, "load_trial_meta", counted)
+    first = dataset_summary([s.path], held_out=0, seed=0)
+    assert first["counts"] == {"F1": 2, "S1": 1} and first["unlabelled"] == 1 and len(reads) == 4
+    reads.clear()
+    assert dataset_summary([s.path], held_out=0, seed=0) == first and reads == []
+    s.set_trial_label(1, "F3", source="operator")  # same length as F1: a new file all the same
+    assert dataset_summary([s.path], held_out=0, seed=0)["counts"] == {"F1": 1, "F3": 1, "S1": 1}
+    w = s.new_trial({"seed": 9})  # running: not counted until it finishes
+    assert dataset_summary([s.path], held_out=0, seed=0)["n"] == 3
+    w.finish({"label": "S1"})
+    again = dataset_summary([s.path], held_out=0, seed=0)
+    assert again["n"] == 4 and again["counts"]["S1"] == 2
+
+
 def test_the_replay_screen_offers_every_batch_mode():
     from teachtool.experiment import MODES
     from teachtool.tui.replay_render import MODE_TEXT
