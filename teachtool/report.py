@@ -447,7 +447,9 @@ def render_text(rep: dict) -> str:
     if rules:
         lines.append("Decision rule: " + ", ".join(
             f"{k} ({v} trials)" for k, v in sorted(rules.items()))
-            + ("  — mixed: the decision times are not comparable" if len(rules) > 1 else ""))
+            + ("  — mixed: the decision times are not comparable" if len(rules) > 1
+               else "  — one decision per trial, at the warm-up's end: the failure decision "
+                    "times below are that sample's" if "threshold" in rules else ""))
     if mf:
         lines.append("Failure decisions, mean (median) time: " + ", ".join(
             f"{group} {m['mean_s']:.2f} s ({m['median_s']:.2f} s, n {m['n']})"

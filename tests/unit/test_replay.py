@@ -633,6 +633,24 @@ def test_report_names_the_decision_rule_and_reads_older_trials_as_the_printed_on
     assert "Decision rule: lab (2 trials)\n" in render_text(rep)
 
 
+def test_report_says_the_threshold_rules_decision_times_are_its_sample(tmp_path):
+    from teachtool.report import build_report
+    from teachtool.session import Session
+    from teachtool.types import Sample
+
+    s = Session.create(tmp_path, "s", {"rate_hz": 10.0, "rig": "twin"})
+    pose = np.array([0.4, 0.1, 0.2, 0.0, 3.1, 0.0])
+    for k in range(2):
+        w = s.new_trial({"seed": k, "mode": "baseline", "model": "m.pt",
+                         "decision_rule": "threshold"})
+        w.append(Sample(0, 0.0, pose, np.full(32, 6500.0)))
+        w.finish({"label": "F1", "label_source": "auto",
+                  "decision": {"value": 1, "t_s": 7.0, "sample": 70}})
+    text = render_text(build_report(Session.open(s.path)))
+    assert "Decision rule: threshold (2 trials)  — one decision per trial, at the warm-up's " \
+           "end: the failure decision times below are that sample's\n" in text
+
+
 @pytest.mark.parametrize("rule,warmup", [("lab", None), ("paper", None), ("paper", 12),
                                          ("threshold", None)])
 def test_the_batch_decision_rule_reaches_the_live_hook_and_the_trial_record(rule, warmup):
