@@ -32,7 +32,7 @@ tested on the filtered value:
 Why the threshold rule is the default: the band 0.2 asks the network to be at least 0.8 sure
 before a failure decision. The shipped model (trained on 5200 twin trials) is right more often
 than the earlier ones but less often that sure at 7.0 s; under the lab's rule its failure
-decisions wait (mean 7.4-7.6 s), and on the twin a later shift rescues fewer trapped spheres, so
+decisions wait (mean 7.3-7.6 s), and on the twin a later shift rescues fewer trapped spheres, so
 it gated no better than the blind shift; at the warm-up's end it gates ahead of the blind shift
 on every seed measured (BENCHMARKS.md, "5200 training trials, and the decision rule they
 need" and "The 5200-trial model and the threshold rule: what ships"). The lab's rule with its
