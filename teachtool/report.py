@@ -19,7 +19,7 @@ import numpy as np
 from teachtool.report_decisions import (  # noqa: F401 (re-exported: the report's API)
     PRED_NAMES, decision_rules, decision_times, earliest_failure_decisions, earliest_failure_text,
     failure_decisions_by_window, failure_window_lines,
-    prediction_accuracy, recovery_by_decision_time, recovery_by_decision_time_lines,
+    prediction_accuracy, recorded_rule, recovery_by_decision_time, recovery_by_decision_time_lines,
 )
 from teachtool.types import is_success
 
@@ -76,8 +76,7 @@ def rows_from_trials(trials, session: str = "") -> list[TrialRow]:
             r_m=float(p.get("r_m", 0.0)), theta_rad=float(p.get("theta_rad", 0.0)),
             object=str(m.get("object", "")), adapted=bool(m.get("adapted", True)),
             kind=str(kind), session=session,
-            decision_rule=(str(m["decision_rule"]) if m.get("decision_rule")
-                           else "paper" if m.get("model") else None),
+            decision_rule=recorded_rule(m),
             seed=int(m["seed"]) if isinstance(m.get("seed"), int) else None,
         ))
     return out

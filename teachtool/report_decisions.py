@@ -45,6 +45,15 @@ def decision_times(rows: list, bin_s: float = 0.5) -> dict:
             "failure_decision_time": mean_fail}
 
 
+def recorded_rule(meta: dict) -> str | None:
+    """The decision rule a trial was decided by, from its trial.toml: the recorded one; a trial
+    with a model recorded before the rule was kept decided by equation 5 as printed
+    ("paper"); None without a model."""
+    if meta.get("decision_rule"):
+        return str(meta["decision_rule"])
+    return "paper" if meta.get("model") else None
+
+
 def decision_rules(rows: list) -> dict[str, int]:
     """Trials per decision rule (only trials that ran with a model)."""
     out: dict[str, int] = {}

@@ -37,8 +37,9 @@ def pytest_collection_modifyitems(config, items):
 
 #: Pilot's key presses and pauses wait, up to a second each, for the process to go idle
 #: (``textual._wait.wait_for_idle``: less than 1 ms of CPU in 20 ms). While a recorder or a
-#: replay batch runs in its thread the process is never that idle, so every key press cost two
-#: whole seconds there, most of those tests' time, and proved nothing (the UI answers at once).
+#: replay batch runs in its thread the process is never that idle, so every key press (two such
+#: waits) ran into the cap there: most of those tests' time (``pytest --durations``), proving
+#: nothing (the UI answers at once).
 #: Tests that need a state reached wait for it by condition (their ``wait_for``), not by
 #: idleness. Snapshot tests keep Textual's own cap: a screenshot's moment is what they compare.
 IDLE_CAP_S = 0.2

@@ -16,6 +16,7 @@ from rich.text import Text
 from textual.binding import Binding
 from textual.widgets import DataTable, Static
 
+from teachtool.report_decisions import recorded_rule
 from teachtool.tui.base import TeachtoolScreen
 from teachtool.tui.widgets_live import ZPlot
 
@@ -317,11 +318,9 @@ class LabelScreen(TeachtoolScreen):
         z, zf = self._trace(int(m.get("index", 0)))
         dv = v if v >= 0 else None
         rs = int(rec["at_sample"]) + 1 if rec.get("fired") and "at_sample" in rec else None
-        # Trials with a model recorded before the rule was kept decided by the printed rule
-        # (report.TrialRow's reading); open-loop trials shade the default rule's sides.
-        rule = m.get("decision_rule") or ("paper" if m.get("model") else None)
+        # open-loop trials (no rule) shade the default rule's sides
         plot.show(z, zf, decision_sample=dec.get("sample") if dv is not None else None,
-                  decision_value=dv, recovery_sample=rs, rule=rule)
+                  decision_value=dv, recovery_sample=rs, rule=recorded_rule(m))
 
     def _show_keys(self) -> None:
         t = Text(overflow="ellipsis")

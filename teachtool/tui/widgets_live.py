@@ -17,13 +17,15 @@ import numpy as np
 from rich.text import Text
 from textual.widget import Widget
 
-#: The decision bands of equation 6: Z (the lab's rule) or Zf (the printed rule) inside these,
-#: with Zf steady, means the class.
-FAILURE_BAND = (0.8, 1.2)
-SUCCESS_BAND = (-0.2, 0.2)
-#: The threshold rule's sides of Z = 0.5 (``predict.decision``), shaded the same way up to the
-#: plot's class-band edges.
-THRESHOLD_BANDS = ((0.5, 1.2), (-0.2, 0.5))
+from teachtool.predict.decision import DecisionConfig
+
+_DC = DecisionConfig()
+#: The decision bands of equation 6 (``predict.decision``'s defaults): Z (the lab's rule) or Zf
+#: (the printed rule) inside these, with Zf steady, means the class.
+FAILURE_BAND = (_DC.failure_level - _DC.band, _DC.failure_level + _DC.band)
+SUCCESS_BAND = (_DC.success_level - _DC.band, _DC.success_level + _DC.band)
+#: The threshold rule's sides of its threshold, shaded the same way up to the class-band edges.
+THRESHOLD_BANDS = ((_DC.threshold, FAILURE_BAND[1]), (SUCCESS_BAND[0], _DC.threshold))
 
 
 def decision_bands(rule: str | None) -> tuple[tuple[float, float], tuple[float, float]]:

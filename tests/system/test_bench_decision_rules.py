@@ -45,8 +45,9 @@ def test_each_rule_and_band_gets_a_line_compared_with_the_threshold_rule(trials_
         assert same <= 4
     # the threshold rule is itself on every trial, and decides every one at the warm-up's end
     assert lines["threshold"].endswith("as the threshold rule 4")
-    assert "undecided 0" in lines["threshold"] and "mean 7.00 s" in lines["threshold"] \
-        or "failure decisions    0" in lines["threshold"]
+    assert "| undecided 0 |" in lines["threshold"]
+    n_fail = int(re.search(r"failure decisions +(\d+)", lines["threshold"]).group(1))
+    assert n_fail == 0 or "mean 7.00 s, median 7.00 s" in lines["threshold"]
 
 
 @pytest.mark.parametrize("bands", ["0", "0.2,x", "1.5"])

@@ -633,6 +633,14 @@ def test_report_names_the_decision_rule_and_reads_older_trials_as_the_printed_on
     assert "Decision rule: lab (2 trials)\n" in render_text(rep)
 
 
+def test_recorded_rule_reads_older_trials_as_the_printed_rule():
+    from teachtool.report_decisions import recorded_rule
+
+    assert recorded_rule({"model": "m.pt", "decision_rule": "threshold"}) == "threshold"
+    assert recorded_rule({"model": "m.pt"}) == "paper"  # decided before the rule was kept
+    assert recorded_rule({"mode": "open-loop"}) is None
+
+
 def test_report_says_the_threshold_rules_decision_times_are_its_sample(tmp_path):
     from teachtool.report import build_report
     from teachtool.session import Session
