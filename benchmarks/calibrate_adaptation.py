@@ -97,8 +97,9 @@ def _rig(spec: str):
             def step(self, f, b, t):
                 return np.zeros(32, dtype=np.int64)
 
-        hand = (DEFAULT_HAND.without_variation() if _STATE.get("band")
-                else DEFAULT_HAND)
+        hand = _STATE.get("hand") or DEFAULT_HAND
+        if _STATE.get("band"):
+            hand = hand.without_variation()
         rig = make_twin_rig(RigOptions(object=ObjectSpec.parse(spec)), skin_model=_NoSkin(),
                             hand=hand)
         rig.connect()
@@ -223,7 +224,7 @@ def band(a) -> int:
     how = ("hand variation off (rest angles, stiffness), no perturbation" if a.band else
            f"{a.n} trials per cell, seed {a.seed}, perturbation r <= 5 mm, posture variation on")
     print(f"{time.strftime('%Y-%m-%d %H:%M')}, {machine()}; {how}; {len(jobs)} trials in "
-          f"{wall:.0f} s wall, {a.workers} worker(s)")
+          f"{wall:.0f} s wall, {a.workers} worker(s){_STATE.get('variant', '')}")
     print()
     turned = len(turns) > 1 or turns[0] != (0.0, 0.0, 0.0, "-", 0.0, 0.0)
     dragged = any(t[5] != 0.0 for t in turns)  # a column only then: older tables stay as they were
@@ -296,7 +297,21 @@ def main(argv=None) -> int:
                          "hand back toward the thumb after the fingers land (a scoop)")
     ap.add_argument("--pivot", default="wrist",
                     help="wrist, object or both (wrist,object): the point the turn is about")
+    ap.add_argument("--hand", action="append", default=[], metavar="KEY=VALUE",
+                    help="a hand variant: a HandParams field in its SI unit (tune_twin.py's "
+                         "what-if overrides); repeatable")
+    ap.add_argument("--finger", action="append", default=[], metavar="NAME.KEY=VALUE",
+                    help="a finger variant, e.g. index.base_yaw_rad=-0.0698 (-4°) or "
+                         "thumb.base_m=0.044,0,-0.0296; repeatable")
     a = ap.parse_args(argv)
+    if a.hand or a.finger:
+        from tune_twin import hand_with
+
+        try:
+            _STATE["hand"] = hand_with(a.hand, a.finger)
+        except ValueError as e:
+            ap.error(str(e))
+        _STATE["variant"] = "; hand variant " + " ".join(a.hand + a.finger)
     if a.band or a.cells:
         return band(a)
     if a.objects or _turns(a) != [(0.0, 0.0, 0.0, "-", 0.0, 0.0)]:
@@ -311,7 +326,8 @@ def main(argv=None) -> int:
         res = pool.map(_trial, jobs, chunksize=2)
     wall = time.perf_counter() - t0
     print(f"{time.strftime('%Y-%m-%d')}, {machine()}; {len(jobs)} trials in {wall:.0f} s wall; "
-          f"{a.n} trials per cell, seed {a.seed}, perturbation r <= 5 mm")
+          f"{a.n} trials per cell, seed {a.seed}, perturbation r <= 5 mm"
+          f"{_STATE.get('variant', '')}")
     print()
     print("| sphere | dr mm | " + " | ".join(f"dx {dx:+g}" for dx in dxs) + " | best dx mm |")
     print("| --- | --- | " + " | ".join("---" for _ in dxs) + " | --- |")

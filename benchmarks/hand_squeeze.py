@@ -16,6 +16,10 @@ bind, r0 the radius of the largest sphere that fits between the two sides withou
 
 Usage:
   python benchmarks/hand_squeeze.py --sizes 40,45,50,55,60,65,70,75
+  python benchmarks/hand_squeeze.py --sizes 40,60 --finger index.base_yaw_rad=-0.0698 \
+      --finger middle.base_yaw_rad=0.0698 --finger thumb.base_m=0.044,0,-0.0296
+(``--hand`` / ``--finger``: a hand variant, tune_twin.py's what-if overrides; the committed
+defaults are untouched.)
 """
 
 from __future__ import annotations
@@ -31,21 +35,23 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 
-def rest_capsules() -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
-    """Each finger's capsule centre lines at rest (tool frame, m): {finger: [(a, b), ...]}."""
+def rest_capsules(hand=None) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
+    """Each finger's capsule centre lines at rest (tool frame, m): {finger: [(a, b), ...]}, of
+    ``hand`` (HandParams; default the committed ``DEFAULT_HAND``)."""
     import mujoco
 
     from teachtool.rig.twin.scene import DEFAULT_HAND, build_mjcf
 
-    m = mujoco.MjModel.from_xml_string(build_mjcf(hand=DEFAULT_HAND))
+    hand = hand or DEFAULT_HAND
+    m = mujoco.MjModel.from_xml_string(build_mjcf(hand=hand))
     d = mujoco.MjData(m)
-    for f in DEFAULT_HAND.fingers:
+    for f in hand.fingers:
         for j in range(f.n_joints):
             adr = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{f.name}_j{j}")]
             d.qpos[adr] = f.rest_rad[j]
     mujoco.mj_kinematics(m, d)  # wrist joints at 0: the tool frame is the world frame
     out: dict[str, list] = {}
-    for f in DEFAULT_HAND.fingers:
+    for f in hand.fingers:
         segs = []
         for j in range(f.n_joints):
             g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{f.name}{j}")
@@ -71,10 +77,23 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--sizes", default="40,45,50,55,60,65,70,75", help="sphere diameters, mm")
     ap.add_argument("--step-mm", type=float, default=0.5, help="grid step, mm")
+    ap.add_argument("--hand", action="append", default=[], metavar="KEY=VALUE",
+                    help="a hand variant: a HandParams field in its SI unit; repeatable")
+    ap.add_argument("--finger", action="append", default=[], metavar="NAME.KEY=VALUE",
+                    help="a finger variant, e.g. index.base_yaw_rad=-0.0698; repeatable")
     a = ap.parse_args(argv)
-    caps = rest_capsules()
-    rf = DEFAULT_HAND.finger_radius_m
-    hx, _, hz = DEFAULT_HAND.palm_half_m
+    hand, what = DEFAULT_HAND, "HandParams defaults"
+    if a.hand or a.finger:
+        from tune_twin import hand_with
+
+        try:
+            hand = hand_with(a.hand, a.finger)
+        except ValueError as e:
+            ap.error(str(e))
+        what = "hand variant " + " ".join(a.hand + a.finger)
+    caps = rest_capsules(hand)
+    rf = hand.finger_radius_m
+    hx, _, hz = hand.palm_half_m
     s = a.step_mm / 1000.0
     X, Y, Z = np.meshgrid(np.arange(0.06, 0.16, s), np.arange(-0.03, 0.03 + s / 2, s),
                           np.arange(-0.10, -0.02, s), indexing="ij")
@@ -85,7 +104,7 @@ def main(argv=None) -> int:
     d_palm = np.where(X <= 2 * hx, under - Z,
                       np.hypot(np.maximum(X - 2 * hx, 0), np.maximum(under - Z, 0)))
     tips = {k: v[-1][0] for k, v in caps.items()}  # MuJoCo's capsule axis points tip → joint
-    print(f"{machine()}; HandParams defaults at rest; grid {a.step_mm:g} mm")
+    print(f"{machine()}; {what} at rest; grid {a.step_mm:g} mm")
     print("rest tip centres (tool frame, mm): " + "; ".join(
         f"{k} ({', '.join(f'{1000 * c:.1f}' for c in v)})" for k, v in tips.items()))
     print()

@@ -216,17 +216,15 @@ def _override(obj, assignment: str, what: str):
     return dataclasses.replace(obj, **{key: value})
 
 
-def _apply_overrides(hand: list[str], finger: list[str], scene: list[str],
-                     plan: list[str]) -> None:
-    """Set the module's HAND / SCENE / PLAN from KEY=VALUE overrides
-    (``finger``: NAME.KEY=VALUE)."""
+def hand_with(hand: list[str], finger: list[str], base=None):
+    """``base`` (default: the committed ``DEFAULT_HAND``) with the ``--hand`` KEY=VALUE and
+    ``--finger`` NAME.KEY=VALUE overrides applied, in order. Raises ValueError naming the
+    option and the field. Shared by the benchmarks that take a hand variant."""
     import dataclasses
 
-    global HAND, SCENE, PLAN
-    from teachtool.rig.twin.demo import DEFAULT_PLAN
-    from teachtool.rig.twin.scene import DEFAULT_HAND, DEFAULT_SCENE
+    from teachtool.rig.twin.scene import DEFAULT_HAND
 
-    h = HAND or DEFAULT_HAND
+    h = base or DEFAULT_HAND
     for a in hand:
         h = _override(h, a, "--hand")
     for a in finger:
@@ -238,8 +236,19 @@ def _apply_overrides(hand: list[str], finger: list[str], scene: list[str],
         fingers = tuple(_override(f, rest, f"--finger {name}") if f.name == name else f
                         for f in h.fingers)
         h = dataclasses.replace(h, fingers=fingers)
+    return h
+
+
+def _apply_overrides(hand: list[str], finger: list[str], scene: list[str],
+                     plan: list[str]) -> None:
+    """Set the module's HAND / SCENE / PLAN from KEY=VALUE overrides
+    (``finger``: NAME.KEY=VALUE)."""
+    global HAND, SCENE, PLAN
+    from teachtool.rig.twin.demo import DEFAULT_PLAN
+    from teachtool.rig.twin.scene import DEFAULT_SCENE
+
     if hand or finger:
-        HAND = h
+        HAND = hand_with(hand, finger, HAND)
     s = SCENE or DEFAULT_SCENE
     for a in scene:
         s = _override(s, a, "--scene")

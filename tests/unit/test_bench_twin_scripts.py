@@ -56,6 +56,8 @@ def test_skin_by_outcome_without_trials_names_the_folder(tmp_path, capsys):
     ("demo_outcomes", ["--template-trials", "many"], "--template-trials"),
     ("sweep_adaptation", ["--masses", "heavy"], "--masses"),
     ("calibrate_adaptation", ["--masses", "heavy"], "--masses"),
+    ("calibrate_adaptation", ["--band", "--finger", "index.yaw=1"], "--finger index 'yaw=1'"),
+    ("hand_squeeze", ["--finger", "pinky.base_yaw_rad=1"], "thumb, index, middle"),
     ("outcome_contacts", ["--n", "0"], "--n 0"),
     ("prefix_probe", ["S", "--times", "soon"], "--times"),
     ("prefix_probe", ["S", "--times", "12"], "[2, 9] s"),

@@ -63,3 +63,17 @@ def test_bad_overrides_are_usage_errors(tt, capsys, argv, words):
     assert "Traceback" not in err
     for w in words:
         assert w in err, (w, err)
+
+
+def test_hand_with_builds_a_variant_and_leaves_the_default(tt):
+    """hand_with is what calibrate_adaptation.py and hand_squeeze.py take --hand/--finger with."""
+    h = tt.hand_with(["rest_jitter_rad=0"], ["index.base_yaw_rad=-0.07",
+                                              "thumb.base_m=0.044,0,-0.0296"])
+    assert h.rest_jitter_rad == 0.0
+    assert h.finger("index").base_yaw_rad == -0.07
+    assert h.finger("thumb").base_m == (0.044, 0.0, -0.0296)
+    assert h.finger("middle") == DEFAULT_HAND.finger("middle")
+    assert DEFAULT_HAND.finger("thumb").base_m == (0.0396, 0.0, -0.0296)
+    assert tt.hand_with([], []) is DEFAULT_HAND
+    with pytest.raises(ValueError, match="--finger thumb base_m"):
+        tt.hand_with([], ["thumb.base_m=0.044,0"])
