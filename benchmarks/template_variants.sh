@@ -22,6 +22,14 @@
 # SCENE_SED='s/recess_ring_radius_m: float = 0.008/recess_ring_radius_m: float = 0.006/'. Why: the tuning
 # replay (tune_twin.py) and the template do not respond alike, so a change meant for the shipped
 # figures is measured on the template. Do not edit while it runs.
+#
+# BLIND=1 adds a third batch per variant: the N_PERT perturbed draws again (batch seed SEED),
+# every trial shifted blind (`--predict MODEL --blind`, MODEL default models/sample.pt), and a
+# column with its success and the ceiling of any gated recovery on those draws: the open loop's
+# successes plus the draws that only the shift made succeed (`report --compare`, paired by
+# draw), as a share and as a multiple of the open loop (issue 10 asks the gated group for 2x):
+#
+#   BLIND=1 SEED=3951 benchmarks/template_variants.sh "0 0@44"    # ~3 min per variant
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -33,6 +41,8 @@ SEED=${SEED:-3000}
 USEED=${USEED:-$SEED}  # batch seed of the unperturbed replays
 K=${K:-}  # keypoints --k K on every copy before its trials (empty: the shipped template's 7)
 SCENE_SED=${SCENE_SED:-}  # a sed script applied to scene.py in every variant's worktree
+BLIND=${BLIND:-}  # 1: a blind-shift batch on the perturbed draws, and the gated ceiling
+MODEL=$(realpath "${MODEL:-models/sample.pt}")
 TMP=$(mktemp -d)
 cleanup() {
   for wt in "$TMP"/wt_*; do [ -d "$wt" ] && git -C "$ROOT" worktree remove --force "$wt"; done
@@ -47,8 +57,26 @@ n = sum(int(v) for v in rows.values()) or 1
 print(", ".join(f"{k} {100 * int(rows.get(k, 0)) / n:.1f} %" for k in ("S1", "F1", "F2", "F3", "F4")))
 PY
 }
-echo "| variant (demo x[,y] shift mm @ thumb base x mm % finger flex deg) | perturbed r <= 5 mm, n $NP | unperturbed, n $NU |"
-echo "| --- | --- | --- |"
+ceiling() {  # blind S1 and the gated ceiling, from the open-loop and blind batches' outputs
+  python - "$1" "$2" "$3" "$NP" <<'PY'
+import re, sys
+p, b, rep, n = open(sys.argv[1]).read(), open(sys.argv[2]).read(), open(sys.argv[3]).read(), int(sys.argv[4])
+s1 = lambda t: int((re.search(r"^\s+S1\s+(\d+)", t, re.M) or [0, 0])[1])
+m = re.search(r"alone succeeded in (\d+), \S+ alone in (\d+)", rep)
+if not m:
+    sys.exit(f"template_variants.sh: no paired-by-draw line in the report:\n{rep}")
+o, only_b = s1(p), int(m[1])
+ratio = f"{(o + only_b) / o:.2f}x" if o else "-"
+print(f"S1 {100 * s1(b) / n:.1f} %; ceiling {o + only_b}/{n} = {100 * (o + only_b) / n:.1f} % ({ratio} the open loop)")
+PY
+}
+if [ -n "$BLIND" ]; then
+  echo "| variant (demo x[,y] shift mm @ thumb base x mm % finger flex deg) | perturbed r <= 5 mm, n $NP | unperturbed, n $NU | blind shift, the same $NP draws; gated ceiling |"
+  echo "| --- | --- | --- | --- |"
+else
+  echo "| variant (demo x[,y] shift mm @ thumb base x mm % finger flex deg) | perturbed r <= 5 mm, n $NP | unperturbed, n $NU |"
+  echo "| --- | --- | --- |"
+fi
 for v in $VARIANTS; do
   jit=""; rest=$v
   [ "${rest%^*}" != "$rest" ] && { jit=${rest#*^}; rest=${rest%^*}; }
@@ -91,7 +119,8 @@ PY
       fi
     fi
   fi
-  for kind in p u; do
+  kinds="p u"; [ -n "$BLIND" ] && kinds="p u b"
+  for kind in $kinds; do
     name="${kind}_$(echo "$v" | tr '+.@,%^-' 'pdacfjm')"
     cp -r sessions/sample "$TMP/$name"
     rm -rf "$TMP/$name/trials" "$TMP/$name/batches" "$TMP/$name/.lock"
@@ -117,11 +146,18 @@ PY
         --k "$K" --json) > /dev/null
     fi
     args=(--n "$NP" --seed "$SEED"); [ $kind = u ] && args=(--n "$NU" --seed "$USEED" --perturb-mm 0)
+    [ $kind = b ] && args=(--n "$NP" --seed "$SEED" --predict "$MODEL" --blind)
     # Run from outside the checkout so that PYTHONPATH, not the current directory, says which
     # teachtool is imported (python -m puts the current directory first).
     (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" trials "$name" \
       --workers "$W" "${args[@]}") > "$TMP/$name.txt" 2>&1
   done
   tag=$(echo "$v" | tr '+.@,%^-' 'pdacfjm')
-  echo "| $v | $(counts "$TMP/p_$tag.txt") | $(counts "$TMP/u_$tag.txt") |"
+  if [ -n "$BLIND" ]; then
+    (cd "$TMP" && PYTHONPATH="$src" python -m teachtool --sessions-dir "$TMP" report "b_$tag" \
+      --compare "p_$tag") > "$TMP/r_$tag.txt" 2>&1
+    echo "| $v | $(counts "$TMP/p_$tag.txt") | $(counts "$TMP/u_$tag.txt") | $(ceiling "$TMP/p_$tag.txt" "$TMP/b_$tag.txt" "$TMP/r_$tag.txt") |"
+  else
+    echo "| $v | $(counts "$TMP/p_$tag.txt") | $(counts "$TMP/u_$tag.txt") |"
+  fi
 done

@@ -64,3 +64,21 @@ def test_a_scene_edit_that_changes_nothing_is_refused():
     assert out.returncode == 2
     assert "SCENE_SED changed nothing in scene.py" in out.stderr
     assert _git("worktree", "list") == worktrees
+
+
+def test_blind_adds_the_shifted_draws_and_a_ceiling_no_lower_than_the_open_loop():
+    """BLIND=1: a third batch on the perturbed draws, every trial shifted blind, and the gated
+    ceiling (open-loop successes plus the draws only the shift made succeed), read from
+    `report --compare`'s pairing: between the open loop's successes and all the draws."""
+    out = _run("0", BLIND="1", N_PERT="3")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "| blind shift, the same 3 draws; gated ceiling |" in out.stdout
+    row = next(line for line in out.stdout.splitlines() if line.startswith("| 0 "))
+    pert, blind = row.split("|")[2], row.split("|")[4]
+    m = re.search(r"S1 ([\d.]+) %; ceiling (\d)/3 = ([\d.]+) % \((\S+) the open loop\)", blind)
+    assert m, blind
+    open_ok = round(_shares(pert)["S1"] * 3 / 100)
+    ceiling = int(m[2])
+    assert open_ok <= ceiling <= 3
+    assert round(float(m[1]) * 3 / 100) <= ceiling  # the blind shift's own successes too
+    assert m[4] == ("-" if open_ok == 0 else f"{ceiling / open_ok:.2f}x")
