@@ -299,7 +299,8 @@ def main(argv=None) -> int:
                     help="wrist, object or both (wrist,object): the point the turn is about")
     ap.add_argument("--hand", action="append", default=[], metavar="KEY=VALUE",
                     help="a hand variant: a HandParams field in its SI unit (tune_twin.py's "
-                         "what-if overrides); repeatable")
+                         "what-if overrides); repeatable. --band turns the per-trial variation "
+                         "(rest angles, stiffness, friction) off whatever is given here")
     ap.add_argument("--finger", action="append", default=[], metavar="NAME.KEY=VALUE",
                     help="a finger variant, e.g. index.base_yaw_rad=-0.0698 (-4°) or "
                          "thumb.base_m=0.044,0,-0.0296; repeatable")
